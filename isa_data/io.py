@@ -1,0 +1,175 @@
+"""Lossless, compressed, atomic NetCDF4 storage of isa-data Datasets.
+
+What a variable *is* lives in :mod:`isa_data.schema`; this module only decides how it
+is stored: zlib compression, chunks of whole z slabs (so that reading one slice reads
+one chunk row), no fill values on exact data, and atomic replacement of the target
+file so that a killed process never leaves a half-written sample behind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import uuid
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from .schema import SCHEMA_VERSION
+
+__all__ = ["SampleFileError", "atomic_path", "open_sample", "save"]
+
+#: Target size of one compressed chunk before compression, bytes.
+_CHUNK_BYTES = 4 * 2**20
+
+
+class SampleFileError(ValueError):
+    """A file that is not a readable isa-data Dataset (wrong kind, truncated, too new)."""
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
+
+    The rename is atomic on POSIX file systems, so readers see either the old file or
+    the complete new one. On any error the temporary file is removed.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.{uuid.uuid4().hex[:12]}.tmp")
+    try:
+        yield tmp
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _netcdf_attrs(attrs: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """Attributes NetCDF can store: numbers, strings and 1-d arrays; others as JSON."""
+    out: dict[str, Any] = {}
+    for key, value in attrs.items():
+        if isinstance(value, bool | np.bool_):
+            out[key] = int(value)
+        elif isinstance(value, str | int | float | np.integer | np.floating):
+            out[key] = value
+        elif isinstance(value, np.ndarray) and value.ndim == 1 and value.dtype.kind in "iuf":
+            out[key] = value
+        elif isinstance(value, dict | list | tuple):
+            out[key] = json.dumps(value)
+        elif value is None:
+            continue
+        else:
+            raise ValueError(
+                f"attribute {key!r} of {where} is a {type(value).__name__}, which NetCDF "
+                "cannot store; convert it to a string or number first."
+            )
+    return out
+
+
+def _encoding(ds: xr.Dataset, complevel: int) -> dict[str, dict[str, Any]]:
+    enc: dict[str, dict[str, Any]] = {}
+    for name, var in ds.variables.items():
+        e: dict[str, Any] = {"zlib": True, "complevel": complevel, "shuffle": True}
+        if var.dtype.kind in "fc":
+            e["_FillValue"] = None
+        if var.ndim >= 1 and var.dims[0] == "z" and var.ndim == 3:
+            nz, ny, nx = var.shape
+            per_slice = max(ny * nx * var.dtype.itemsize, 1)
+            e["chunksizes"] = (int(max(1, min(nz, _CHUNK_BYTES // per_slice))), ny, nx)
+        if var.dtype.kind in "OU":
+            e = {}
+        enc[str(name)] = e
+    return enc
+
+
+def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) -> Path:
+    """Write an isa-data Dataset to NetCDF4, losslessly, compressed and atomically.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A sample, an analysed sample or a CT import.
+    path : path-like
+        Target file; its folder is created if needed. An existing file is replaced
+        only once the new one is complete.
+    complevel : int
+        zlib level 1 (fast) to 9 (small); default 4.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+    """
+    if "isa_schema_version" not in ds.attrs:
+        raise ValueError(
+            "this Dataset carries no isa_schema_version attribute, so it is not an isa-data "
+            "Dataset; build it with isa_data.generate, isa_data.read_ct or isa_data.analyse."
+        )
+    if not 1 <= complevel <= 9:
+        raise ValueError(f"complevel = {complevel} is out of range; allowed 1 to 9.")
+    out = ds.copy(deep=False)
+    out.attrs = _netcdf_attrs(ds.attrs, "the Dataset")
+    for name in out.variables:
+        out[name].attrs = _netcdf_attrs(ds[name].attrs, f"variable {name!r}")
+    target = Path(path)
+    with atomic_path(target) as tmp:
+        out.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(out, complevel))
+    return target
+
+
+def open_sample(path: str | os.PathLike[str], *, chunks: Mapping[str, int] | None = None) -> xr.Dataset:
+    """Open an isa-data NetCDF file (sample, analysed sample or CT import).
+
+    Parameters
+    ----------
+    path : path-like
+        File written by :func:`save`.
+    chunks : mapping, optional
+        Open lazily with dask chunks (e.g. ``{"z": 16}``); by default the whole file is
+        read into memory and closed, so that it may be replaced while in use.
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no such file.
+    SampleFileError
+        If the file is not NetCDF, is truncated, is not an isa-data file, or was
+        written with a newer schema version than this isa-data reads.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such sample file: {str(path)!r}")
+    try:
+        ds = xr.open_dataset(path, engine="netcdf4", chunks=chunks)
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise SampleFileError(
+            f"{path} cannot be read as NetCDF4 (truncated, or not NetCDF at all): {exc}"
+        ) from None
+    version = ds.attrs.get("isa_schema_version")
+    if version is None:
+        ds.close()
+        raise SampleFileError(
+            f"{path} is a NetCDF file but not an isa-data one (no isa_schema_version "
+            "attribute); import CT data with isa_data.read_ct."
+        )
+    if int(version) > SCHEMA_VERSION:
+        ds.close()
+        raise SampleFileError(
+            f"{path} was written with isa-data schema version {int(version)}, newer than "
+            f"this isa-data's {SCHEMA_VERSION}; upgrade isa-data to read it."
+        )
+    if chunks is None:
+        try:
+            ds.load()
+        except (OSError, ValueError, RuntimeError) as exc:
+            ds.close()
+            raise SampleFileError(f"{path} is damaged (truncated?): {exc}") from None
+        ds.close()
+    return ds

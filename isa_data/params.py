@@ -1,0 +1,410 @@
+"""Parameters of an ISA virtual sample: one immutable, validated, serialisable object.
+
+All lengths are in millimetres. Defaults are those of the ISA papers (see
+``ISA-METHOD.md``); seed counts default to the author's numbers for a 100 x 100 mm
+square, scaled by the area of the domain so that seed *density* is the same.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+__all__ = ["AUTHOR_SCHEDULE", "ISAParams"]
+
+#: The author's generation schedule for a 100 x 100 mm plane: (PVR lower bound, seeds).
+#: A new generation gets the seeds of the first row whose bound the current PVR exceeds.
+AUTHOR_SCHEDULE: tuple[tuple[float, int], ...] = ((0.45, 200), (0.35, 400), (0.0, 600))
+#: The author's first generation: 500 seeds in 100 x 100 mm.
+AUTHOR_FIRST_DENSITY = 500 / 10_000.0  # seeds per mm^2
+AUTHOR_AREA = 10_000.0  # mm^2
+
+_DOMAINS = ("disc", "rectangle")
+_GROWTH = ("exact", "stepwise")
+#: Smallest number of grid points across the sample that still resolves anything.
+_MIN_POINTS_ACROSS = 8
+
+
+def _grid_count(length: float, spacing: float) -> int:
+    """Points strictly inside (0, length) on a lattice of ``spacing``: ceil(L/s) - 1.
+
+    For L/s an integer this is the paper's ``D / eps - 1``; the tolerance keeps
+    100 / 0.4 from becoming 250.00000000000003.
+    """
+    return max(math.ceil(length / spacing - 1e-9) - 1, 0)
+
+
+@dataclass(frozen=True, slots=True)
+class ISAParams:
+    """Parameters of one ISA virtual sample (lengths in mm).
+
+    Parameters
+    ----------
+    domain : {"disc", "rectangle"}
+        Cross-section of the sample: a disc of ``diameter`` (a lab core) or a
+        ``width`` x ``length`` rectangle.
+    diameter : float
+        Disc diameter, mm (default 100, a lab core).
+    width, length : float, optional
+        Rectangle sides along x and y, mm. Required for ``domain="rectangle"``.
+    height : float
+        Height of the sampled window, mm (default 60).
+    n_first : int, optional
+        Seeds of the first generation. Default: the author's 500 per 100 x 100 mm,
+        scaled by area.
+    schedule : tuple of (float, int), optional
+        Seeds of each later generation as rows ``(pvr_lower_bound, seeds)`` in
+        decreasing bound order: a generation gets the seeds of the first row whose
+        bound the current planar void ratio exceeds. Default: the author's
+        ``((0.45, 200), (0.35, 400), (0.0, 600))`` scaled by area.
+    r0, dr : float
+        Initial radius and growth step of every particle, mm (default 0.01 each).
+    r_max : float
+        Largest radius a particle may reach, mm (default 70: no cap in practice).
+    growth : {"exact", "stepwise"}
+        ``"exact"``: the continuous limit dr -> 0, contacts solved as events
+        (fast, default). ``"stepwise"``: the paper's sequential sweeps with fixed
+        ``dr``.
+    target_pvr : float
+        Planar void ratio at which packing of a plane stops, in (0, 1) (default 0.30).
+    mu : float
+        Overlap factor of stacked planes, in [0, 1) (default 0.8, asphalt).
+    eps : float
+        Horizontal grid spacing of the sampling, mm (default 0.4).
+    dz : float, optional
+        Vertical spacing of sampling planes, mm (default ``eps``).
+
+    Examples
+    --------
+    >>> p = ISAParams(diameter=50, height=20, eps=0.5)
+    >>> p.grid_shape
+    (39, 99, 99)
+    >>> ISAParams.from_json(p.to_json()) == p
+    True
+    >>> ISAParams(mu=1.2)
+    Traceback (most recent call last):
+    ...
+    ValueError: ISAParams: mu = 1.2 is out of range; allowed 0 <= mu < 1.
+    """
+
+    domain: Literal["disc", "rectangle"] = "disc"
+    diameter: float = 100.0
+    width: float | None = None
+    length: float | None = None
+    height: float = 60.0
+    n_first: int | None = None
+    schedule: tuple[tuple[float, int], ...] | None = None
+    r0: float = 0.01
+    dr: float = 0.01
+    r_max: float = 70.0
+    growth: Literal["exact", "stepwise"] = "exact"
+    target_pvr: float = 0.30
+    mu: float = 0.8
+    eps: float = 0.4
+    dz: float | None = None
+
+    # ------------------------------------------------------------------ validation
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if self.domain not in _DOMAINS:
+            raise ValueError(
+                f"ISAParams: domain = {self.domain!r} is not known; use one of {_DOMAINS}."
+            )
+        if self.growth not in _GROWTH:
+            raise ValueError(
+                f"ISAParams: growth = {self.growth!r} is not known; use one of {_GROWTH}."
+            )
+        for name in ("diameter", "height", "r0", "dr", "r_max", "target_pvr", "mu", "eps"):
+            set_(self, name, _as_float(name, getattr(self, name)))
+        for name in ("width", "length", "dz"):
+            value = getattr(self, name)
+            if value is not None:
+                set_(self, name, _as_float(name, value))
+        for name in ("diameter", "height", "r0", "dr", "r_max", "eps"):
+            _positive(name, getattr(self, name))
+        for name in ("width", "length", "dz"):
+            if getattr(self, name) is not None:
+                _positive(name, getattr(self, name))
+        if self.domain == "rectangle" and (self.width is None or self.length is None):
+            raise ValueError(
+                "ISAParams: domain = 'rectangle' needs both width and length (mm); "
+                f"got width = {self.width}, length = {self.length}."
+            )
+        if not 0.0 <= self.mu < 1.0:
+            raise ValueError(f"ISAParams: mu = {self.mu} is out of range; allowed 0 <= mu < 1.")
+        if not 0.0 < self.target_pvr < 1.0:
+            raise ValueError(
+                f"ISAParams: target_pvr = {self.target_pvr} is out of range; "
+                "allowed 0 < target_pvr < 1."
+            )
+        if self.r0 > self.r_max:
+            raise ValueError(
+                f"ISAParams: r0 = {self.r0} mm is larger than r_max = {self.r_max} mm; "
+                "allowed r0 <= r_max."
+            )
+        if self.n_first is not None:
+            set_(self, "n_first", _as_count("n_first", self.n_first))
+        if self.schedule is not None:
+            set_(self, "schedule", _as_schedule(self.schedule))
+        smallest = min(self.extent)
+        if 2.0 * (self.r0 + self.dr) >= smallest:
+            raise ValueError(
+                f"ISAParams: r0 + dr = {self.r0 + self.dr} mm leaves no room in a domain "
+                f"{smallest} mm across; allowed r0 + dr < {smallest / 2} mm."
+            )
+        across = min(_grid_count(s, self.eps) for s in self.extent)
+        if across < _MIN_POINTS_ACROSS:
+            raise ValueError(
+                f"ISAParams: eps = {self.eps} mm is too coarse for a sample {smallest} mm "
+                f"across ({across} grid points); allowed eps <= "
+                f"{smallest / (_MIN_POINTS_ACROSS + 1):.4g} mm."
+            )
+        if _grid_count(self.height, self.dz_mm) < 1:
+            raise ValueError(
+                f"ISAParams: dz = {self.dz_mm} mm leaves no sampling plane in a height of "
+                f"{self.height} mm; allowed dz < {self.height / 2} mm."
+            )
+
+    # ------------------------------------------------------------------ derived values
+    @property
+    def extent(self) -> tuple[float, float]:
+        """Sides of the bounding box of the cross-section, (x, y) in mm."""
+        if self.domain == "disc":
+            return (self.diameter, self.diameter)
+        return (float(self.width), float(self.length))  # type: ignore[arg-type]
+
+    @property
+    def area(self) -> float:
+        """Area of the cross-section, mm^2."""
+        if self.domain == "disc":
+            return math.pi * self.diameter**2 / 4.0
+        return float(self.width) * float(self.length)  # type: ignore[arg-type]
+
+    @property
+    def dz_mm(self) -> float:
+        """Vertical spacing of the sampling planes, mm (``dz`` or ``eps``)."""
+        return self.eps if self.dz is None else self.dz
+
+    @property
+    def first_seeds(self) -> int:
+        """Seeds of the first generation (``n_first`` or the author's density x area)."""
+        if self.n_first is not None:
+            return self.n_first
+        return max(1, round(AUTHOR_FIRST_DENSITY * self.area))
+
+    @property
+    def seed_schedule(self) -> tuple[tuple[float, int], ...]:
+        """Seeds of later generations (``schedule`` or the author's, scaled by area)."""
+        if self.schedule is not None:
+            return self.schedule
+        scale = self.area / AUTHOR_AREA
+        return tuple((bound, max(1, round(n * scale))) for bound, n in AUTHOR_SCHEDULE)
+
+    def seeds_for(self, pvr: float) -> int:
+        """Seeds of a new generation when the plane's void ratio is ``pvr``."""
+        for bound, n in self.seed_schedule:
+            if pvr > bound:
+                return n
+        return self.seed_schedule[-1][1]
+
+    @property
+    def grid_shape(self) -> tuple[int, int, int]:
+        """Shape (nz, ny, nx) of the sampling grid: ``side / spacing - 1`` points each way."""
+        sx, sy = self.extent
+        return (
+            _grid_count(self.height, self.dz_mm),
+            _grid_count(sy, self.eps),
+            _grid_count(sx, self.eps),
+        )
+
+    @property
+    def n_voxels(self) -> int:
+        """Number of grid points of the sample's bounding box."""
+        nz, ny, nx = self.grid_shape
+        return nz * ny * nx
+
+    def estimated_bytes(self) -> int:
+        """Memory a sample needs while it is generated (voxel field and particles), bytes."""
+        # 1 byte per voxel for the void field, one more for the matter scratch field;
+        # particles: about 12 circles per first-generation seed per plane, 8 numbers each.
+        nz = self.grid_shape[0]
+        planes = max(nz * self.dz_mm / 1.0, 1.0)
+        particles = 12 * self.first_seeds * planes * 1.5
+        return int(2 * self.n_voxels + particles * 8 * 8)
+
+    def check_fits_memory(self, available: int | None = None) -> None:
+        """Raise ValueError if a sample of these parameters would not fit in memory.
+
+        Parameters
+        ----------
+        available : int, optional
+            Bytes that may be used; default: the machine's available memory.
+        """
+        if available is None:
+            available = _available_memory()
+        need = self.estimated_bytes()
+        if need > available:
+            raise ValueError(
+                f"ISAParams: eps = {self.eps} mm (dz = {self.dz_mm} mm) needs a grid of "
+                f"{self.grid_shape[0]} x {self.grid_shape[1]} x {self.grid_shape[2]} points, "
+                f"about {need / 2**30:.1f} GiB, but only {available / 2**30:.1f} GiB is "
+                "available; use a larger eps or dz, or a smaller sample."
+            )
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict of every field (``None`` for defaults resolved at run time)."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name == "schedule" and value is not None:
+                value = [[bound, n] for bound, n in value]
+            out[f.name] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ISAParams:
+        """Build from a mapping; unknown keys raise ValueError naming them."""
+        known = cls.field_names()
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ValueError(
+                f"ISAParams: unknown parameter(s) {', '.join(map(repr, unknown))}; "
+                f"known: {', '.join(known)}."
+            )
+        return cls(**dict(data))
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """Names of the parameters, in declaration order."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    def replace(self, **changes: Any) -> ISAParams:
+        """A copy with some parameters changed (validated again)."""
+        return self.from_dict({**self.to_dict(), **changes})
+
+    def to_json(self) -> str:
+        """JSON text; floats are written with ``repr`` so they round-trip exactly."""
+        return json.dumps(self.to_dict(), sort_keys=False)
+
+    @classmethod
+    def from_json(cls, text: str) -> ISAParams:
+        """Parse the output of :meth:`to_json`."""
+        return cls.from_dict(json.loads(text))
+
+    def to_toml(self) -> str:
+        """TOML text (keys left at ``None`` are omitted: TOML has no null)."""
+        lines = []
+        for key, value in self.to_dict().items():
+            if value is not None:
+                lines.append(f"{key} = {_toml_value(value)}")
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_toml(cls, text: str) -> ISAParams:
+        """Parse TOML text holding parameters at top level."""
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"ISAParams: the TOML text is not valid: {exc}") from None
+        return cls.from_dict(data)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> ISAParams:
+        """Read parameters from a ``.toml`` or ``.json`` file."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ValueError(f"cannot read parameter file {str(path)!r}: {exc.strerror}") from None
+        if path.suffix.lower() == ".json":
+            try:
+                return cls.from_json(text)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{path}: not valid JSON: {exc}") from None
+        return cls.from_toml(text)
+
+
+# ---------------------------------------------------------------------- helpers
+def _as_float(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        try:
+            import numpy as np
+
+            if isinstance(value, np.floating | np.integer) and not isinstance(value, np.bool_):
+                value = float(value)
+            else:
+                raise TypeError
+        except TypeError:
+            raise ValueError(
+                f"ISAParams: {name} = {value!r} is not a number; give a length in mm "
+                "or a ratio as a plain number."
+            ) from None
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"ISAParams: {name} = {value} is not finite; give a finite number.")
+    return value
+
+
+def _positive(name: str, value: float) -> None:
+    if value <= 0:
+        raise ValueError(f"ISAParams: {name} = {value} is out of range; allowed {name} > 0.")
+
+
+def _as_count(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ValueError(f"ISAParams: {name} = {value!r} is not a whole number of seeds.")
+    if value < 1:
+        raise ValueError(f"ISAParams: {name} = {value} is out of range; allowed {name} >= 1.")
+    return int(value)
+
+
+def _as_schedule(rows: Any) -> tuple[tuple[float, int], ...]:
+    try:
+        out = tuple((_as_float("schedule bound", b), _as_count("schedule seeds", n)) for b, n in rows)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"ISAParams: schedule = {rows!r} is not valid ({exc}); give rows "
+            "[pvr_lower_bound, seeds], e.g. [[0.45, 200], [0.35, 400], [0.0, 600]]."
+        ) from None
+    bounds = [b for b, _ in out]
+    if not out or bounds != sorted(bounds, reverse=True) or not all(0 <= b < 1 for b in bounds):
+        raise ValueError(
+            f"ISAParams: schedule = {rows!r} is not valid; give at least one row, bounds in "
+            "[0, 1) in decreasing order, e.g. [[0.45, 200], [0.35, 400], [0.0, 600]]."
+        )
+    return out
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def _available_memory() -> int:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    import os
+
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")

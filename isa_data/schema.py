@@ -1,0 +1,167 @@
+"""The isa-data Dataset schema: names, dimensions, units and attributes, defined once.
+
+Every producer (the generator, the CT importer, the analysis) builds its variables
+through :func:`annotate`, so that a name always means the same quantity with the
+same units, and every consumer (saving, figures, comparison) can rely on it.
+Units follow the CF conventions' UDUNITS spelling (``mm``, ``mm2``, ``mm-1``, ``1``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "VARIABLES",
+    "annotate",
+    "require_voxel_field",
+    "voxel_dataset",
+]
+
+#: Version of the on-disk layout. Bump it when a name, dimension or meaning changes;
+#: readers refuse files with a newer version than theirs.
+SCHEMA_VERSION = 1
+CONVENTIONS = "CF-1.10"
+
+#: name -> (units, long_name). Dimensions are those the producer gives.
+VARIABLES: dict[str, tuple[str, str]] = {
+    # --- coordinates
+    "z": ("mm", "height above the bottom of the sampled window"),
+    "y": ("mm", "position along y from the sample axis"),
+    "x": ("mm", "position along x from the sample axis"),
+    # --- voxel field (generator and CT importer)
+    "void": ("1", "air void indicator (true where the grid point is void)"),
+    "mask": ("1", "sample indicator (true where the grid point belongs to the sample)"),
+    # --- particles of the stack (generator)
+    "particle_x": ("mm", "particle centre x"),
+    "particle_y": ("mm", "particle centre y"),
+    "particle_z": ("mm", "particle centre height above the bottom of the sampled window"),
+    "particle_r": ("mm", "particle radius"),
+    "particle_plane": ("1", "index of the packing plane the particle belongs to"),
+    "particle_generation": ("1", "generation of the particle in its plane (0 = first)"),
+    # --- packing planes (generator)
+    "plane_height": ("mm", "height of the packing plane above the bottom of the sampled window"),
+    "plane_h_max": ("mm", "largest particle radius in the plane"),
+    "plane_pvr": ("1", "planar void ratio reached by the packing"),
+    "plane_circle_count": ("1", "number of circles in the plane"),
+    "plane_generations": ("1", "number of generations seeded in the plane"),
+    "plane_reached_target": ("1", "whether the plane's packing reached the target PVR"),
+    # --- basic measures (generator and analysis)
+    "air_voids": ("1", "air void content (void points / sample points)"),
+    "air_voids_profile": ("1", "air void content of each sampling plane"),
+    # --- analysis (isa_data.analysis) adds its names below
+    # --- CT import (isa_data.ct) adds its names below
+}
+
+
+def annotate(ds: xr.Dataset) -> xr.Dataset:
+    """Set ``units`` and ``long_name`` of every variable the schema knows, in place.
+
+    Attributes already present are kept, so a producer may refine a long name.
+    Returns the same Dataset for chaining.
+    """
+    for name in list(ds.variables):
+        if name in VARIABLES:
+            units, long_name = VARIABLES[name]
+            attrs = ds[name].attrs
+            attrs.setdefault("units", units)
+            attrs.setdefault("long_name", long_name)
+    return ds
+
+
+def axis_coordinate(name: str, values: np.ndarray) -> xr.DataArray:
+    """A 1-d coordinate in mm with CF attributes."""
+    units, long_name = VARIABLES[name]
+    attrs = {"units": units, "long_name": long_name}
+    if name == "z":
+        attrs["positive"] = "up"
+    attrs["axis"] = name.upper()
+    return xr.DataArray(np.asarray(values, dtype=np.float64), dims=(name,), attrs=attrs)
+
+
+def voxel_dataset(
+    void: np.ndarray,
+    mask: np.ndarray,
+    *,
+    z: np.ndarray,
+    y: np.ndarray,
+    x: np.ndarray,
+    attrs: Mapping[str, Any] | None = None,
+) -> xr.Dataset:
+    """Build the core of a sample Dataset: ``void`` and ``mask`` on z, y, x in mm.
+
+    Parameters
+    ----------
+    void, mask : numpy.ndarray of bool, shape (nz, ny, nx)
+        Void indicator and sample indicator. ``void`` is forced to false outside
+        the mask, so that no air around a core ever counts as void.
+    z, y, x : numpy.ndarray
+        Coordinates in mm, strictly increasing.
+    attrs : mapping, optional
+        Global attributes (provenance); the schema version and conventions are added.
+    """
+    void = np.asarray(void)
+    mask = np.asarray(mask)
+    if void.dtype != bool or mask.dtype != bool:
+        raise ValueError(
+            f"void and mask must be boolean arrays; got {void.dtype} and {mask.dtype}."
+        )
+    if void.ndim != 3 or void.shape != mask.shape:
+        raise ValueError(
+            f"void and mask must be 3-d arrays of one shape; got {void.shape} and {mask.shape}."
+        )
+    expected = (len(z), len(y), len(x))
+    if void.shape != expected:
+        raise ValueError(f"void has shape {void.shape} but the coordinates give {expected}.")
+    for name, c in (("z", z), ("y", y), ("x", x)):
+        if len(c) > 1 and not np.all(np.diff(c) > 0):
+            raise ValueError(f"coordinate {name} must be strictly increasing.")
+    if np.any(void & ~mask):
+        void = void & mask
+    ds = xr.Dataset(
+        {
+            "void": (("z", "y", "x"), void),
+            "mask": (("z", "y", "x"), mask),
+        },
+        coords={n: axis_coordinate(n, c) for n, c in (("z", z), ("y", y), ("x", x))},
+    )
+    ds.attrs.update(dict(attrs or {}))
+    ds.attrs["Conventions"] = CONVENTIONS
+    ds.attrs["isa_schema_version"] = SCHEMA_VERSION
+    return annotate(ds)
+
+
+def spacing(ds: xr.Dataset) -> tuple[float, float, float]:
+    """Grid spacing (dz, dy, dx) in mm, from the coordinates of a sample Dataset."""
+    out = []
+    for name in ("z", "y", "x"):
+        c = np.asarray(ds[name].values, dtype=np.float64)
+        if c.size < 2:
+            out.append(float(ds.attrs.get(f"spacing_{name}", 1.0)))
+            continue
+        steps = np.diff(c)
+        if not np.allclose(steps, steps[0], rtol=1e-6, atol=0):
+            raise ValueError(f"coordinate {name} is not evenly spaced; resample the field first.")
+        out.append(float(steps.mean()))
+    return (out[0], out[1], out[2])
+
+
+def require_voxel_field(ds: Any) -> None:
+    """Raise ValueError unless ``ds`` is a Dataset with ``void`` and ``mask`` on (z, y, x)."""
+    if not isinstance(ds, xr.Dataset):
+        raise ValueError(
+            f"expected an isa-data sample (xarray.Dataset), got {type(ds).__name__}; "
+            "open files with isa_data.open_sample."
+        )
+    for name in ("void", "mask"):
+        if name not in ds:
+            raise ValueError(
+                f"the Dataset has no {name!r} variable, so it is not an isa-data sample; "
+                "make one with isa_data.generate or isa_data.read_ct."
+            )
+        if ds[name].dims != ("z", "y", "x"):
+            raise ValueError(f"{name!r} must have dims ('z', 'y', 'x'); got {ds[name].dims}.")
