@@ -14,13 +14,18 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0+unknown"
 
+from .generate import generate
 from .io import SampleFileError, open_sample, save
+from .packing import PackingWarning, pack_plane
 from .params import ISAParams
 
 __all__ = [
     "ISAParams",
+    "PackingWarning",
     "SampleFileError",
     "__version__",
+    "generate",
     "open_sample",
+    "pack_plane",
     "save",
 ]

@@ -124,7 +124,9 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
     return target
 
 
-def open_sample(path: str | os.PathLike[str], *, chunks: Mapping[str, int] | None = None) -> xr.Dataset:
+def open_sample(
+    path: str | os.PathLike[str], *, chunks: Mapping[str, int] | None = None
+) -> xr.Dataset:
     """Open an isa-data NetCDF file (sample, analysed sample or CT import).
 
     Parameters

@@ -370,7 +370,9 @@ def _as_count(name: str, value: Any) -> int:
 
 def _as_schedule(rows: Any) -> tuple[tuple[float, int], ...]:
     try:
-        out = tuple((_as_float("schedule bound", b), _as_count("schedule seeds", n)) for b, n in rows)
+        out = tuple(
+            (_as_float("schedule bound", b), _as_count("schedule seeds", n)) for b, n in rows
+        )
     except (TypeError, ValueError) as exc:
         raise ValueError(
             f"ISAParams: schedule = {rows!r} is not valid ({exc}); give rows "

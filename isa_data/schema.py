@@ -91,6 +91,7 @@ def voxel_dataset(
     y: np.ndarray,
     x: np.ndarray,
     attrs: Mapping[str, Any] | None = None,
+    trusted: bool = False,
 ) -> xr.Dataset:
     """Build the core of a sample Dataset: ``void`` and ``mask`` on z, y, x in mm.
 
@@ -103,6 +104,9 @@ def voxel_dataset(
         Coordinates in mm, strictly increasing.
     attrs : mapping, optional
         Global attributes (provenance); the schema version and conventions are added.
+    trusted : bool
+        Skip the checks that read the whole field (for producers that guarantee
+        ``void`` is false outside ``mask``; saves two field-sized temporaries).
     """
     void = np.asarray(void)
     mask = np.asarray(mask)
@@ -120,7 +124,7 @@ def voxel_dataset(
     for name, c in (("z", z), ("y", y), ("x", x)):
         if len(c) > 1 and not np.all(np.diff(c) > 0):
             raise ValueError(f"coordinate {name} must be strictly increasing.")
-    if np.any(void & ~mask):
+    if not trusted and np.any(void & ~mask):
         void = void & mask
     ds = xr.Dataset(
         {

@@ -14,18 +14,25 @@ from .. import __version__
 from ..io import SampleFileError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-_COMMANDS: tuple[str, ...] = ()
+_COMMANDS: tuple[str, ...] = ("generate",)
 
 
 class UsageError(ValueError):
     """Bad command-line input that argparse itself cannot see."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error as one line (exit code 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``isa-data`` with every subcommand registered."""
     import importlib
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="isa-data",
         description="Virtual air voids with the ISA method: generate, analyse, study, compare.",
     )

@@ -1,0 +1,321 @@
+"""numba kernels of the 2D touch-and-stop packing (private; see :mod:`isa_data.packing`).
+
+Geometry: the domain is centred on the origin, bounding box [-hx, hx] x [-hy, hy];
+``disc`` selects a disc of radius hx, else the rectangle. Particles live in flat
+arrays X, Y, R; a uniform grid of cell size ``cs`` registers each particle by its
+centre (linked lists ``heads``/``nxt``). Queries search square rings of cells
+outwards and stop once no unvisited particle can beat the best value found:
+after ring k, every unvisited centre is farther than k * cs from the query point.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_JIT = {"nogil": True, "cache": True}
+
+
+@njit(**_JIT)
+def _boundary_gap(px, py, hx, hy, disc):
+    """Largest radius of a circle at (px, py) that stays inside the domain."""
+    if disc:
+        return hx - math.sqrt(px * px + py * py)
+    return min(hx - abs(px), hy - abs(py))
+
+
+@njit(**_JIT)
+def _cell_of(px, py, hx, hy, cs, gnx, gny):
+    ix = int((px + hx) / cs)
+    iy = int((py + hy) / cs)
+    ix = min(max(ix, 0), gnx - 1)
+    iy = min(max(iy, 0), gny - 1)
+    return ix, iy
+
+
+@njit(**_JIT)
+def _grid_insert(heads, nxt, i, px, py, hx, hy, cs, gnx, gny):
+    ix, iy = _cell_of(px, py, hx, hy, cs, gnx, gny)
+    c = iy * gnx + ix
+    nxt[i] = heads[c]
+    heads[c] = i
+
+
+@njit(**_JIT)
+def _min_gap(px, py, X, Y, R, use_r, heads, nxt, lo, hi, exclude, hx, hy, cs, gnx, gny,
+             rmax, best, stop_below):
+    """min over particles lo <= j < hi, j != exclude of d(p, c_j) - R_j (or d if not use_r).
+
+    Starts from ``best`` (values above it are not wanted) and returns as soon as the
+    minimum drops below ``stop_below`` (an overlap test needs no exact minimum).
+    """
+    ix, iy = _cell_of(px, py, hx, hy, cs, gnx, gny)
+    k = 0
+    while True:
+        y_lo = iy - k
+        y_hi = iy + k
+        for cy in range(max(y_lo, 0), min(y_hi, gny - 1) + 1):
+            edge_row = cy == y_lo or cy == y_hi
+            step = 1 if edge_row else 2 * k
+            cx = ix - k
+            while cx <= ix + k:
+                if 0 <= cx < gnx:
+                    p = heads[cy * gnx + cx]
+                    while p >= 0:
+                        if lo <= p < hi and p != exclude:
+                            dx = X[p] - px
+                            dy = Y[p] - py
+                            g = math.sqrt(dx * dx + dy * dy)
+                            if use_r:
+                                g -= R[p]
+                            if g < best:
+                                best = g
+                                if best < stop_below:
+                                    return best
+                        p = nxt[p]
+                cx += step if step > 0 else 1
+        if k * cs - rmax >= best:
+            return best
+        if ix - k <= 0 and iy - k <= 0 and ix + k >= gnx - 1 and iy + k >= gny - 1:
+            return best
+        k += 1
+
+
+@njit(**_JIT)
+def place_seeds(X, Y, R, n, heads, nxt, cand, n_want, r0, margin, hx, hy, cs, gnx, gny,
+                disc, rmax_all):
+    """Accept candidate centres (uniform in [0, 1)^2, mapped to the bounding box) that
+    leave room for a circle of radius ``margin`` inside the domain and free of every
+    particle; each accepted one becomes a particle of radius r0.
+
+    Returns (new particle count, candidates consumed).
+    """
+    placed = 0
+    used = 0
+    rmax = max(rmax_all, r0)
+    for c in range(cand.shape[0]):
+        if placed == n_want:
+            break
+        used += 1
+        px = -hx + 2.0 * hx * cand[c, 0]
+        py = -hy + 2.0 * hy * cand[c, 1]
+        if _boundary_gap(px, py, hx, hy, disc) < margin:
+            continue
+        if n > 0:
+            g = _min_gap(px, py, X, Y, R, True, heads, nxt, 0, n, -1, hx, hy, cs, gnx, gny,
+                         rmax, np.inf, margin)
+            if g < margin:
+                continue
+        X[n] = px
+        Y[n] = py
+        R[n] = r0
+        _grid_insert(heads, nxt, n, px, py, hx, hy, cs, gnx, gny)
+        n += 1
+        placed += 1
+    return n, used
+
+
+@njit(**_JIT)
+def _limits(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max, rmax_fixed, slack):
+    """Static limits of a generation and its candidate neighbour lists.
+
+    s[i]: largest radius particle lo + i may reach given r_max, the domain edge and
+    every particle of earlier generations (those no longer grow). A particle also
+    never exceeds the distance to its nearest generation mate, so two mates i, j can
+    only ever touch if d_ij < s'_i + s'_j (+ slack) with s' = min(s, nearest mate).
+    Returns s, CSR offsets, neighbour indices (absolute) and their distances.
+    """
+    n_g = hi - lo
+    s = np.empty(n_g)
+    sp = np.empty(n_g)
+    for a in range(n_g):
+        i = lo + a
+        v = min(r_max, _boundary_gap(X[i], Y[i], hx, hy, disc))
+        if lo > 0:
+            v = min(v, _min_gap(X[i], Y[i], X, Y, R, True, heads, nxt, 0, lo, -1, hx, hy, cs,
+                                gnx, gny, rmax_fixed, v, -np.inf))
+        s[a] = v
+        nn = _min_gap(X[i], Y[i], X, Y, R, False, heads, nxt, lo, hi, i, hx, hy, cs, gnx, gny,
+                      0.0, v, -np.inf)
+        sp[a] = min(v, nn)
+    sp_max = sp.max() if n_g > 0 else 0.0
+    offsets = np.zeros(n_g + 1, dtype=np.int64)
+    cap = 16 * n_g + 16
+    nb = np.empty(cap, dtype=np.int64)
+    nd = np.empty(cap)
+    m = 0
+    for a in range(n_g):
+        i = lo + a
+        reach = sp[a] + sp_max + slack
+        ix, iy = _cell_of(X[i], Y[i], hx, hy, cs, gnx, gny)
+        kmax = int(reach / cs) + 1
+        for cy in range(max(iy - kmax, 0), min(iy + kmax, gny - 1) + 1):
+            for cx in range(max(ix - kmax, 0), min(ix + kmax, gnx - 1) + 1):
+                p = heads[cy * gnx + cx]
+                while p >= 0:
+                    if lo <= p < hi and p != i:
+                        dx = X[p] - X[i]
+                        dy = Y[p] - Y[i]
+                        d = math.sqrt(dx * dx + dy * dy)
+                        if d < sp[a] + sp[p - lo] + slack:
+                            if m == cap:
+                                cap *= 2
+                                nb2 = np.empty(cap, dtype=np.int64)
+                                nd2 = np.empty(cap)
+                                nb2[:m] = nb[:m]
+                                nd2[:m] = nd[:m]
+                                nb = nb2
+                                nd = nd2
+                            nb[m] = p
+                            nd[m] = d
+                            m += 1
+                    p = nxt[p]
+        offsets[a + 1] = m
+    return s, offsets, nb[:m], nd[:m]
+
+
+@njit(**_JIT)
+def _heap_push(keys, vals, size, key, val):
+    i = size
+    keys[i] = key
+    vals[i] = val
+    while i > 0:
+        parent = (i - 1) // 2
+        if keys[parent] <= keys[i]:
+            break
+        keys[parent], keys[i] = keys[i], keys[parent]
+        vals[parent], vals[i] = vals[i], vals[parent]
+        i = parent
+    return size + 1
+
+
+@njit(**_JIT)
+def _heap_pop(keys, vals, size):
+    key = keys[0]
+    val = vals[0]
+    size -= 1
+    keys[0] = keys[size]
+    vals[0] = vals[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        child = left
+        if left + 1 < size and keys[left + 1] < keys[left]:
+            child = left + 1
+        if keys[i] <= keys[child]:
+            break
+        keys[child], keys[i] = keys[i], keys[child]
+        vals[child], vals[i] = vals[i], vals[child]
+        i = child
+    return key, val, size
+
+
+@njit(**_JIT)
+def _next_contact(a, lo, s, offsets, nb, nd, growing, R):
+    """Radius at which growing particle lo + a stops, given its mates' current state."""
+    v = s[a]
+    for q in range(offsets[a], offsets[a + 1]):
+        j = nb[q]
+        if growing[j - lo]:
+            c = 0.5 * nd[q]
+        else:
+            c = nd[q] - R[j]
+        if c < v:
+            v = c
+    return v
+
+
+@njit(**_JIT)
+def grow_exact(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max, rmax_fixed,
+               area, area_stop):
+    """Grow generation [lo, hi) in the continuous limit dr -> 0.
+
+    All growing particles share one radius; a particle stops at the first contact
+    (edge, r_max, an earlier particle, or a mate: at d/2 if both grow, at d - r_j if
+    the mate has stopped). Contacts are processed as events in radius order. If the
+    matter area reaches ``area_stop`` between two events, the common radius is solved
+    for exactly and everything stops. Returns (matter area, reached the target).
+    """
+    n_g = hi - lo
+    r0 = R[lo]
+    s, offsets, nb, nd = _limits(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc,
+                                 r_max, rmax_fixed, 0.0)
+    growing = np.ones(n_g, dtype=np.bool_)
+    e = np.empty(n_g)
+    cap = n_g + offsets[n_g] + 1
+    keys = np.empty(cap)
+    vals = np.empty(cap, dtype=np.int64)
+    size = 0
+    for a in range(n_g):
+        e[a] = _next_contact(a, lo, s, offsets, nb, nd, growing, R)
+        size = _heap_push(keys, vals, size, e[a], a)
+    n_grow = n_g
+    fixed = area - n_g * math.pi * r0 * r0
+    r_now = r0
+    while size > 0:
+        key, a, size = _heap_pop(keys, vals, size)
+        if not growing[a] or key != e[a]:
+            continue
+        if fixed + n_grow * math.pi * key * key >= area_stop:
+            r_star = math.sqrt(max(area_stop - fixed, 0.0) / (n_grow * math.pi))
+            r_star = max(r_star, r_now)
+            for b in range(n_g):
+                if growing[b]:
+                    R[lo + b] = r_star
+            return fixed + n_grow * math.pi * r_star * r_star, True
+        r_now = key
+        R[lo + a] = key
+        growing[a] = False
+        n_grow -= 1
+        fixed += math.pi * key * key
+        for q in range(offsets[a], offsets[a + 1]):
+            b = nb[q] - lo
+            if growing[b]:
+                v = max(_next_contact(b, lo, s, offsets, nb, nd, growing, R), r_now)
+                if v != e[b]:
+                    e[b] = v
+                    size = _heap_push(keys, vals, size, v, b)
+    return fixed, False
+
+
+@njit(**_JIT)
+def grow_stepwise(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max, rmax_fixed,
+                  dr, area, area_stop):
+    """Grow generation [lo, hi) with the paper's sequential sweeps of fixed step dr.
+
+    In each sweep the growing particles are visited in order; a particle takes the
+    step r -> r + dr if it stays within r_max and the domain and touches no other
+    particle (seeing the radii its predecessors reached in this sweep), else it
+    stops for good. The void ratio is checked after every sweep.
+    Returns (matter area, reached the target).
+    """
+    n_g = hi - lo
+    s, offsets, nb, nd = _limits(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc,
+                                 r_max, rmax_fixed, dr)
+    growing = np.ones(n_g, dtype=np.bool_)
+    n_grow = n_g
+    while n_grow > 0:
+        for a in range(n_g):
+            if not growing[a]:
+                continue
+            i = lo + a
+            nr = R[i] + dr
+            ok = nr <= s[a]
+            if ok:
+                for q in range(offsets[a], offsets[a + 1]):
+                    if nr + R[nb[q]] > nd[q]:
+                        ok = False
+                        break
+            if ok:
+                area += math.pi * (nr * nr - R[i] * R[i])
+                R[i] = nr
+            else:
+                growing[a] = False
+                n_grow -= 1
+        if area >= area_stop:
+            return area, True
+    return area, False

@@ -1,0 +1,53 @@
+"""numba kernel that samples a union of spheres on a regular grid (private).
+
+See :mod:`isa_data.sampling`. The kernel fills z slices [k_lo, k_hi) of a boolean
+field, so that threads can work on disjoint slabs of one array without locks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(nogil=True, cache=True)
+def rasterize_slab(out, k_lo, k_hi, zs, ys, xs, pz, py, px, pr, rmax):
+    """Set out[k, j, i] = True where (xs[i], ys[j], zs[k]) lies in a sphere (closed ball).
+
+    Spheres must be sorted by centre height ``pz``. Index bounds come from the
+    circle each sphere cuts in a slice, widened by one point, and every candidate
+    point is then decided by the exact test dx^2 + dy^2 + dz^2 <= r^2.
+    """
+    ny = ys.shape[0]
+    nx = xs.shape[0]
+    y0 = ys[0]
+    x0 = xs[0]
+    hy = (ys[-1] - ys[0]) / (ny - 1) if ny > 1 else 1.0
+    hx = (xs[-1] - xs[0]) / (nx - 1) if nx > 1 else 1.0
+    for k in range(k_lo, k_hi):
+        z = zs[k]
+        a = np.searchsorted(pz, z - rmax, side="left")
+        b = np.searchsorted(pz, z + rmax, side="right")
+        for p in range(a, b):
+            dz = z - pz[p]
+            r2 = pr[p] * pr[p]
+            rc2 = r2 - dz * dz
+            if rc2 < 0.0:
+                continue
+            rc = math.sqrt(rc2)
+            j0 = max(int(math.floor((py[p] - rc - y0) / hy)) - 1, 0)
+            j1 = min(int(math.ceil((py[p] + rc - y0) / hy)) + 1, ny - 1)
+            for j in range(j0, j1 + 1):
+                dy = ys[j] - py[p]
+                rx2 = rc2 - dy * dy
+                if rx2 < 0.0:
+                    continue
+                rx = math.sqrt(rx2)
+                i0 = max(int(math.floor((px[p] - rx - x0) / hx)) - 1, 0)
+                i1 = min(int(math.ceil((px[p] + rx - x0) / hx)) + 1, nx - 1)
+                for i in range(i0, i1 + 1):
+                    dx = xs[i] - px[p]
+                    if dx * dx + dy * dy + dz * dz <= r2:
+                        out[k, j, i] = True

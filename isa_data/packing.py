@@ -1,0 +1,182 @@
+"""Step 1 of the ISA method: 2D touch-and-stop packing of circles in a plane.
+
+See ``ISA-METHOD.md`` section 1. Seeds of each generation are drawn uniformly in
+the bounding box of the domain and kept only where a circle of radius r0 + dr fits
+inside the domain without overlapping any particle (the first generation follows the
+same rule: in an empty plane it is the paper's binomial point process, except that
+two seeds closer than 2 r0 + dr are not both kept). Only the newest generation
+grows; the plane stops as soon as its planar void ratio reaches the target.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from . import _packing_kernels as _k
+from .params import ISAParams
+
+__all__ = ["PackingWarning", "PlaneArrays", "pack_plane", "pack_plane_arrays"]
+
+#: Candidate centres tried per wanted seed before a generation gives up.
+_TRIES_PER_SEED = 2000
+
+
+class PackingWarning(UserWarning):
+    """A plane stopped before reaching its target void ratio."""
+
+
+@dataclass(frozen=True, slots=True)
+class PlaneArrays:
+    """One packed plane as plain arrays (mm)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    r: np.ndarray
+    generation: np.ndarray
+    pvr: float
+    n_generations: int
+    reached_target: bool
+
+    @property
+    def h_max(self) -> float:
+        """Largest radius in the plane, mm."""
+        return float(self.r.max()) if self.r.size else 0.0
+
+
+def _domain(params: ISAParams) -> tuple[float, float, bool]:
+    sx, sy = params.extent
+    return sx / 2.0, sy / 2.0, params.domain == "disc"
+
+
+def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArrays:
+    """Pack one plane; the arrays-only core of :func:`pack_plane`.
+
+    Parameters
+    ----------
+    params : ISAParams
+        Domain, seeds, growth rule and target void ratio.
+    rng : numpy.random.Generator
+        Source of every random number the plane uses.
+    """
+    hx, hy, disc = _domain(params)
+    area_domain = params.area
+    area_stop = (1.0 - params.target_pvr) * area_domain
+    # Cells about the spacing of the final circles keep ring searches short.
+    cs = max(math.sqrt(area_domain / (12.0 * params.first_seeds)), 2.0 * (params.r0 + params.dr))
+    gnx = max(1, math.ceil(2.0 * hx / cs))
+    gny = max(1, math.ceil(2.0 * hy / cs))
+    heads = np.full(gnx * gny, -1, dtype=np.int64)
+    cap = max(1024, 16 * params.first_seeds)
+    x = np.empty(cap)
+    y = np.empty(cap)
+    r = np.empty(cap)
+    nxt = np.empty(cap, dtype=np.int64)
+    gen = np.empty(cap, dtype=np.int32)
+    margin = params.r0 + params.dr
+    n = 0
+    area = 0.0
+    rmax_all = 0.0
+    generation = 0
+    reached = False
+    while True:
+        pvr = 1.0 - area / area_domain
+        if pvr <= params.target_pvr:
+            reached = True
+            break
+        want = params.first_seeds if generation == 0 else params.seeds_for(pvr)
+        if n + want > cap:
+            cap = max(2 * cap, n + want)
+            x, y, r, nxt, gen = (np.resize(a, cap) for a in (x, y, r, nxt, gen))
+        start = n
+        tries = 0
+        max_tries = _TRIES_PER_SEED * want
+        while n - start < want and tries < max_tries:
+            missing = want - (n - start)
+            batch = int(min(max(4 * missing / max(pvr, 0.02), 256), max_tries - tries))
+            cand = rng.random((batch, 2))
+            n, used = _k.place_seeds(x, y, r, n, heads, nxt, cand, missing, params.r0, margin,
+                                     hx, hy, cs, gnx, gny, disc, rmax_all)
+            tries += used
+        if n == start:
+            warnings.warn(
+                f"packing stopped at planar void ratio {pvr:.4f} before the target "
+                f"{params.target_pvr}: no seed found room in {tries} tries "
+                f"(generation {generation}).",
+                PackingWarning,
+                stacklevel=3,
+            )
+            break
+        area += (n - start) * math.pi * params.r0**2
+        if params.growth == "exact":
+            area, reached = _k.grow_exact(x, y, r, start, n, heads, nxt, hx, hy, cs, gnx, gny,
+                                          disc, params.r_max, rmax_all, area, area_stop)
+        else:
+            area, reached = _k.grow_stepwise(x, y, r, start, n, heads, nxt, hx, hy, cs, gnx,
+                                             gny, disc, params.r_max, rmax_all, params.dr,
+                                             area, area_stop)
+        gen[start:n] = generation
+        generation += 1
+        rmax_all = max(rmax_all, float(r[start:n].max()))
+        if reached:
+            break
+    r_out = r[:n].copy()
+    # Sum the area again from the radii: the running sum only steered the stop.
+    pvr = 1.0 - float(np.sum(math.pi * r_out**2)) / area_domain
+    return PlaneArrays(x[:n].copy(), y[:n].copy(), r_out, gen[:n].copy(), pvr, generation,
+                       reached)
+
+
+def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.Dataset:
+    """Pack one plane of circles by touch-and-stop growth.
+
+    Parameters
+    ----------
+    params : ISAParams
+        Domain (disc or rectangle), seed schedule, growth rule, target PVR.
+    seed : int or numpy.random.SeedSequence
+        Seed of the plane's random stream.
+
+    Returns
+    -------
+    xarray.Dataset
+        Dim ``circle`` with ``x``, ``y``, ``r`` (mm) and ``generation``; attrs
+        ``pvr`` (achieved planar void ratio), ``n_generations`` and
+        ``reached_target``.
+
+    Warns
+    -----
+    PackingWarning
+        If no new seed finds room before the target is reached; the plane then
+        records the void ratio it reached.
+
+    Examples
+    --------
+    >>> from isa_data import ISAParams, pack_plane
+    >>> plane = pack_plane(ISAParams(diameter=20, target_pvr=0.5), seed=3)
+    >>> bool(abs(plane.attrs["pvr"] - 0.5) < 1e-6)
+    True
+    """
+    rng = np.random.default_rng(seed)
+    p = pack_plane_arrays(params, rng)
+    attrs_mm = {"units": "mm"}
+    return xr.Dataset(
+        {
+            "x": ("circle", p.x, {**attrs_mm, "long_name": "circle centre x"}),
+            "y": ("circle", p.y, {**attrs_mm, "long_name": "circle centre y"}),
+            "r": ("circle", p.r, {**attrs_mm, "long_name": "circle radius"}),
+            "generation": ("circle", p.generation,
+                           {"units": "1", "long_name": "generation (0 = first)"}),
+        },
+        attrs={
+            "pvr": p.pvr,
+            "target_pvr": params.target_pvr,
+            "n_generations": p.n_generations,
+            "reached_target": int(p.reached_target),
+            "isa_params": params.to_json(),
+        },
+    )
