@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import uuid
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
@@ -25,6 +26,10 @@ __all__ = ["SampleFileError", "atomic_path", "open_sample", "save"]
 
 #: Target size of one compressed chunk before compression, bytes.
 _CHUNK_BYTES = 4 * 2**20
+#: The netCDF-C and HDF5 libraries are not thread-safe: two threads writing files at
+#: once crash the process (seen with dask's threaded scheduler writing study members).
+#: Every write and every eager read in this module holds this process-wide lock.
+NETCDF_LOCK = threading.RLock()
 
 
 class SampleFileError(ValueError):
@@ -120,7 +125,10 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
         out[name].attrs = _netcdf_attrs(ds[name].attrs, f"variable {name!r}")
     target = Path(path)
     with atomic_path(target) as tmp:
-        out.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(out, complevel))
+        with NETCDF_LOCK:
+            out.to_netcdf(
+                tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(out, complevel)
+            )
     return target
 
 
@@ -148,6 +156,11 @@ def open_sample(
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such sample file: {str(path)!r}")
+    with NETCDF_LOCK:
+        return _open_sample(path, chunks)
+
+
+def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
     try:
         ds = xr.open_dataset(path, engine="netcdf4", chunks=chunks)
     except (OSError, ValueError, RuntimeError) as exc:

@@ -1,0 +1,217 @@
+"""Opening a study's archive as one labelled Dataset, and statistics over realizations.
+
+:func:`open_study` combines every member file into one Dataset with a dimension per
+swept quantity (``air_voids`` is swept on ``air_voids_target``, since the measured
+``air_voids`` is a data variable) and ``realization``, lazily: each member is opened with
+dask and nothing is read until values are asked for.
+
+What is kept: the analysed quantities (scalars such as ``cn_mean``, profiles on ``z`` or
+``radius``, histograms on ``cn``, per-void tables on ``void``). What is dropped: the voxel
+field (``void``, ``mask``; members of different ``eps`` have different grids, and a study
+of voxel fields would not fit in memory anyway; open one member with :func:`open_member`)
+and particle/plane tables. Quantities on a coordinate that differs between members
+(``z`` when ``eps`` or ``height`` is swept) are aligned on the union of coordinates and
+are NaN where a member has no value; per-void tables (``void_lambda``) are padded with
+NaN to the longest. Booleans (``percolates``) become floats 0/1 so that a mean is the
+fraction of realizations, and missing members are NaN throughout.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from ..io import open_sample
+from ..params import ISAParams
+from .definition import AIR_VOIDS, Study, load_study, study_from_dict, sweep_dim
+
+__all__ = ["aggregate", "open_member", "open_study", "resolve_study"]
+
+
+def resolve_study(source: Study | str | Path) -> Study:
+    """A Study from itself, its TOML file, or its output folder (which holds study.json)."""
+    if isinstance(source, Study):
+        return source
+    path = Path(source)
+    if path.is_dir():
+        record = path / "study.json"
+        if not record.is_file():
+            raise FileNotFoundError(
+                f"{path} is not a study output folder (no study.json); give the study's "
+                "TOML file or the folder a run wrote."
+            )
+        data = json.loads(record.read_text())
+        tables = {
+            "study": {
+                k: data[k]
+                for k in ("name", "realizations", "seed", "keep_particles", "keep_voxels")
+            },
+            "fixed": data["fixed"],
+            "sweep": data["sweep"],
+            "calibration": data["calibration"],
+        }
+        return study_from_dict(tables, source=None, output=path)
+    return load_study(path)
+
+
+def open_member(source: Study | str | Path, index: tuple[int, ...]) -> xr.Dataset:
+    """One member of a study, loaded in full (voxel field included if it was kept)."""
+    study = resolve_study(source)
+    return open_sample(study.member_path(study.member(index)))
+
+
+def _drop_unshared(ds: xr.Dataset) -> xr.Dataset:
+    drop = [
+        n
+        for n, v in ds.variables.items()
+        if set(v.dims) == {"z", "y", "x"}
+        or str(n).startswith(("particle_", "plane_"))
+        or any(d in ("particle", "plane") for d in v.dims)
+    ]
+    ds = ds.drop_vars(drop)
+    used = {d for v in ds.data_vars.values() for d in v.dims}
+    return ds.drop_vars([c for c in ds.coords if c in ds.dims and c not in used])
+
+
+def open_study(source: Study | str | Path) -> xr.Dataset:
+    """Every completed member of a study as one lazy Dataset.
+
+    Parameters
+    ----------
+    source : Study or path-like
+        The study, its TOML file, or its output folder.
+
+    Returns
+    -------
+    xarray.Dataset
+        Dimensions: one per swept quantity (in the file's order; ``air_voids`` as
+        ``air_voids_target``), then ``realization``, then those of the analysed
+        quantities. Values are dask arrays; missing members are NaN. Calibrated
+        studies carry ``target_pvr`` as a coordinate on the sweep dimensions. The
+        attribute ``members_done`` counts the members found.
+
+    Raises
+    ------
+    FileNotFoundError
+        If no member is done yet.
+    """
+    study = resolve_study(source)
+    pieces = []
+    pvr: dict[tuple[int, ...], float] = {}
+    for m in study.members():
+        path = study.member_path(m)
+        if not path.is_file():
+            continue
+        ds = xr.open_dataset(path, engine="netcdf4", chunks={})
+        member_attrs = dict(ds.attrs)
+        ds = _drop_unshared(ds)
+        for d in ds.dims:  # dims without coordinates (e.g. void) get integer positions
+            if d not in ds.coords:
+                ds = ds.assign_coords({d: np.arange(ds.sizes[d])})
+        for name, var in ds.data_vars.items():
+            if var.dtype == bool:
+                ds[name] = var.astype(np.float64)
+        coords = {sweep_dim(k): v for k, v in m.values.items()}
+        coords["realization"] = m.realization
+        ds = ds.expand_dims("member").assign_coords(
+            {k: ("member", np.asarray([v])) for k, v in coords.items()}
+        )
+        ds.attrs = {}
+        pieces.append(ds)
+        if "isa_params" in member_attrs:
+            pvr[m.point] = ISAParams.from_json(member_attrs["isa_params"]).target_pvr
+    if not pieces:
+        raise FileNotFoundError(
+            f"study {study.name!r} has no completed member in {study.members_dir}; run it "
+            "first (isa-data study run FILE)."
+        )
+    dims = list(study.dims)
+    combined = xr.concat(
+        pieces,
+        dim="member",
+        join="outer",
+        coords="minimal",
+        compat="override",
+        data_vars="all",
+        combine_attrs="drop",
+    )
+    combined = combined.set_index(member=dims).unstack("member")
+    # Complete the grid (members never run are absent from the unstacked index).
+    full = {sweep_dim(k): list(v) for k, v in study.sweep.items()}
+    full["realization"] = list(range(study.realizations))
+    combined = combined.reindex(full)
+    other = [d for d in combined.dims if d not in dims]
+    combined = combined.transpose(*dims, *other)
+    for name, var in combined.data_vars.items():
+        source_var = pieces[0][name] if name in pieces[0] else None
+        if source_var is not None:
+            var.attrs.update(source_var.attrs)
+    if study.calibrated and pvr:
+        sweep_dims = dims[:-1]
+        values = np.full(study.shape[:-1], np.nan)
+        for point, p in pvr.items():
+            values[point] = p
+        combined = combined.assign_coords(
+            target_pvr=(sweep_dims, values, {"units": "1", "long_name": "calibrated target PVR"})
+        )
+    if AIR_VOIDS in study.sweep:
+        combined["air_voids_target"].attrs.update(
+            units="1", long_name="requested air void content"
+        )
+    combined["realization"].attrs.update(long_name="realization number")
+    combined.attrs.update(
+        study_name=study.name,
+        study_dims=json.dumps(dims),
+        members_done=len(pieces),
+        members_total=study.size,
+    )
+    return combined
+
+
+def aggregate(ds: xr.Dataset, dim: str = "realization") -> xr.Dataset:
+    """Mean, standard deviation and count over realizations of every quantity.
+
+    Every data variable with ``dim`` gives ``<name>_mean``, ``<name>_std`` (sample
+    standard deviation, ddof = 1; NaN with fewer than two values) and ``<name>_count``
+    (realizations with a value). NaN (a missing member, a padded void) is skipped.
+    Profiles and histograms are aggregated point by point. Lazy inputs stay lazy.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> ds = xr.Dataset({"a": (("level", "realization"), [[1.0, 3.0], [2.0, np.nan]])})
+    >>> agg = aggregate(ds)
+    >>> agg["a_mean"].values.tolist(), agg["a_count"].values.tolist()
+    ([2.0, 2.0], [2, 1])
+    """
+    if dim not in ds.dims:
+        raise ValueError(f"aggregate: the Dataset has no {dim!r} dimension; dims: {tuple(ds.dims)}.")
+    out = {}
+    for name, var in ds.data_vars.items():
+        if dim not in var.dims:
+            continue
+        var = var.astype(np.float64) if var.dtype.kind in "biu" else var
+        long_name = var.attrs.get("long_name", str(name))
+        units = var.attrs.get("units", "1")
+        n = var.count(dim)
+        # Sample standard deviation written out, so that fewer than two values give NaN
+        # by dividing by NaN (no division-by-zero warnings from dask at compute time).
+        mean = var.mean(dim, skipna=True)
+        squares = ((var - mean) ** 2).sum(dim, skipna=True)
+        std = np.sqrt(squares / (n - 1).where(n > 1))
+        out[f"{name}_mean"] = mean.assign_attrs(
+            units=units, long_name=f"mean over realizations of {long_name}"
+        )
+        out[f"{name}_std"] = std.assign_attrs(
+            units=units, long_name=f"standard deviation over realizations of {long_name}"
+        )
+        out[f"{name}_count"] = n.assign_attrs(
+            units="1", long_name=f"realizations with a value of {long_name}"
+        )
+    result = xr.Dataset(out)
+    result.attrs.update(ds.attrs)
+    return result

@@ -1,0 +1,344 @@
+"""Study definitions: a TOML file naming fixed parameters, swept parameters and realizations.
+
+A study is the ISA flow mapped over a parameter grid. Its definition file reads::
+
+    [study]
+    name = "demo"            # optional, default: the file's stem
+    realizations = 4         # samples per sweep point (default 15)
+    seed = 20150101          # root seed of every member's random stream
+    output = "../runs/demo"  # folder of the archive, relative to this file
+    keep_particles = false   # store the particle and plane tables in member files
+    keep_voxels = true       # store the void/mask voxel field in member files
+
+    [fixed]                  # any ISAParams field
+    diameter = 50.0
+    eps = 0.5
+
+    [sweep]                  # lists of values; any ISAParams field, or air_voids
+    air_voids = [0.09, 0.20, 0.35]
+
+    [calibration]            # only used when air_voids is swept or fixed
+    realizations = 3         # samples per probe of the target_pvr -> air voids curve
+    tolerance = 0.005        # allowed |mean air voids - requested| (fraction, 0.005 = 0.5 pp)
+    max_rounds = 6
+
+``air_voids`` (the 3D air void content, a fraction) may be swept or fixed instead of
+``target_pvr``: the study then calibrates ``target_pvr`` per parameter set (see
+:mod:`isa_data.study.calibrate`). Members are the cartesian product of the sweep lists
+(in file order) times the realizations; a member's *index* is its position in each
+sweep list followed by its realization number.
+
+Every mistake raises ``ValueError`` naming the file, the key and the reason.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tomllib
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..params import ISAParams
+
+__all__ = ["AIR_VOIDS", "Member", "Study", "load_study"]
+
+#: The sweepable quantity that is not an ISAParams field: requested 3D air void content.
+AIR_VOIDS = "air_voids"
+#: Name of the sweep dimension of ``air_voids`` in opened studies; the analysed
+#: (measured) ``air_voids`` keeps its own name as a data variable.
+AIR_VOIDS_DIM = "air_voids_target"
+
+_STUDY_KEYS = {
+    "name": str,
+    "realizations": int,
+    "seed": int,
+    "output": str,
+    "keep_particles": bool,
+    "keep_voxels": bool,
+}
+_CALIBRATION_KEYS = {"realizations": int, "tolerance": float, "max_rounds": int}
+_TABLES = ("study", "fixed", "sweep", "calibration")
+DEFAULT_REALIZATIONS = 15
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """How ``air_voids`` is turned into ``target_pvr`` (see :func:`isa_data.calibrate`)."""
+
+    realizations: int = 3
+    tolerance: float = 0.005
+    max_rounds: int = 6
+
+
+@dataclass(frozen=True)
+class Member:
+    """One sample of a study: its index, its sweep values and its file name."""
+
+    index: tuple[int, ...]  # sweep positions, then the realization
+    values: Mapping[str, Any]  # swept name -> value at this sweep point
+
+    @property
+    def point(self) -> tuple[int, ...]:
+        """Sweep positions without the realization."""
+        return self.index[:-1]
+
+    @property
+    def realization(self) -> int:
+        return self.index[-1]
+
+    @property
+    def name(self) -> str:
+        """File stem, e.g. ``m-0-2_r07``: sweep positions, then the realization."""
+        point = "-".join(str(i) for i in self.point) or "0"
+        return f"m-{point}_r{self.realization:02d}"
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study definition (build it with :func:`load_study`)."""
+
+    name: str
+    source: Path | None
+    fixed: Mapping[str, Any]
+    sweep: Mapping[str, tuple[Any, ...]]
+    realizations: int
+    seed: int
+    output: Path
+    keep_particles: bool = False
+    keep_voxels: bool = True
+    calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
+
+    # ------------------------------------------------------------------ layout
+    @property
+    def dims(self) -> tuple[str, ...]:
+        """Dimensions of the opened study: one per swept name, then ``realization``."""
+        return (*(sweep_dim(n) for n in self.sweep), "realization")
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (*(len(v) for v in self.sweep.values()), self.realizations)
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether members need a calibration (``air_voids`` given instead of ``target_pvr``)."""
+        return AIR_VOIDS in self.sweep or AIR_VOIDS in self.fixed
+
+    @property
+    def members_dir(self) -> Path:
+        return self.output / "members"
+
+    @property
+    def calibration_path(self) -> Path:
+        return self.output / "calibration.json"
+
+    def members(self) -> Iterator[Member]:
+        """Every member, realizations innermost."""
+        names = list(self.sweep)
+        for index in itertools.product(*(range(n) for n in self.shape)):
+            values = {n: self.sweep[n][i] for n, i in zip(names, index[:-1], strict=True)}
+            yield Member(tuple(index), values)
+
+    def member(self, index: tuple[int, ...]) -> Member:
+        """The member at ``index`` (sweep positions then realization), validated."""
+        index = tuple(int(i) for i in index)
+        if len(index) != len(self.shape):
+            raise ValueError(
+                f"study {self.name!r}: an index needs {len(self.shape)} numbers "
+                f"({', '.join(self.dims)}); got {len(index)}: {index}."
+            )
+        for i, n, d in zip(index, self.shape, self.dims, strict=True):
+            if not 0 <= i < n:
+                raise ValueError(
+                    f"study {self.name!r}: index {i} of {d!r} is out of range; allowed 0 to {n - 1}."
+                )
+        names = list(self.sweep)
+        return Member(index, {n: self.sweep[n][i] for n, i in zip(names, index[:-1], strict=True)})
+
+    def member_path(self, member: Member) -> Path:
+        return self.members_dir / f"{member.name}.nc"
+
+    def failure_path(self, member: Member) -> Path:
+        return self.members_dir / f"{member.name}.failed.json"
+
+    # ------------------------------------------------------------------ parameters
+    def base_params(self, member: Member) -> dict[str, Any]:
+        """ISAParams fields of a member, with ``air_voids`` still unresolved if requested."""
+        return {**self.fixed, **member.values}
+
+    def requested_air_voids(self, member: Member) -> float | None:
+        return self.base_params(member).get(AIR_VOIDS)
+
+
+def sweep_dim(name: str) -> str:
+    """Dimension name of a swept quantity (``air_voids`` -> ``air_voids_target``)."""
+    return AIR_VOIDS_DIM if name == AIR_VOIDS else name
+
+
+def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
+    """Read and validate a study definition file.
+
+    Parameters
+    ----------
+    path : path-like
+        The TOML file.
+    output : path-like, optional
+        Override of the output folder (default: ``[study] output`` relative to the
+        file, or ``runs/<name>`` beside it).
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no such file.
+    ValueError
+        If the file is not valid TOML or a key is unknown, of the wrong type, out of
+        range or contradicts another; the message names the file and the key.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (d / "s.toml").write_text('[study]\\nseed = 1\\nrealizations = 2\\n'
+    ...     '[fixed]\\ndiameter = 12.0\\nheight = 4.0\\neps = 0.4\\n[sweep]\\nmu = [0.5, 0.8]\\n')
+    >>> s = load_study(d / "s.toml")
+    >>> s.dims, s.shape
+    (('mu', 'realization'), (2, 2))
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such study file: {str(path)!r}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    return study_from_dict(data, source=path, output=output)
+
+
+def study_from_dict(
+    data: Mapping[str, Any], *, source: Path | None = None, output: str | Path | None = None
+) -> Study:
+    """Validate a parsed definition (the TOML tables as a dict); see :func:`load_study`."""
+    where = str(source) if source is not None else "study definition"
+
+    def fail(key: str, reason: str) -> ValueError:
+        return ValueError(f"{where}: {key}: {reason}")
+
+    unknown = sorted(set(data) - set(_TABLES))
+    if unknown:
+        raise fail(unknown[0], f"unknown table; allowed tables: {', '.join(_TABLES)}.")
+    tables = {}
+    for t in _TABLES:
+        value = data.get(t, {})
+        if not isinstance(value, Mapping):
+            raise fail(f"[{t}]", f"must be a table, got {type(value).__name__}.")
+        tables[t] = dict(value)
+
+    study = tables["study"]
+    _check_keys(study, _STUDY_KEYS, "study", fail)
+    if "seed" not in study:
+        raise fail("[study] seed", "missing; give a whole number >= 0 (the root seed).")
+    seed = study["seed"]
+    if seed < 0:
+        raise fail("[study] seed", f"{seed} is out of range; allowed seed >= 0.")
+    realizations = study.get("realizations", DEFAULT_REALIZATIONS)
+    if realizations < 1:
+        raise fail("[study] realizations", f"{realizations} is out of range; allowed >= 1.")
+    name = study.get("name") or (source.stem if source is not None else "study")
+    base = source.parent if source is not None else Path.cwd()
+    if output is not None:
+        out = Path(output)
+    elif "output" in study:
+        out = base / study["output"]
+    else:
+        out = base / "runs" / name
+
+    calib = tables["calibration"]
+    _check_keys(calib, _CALIBRATION_KEYS, "calibration", fail)
+    settings = CalibrationSettings(
+        realizations=calib.get("realizations", CalibrationSettings.realizations),
+        tolerance=float(calib.get("tolerance", CalibrationSettings.tolerance)),
+        max_rounds=calib.get("max_rounds", CalibrationSettings.max_rounds),
+    )
+    if settings.realizations < 1:
+        raise fail("[calibration] realizations", "out of range; allowed >= 1.")
+    if not 0 < settings.tolerance < 0.5:
+        raise fail("[calibration] tolerance", "out of range; allowed 0 < tolerance < 0.5.")
+    if settings.max_rounds < 1:
+        raise fail("[calibration] max_rounds", "out of range; allowed >= 1.")
+
+    known = (*ISAParams.field_names(), AIR_VOIDS)
+    fixed = tables["fixed"]
+    for key in fixed:
+        if key not in known:
+            raise fail(f"[fixed] {key}", f"unknown parameter; known: {', '.join(known)}.")
+    sweep: dict[str, tuple[Any, ...]] = {}
+    for key, values in tables["sweep"].items():
+        if key not in known:
+            raise fail(f"[sweep] {key}", f"unknown parameter; known: {', '.join(known)}.")
+        if key in fixed:
+            raise fail(f"[sweep] {key}", "is also in [fixed]; give it in one table only.")
+        if not isinstance(values, list) or not values:
+            raise fail(f"[sweep] {key}", "must be a non-empty list of values, e.g. [0.5, 0.8].")
+        if len({repr(v) for v in values}) != len(values):
+            raise fail(f"[sweep] {key}", f"has repeated values {values}; give each value once.")
+        if key == "schedule":
+            raise fail("[sweep] schedule", "cannot be swept; fix it in [fixed].")
+        sweep[key] = tuple(values)
+    given = set(fixed) | set(sweep)
+    if AIR_VOIDS in given and "target_pvr" in given:
+        raise fail(
+            AIR_VOIDS,
+            "given together with target_pvr; give one: air_voids is calibrated into target_pvr.",
+        )
+    for key, values in [(k, (v,)) for k, v in fixed.items()] + list(sweep.items()):
+        if key == AIR_VOIDS:
+            for v in values:
+                if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < 1:
+                    raise fail(
+                        f"{'[sweep]' if key in sweep else '[fixed]'} air_voids",
+                        f"{v!r} is out of range; give a fraction 0 < air_voids < 1 "
+                        "(0.09 for 9 %).",
+                    )
+
+    # Every sweep point must give valid ISAParams (air_voids replaced by a valid PVR).
+    for combo in itertools.product(*sweep.values()):
+        values = dict(zip(sweep, combo, strict=True))
+        params = {**fixed, **values}
+        params.pop(AIR_VOIDS, None)
+        try:
+            ISAParams.from_dict(params)
+        except ValueError as exc:
+            point = ", ".join(f"{k} = {v!r}" for k, v in values.items()) or "[fixed]"
+            raise fail(f"parameters at {point}", str(exc)) from None
+    return Study(
+        name=name,
+        source=source,
+        fixed=fixed,
+        sweep=sweep,
+        realizations=realizations,
+        seed=seed,
+        output=out,
+        keep_particles=study.get("keep_particles", False),
+        keep_voxels=study.get("keep_voxels", True),
+        calibration=settings,
+    )
+
+
+def _check_keys(table: Mapping[str, Any], spec: Mapping[str, type], name: str, fail: Any) -> None:
+    for key, value in table.items():
+        if key not in spec:
+            raise fail(f"[{name}] {key}", f"unknown key; allowed: {', '.join(spec)}.")
+        want = spec[key]
+        ok = isinstance(value, want) and not (want is not bool and isinstance(value, bool))
+        if want is float and isinstance(value, int) and not isinstance(value, bool):
+            ok = True
+        if not ok:
+            raise fail(
+                f"[{name}] {key}", f"{value!r} is a {type(value).__name__}; give a {want.__name__}."
+            )

@@ -1,0 +1,560 @@
+"""Running a study: the missing members, on dask, each written atomically to its own file.
+
+Layout of a study's output folder::
+
+    study.json                  the definition the folder belongs to (checked on every run)
+    calibration.json            cached target_pvr calibrations (see calibrate.py)
+    members/m-0-2_r07.nc        one NetCDF per member, named by sweep position + realization
+    members/m-0-2_r07.failed.json  the error of a member that failed (removed once it succeeds)
+
+A member file exists only once complete (written to a hidden temporary file and renamed),
+so a run killed at any moment leaves complete members and, at worst, hidden ``.*.tmp``
+leftovers, which the next run deletes. Because every member's random stream depends
+only on the root seed and its index, the next run computes the remaining members exactly
+as an uninterrupted run would have. One run at a time may use a folder (a lock file
+enforces it).
+
+Schedulers: ``"threads"`` (default) and ``"processes"`` run on this machine with
+``workers`` workers; ``"synchronous"`` runs one member after another in this process
+(debugging); ``"tcp://HOST:PORT"`` submits to an existing dask.distributed scheduler.
+Inside workers the generator runs with ``threads=1`` so that workers x threads does not
+exceed the cores.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import functools
+import json
+import os
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from ..io import atomic_path, save
+from ..params import ISAParams
+from .calibrate import Calibration, calibrate, measure_air_voids
+from .definition import AIR_VOIDS, Member, Study, load_study
+from .seeds import member_seed, seed_attrs
+
+__all__ = [
+    "MemberResult",
+    "RunReport",
+    "StudyStatus",
+    "compute_member",
+    "default_member_fn",
+    "member_params",
+    "run_study",
+    "study_status",
+]
+
+#: ``member_fn(params, seed, threads) -> Dataset``: one member's sample, analysed.
+MemberFn = Callable[[ISAParams, np.random.SeedSequence, int | None], xr.Dataset]
+
+_LOCAL_SCHEDULERS = ("threads", "processes", "synchronous")
+
+
+# ---------------------------------------------------------------------- the member pipeline
+def default_member_fn(
+    params: ISAParams, seed: np.random.SeedSequence, threads: int | None = None
+) -> xr.Dataset:
+    """Generate one sample and analyse it: the product's member pipeline."""
+    from ..generate import generate
+
+    ds = generate(params, seed, threads=threads)
+    analyse = _analyse_function()
+    if analyse is None:
+        raise RuntimeError(
+            "isa_data.analyse is not available in this installation, so study members "
+            "cannot be analysed."
+        )
+    return analyse(ds)
+
+
+def _analyse_function() -> Callable[[xr.Dataset], xr.Dataset] | None:
+    try:
+        from ..analysis import analyse
+    except ImportError:
+        return None
+    return analyse
+
+
+def _is_particle_variable(name: str, var: xr.Variable) -> bool:
+    return name.startswith(("particle_", "plane_")) or any(
+        d in ("particle", "plane") for d in var.dims
+    )
+
+
+def _trim(ds: xr.Dataset, *, keep_particles: bool, keep_voxels: bool) -> xr.Dataset:
+    drop = []
+    if not keep_particles:
+        drop += [n for n, v in ds.variables.items() if _is_particle_variable(str(n), v)]
+    if not keep_voxels:
+        drop += [n for n in ("void", "mask") if n in ds.variables]
+    ds = ds.drop_vars(drop)
+    # Dimension coordinates left without any variable (e.g. particle) go too.
+    used = {d for v in ds.data_vars.values() for d in v.dims}
+    orphans = [c for c in ds.coords if c in ds.dims and c not in used and c not in ("z", "y", "x")]
+    return ds.drop_vars(orphans)
+
+
+@dataclass(frozen=True)
+class MemberTask:
+    """Everything a worker needs for one member (picklable)."""
+
+    name: str
+    index: tuple[int, ...]
+    params_json: str
+    root_seed: int
+    path: str
+    failure_path: str
+    attrs: dict[str, Any]
+    keep_particles: bool
+    keep_voxels: bool
+    threads: int | None
+    member_fn: MemberFn = default_member_fn
+
+
+@dataclass(frozen=True)
+class MemberResult:
+    """Outcome of one member: error text if it failed; seconds in the member function."""
+
+    name: str
+    index: tuple[int, ...]
+    error: str | None
+    compute_seconds: float
+    total_seconds: float
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def compute_member(task: MemberTask) -> xr.Dataset:
+    """The member's Dataset exactly as the study stores it (no file written)."""
+    params = ISAParams.from_json(task.params_json)
+    seed = member_seed(task.root_seed, task.index)
+    ds = task.member_fn(params, seed, task.threads)
+    ds = _trim(ds, keep_particles=task.keep_particles, keep_voxels=task.keep_voxels)
+    ds.attrs.update(task.attrs)
+    ds.attrs.update(seed_attrs(seed))
+    return ds
+
+
+def run_member_task(task: MemberTask) -> MemberResult:
+    """Compute, analyse and write one member; any error is recorded, never raised."""
+    start = time.perf_counter()
+    compute = 0.0
+    try:
+        params = ISAParams.from_json(task.params_json)
+        seed = member_seed(task.root_seed, task.index)
+        t0 = time.perf_counter()
+        ds = task.member_fn(params, seed, task.threads)
+        compute = time.perf_counter() - t0
+        ds = _trim(ds, keep_particles=task.keep_particles, keep_voxels=task.keep_voxels)
+        ds.attrs.update(task.attrs)
+        ds.attrs.update(seed_attrs(seed))
+        save(ds, task.path)
+    except Exception as exc:  # one member's failure must not stop the others
+        message = f"{type(exc).__name__}: {exc}"
+        record = {
+            "member": task.name,
+            "index": list(task.index),
+            "error": message,
+            "traceback": traceback.format_exc(),
+        }
+        with contextlib.suppress(OSError), atomic_path(task.failure_path) as tmp:
+            tmp.write_text(json.dumps(record, indent=1))
+        return MemberResult(task.name, task.index, message, compute, time.perf_counter() - start)
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(task.failure_path)
+    return MemberResult(task.name, task.index, None, compute, time.perf_counter() - start)
+
+
+# ---------------------------------------------------------------------- parameters
+def _measure_with(member_fn: MemberFn, params: ISAParams, seed: np.random.SeedSequence) -> float:
+    from .calibrate import _air_voids_of
+
+    return _air_voids_of(member_fn(params, seed, 1))
+
+
+def member_params(
+    study: Study,
+    members: Sequence[Member] | None = None,
+    *,
+    member_fn: MemberFn | None = None,
+    map_fn: Callable[..., list[Any]] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> tuple[dict[tuple[int, ...], ISAParams], list[Calibration]]:
+    """ISAParams of each member, calibrating ``air_voids`` into ``target_pvr`` if asked.
+
+    Calibrations are cached in the study's ``calibration.json``, so this is cheap once done.
+    """
+    members = list(study.members()) if members is None else list(members)
+    if member_fn is None or member_fn is default_member_fn:
+        measure: Callable[..., float] = measure_air_voids
+    else:
+        measure = functools.partial(_measure_with, member_fn)
+    groups: dict[str, list[Member]] = {}
+    out: dict[tuple[int, ...], ISAParams] = {}
+    for m in members:
+        base = study.base_params(m)
+        if AIR_VOIDS in base:
+            base = {k: v for k, v in base.items() if k != AIR_VOIDS}
+            groups.setdefault(ISAParams.from_dict(base).to_json(), []).append(m)
+        else:
+            out[m.index] = ISAParams.from_dict(base)
+    calibrations = []
+    for params_json, group in groups.items():
+        params = ISAParams.from_json(params_json)
+        levels = sorted({float(study.requested_air_voids(m)) for m in group})
+        if log is not None:
+            log(f"calibrating target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
+        cal = calibrate(
+            levels,
+            params,
+            realizations=study.calibration.realizations,
+            tolerance=study.calibration.tolerance,
+            max_rounds=study.calibration.max_rounds,
+            seed=study.seed,
+            cache=study.calibration_path,
+            measure=measure,
+            map_fn=map_fn,
+        )
+        if not cal.converged and log is not None:
+            log(
+                "warning: calibration did not reach the tolerance for every level; achieved "
+                + ", ".join(f"{a:.2%} for {r:.2%}" for a, r in zip(cal.achieved, cal.air_voids,
+                                                                  strict=True))
+            )
+        calibrations.append(cal)
+        for m in group:
+            out[m.index] = params.replace(target_pvr=cal.target_for(study.requested_air_voids(m)))
+    return out, calibrations
+
+
+def member_task(
+    study: Study,
+    member: Member,
+    params: ISAParams,
+    *,
+    member_fn: MemberFn | None = None,
+    threads: int | None = 1,
+) -> MemberTask:
+    """The task that computes and writes ``member`` with ``params``."""
+    attrs: dict[str, Any] = {
+        "study_name": study.name,
+        "study_member": member.name,
+        "study_index": np.asarray(member.index, dtype=np.int64),
+        "study_dims": json.dumps(list(study.dims)),
+        "study_values": json.dumps(dict(member.values)),
+        "study_root_seed": int(study.seed),
+    }
+    requested = study.requested_air_voids(member)
+    if requested is not None:
+        attrs["study_air_voids_requested"] = float(requested)
+    return MemberTask(
+        name=member.name,
+        index=member.index,
+        params_json=params.to_json(),
+        root_seed=study.seed,
+        path=str(study.member_path(member)),
+        failure_path=str(study.failure_path(member)),
+        attrs=attrs,
+        keep_particles=study.keep_particles,
+        keep_voxels=study.keep_voxels,
+        threads=threads,
+        member_fn=member_fn or default_member_fn,
+    )
+
+
+# ---------------------------------------------------------------------- status
+@dataclass
+class StudyStatus:
+    """Which members of a study are done, missing or failed (with their errors)."""
+
+    study: Study
+    done: list[Member] = field(default_factory=list)
+    missing: list[Member] = field(default_factory=list)
+    failed: list[tuple[Member, str]] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        return not self.missing and not self.failed
+
+    def summary(self) -> str:
+        s = self.study
+        lines = [
+            f"study {s.name!r}: {len(self.done)} done, {len(self.missing)} missing, "
+            f"{len(self.failed)} failed of {s.size} members "
+            f"({' x '.join(f'{d} {n}' for d, n in zip(s.dims, s.shape, strict=True))})",
+            f"output: {s.output}",
+        ]
+        for m, err in self.failed:
+            lines.append(f"  failed {m.name} (index {','.join(map(str, m.index))}): {err}")
+        if self.missing:
+            shown = ", ".join(m.name for m in self.missing[:8])
+            more = f" and {len(self.missing) - 8} more" if len(self.missing) > 8 else ""
+            lines.append(f"  missing: {shown}{more}")
+        return "\n".join(lines)
+
+
+def study_status(study: Study | str | Path) -> StudyStatus:
+    """Done, missing and failed members of a study (from its output folder)."""
+    if not isinstance(study, Study):
+        study = load_study(study)
+    status = StudyStatus(study)
+    for m in study.members():
+        if study.member_path(m).is_file():
+            status.done.append(m)
+        elif study.failure_path(m).is_file():
+            try:
+                err = json.loads(study.failure_path(m).read_text())["error"]
+            except (OSError, ValueError, KeyError):
+                err = "failed (unreadable error record)"
+            status.failed.append((m, err))
+        else:
+            status.missing.append(m)
+    return status
+
+
+# ---------------------------------------------------------------------- running
+@dataclass
+class RunReport:
+    """What one :func:`run_study` call did."""
+
+    study: Study
+    results: list[MemberResult]
+    skipped: int
+    wall_seconds: float
+    workers: int
+    calibrations: list[Calibration]
+
+    @property
+    def failed(self) -> list[MemberResult]:
+        return [r for r in self.results if not r.ok]
+
+    @property
+    def compute_seconds(self) -> float:
+        """Seconds spent inside the member function (generation + analysis), summed."""
+        return sum(r.compute_seconds for r in self.results)
+
+
+def _definition_record(study: Study) -> dict[str, Any]:
+    return {
+        "name": study.name,
+        "fixed": dict(study.fixed),
+        "sweep": {k: list(v) for k, v in study.sweep.items()},
+        "realizations": study.realizations,
+        "seed": study.seed,
+        "keep_particles": study.keep_particles,
+        "keep_voxels": study.keep_voxels,
+        "calibration": {
+            "realizations": study.calibration.realizations,
+            "tolerance": study.calibration.tolerance,
+            "max_rounds": study.calibration.max_rounds,
+        },
+    }
+
+
+def _check_definition(study: Study) -> None:
+    """Refuse to mix members of different definitions in one folder."""
+    path = study.output / "study.json"
+    record = _definition_record(study)
+    if path.is_file():
+        old = json.loads(path.read_text())
+        if old != record:
+            diff = sorted(k for k in set(old) | set(record) if old.get(k) != record.get(k))
+            if set(diff) <= {"realizations"} and record["realizations"] > old["realizations"]:
+                pass  # more realizations of the same design: the old members stay valid
+            else:
+                raise ValueError(
+                    f"{study.output} holds members of a different definition of study "
+                    f"{old.get('name')!r} (changed: {', '.join(diff)}); use another output "
+                    "folder or delete that one."
+                )
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(record, indent=1))
+
+
+@contextlib.contextmanager
+def _locked(study: Study) -> Iterator[None]:
+    study.output.mkdir(parents=True, exist_ok=True)
+    with open(study.output / ".lock", "w") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ValueError(
+                f"another run is using {study.output}; wait for it to finish."
+            ) from None
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _clean_leftovers(study: Study) -> None:
+    """Delete hidden temporary files of a killed run (complete files are never temporary)."""
+    for folder in (study.output, study.members_dir):
+        if folder.is_dir():
+            for tmp in folder.glob(".*.tmp"):
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+
+
+class _Progress:
+    """A one-line progress bar on stderr for members finishing in any order."""
+
+    def __init__(self, total: int, enabled: bool, label: str = "members") -> None:
+        self.total, self.enabled, self.label = total, enabled, label
+        self.done = self.failed = 0
+        self.start = time.perf_counter()
+
+    def update(self, result: MemberResult) -> None:
+        self.done += 1
+        self.failed += not result.ok
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * self.done / max(self.total, 1))
+        elapsed = time.perf_counter() - self.start
+        fail = f", {self.failed} failed" if self.failed else ""
+        print(
+            f"\r[{'#' * filled}{' ' * (width - filled)}] {self.done}/{self.total} {self.label}"
+            f"{fail} | {elapsed:5.1f} s",
+            end="" if self.done < self.total else "\n",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., Any], Any]:
+    """(map over (fn, args) with per-result callback, cleanup) for a scheduler."""
+    if isinstance(scheduler, str) and scheduler in _LOCAL_SCHEDULERS:
+        import dask
+
+        def run(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], on_result: Any) -> list:
+            # Local dask schedulers return all results at the end; a callback keeps the
+            # progress bar live as each member finishes.
+            from dask.callbacks import Callback
+
+            keys: dict[str, int] = {}
+            tasks = []
+            for i, a in enumerate(args):
+                key = f"isa-member-{i}-{os.getpid()}"
+                keys[key] = i
+                tasks.append(dask.delayed(fn, pure=False)(*a, dask_key_name=key))
+
+            class _OnFinish(Callback):
+                def _posttask(self, key: Any, result: Any, dsk: Any, state: Any, id: Any) -> None:
+                    if key in keys and on_result is not None:
+                        on_result(result)
+
+            with _OnFinish():
+                return list(
+                    dask.compute(*tasks, scheduler=scheduler, num_workers=workers, optimize_graph=False)
+                )
+
+        return run, None
+    address = scheduler
+    from dask.distributed import Client, as_completed
+
+    client = address if isinstance(address, Client) else Client(address, set_as_default=False)
+
+    def run_dist(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], on_result: Any) -> list:
+        futures = [client.submit(fn, *a, pure=False) for a in args]
+        position = {f.key: i for i, f in enumerate(futures)}
+        out: list[Any] = [None] * len(futures)
+        for fut in as_completed(futures):
+            res = fut.result()
+            out[position[fut.key]] = res
+            if on_result is not None:
+                on_result(res)
+        return out
+
+    cleanup = None if isinstance(address, Client) else client
+    return run_dist, cleanup
+
+
+def run_study(
+    study: Study | str | Path,
+    *,
+    scheduler: str | Any = "threads",
+    workers: int | None = None,
+    member_fn: MemberFn | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> RunReport:
+    """Run the members of a study that are not done yet.
+
+    Parameters
+    ----------
+    study : Study or path-like
+        A study, or its definition file.
+    scheduler : str or distributed.Client
+        ``"threads"`` (default), ``"processes"``, ``"synchronous"``, an address
+        ``"tcp://HOST:PORT"`` of a running dask.distributed scheduler, or a Client.
+    workers : int, optional
+        Parallel members for local schedulers (default: the number of cores).
+    member_fn : callable, optional
+        ``member_fn(params, seed, threads) -> Dataset``, the member pipeline; default
+        :func:`default_member_fn` (generate, then analyse). Tests pass stand-ins here.
+    progress : bool
+        Show a progress bar on stderr.
+    log : callable, optional
+        Receives one-line messages (calibration, failures); default: stderr if ``progress``.
+
+    Returns
+    -------
+    RunReport
+        Results of the members run now (failed ones carry their error), members skipped
+        as already done, wall time.
+    """
+    if not isinstance(study, Study):
+        study = load_study(study)
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if workers < 1:
+        raise ValueError(f"workers = {workers}; allowed >= 1.")
+    if log is None:
+        log = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
+    if isinstance(scheduler, str) and scheduler not in _LOCAL_SCHEDULERS and "://" not in scheduler:
+        raise ValueError(
+            f"scheduler {scheduler!r} is not known; use threads, processes, synchronous "
+            "or the address of a dask.distributed scheduler (tcp://HOST:PORT)."
+        )
+    start = time.perf_counter()
+    with _locked(study):
+        _check_definition(study)
+        _clean_leftovers(study)
+        study.members_dir.mkdir(parents=True, exist_ok=True)
+        todo = [m for m in study.members() if not study.member_path(m).is_file()]
+        skipped = study.size - len(todo)
+        execute, cleanup = _make_executor(scheduler, workers)
+        try:
+            def calib_map(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]]) -> list[Any]:
+                return execute(fn, args, None)
+
+            params, calibrations = member_params(
+                study, todo, member_fn=member_fn, map_fn=calib_map, log=log
+            )
+            tasks = [member_task(study, m, params[m.index], member_fn=member_fn) for m in todo]
+            bar = _Progress(len(tasks), progress)
+            results = execute(run_member_task, [(t,) for t in tasks], bar.update) if tasks else []
+        finally:
+            if cleanup is not None:
+                cleanup.close()
+    report = RunReport(
+        study, results, skipped, time.perf_counter() - start, workers, calibrations
+    )
+    for r in report.failed:
+        log(f"member {r.name} (index {','.join(map(str, r.index))}) failed: {r.error}")
+    return report
