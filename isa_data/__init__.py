@@ -18,14 +18,20 @@ from .generate import generate
 from .io import SampleFileError, open_sample, save
 from .packing import PackingWarning, pack_plane
 from .params import ISAParams
+from .study import aggregate, calibrate, load_study, open_study, run_study
 
 __all__ = [
     "ISAParams",
     "PackingWarning",
     "SampleFileError",
     "__version__",
+    "aggregate",
+    "calibrate",
     "generate",
+    "load_study",
     "open_sample",
+    "open_study",
     "pack_plane",
+    "run_study",
     "save",
 ]

@@ -48,7 +48,9 @@ def resolve_study(source: Study | str | Path) -> Study:
         tables = {
             "study": {
                 k: data[k]
-                for k in ("name", "realizations", "seed", "keep_particles", "keep_voxels")
+                for k in ("name", "realizations", "seed", "keep_particles", "keep_voxels",
+                          "same_samples_across")
+                if k in data
             },
             "fixed": data["fixed"],
             "sweep": data["sweep"],
@@ -200,7 +202,7 @@ def aggregate(ds: xr.Dataset, dim: str = "realization") -> xr.Dataset:
         n = var.count(dim)
         # Sample standard deviation written out, so that fewer than two values give NaN
         # by dividing by NaN (no division-by-zero warnings from dask at compute time).
-        mean = var.mean(dim, skipna=True)
+        mean = var.sum(dim, skipna=True) / n.where(n > 0)
         squares = ((var - mean) ** 2).sum(dim, skipna=True)
         std = np.sqrt(squares / (n - 1).where(n > 1))
         out[f"{name}_mean"] = mean.assign_attrs(

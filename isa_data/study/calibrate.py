@@ -31,7 +31,15 @@ __all__ = ["Calibration", "calibrate", "calibration_key", "measure_air_voids"]
 
 #: Probed PVRs are rounded to this many decimals: keys of probe streams and of the curve.
 _PVR_DECIMALS = 4
-_PVR_RANGE = (0.02, 0.95)
+#: Probed PVRs stay in this range: below about 0.15 a plane needs millions of circles
+#: (minutes per sample), above 0.95 the packing has hardly started.
+_PVR_RANGE = (0.15, 0.95)
+#: First guesses of target_pvr for an air void level, measured on 50 mm cores with
+#: mu = 0.8 (air voids, target_pvr). Only a starting point: the curve is then measured.
+_PRIOR = ((0.0, 0.15), (0.09, 0.30), (0.20, 0.57), (0.27, 0.70), (0.30, 0.80),
+          (0.45, 0.87), (0.68, 0.94), (1.0, 0.95))
+#: Smallest and largest step beyond the measured curve when a level lies outside it.
+_STEP = (0.04, 0.2)
 
 MeasureFn = Callable[[ISAParams, np.random.SeedSequence], float]
 MapFn = Callable[[Callable[..., Any], Sequence[tuple[Any, ...]]], list[Any]]
@@ -127,7 +135,7 @@ def calibrate(
     *,
     realizations: int = 3,
     tolerance: float = 0.005,
-    max_rounds: int = 6,
+    max_rounds: int = 8,
     seed: int = 0,
     cache: str | Path | None = None,
     measure: MeasureFn | None = None,
@@ -223,10 +231,11 @@ def calibrate(
     def ok(level: float) -> bool:
         return bool(points) and abs(np.mean(points[best(level)]) - level) <= tolerance
 
-    # First round: the levels themselves as PVRs, and one more so a slope is known.
-    first = [_clip(a) for a in levels]
-    if len(first) == 1:
-        first.append(_clip(first[0] + 0.1 if first[0] < 0.5 else first[0] - 0.1))
+    # First round: the prior guess of each level, and one more so a slope is known.
+    prior_a, prior_p = zip(*_PRIOR, strict=True)
+    first = [_clip(float(np.interp(a, prior_a, prior_p))) for a in levels]
+    if len(set(first)) == 1:
+        first.append(_clip(first[0] + 0.05 if first[0] < 0.5 else first[0] - 0.05))
     if not points:
         run(first)
     for _ in range(max_rounds):
@@ -287,23 +296,32 @@ def _curve(points: Mapping[float, Sequence[float]]) -> tuple[np.ndarray, np.ndar
 
 
 def _invert(points: Mapping[float, Sequence[float]], level: float) -> float:
-    """PVR whose interpolated mean air voids is ``level`` (linear beyond the ends)."""
+    """Next PVR to probe for ``level``: interpolate inside the curve, step out beyond it."""
     x, y = _curve(points)
     if len(x) == 1:
-        return _clip(x[0] + (level - y[0]))
-    if level < y[0] or level > y[-1] or np.any(np.diff(y) <= 0):
-        # Extrapolate (or cross a flat pooled stretch) with the slope of the whole curve.
+        return _clip(x[0] + np.clip(level - y[0], -_STEP[1], _STEP[1]))
+    if level > y[-1] or level < y[0]:
+        # Beyond the measured curve: a secant step from the end, at least _STEP[0] so
+        # that the level is bracketed quickly, at most _STEP[1] to stay near the curve.
         i, j = (0, 1) if level < y[0] else (len(x) - 2, len(x) - 1)
         slope = (y[j] - y[i]) / (x[j] - x[i])
-        if not np.isfinite(slope) or slope <= 0:
-            slope = (y[-1] - y[0]) / (x[-1] - x[0]) if y[-1] > y[0] else 1.0
-        if y[0] <= level <= y[-1]:
-            k = int(np.searchsorted(y, level))
-            k = min(max(k, 1), len(x) - 1)
-            return _clip(x[k - 1] + (level - y[k - 1]) / slope)
         anchor = 0 if level < y[0] else len(x) - 1
-        return _clip(x[anchor] + (level - y[anchor]) / slope)
-    return _clip(float(np.interp(level, y, x)))
+        step = (level - y[anchor]) / slope if slope > 0 else np.inf
+        step = float(np.clip(abs(step), *_STEP)) * np.sign(level - y[anchor])
+        return _clip(x[anchor] + step)
+    # Inside: linear interpolation between the probes bracketing the level (raw means,
+    # not the pooled fit, so that a flat pooled stretch still points somewhere new).
+    raw = np.array([np.mean(points[p]) for p in x])
+    below = np.nonzero(raw < level)[0]
+    above = np.nonzero(raw >= level)[0]
+    if below.size == 0 or above.size == 0:
+        return _clip(float(np.interp(level, y, x)))
+    lo = below[below < above.max()].max() if (below < above.max()).any() else below.max()
+    hi = above[above > lo].min() if (above > lo).any() else above.min()
+    if raw[hi] == raw[lo]:
+        return _clip(0.5 * (x[lo] + x[hi]))
+    t = (level - raw[lo]) / (raw[hi] - raw[lo])
+    return _clip(x[lo] + t * (x[hi] - x[lo]))
 
 
 def _bisect(points: Mapping[float, Sequence[float]], level: float) -> float:

@@ -9,6 +9,7 @@ A study is the ISA flow mapped over a parameter grid. Its definition file reads:
     output = "../runs/demo"  # folder of the archive, relative to this file
     keep_particles = false   # store the particle and plane tables in member files
     keep_voxels = true       # store the void/mask voxel field in member files
+    same_samples_across = [] # swept names whose members share one random stream
 
     [fixed]                  # any ISAParams field
     diameter = 50.0
@@ -20,7 +21,7 @@ A study is the ISA flow mapped over a parameter grid. Its definition file reads:
     [calibration]            # only used when air_voids is swept or fixed
     realizations = 3         # samples per probe of the target_pvr -> air voids curve
     tolerance = 0.005        # allowed |mean air voids - requested| (fraction, 0.005 = 0.5 pp)
-    max_rounds = 6
+    max_rounds = 8
 
 ``air_voids`` (the 3D air void content, a fraction) may be swept or fixed instead of
 ``target_pvr``: the study then calibrates ``target_pvr`` per parameter set (see
@@ -58,6 +59,7 @@ _STUDY_KEYS = {
     "output": str,
     "keep_particles": bool,
     "keep_voxels": bool,
+    "same_samples_across": list,
 }
 _CALIBRATION_KEYS = {"realizations": int, "tolerance": float, "max_rounds": int}
 _TABLES = ("study", "fixed", "sweep", "calibration")
@@ -70,7 +72,7 @@ class CalibrationSettings:
 
     realizations: int = 3
     tolerance: float = 0.005
-    max_rounds: int = 6
+    max_rounds: int = 8
 
 
 @dataclass(frozen=True)
@@ -110,6 +112,7 @@ class Study:
     keep_particles: bool = False
     keep_voxels: bool = True
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
+    same_samples_across: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ layout
     @property
@@ -160,6 +163,15 @@ class Study:
                 )
         names = list(self.sweep)
         return Member(index, {n: self.sweep[n][i] for n, i in zip(names, index[:-1], strict=True)})
+
+    def seed_key(self, member: Member) -> tuple[int, ...]:
+        """Spawn key of a member's stream: its index, 0 along ``same_samples_across``."""
+        names = list(self.sweep)
+        point = tuple(
+            0 if n in self.same_samples_across else i
+            for n, i in zip(names, member.point, strict=True)
+        )
+        return (*point, member.realization)
 
     def member_path(self, member: Member) -> Path:
         return self.members_dir / f"{member.name}.nc"
@@ -306,6 +318,19 @@ def study_from_dict(
                         "(0.09 for 9 %).",
                     )
 
+    shared = study.get("same_samples_across", [])
+    for n in shared:
+        if n not in sweep:
+            raise fail(
+                "[study] same_samples_across",
+                f"{n!r} is not a swept name; swept: {', '.join(sweep) or 'none'}.",
+            )
+        if n in (AIR_VOIDS, "target_pvr"):
+            raise fail(
+                "[study] same_samples_across",
+                f"{n!r} changes the packing itself, so its members cannot be the same samples.",
+            )
+
     # Every sweep point must give valid ISAParams (air_voids replaced by a valid PVR).
     for combo in itertools.product(*sweep.values()):
         values = dict(zip(sweep, combo, strict=True))
@@ -327,6 +352,7 @@ def study_from_dict(
         keep_particles=study.get("keep_particles", False),
         keep_voxels=study.get("keep_voxels", True),
         calibration=settings,
+        same_samples_across=tuple(shared),
     )
 
 

@@ -66,25 +66,37 @@ _LOCAL_SCHEDULERS = ("threads", "processes", "synchronous")
 def default_member_fn(
     params: ISAParams, seed: np.random.SeedSequence, threads: int | None = None
 ) -> xr.Dataset:
-    """Generate one sample and analyse it: the product's member pipeline."""
+    """Generate one sample and analyse it: the product's member pipeline.
+
+    If this installation has no ``isa_data.analyse`` yet, the member holds the
+    generator's own measures only (``air_voids``, ``air_voids_profile``), its attribute
+    ``isa_analysed`` is 0 and a warning says so; figures needing analysed quantities
+    then report them missing.
+    """
     from ..generate import generate
 
     ds = generate(params, seed, threads=threads)
     analyse = _analyse_function()
     if analyse is None:
-        raise RuntimeError(
-            "isa_data.analyse is not available in this installation, so study members "
-            "cannot be analysed."
+        import warnings
+
+        warnings.warn(
+            "isa_data.analyse is not available: study members hold the generator's "
+            "measures only (air_voids, air_voids_profile).",
+            RuntimeWarning,
+            stacklevel=2,
         )
-    return analyse(ds)
+        ds.attrs["isa_analysed"] = 0
+        return ds
+    ds = analyse(ds)
+    ds.attrs["isa_analysed"] = 1
+    return ds
 
 
 def _analyse_function() -> Callable[[xr.Dataset], xr.Dataset] | None:
-    try:
-        from ..analysis import analyse
-    except ImportError:
-        return None
-    return analyse
+    import isa_data
+
+    return getattr(isa_data, "analyse", None)
 
 
 def _is_particle_variable(name: str, var: xr.Variable) -> bool:
@@ -114,6 +126,7 @@ class MemberTask:
     index: tuple[int, ...]
     params_json: str
     root_seed: int
+    seed_key: tuple[int, ...]
     path: str
     failure_path: str
     attrs: dict[str, Any]
@@ -141,7 +154,7 @@ class MemberResult:
 def compute_member(task: MemberTask) -> xr.Dataset:
     """The member's Dataset exactly as the study stores it (no file written)."""
     params = ISAParams.from_json(task.params_json)
-    seed = member_seed(task.root_seed, task.index)
+    seed = member_seed(task.root_seed, task.seed_key)
     ds = task.member_fn(params, seed, task.threads)
     ds = _trim(ds, keep_particles=task.keep_particles, keep_voxels=task.keep_voxels)
     ds.attrs.update(task.attrs)
@@ -155,7 +168,7 @@ def run_member_task(task: MemberTask) -> MemberResult:
     compute = 0.0
     try:
         params = ISAParams.from_json(task.params_json)
-        seed = member_seed(task.root_seed, task.index)
+        seed = member_seed(task.root_seed, task.seed_key)
         t0 = time.perf_counter()
         ds = task.member_fn(params, seed, task.threads)
         compute = time.perf_counter() - t0
@@ -266,6 +279,7 @@ def member_task(
         index=member.index,
         params_json=params.to_json(),
         root_seed=study.seed,
+        seed_key=study.seed_key(member),
         path=str(study.member_path(member)),
         failure_path=str(study.failure_path(member)),
         attrs=attrs,
@@ -357,6 +371,7 @@ def _definition_record(study: Study) -> dict[str, Any]:
         "seed": study.seed,
         "keep_particles": study.keep_particles,
         "keep_voxels": study.keep_voxels,
+        "same_samples_across": list(study.same_samples_across),
         "calibration": {
             "realizations": study.calibration.realizations,
             "tolerance": study.calibration.tolerance,

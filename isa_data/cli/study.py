@@ -1,0 +1,116 @@
+"""``isa-data study run|status|member|figures FILE``: parameter studies from a TOML definition."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import UsageError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "study",
+        help="run, inspect and plot a parameter study (studies/*.toml)",
+        description="Parameter studies: many ISA samples over a sweep, on dask, archived as "
+        "one NetCDF file per member.",
+    )
+    sub = parser.add_subparsers(dest="study_command", metavar="ACTION")
+    sub.required = True
+
+    run = sub.add_parser("run", help="run the members that are not done yet")
+    run.add_argument("file", type=Path, metavar="FILE", help="study definition (TOML)")
+    run.add_argument(
+        "--scheduler",
+        default="threads",
+        help="threads (default), processes, synchronous, or tcp://HOST:PORT of a running "
+        "dask.distributed scheduler",
+    )
+    run.add_argument("--workers", type=int, default=None,
+                     help="members computed at once on this machine (default: the cores)")
+    run.add_argument("--output", type=Path, default=None,
+                     help="output folder (default: the definition's [study] output)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.set_defaults(func=_run)
+
+    status = sub.add_parser("status", help="show done, missing and failed members")
+    status.add_argument("file", type=Path, metavar="FILE")
+    status.add_argument("--output", type=Path, default=None)
+    status.set_defaults(func=_status)
+
+    member = sub.add_parser("member", help="regenerate one member alone (bit-identical)")
+    member.add_argument("file", type=Path, metavar="FILE")
+    member.add_argument("--index", required=True,
+                        help="sweep positions then the realization, e.g. 0,2,7")
+    member.add_argument("-o", "--out", type=Path, required=True, help="NetCDF file to write")
+    member.add_argument("--threads", type=int, default=None,
+                        help="threads of the generator (default: all cores)")
+    member.add_argument("--output", type=Path, default=None,
+                        help="the study's output folder (holds its calibration)")
+    member.set_defaults(func=_member)
+
+    figures = sub.add_parser("figures", help="write the papers' figures and tables (PNG, CSV, MD)")
+    figures.add_argument("file", type=Path, metavar="FILE")
+    figures.add_argument("-o", "--out", type=Path, default=None,
+                         help="folder of the figures (default: OUTPUT/figures)")
+    figures.add_argument("--output", type=Path, default=None)
+    figures.set_defaults(func=_figures)
+
+
+def _load(args: argparse.Namespace):  # noqa: ANN202
+    from ..study import load_study
+
+    return load_study(args.file, output=args.output)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..study import run_study
+
+    study = _load(args)
+    report = run_study(
+        study, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress
+    )
+    ok = len(report.results) - len(report.failed)
+    print(
+        f"study {study.name!r}: {ok} members written, {len(report.failed)} failed, "
+        f"{report.skipped} already done, in {report.wall_seconds:.1f} s -> {study.members_dir}"
+    )
+    return 1 if report.failed else 0
+
+
+def _status(args: argparse.Namespace) -> int:
+    from ..study import study_status
+
+    print(study_status(_load(args)).summary())
+    return 0
+
+
+def _member(args: argparse.Namespace) -> int:
+    from ..io import save
+    from ..study.runner import compute_member, member_params, member_task
+
+    study = _load(args)
+    try:
+        index = tuple(int(i) for i in args.index.split(","))
+    except ValueError:
+        raise UsageError(
+            f"--index {args.index!r} is not a list of whole numbers; give e.g. 0,2,7."
+        ) from None
+    member = study.member(index)
+    params, _ = member_params(study, [member], log=lambda m: print(m, file=sys.stderr))
+    task = member_task(study, member, params[member.index], threads=args.threads)
+    save(compute_member(task), args.out)
+    print(f"member {member.name} (index {args.index}) -> {args.out}")
+    return 0
+
+
+def _figures(args: argparse.Namespace) -> int:
+    from ..study.figures import write_figures
+
+    study = _load(args)
+    out = args.out or study.output / "figures"
+    written = write_figures(study, out)
+    for path in written:
+        print(path)
+    return 0

@@ -1,0 +1,657 @@
+"""The papers' figures and tables from a study (matplotlib, Agg backend; no display needed).
+
+Each ``fig_*`` function takes the opened study (:func:`open_study`), its aggregate
+(:func:`aggregate`, computed) and the :class:`Study`, and returns a matplotlib Figure,
+or raises :class:`MissingQuantity` if the members do not hold what it needs.
+:func:`write_figures` writes every figure as PNG and the tables as CSV and Markdown,
+and reports what it could not make and why.
+
+Figure numbers follow Chiarelli, Dawson & García (2015): slices with voids black
+(Fig 2), vertical profiles (Fig 4), normalised C_n histograms (Fig 5), radial profiles
+(Fig 6), void channels (Fig 7), Weibull probability plot and CDF (Figs 8, 9),
+specific surface both ways (Figs 11, 12) and matter distance (Fig 13). Every "level"
+is one point of the sweep (all realizations of it); bands and error bars are
++- one standard deviation over realizations.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; never a display
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import xarray as xr  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from ..io import atomic_path  # noqa: E402
+from .archive import aggregate, open_member, open_study, resolve_study  # noqa: E402
+from .definition import AIR_VOIDS, Study, sweep_dim  # noqa: E402
+
+__all__ = ["MissingQuantity", "levels", "write_figures"]
+
+_MAX_LEVELS_SLICES = 5
+_UNITS = {"eps": "mm", "dz": "mm", "diameter": "mm", "height": "mm", "width": "mm",
+          "length": "mm", "r0": "mm", "dr": "mm", "r_max": "mm"}
+
+
+class MissingQuantity(ValueError):
+    """The members do not hold a quantity a figure or table needs."""
+
+
+@dataclass(frozen=True)
+class Level:
+    """One sweep point: its positions, its selection in the opened study and a label."""
+
+    point: tuple[int, ...]
+    select: dict[str, Any]
+    label: str
+
+
+def _value_label(name: str, value: Any) -> str:
+    if name == AIR_VOIDS:
+        return f"{100 * value:g} % air voids"
+    unit = _UNITS.get(name, "")
+    return f"{name} = {value:g}{' ' + unit if unit else ''}"
+
+
+def levels(study: Study) -> list[Level]:
+    """Every sweep point of a study, with a label for legends."""
+    out = []
+    names = list(study.sweep)
+    import itertools
+
+    for point in itertools.product(*(range(len(v)) for v in study.sweep.values())):
+        select = {sweep_dim(n): study.sweep[n][i] for n, i in zip(names, point, strict=True)}
+        label = ", ".join(_value_label(n, study.sweep[n][i]) for n, i in zip(names, point,
+                                                                            strict=True))
+        out.append(Level(tuple(point), select, label or "all members"))
+    return out
+
+
+def _need(ds: xr.Dataset, *names: str) -> None:
+    missing = [n for n in names if n not in ds]
+    if missing:
+        raise MissingQuantity(
+            f"the members hold no {', '.join(missing)} (run the analysis on them: the "
+            "study's member pipeline is generate + analyse)"
+        )
+
+
+def _colors(n: int) -> list[Any]:
+    cmap = plt.get_cmap("viridis")
+    return [cmap(0.9 * i / max(n - 1, 1)) for i in range(n)]
+
+
+def _measured_av(agg: xr.Dataset, level: Level) -> str:
+    if "air_voids_mean" not in agg:
+        return ""
+    m = float(agg["air_voids_mean"].sel(level.select))
+    s = float(agg["air_voids_std"].sel(level.select))
+    return f" (measured {100 * m:.1f} ± {100 * s:.1f} %)" if np.isfinite(s) else (
+        f" (measured {100 * m:.1f} %)")
+
+
+def _units(da: xr.DataArray, default: str = "1") -> str:
+    u = da.attrs.get("units", default)
+    return {"1": "", "mm-1": "mm⁻¹", "mm2": "mm²", "mm3": "mm³"}.get(u, u)
+
+
+# ---------------------------------------------------------------------- figures
+def fig_slices(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 2: one horizontal slice of realization 0 at each level; voids black."""
+    lv = levels(study)[:_MAX_LEVELS_SLICES]
+    shown = []
+    for level in lv:
+        path = study.member_path(study.member((*level.point, 0)))
+        if path.is_file():
+            m = open_member(study, (*level.point, 0))
+            if "void" in m:
+                shown.append((level, m))
+    if not shown:
+        raise MissingQuantity(
+            "no member of realization 0 holds its voxel field (set keep_voxels = true)"
+        )
+    fig, axes = plt.subplots(1, len(shown), figsize=(3.4 * len(shown), 3.8), squeeze=False)
+    for ax, (level, m) in zip(axes[0], shown, strict=True):
+        k = m.sizes["z"] // 2
+        void = m["void"].isel(z=k).values
+        mask = m["mask"].isel(z=k).values
+        image = np.where(mask, np.where(void, 0.0, 1.0), 0.8)
+        x, y = m["x"].values, m["y"].values
+        ax.imshow(image, cmap="gray", vmin=0, vmax=1, origin="lower", interpolation="nearest",
+                  extent=(x[0], x[-1], y[0], y[-1]))
+        av = float(void[mask].mean()) if mask.any() else float("nan")
+        ax.set_title(f"{level.label}\nslice z = {float(m['z'][k]):.1f} mm: {100 * av:.1f} % voids",
+                     fontsize=9)
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+    fig.suptitle(f"{study.name}: horizontal slices (voids black, matter white)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _band(ax: Any, x: np.ndarray, mean: np.ndarray, std: np.ndarray, color: Any, label: str,
+          *, vertical: bool = False) -> None:
+    std = np.nan_to_num(std)
+    if vertical:
+        ax.plot(mean, x, color=color, label=label)
+        ax.fill_betweenx(x, mean - std, mean + std, color=color, alpha=0.25, lw=0)
+    else:
+        ax.plot(x, mean, color=color, label=label)
+        ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.25, lw=0)
+
+
+def fig_vertical_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 4: air voids of each sampling plane against height, per level."""
+    _need(agg, "air_voids_profile_mean")
+    lv = levels(study)
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    for level, c in zip(lv, _colors(len(lv)), strict=True):
+        mean = agg["air_voids_profile_mean"].sel(level.select)
+        std = agg["air_voids_profile_std"].sel(level.select)
+        ok = np.isfinite(mean.values)
+        z = mean["z"].values[ok]
+        _band(ax, z, 100 * mean.values[ok], 100 * std.values[ok], c,
+              level.label + _measured_av(agg, level), vertical=True)
+    ax.set_xlabel("air void content of the plane (%)")
+    ax.set_ylabel("height z (mm)")
+    ax.set_title(f"{study.name}: vertical air void profile (mean ± 1 s.d. over realizations)",
+                 fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _two_levels(agg: xr.Dataset, study: Study) -> list[Level]:
+    """The papers' 9 % and 25 % levels if the sweep spans them, else the extremes."""
+    lv = levels(study)
+    if "air_voids_mean" not in agg or len(lv) <= 2:
+        return lv[:2]
+    av = np.array([float(agg["air_voids_mean"].sel(level.select)) for level in lv])
+    if np.nanmin(av) <= 0.11 and np.nanmax(av) >= 0.23:
+        picks = [int(np.nanargmin(np.abs(av - t))) for t in (0.09, 0.25)]
+    else:
+        picks = [int(np.nanargmin(av)), int(np.nanargmax(av))]
+    return [lv[i] for i in dict.fromkeys(picks)]
+
+
+def fig_cn_histogram(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 5: C_n histogram normalised by the void points, two levels, with error bars."""
+    _need(ds, "cn_histogram")
+    hist = ds["cn_histogram"]
+    cn_dim = next(d for d in hist.dims if d not in study.dims)
+    # Normalise each member by its void points (a no-op if the analysis already did).
+    norm = hist / hist.sum(cn_dim)
+    stats = aggregate(xr.Dataset({"h": norm})).compute()
+    pick = _two_levels(agg, study)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    cn = hist[cn_dim].values
+    width = 0.8 / len(pick)
+    for j, (level, c) in enumerate(zip(pick, _colors(len(pick)), strict=True)):
+        mean = stats["h_mean"].sel(level.select).values
+        std = np.nan_to_num(stats["h_std"].sel(level.select).values)
+        ax.bar(cn + (j - (len(pick) - 1) / 2) * width, mean, width, yerr=std, color=c,
+               capsize=2, label=level.label + _measured_av(agg, level), alpha=0.85)
+    ax.set_xlabel("void coordination number C$_n$ (void neighbours of 26)")
+    ax.set_ylabel("fraction of void points")
+    ax.set_xticks(cn[::2])
+    ax.set_title(f"{study.name}: normalised C$_n$ histogram (mean ± 1 s.d.)", fontsize=9)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    return fig
+
+
+def fig_radial_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 6: air voids in concentric annuli against the distance from the axis."""
+    _need(agg, "radial_air_voids_mean_mean")
+    var = agg["radial_air_voids_mean_mean"]
+    rdim = next(d for d in var.dims if d not in study.dims)
+    lv = levels(study)
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for level, c in zip(lv, _colors(len(lv)), strict=True):
+        mean = var.sel(level.select)
+        std = agg["radial_air_voids_mean_std"].sel(level.select)
+        ok = np.isfinite(mean.values)
+        _band(ax, mean[rdim].values[ok], 100 * mean.values[ok], 100 * std.values[ok], c,
+              level.label + _measured_av(agg, level))
+    ax.set_xlabel(f"distance from the sample axis ({_units(ds[rdim], 'mm') if rdim in ds else 'mm'})")
+    ax.set_ylabel("air void content of the annulus (%)")
+    ax.set_title(f"{study.name}: radial air void profile (mean ± 1 s.d.)", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _densest_porous_member(agg: xr.Dataset, study: Study) -> tuple[int, ...]:
+    lv = levels(study)
+    if "air_voids_mean" in agg:
+        av = [float(agg["air_voids_mean"].sel(level.select)) for level in lv]
+        return (*lv[int(np.nanargmax(av))].point, 0)
+    return (*lv[-1].point, 0)
+
+
+def fig_void_channels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 7 (fallback view): the largest face-connected voids of a central sub-volume.
+
+    Used when :func:`isa_data.mesh.render_core` is not available; a 3D scatter of the
+    voxels of the ten largest 6-connected voids, coloured by void, and a side view of
+    the void fraction along y.
+    """
+    import cc3d
+
+    index = _densest_porous_member(agg, study)
+    m = open_member(study, index)
+    if "void" not in m:
+        raise MissingQuantity("the member holds no voxel field (set keep_voxels = true)")
+    void = m["void"].values
+    nz, ny, nx = void.shape
+    half = min(ny, nx, 60) // 2
+    cy, cx = ny // 2, nx // 2
+    sub = void[: min(nz, 80), cy - half : cy + half, cx - half : cx + half]
+    z, y, x = (m[c].values for c in ("z", "y", "x"))
+    z, y, x = z[: sub.shape[0]], y[cy - half : cy + half], x[cx - half : cx + half]
+    labels = cc3d.connected_components(sub, connectivity=6)
+    counts = np.bincount(labels.ravel())
+    counts[0] = 0
+    top = np.argsort(counts)[::-1][:10]
+    top = top[counts[top] > 0]
+    fig = plt.figure(figsize=(10, 4.8))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    colors = plt.get_cmap("tab10")
+    rng = np.random.default_rng(0)
+    for j, lab in enumerate(top):
+        kz, ky, kx = np.nonzero(labels == lab)
+        if kz.size > 4000:  # thin the largest voids so the figure stays light
+            keep = rng.choice(kz.size, 4000, replace=False)
+            kz, ky, kx = kz[keep], ky[keep], kx[keep]
+        ax.scatter(x[kx], y[ky], z[kz], s=2, color=colors(j % 10), alpha=0.6,
+                   label=f"void {j + 1}: {counts[lab]} points")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.set_title("largest face-connected voids of a central block", fontsize=9)
+    ax.legend(fontsize=6, loc="upper left", markerscale=3)
+    ax2 = fig.add_subplot(1, 2, 2)
+    side = sub.mean(axis=1)
+    im = ax2.imshow(side, origin="lower", cmap="Greys", aspect="auto",
+                    extent=(x[0], x[-1], z[0], z[-1]))
+    fig.colorbar(im, ax=ax2, label="void fraction along y (1)")
+    ax2.set_xlabel("x (mm)")
+    ax2.set_ylabel("z (mm)")
+    ax2.set_title("side view: void fraction through the block (dark = channels)", fontsize=9)
+    av = float(m["void"].values[m["mask"].values].mean())
+    fig.suptitle(f"{study.name}: void channels of member {','.join(map(str, index))} "
+                 f"({100 * av:.1f} % air voids)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _void_table(ds: xr.Dataset, study: Study) -> tuple[xr.DataArray, str]:
+    _need(ds, "void_lambda")
+    lam = ds["void_lambda"]
+    vdim = next(d for d in lam.dims if d not in study.dims)
+    return lam, vdim
+
+
+def _weibull_levels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[Level]:
+    lv = levels(study)
+    return lv if len(lv) <= 5 else [lv[i] for i in np.linspace(0, len(lv) - 1, 5).astype(int)]
+
+
+def fig_weibull_probability(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 8: Weibull probability plot of the relative void sizes lambda (realization 0)."""
+    lam, vdim = _void_table(ds, study)
+    _need(agg, "weibull_beta_mean", "weibull_theta_mean")
+    lv = _weibull_levels(ds, agg, study)
+    fig, ax = plt.subplots(figsize=(6, 4.8))
+    for level, c in zip(lv, _colors(len(lv)), strict=True):
+        values = lam.sel(level.select).isel(realization=0).values
+        values = np.sort(values[np.isfinite(values) & (values > 0)])
+        if values.size < 2:
+            continue
+        n = values.size
+        f = (np.arange(1, n + 1) - 0.3) / (n + 0.4)  # Bernard's median ranks
+        ax.plot(np.log(values), np.log(-np.log1p(-f)), "o", ms=2.5, color=c, alpha=0.6)
+        beta = float(agg["weibull_beta_mean"].sel(level.select))
+        theta = float(agg["weibull_theta_mean"].sel(level.select))
+        bs = float(np.nan_to_num(agg["weibull_beta_std"].sel(level.select)))
+        line = np.linspace(np.log(values[0]), np.log(values[-1]), 50)
+        ax.plot(line, beta * (line - np.log(theta)), color=c,
+                label=f"{level.label}: β = {beta:.2f} ± {bs:.2f}, θ = {theta:.3g}")
+    ax.set_xlabel("ln λ  (λ = V_void / V_max, 1)")
+    ax.set_ylabel("ln(−ln(1 − F))")
+    ax.set_title(f"{study.name}: Weibull probability plot (points: realization 0; "
+                 "lines: mean ML fit)", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def fig_weibull_cdf(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 9: empirical CDF of lambda and the fitted Weibull CDF (band over realizations)."""
+    lam, vdim = _void_table(ds, study)
+    _need(ds, "weibull_beta", "weibull_theta")
+    lv = _weibull_levels(ds, agg, study)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    grid = np.logspace(-6, 0, 300)
+    for level, c in zip(lv, _colors(len(lv)), strict=True):
+        values = lam.sel(level.select).isel(realization=0).values
+        values = np.sort(values[np.isfinite(values) & (values > 0)])
+        if values.size:
+            ax.step(values, np.arange(1, values.size + 1) / values.size, where="post",
+                    color=c, lw=0.8, alpha=0.7)
+        beta = ds["weibull_beta"].sel(level.select).values
+        theta = ds["weibull_theta"].sel(level.select).values
+        ok = np.isfinite(beta) & np.isfinite(theta)
+        curves = 1 - np.exp(-((grid[None, :] / theta[ok, None]) ** beta[ok, None]))
+        if curves.shape[0]:
+            mean, std = curves.mean(0), curves.std(0, ddof=1) if curves.shape[0] > 1 else 0 * grid
+            _band(ax, grid, mean, std, c, f"{level.label} (fit, {curves.shape[0]} realizations)")
+    ax.set_xscale("log")
+    ax.set_xlabel("relative void size λ = V_void / V_max (1)")
+    ax.set_ylabel("cumulative probability F(λ)")
+    ax.set_title(f"{study.name}: Weibull CDF (steps: realization 0; band: fits ± 1 s.d.)",
+                 fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _against_air_voids(ds: xr.Dataset, agg: xr.Dataset, study: Study, ax: Any, name: str,
+                       *, fit_power: bool = False) -> None:
+    _need(ds, name, "air_voids")
+    x_all = 100 * ds["air_voids"].values.ravel()
+    y_all = ds[name].values.ravel()
+    ok = np.isfinite(x_all) & np.isfinite(y_all)
+    ax.plot(x_all[ok], y_all[ok], ".", color="0.6", ms=4, label="members")
+    lv = levels(study)
+    xm = [100 * float(agg["air_voids_mean"].sel(level.select)) for level in lv]
+    xs = [100 * float(np.nan_to_num(agg["air_voids_std"].sel(level.select))) for level in lv]
+    ym = [float(agg[f"{name}_mean"].sel(level.select)) for level in lv]
+    ys = [float(np.nan_to_num(agg[f"{name}_std"].sel(level.select))) for level in lv]
+    ax.errorbar(xm, ym, xerr=xs, yerr=ys, fmt="o", color="C0", capsize=3,
+                label="level mean ± 1 s.d.")
+    if fit_power and ok.sum() >= 3 and np.all(y_all[ok] > 0) and np.all(x_all[ok] > 0):
+        b, log_a = np.polyfit(np.log(x_all[ok]), np.log(y_all[ok]), 1)
+        grid = np.linspace(x_all[ok].min(), x_all[ok].max(), 100)
+        ax.plot(grid, np.exp(log_a) * grid**b, "--", color="C3",
+                label=f"power law {np.exp(log_a):.3g} · AV^{b:.2f}")
+    units = _units(ds[name])
+    ax.set_xlabel("air void content (%)")
+    ax.set_ylabel(f"{ds[name].attrs.get('long_name', name)}" + (f" ({units})" if units else ""))
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+
+
+def _wrap(text: str, width: int = 45) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
+
+
+def fig_specific_surface(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 11: void surface per volume of the window, S_V, against air voids."""
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    _against_air_voids(ds, agg, study, ax, "specific_surface")
+    ax.set_ylabel(_wrap(ax.get_ylabel()))
+    ax.set_title(f"{study.name}: specific surface S_V against air voids", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def fig_surface_per_void_volume(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 12: void surface per void volume against air voids."""
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    _against_air_voids(ds, agg, study, ax, "surface_per_void_volume")
+    ax.set_ylabel(_wrap(ax.get_ylabel()))
+    ax.set_title(f"{study.name}: void surface / void volume against air voids", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def fig_matter_distance(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Fig 13: mean and largest distance from matter to the nearest void, with power laws."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    _against_air_voids(ds, agg, study, axes[0], "matter_distance_mean", fit_power=True)
+    _against_air_voids(ds, agg, study, axes[1], "matter_distance_max", fit_power=True)
+    for ax in axes:
+        ax.set_ylabel(_wrap(ax.get_ylabel()))
+    axes[0].set_title("mean matter distance", fontsize=9)
+    axes[1].set_title("largest matter distance", fontsize=9)
+    fig.suptitle(f"{study.name}: matter distance against air voids "
+                 f"(grid eps = {_eps_text(study)})", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _eps_text(study: Study) -> str:
+    if "eps" in study.sweep:
+        return "swept"
+    return f"{study.fixed.get('eps', 0.4):g} mm"
+
+
+def fig_calibration(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """The measured calibration curves: air voids against target PVR."""
+    if not study.calibration_path.is_file():
+        raise MissingQuantity("the study has no calibration (it gives target_pvr directly)")
+    data = json.loads(study.calibration_path.read_text())
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    for j, (key, rec) in enumerate(sorted(data.items())):
+        x = 100 * np.array(rec["curve_pvr"])
+        y = 100 * np.array(rec["curve_air_voids"])
+        s = 100 * np.array(rec["curve_std"])
+        ax.errorbar(x, y, yerr=s, fmt="o-", ms=3, color=f"C{j % 10}", capsize=2,
+                    label=f"probes ({rec['realizations']} samples each), set {key[:6]}")
+        ax.plot(100 * np.array(rec["target_pvr"]), 100 * np.array(rec["air_voids"]), "x",
+                color="k", ms=8, label="requested levels" if j == 0 else None)
+    ax.set_xlabel("target planar void ratio (%)")
+    ax.set_ylabel("3D air void content (%)")
+    ax.set_title(f"{study.name}: calibration curve (mean ± 1 s.d.)", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+FIGURES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], Figure]] = {
+    "fig02_slices": fig_slices,
+    "fig04_vertical_profile": fig_vertical_profile,
+    "fig05_cn_histogram": fig_cn_histogram,
+    "fig06_radial_profile": fig_radial_profile,
+    "fig07_void_channels": fig_void_channels,
+    "fig08_weibull_probability": fig_weibull_probability,
+    "fig09_weibull_cdf": fig_weibull_cdf,
+    "fig11_specific_surface": fig_specific_surface,
+    "fig12_surface_per_void_volume": fig_surface_per_void_volume,
+    "fig13_matter_distance": fig_matter_distance,
+    "calibration": fig_calibration,
+}
+
+
+# ---------------------------------------------------------------------- tables
+def _level_columns(level: Level, agg: xr.Dataset) -> dict[str, Any]:
+    row: dict[str, Any] = {k: v for k, v in level.select.items()}
+    if "air_voids_mean" in agg:
+        row["air_voids_mean"] = float(agg["air_voids_mean"].sel(level.select))
+        row["air_voids_std"] = float(agg["air_voids_std"].sel(level.select))
+    row["realizations"] = int(agg[next(n for n in agg if n.endswith("_count"))].sel(
+        level.select).max()) if any(n.endswith("_count") for n in agg) else 0
+    return row
+
+
+def table_cn(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[dict[str, Any]]:
+    """<C_n> per level: mean and standard deviation over realizations."""
+    _need(agg, "cn_mean_mean")
+    rows = []
+    for level in levels(study):
+        row = _level_columns(level, agg)
+        row["cn_mean"] = float(agg["cn_mean_mean"].sel(level.select))
+        row["cn_mean_std"] = float(agg["cn_mean_std"].sel(level.select))
+        rows.append(row)
+    return rows
+
+
+def table_delta(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[dict[str, Any]]:
+    """delta_x, delta_y, delta_z per level with relative differences (%)."""
+    _need(agg, "delta_mean")
+    var = agg["delta_mean"]
+    adim = next(d for d in var.dims if d not in study.dims)
+    rows = []
+    for level in levels(study):
+        row = _level_columns(level, agg)
+        d = {str(a): float(var.sel(level.select).sel({adim: a})) for a in var[adim].values}
+        s = {str(a): float(agg["delta_std"].sel(level.select).sel({adim: a}))
+             for a in var[adim].values}
+        for a in ("x", "y", "z"):
+            row[f"delta_{a}"] = d.get(a, float("nan"))
+            row[f"delta_{a}_std"] = s.get(a, float("nan"))
+        dx, dy, dz = row["delta_x"], row["delta_y"], row["delta_z"]
+        row["rel_diff_x_y_pct"] = 100 * (dx - dy) / (0.5 * (dx + dy))
+        row["rel_diff_z_xy_pct"] = 100 * (dz - 0.5 * (dx + dy)) / (0.5 * (dx + dy))
+        rows.append(row)
+    return rows
+
+
+def table_weibull(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[dict[str, Any]]:
+    """Weibull beta, theta and the KS p-value per level (mean, spread, share accepted)."""
+    _need(ds, "weibull_beta", "weibull_theta", "weibull_ks_pvalue")
+    rows = []
+    for level in levels(study):
+        row = _level_columns(level, agg)
+        for name in ("weibull_beta", "weibull_theta"):
+            row[name] = float(agg[f"{name}_mean"].sel(level.select))
+            row[f"{name}_std"] = float(agg[f"{name}_std"].sel(level.select))
+        p = ds["weibull_ks_pvalue"].sel(level.select).values
+        p = p[np.isfinite(p)]
+        row["ks_p_mean"] = float(p.mean()) if p.size else float("nan")
+        row["ks_p_min"] = float(p.min()) if p.size else float("nan")
+        row["ks_p_max"] = float(p.max()) if p.size else float("nan")
+        row["ks_accepted_5pct"] = f"{int((p > 0.05).sum())}/{p.size}"
+        rows.append(row)
+    return rows
+
+
+TABLES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], list[dict[str, Any]]]] = {
+    "table_cn_mean": table_cn,
+    "table_delta": table_delta,
+    "table_weibull": table_weibull,
+}
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return "nan" if not math.isfinite(v) else f"{v:.4g}"
+    return str(v)
+
+
+def _write_table(rows: list[dict[str, Any]], stem: Path, title: str) -> list[Path]:
+    cols = list(rows[0])
+    csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
+    with atomic_path(csv_path) as tmp, open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    lines = [f"# {title}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(_fmt(r[c]) for c in cols) + " |" for r in rows]
+    with atomic_path(md_path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return [csv_path, md_path]
+
+
+# ---------------------------------------------------------------------- all of it
+def iter_figures(study: Study) -> Iterator[tuple[str, Figure | None, str | None]]:
+    """(name, figure, None) for each figure made, (name, None, reason) for each not made."""
+    ds = open_study(study)
+    agg = aggregate(ds).compute()
+    ds = ds.compute()
+    render = _render_core()
+    for name, fn in FIGURES.items():
+        if name == "fig07_void_channels" and render is not None:
+            yield name, None, "render_core"
+            continue
+        try:
+            yield name, fn(ds, agg, study), None
+        except MissingQuantity as exc:
+            yield name, None, str(exc)
+
+
+def _render_core() -> Callable[..., Any] | None:
+    try:
+        from ..mesh import render_core  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return render_core
+
+
+def write_figures(source: Study | str | Path, out: str | Path | None = None,
+                  *, log: Callable[[str], None] | None = None) -> list[Path]:
+    """Write every figure (PNG, 150 dpi) and table (CSV + Markdown) of a study.
+
+    Figures or tables whose quantities the members lack are not written; each is
+    reported through ``log`` (default: stderr) with the reason, never skipped silently.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
+    import sys
+
+    study = resolve_study(source)
+    out = Path(out) if out is not None else study.output / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    written: list[Path] = []
+    ds = open_study(study)
+    agg = aggregate(ds).compute()
+    for name, fig, reason in iter_figures(study):
+        path = out / f"{name}.png"
+        if reason == "render_core":
+            index = _densest_porous_member(agg, study)
+            m = open_member(study, index)
+            if "void" not in m:
+                log(f"not written: {name}: the member holds no voxel field")
+                continue
+            render = _render_core()
+            assert render is not None
+            av = float(m["void"].values[m["mask"].values].mean())
+            render(m, path, phase="void", title=f"{study.name}: void channels of member "
+                   f"{','.join(map(str, index))} ({100 * av:.1f} % air voids)")
+            written.append(path)
+            continue
+        if fig is None:
+            log(f"not written: {name}: {reason}")
+            continue
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=150, format="png")
+        plt.close(fig)
+        written.append(path)
+    ds = ds.compute()
+    titles = {"table_cn_mean": "Mean void coordination number <C_n> per level",
+              "table_delta": "Directional connections delta per level; relative differences "
+                             "(x vs y, z vs mean of x and y) in %",
+              "table_weibull": "Weibull fit of relative void sizes per level, with the "
+                               "Kolmogorov-Smirnov p-value"}
+    for name, fn in TABLES.items():
+        try:
+            rows = fn(ds, agg, study)
+        except MissingQuantity as exc:
+            log(f"not written: {name}: {exc}")
+            continue
+        written += _write_table(rows, out / name, titles[name])
+    return written
