@@ -48,9 +48,21 @@ class PlaneArrays:
         return float(self.r.max()) if self.r.size else 0.0
 
 
-def _domain(params: ISAParams) -> tuple[float, float, bool]:
+def domain_geometry(params: ISAParams) -> tuple[float, float, bool]:
     sx, sy = params.extent
     return sx / 2.0, sy / 2.0, params.domain == "disc"
+
+
+def cell_size(params: ISAParams) -> float:
+    """Grid cell of the packing's spatial index: about the spacing of the final circles."""
+    return max(math.sqrt(params.area / (12.0 * params.first_seeds)), 2.0 * (params.r0 + params.dr))
+
+
+def new_grid(hx: float, hy: float, cs: float) -> tuple[np.ndarray, int, int]:
+    """Empty cell heads of a grid of cell size ``cs`` over [-hx, hx] x [-hy, hy]."""
+    gnx = max(1, math.ceil(2.0 * hx / cs))
+    gny = max(1, math.ceil(2.0 * hy / cs))
+    return np.full(gnx * gny, -1, dtype=np.int64), gnx, gny
 
 
 def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArrays:
@@ -63,14 +75,11 @@ def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArray
     rng : numpy.random.Generator
         Source of every random number the plane uses.
     """
-    hx, hy, disc = _domain(params)
+    hx, hy, disc = domain_geometry(params)
     area_domain = params.area
     area_stop = (1.0 - params.target_pvr) * area_domain
-    # Cells about the spacing of the final circles keep ring searches short.
-    cs = max(math.sqrt(area_domain / (12.0 * params.first_seeds)), 2.0 * (params.r0 + params.dr))
-    gnx = max(1, math.ceil(2.0 * hx / cs))
-    gny = max(1, math.ceil(2.0 * hy / cs))
-    heads = np.full(gnx * gny, -1, dtype=np.int64)
+    cs = cell_size(params)
+    heads, gnx, gny = new_grid(hx, hy, cs)
     cap = max(1024, 16 * params.first_seeds)
     x = np.empty(cap)
     y = np.empty(cap)
@@ -89,6 +98,12 @@ def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArray
             reached = True
             break
         want = params.first_seeds if generation == 0 else params.seeds_for(pvr)
+        # Seeds start with area pi r0^2: never let them alone cross the target.
+        room = math.floor((area_stop - area) / (math.pi * params.r0**2))
+        want = min(want, room)
+        if want <= 0:  # within one seed's area of the target: as close as it gets
+            reached = True
+            break
         if n + want > cap:
             cap = max(2 * cap, n + want)
             x, y, r, nxt, gen = (np.resize(a, cap) for a in (x, y, r, nxt, gen))

@@ -168,7 +168,7 @@ class ISAParams:
         if _grid_count(self.height, self.dz_mm) < 1:
             raise ValueError(
                 f"ISAParams: dz = {self.dz_mm} mm leaves no sampling plane in a height of "
-                f"{self.height} mm; allowed dz < {self.height / 2} mm."
+                f"{self.height} mm; allowed dz < {self.height} mm."
             )
 
     # ------------------------------------------------------------------ derived values

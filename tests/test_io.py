@@ -1,0 +1,92 @@
+"""NetCDF storage: lossless, compressed, chunked by z slabs, atomic; clear refusals."""
+
+from __future__ import annotations
+
+import netCDF4
+import numpy as np
+import pytest
+
+from isa_data import SampleFileError, generate, open_sample, save
+from isa_data.io import atomic_path
+
+
+@pytest.fixture(scope="module")
+def sample(small_params):
+    return generate(small_params, seed=2)
+
+
+def test_round_trip_is_lossless(sample, tmp_path):
+    path = save(sample, tmp_path / "s.nc")
+    back = open_sample(path)
+    assert back.identical(sample)
+    assert back.void.dtype == bool and back.mask.dtype == bool
+    assert back.plane_reached_target.dtype == bool
+    np.testing.assert_array_equal(back.x.values, sample.x.values)
+
+
+def test_compressed_and_chunked_by_z(sample, tmp_path):
+    path = save(sample, tmp_path / "s.nc")
+    with netCDF4.Dataset(path) as nc:
+        void = nc.variables["void"]
+        assert void.filters()["zlib"]
+        chunks = void.chunking()
+        assert chunks[1:] == [sample.sizes["y"], sample.sizes["x"]]
+    assert path.stat().st_size < 0.8 * sample.nbytes
+
+
+def test_lazy_open(sample, tmp_path):
+    path = save(sample, tmp_path / "s.nc")
+    lazy = open_sample(path, chunks={})
+    assert lazy.void.chunks is not None
+    assert bool((lazy.void == sample.void).all())
+    lazy.close()
+
+
+def test_write_is_atomic(sample, tmp_path):
+    target = tmp_path / "s.nc"
+    save(sample, target)
+    before = target.read_bytes()
+    bad = sample.copy()
+    bad.attrs["oops"] = object()
+    with pytest.raises(ValueError, match="attribute 'oops'"):
+        save(bad, target)
+    assert target.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["s.nc"]  # no temporary left behind
+
+
+def test_atomic_path_cleans_up_on_error(tmp_path):
+    target = tmp_path / "x.bin"
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_bytes(b"half")
+        raise RuntimeError("killed")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_refuses_non_isa_truncated_newer_missing(sample, tmp_path):
+    plain = tmp_path / "plain.nc"
+    sample.drop_attrs().to_netcdf(plain)
+    with pytest.raises(SampleFileError, match="not an isa-data one"):
+        open_sample(plain)
+    good = save(sample, tmp_path / "good.nc")
+    cut = tmp_path / "cut.nc"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(SampleFileError, match="truncated"):
+        open_sample(cut)
+    newer = sample.copy()
+    newer.attrs["isa_schema_version"] = 99
+    save(newer, tmp_path / "new.nc")
+    with pytest.raises(SampleFileError, match="newer than"):
+        open_sample(tmp_path / "new.nc")
+    (tmp_path / "text.nc").write_text("hello")
+    with pytest.raises(SampleFileError, match="cannot be read as NetCDF4"):
+        open_sample(tmp_path / "text.nc")
+    with pytest.raises(FileNotFoundError, match="no such sample file"):
+        open_sample(tmp_path / "missing.nc")
+
+
+def test_save_refuses_foreign_datasets(sample, tmp_path):
+    with pytest.raises(ValueError, match="not an isa-data Dataset"):
+        save(sample.drop_attrs(), tmp_path / "x.nc")
+    with pytest.raises(ValueError, match="complevel = 0"):
+        save(sample, tmp_path / "x.nc", complevel=0)
+    assert not (tmp_path / "x.nc").exists()

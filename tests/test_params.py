@@ -1,0 +1,119 @@
+"""ISAParams: defaults, validation with clear messages, lossless round trips."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from isa_data import ISAParams
+from isa_data.params import AUTHOR_SCHEDULE
+
+
+def test_defaults_are_the_papers():
+    p = ISAParams()
+    assert (p.domain, p.diameter, p.height) == ("disc", 100.0, 60.0)
+    assert (p.r0, p.dr, p.r_max, p.growth) == (0.01, 0.01, 70.0, "exact")
+    assert (p.target_pvr, p.mu, p.eps, p.dz_mm) == (0.30, 0.8, 0.4, 0.4)
+    assert p.grid_shape == (149, 249, 249)  # D / eps - 1 across, H / dz - 1 up
+
+
+def test_seed_counts_scale_with_area():
+    square = ISAParams(domain="rectangle", width=100, length=100)
+    assert square.first_seeds == 500
+    assert square.seed_schedule == AUTHOR_SCHEDULE
+    disc = ISAParams(diameter=100)
+    assert disc.first_seeds == round(500 * math.pi / 4)
+    assert disc.seed_schedule == ((0.45, 157), (0.35, 314), (0.0, 471))
+    assert square.seeds_for(0.5) == 200
+    assert square.seeds_for(0.40) == 400
+    assert square.seeds_for(0.31) == 600
+
+
+@pytest.mark.parametrize(
+    ("changes", "words"),
+    [
+        ({"diameter": 0}, "diameter = 0.0 is out of range"),
+        ({"height": -1}, "height = -1.0"),
+        ({"mu": 1.0}, "allowed 0 <= mu < 1"),
+        ({"mu": -0.1}, "mu = -0.1"),
+        ({"target_pvr": 0}, "allowed 0 < target_pvr < 1"),
+        ({"target_pvr": 1.0}, "target_pvr = 1.0"),
+        ({"r0": 2.0, "r_max": 1.0}, "r0 = 2.0 mm is larger than r_max = 1.0 mm"),
+        ({"eps": 30.0}, "eps = 30.0 mm is too coarse"),
+        ({"dz": 60.0}, "dz = 60.0 mm leaves no sampling plane"),
+        ({"domain": "hexagon"}, "domain = 'hexagon' is not known"),
+        ({"growth": "fast"}, "growth = 'fast'"),
+        ({"domain": "rectangle"}, "needs both width and length"),
+        ({"n_first": 0}, "n_first = 0"),
+        ({"eps": "a"}, "eps = 'a' is not a number"),
+        ({"mu": True}, "mu = True is not a number"),
+        ({"schedule": [[0.3, 10], [0.5, 10]]}, "decreasing order"),
+        ({"eps": math.nan}, "not finite"),
+    ],
+)
+def test_bad_values_name_parameter_value_and_range(changes, words):
+    with pytest.raises(ValueError, match="ISAParams") as info:
+        ISAParams(**changes)
+    assert words in str(info.value)
+
+
+def test_unknown_key_is_named():
+    with pytest.raises(ValueError, match="unknown parameter.*'diamter'"):
+        ISAParams.from_dict({"diamter": 50})
+
+
+def test_memory_estimate_names_the_bytes():
+    p = ISAParams(eps=0.05)
+    with pytest.raises(ValueError, match=r"eps = 0.05 mm .* GiB, but only 1.0 GiB"):
+        p.check_fits_memory(available=2**30)
+    ISAParams().check_fits_memory(available=2**34)  # the default sample fits in 16 GiB
+
+
+def test_immutable():
+    with pytest.raises(AttributeError):
+        ISAParams().mu = 0.5  # type: ignore[misc]
+
+
+def test_replace_validates():
+    assert ISAParams().replace(mu=0.5).mu == 0.5
+    with pytest.raises(ValueError, match="mu"):
+        ISAParams().replace(mu=2)
+
+
+lengths = st.floats(10, 200, allow_nan=False)
+params_strategy = st.builds(
+    ISAParams,
+    domain=st.sampled_from(["disc"]),
+    diameter=lengths,
+    height=st.floats(5, 100),
+    n_first=st.none() | st.integers(1, 5000),
+    schedule=st.none() | st.just(((0.5, 7), (0.0, 11))),
+    r0=st.floats(0.001, 0.1),
+    target_pvr=st.floats(0.05, 0.95),
+    mu=st.floats(0, 0.99),
+    eps=st.floats(0.2, 1.0),
+    dz=st.none() | st.floats(0.2, 1.0),
+    growth=st.sampled_from(["exact", "stepwise"]),
+) | st.builds(ISAParams, domain=st.just("rectangle"), width=lengths, length=lengths)
+
+
+@given(params_strategy)
+def test_round_trips_are_lossless(p):
+    assert ISAParams.from_dict(p.to_dict()) == p
+    assert ISAParams.from_json(p.to_json()) == p
+    assert ISAParams.from_toml(p.to_toml()) == p
+
+
+def test_from_file(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text("diameter = 50\nmu = 0.7\nschedule = [[0.4, 100], [0.0, 300]]\n")
+    p = ISAParams.from_file(f)
+    assert (p.diameter, p.mu, p.schedule) == (50.0, 0.7, ((0.4, 100), (0.0, 300)))
+    (tmp_path / "bad.toml").write_text("diameter = = 3")
+    with pytest.raises(ValueError, match="not valid"):
+        ISAParams.from_file(tmp_path / "bad.toml")
+    with pytest.raises(ValueError, match="cannot read parameter file"):
+        ISAParams.from_file(tmp_path / "missing.toml")
