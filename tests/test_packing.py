@@ -23,7 +23,8 @@ TOL = 1e-9  # round-off allowed in contact tests, mm
 def gaps(p, params):
     """Per circle: distance to the domain edge and smallest gap to another circle."""
     hx, hy, disc = domain_geometry(params)
-    edge = np.array([reference.boundary_gap(x, y, hx, hy, disc) for x, y in zip(p.x, p.y)]) - p.r
+    edge = np.array([reference.boundary_gap(x, y, hx, hy, disc)
+                     for x, y in zip(p.x, p.y, strict=True)]) - p.r
     d = np.hypot(p.x[:, None] - p.x[None, :], p.y[:, None] - p.y[None, :])
     between = d - p.r[:, None] - p.r[None, :]
     np.fill_diagonal(between, np.inf)

@@ -61,7 +61,7 @@ def test_bad_values_name_parameter_value_and_range(changes, words):
 
 
 def test_unknown_key_is_named():
-    with pytest.raises(ValueError, match="unknown parameter.*'diamter'"):
+    with pytest.raises(ValueError, match=r"unknown parameter.*'diamter'"):
         ISAParams.from_dict({"diamter": 50})
 
 
