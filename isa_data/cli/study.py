@@ -58,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     figures.set_defaults(func=_figures)
 
 
-def _load(args: argparse.Namespace):  # noqa: ANN202
+def _load(args: argparse.Namespace):
     from ..study import load_study
 
     return load_study(args.file, output=args.output)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -191,7 +190,9 @@ def aggregate(ds: xr.Dataset, dim: str = "realization") -> xr.Dataset:
     ([2.0, 2.0], [2, 1])
     """
     if dim not in ds.dims:
-        raise ValueError(f"aggregate: the Dataset has no {dim!r} dimension; dims: {tuple(ds.dims)}.")
+        raise ValueError(
+            f"aggregate: the Dataset has no {dim!r} dimension; dims: {tuple(ds.dims)}."
+        )
     out = {}
     for name, var in ds.data_vars.items():
         if dim not in var.dims:

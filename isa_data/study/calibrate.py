@@ -217,7 +217,10 @@ def calibrate(
         if not todo:
             return
         args = [
-            (params.replace(target_pvr=p), calibration_seed(seed, int(round(p * 10**_PVR_DECIMALS)), r))
+            (
+                params.replace(target_pvr=p),
+                calibration_seed(seed, round(p * 10**_PVR_DECIMALS), r),
+            )
             for p in todo
             for r in range(realizations)
         ]
@@ -245,7 +248,10 @@ def calibrate(
         run([_invert(points, a) for a in missing])
         # A probe that was already measured cannot improve the answer: break ties by
         # probing halfway to the nearest other side of the level.
-        stuck = [a for a in missing if not ok(a) and round(_invert(points, a), _PVR_DECIMALS) in points]
+        stuck = [
+            a for a in missing
+            if not ok(a) and round(_invert(points, a), _PVR_DECIMALS) in points
+        ]
         if stuck:
             run([_bisect(points, a) for a in stuck])
 

@@ -159,7 +159,8 @@ class Study:
         for i, n, d in zip(index, self.shape, self.dims, strict=True):
             if not 0 <= i < n:
                 raise ValueError(
-                    f"study {self.name!r}: index {i} of {d!r} is out of range; allowed 0 to {n - 1}."
+                    f"study {self.name!r}: index {i} of {d!r} is out of range; "
+                    f"allowed 0 to {n - 1}."
                 )
         names = list(self.sweep)
         return Member(index, {n: self.sweep[n][i] for n, i in zip(names, index[:-1], strict=True)})

@@ -27,14 +27,14 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")  # files only; never a display
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import xarray as xr
+from matplotlib.figure import Figure
 
-from ..io import atomic_path  # noqa: E402
-from .archive import aggregate, open_member, open_study, resolve_study  # noqa: E402
-from .definition import AIR_VOIDS, Study, sweep_dim  # noqa: E402
+from ..io import atomic_path
+from .archive import aggregate, open_member, open_study, resolve_study
+from .definition import AIR_VOIDS, Study, sweep_dim
 
 __all__ = ["MissingQuantity", "levels", "write_figures"]
 
@@ -225,7 +225,8 @@ def fig_radial_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
         ok = np.isfinite(mean.values)
         _band(ax, mean[rdim].values[ok], 100 * mean.values[ok], 100 * std.values[ok], c,
               level.label + _measured_av(agg, level))
-    ax.set_xlabel(f"distance from the sample axis ({_units(ds[rdim], 'mm') if rdim in ds else 'mm'})")
+    unit = _units(ds[rdim], "mm") if rdim in ds else "mm"
+    ax.set_xlabel(f"distance from the sample axis ({unit})")
     ax.set_ylabel("air void content of the annulus (%)")
     ax.set_title(f"{study.name}: radial air void profile (mean ± 1 s.d.)", fontsize=9)
     ax.legend(fontsize=7)
@@ -312,7 +313,7 @@ def _weibull_levels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[Level
 
 def fig_weibull_probability(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     """Fig 8: Weibull probability plot of the relative void sizes lambda (realization 0)."""
-    lam, vdim = _void_table(ds, study)
+    lam, _ = _void_table(ds, study)
     _need(agg, "weibull_beta_mean", "weibull_theta_mean")
     lv = _weibull_levels(ds, agg, study)
     fig, ax = plt.subplots(figsize=(6, 4.8))
@@ -342,7 +343,7 @@ def fig_weibull_probability(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Fi
 
 def fig_weibull_cdf(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     """Fig 9: empirical CDF of lambda and the fitted Weibull CDF (band over realizations)."""
-    lam, vdim = _void_table(ds, study)
+    lam, _ = _void_table(ds, study)
     _need(ds, "weibull_beta", "weibull_theta")
     lv = _weibull_levels(ds, agg, study)
     fig, ax = plt.subplots(figsize=(6, 4.5))

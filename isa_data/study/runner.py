@@ -475,7 +475,9 @@ def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., An
 
             with _OnFinish():
                 return list(
-                    dask.compute(*tasks, scheduler=scheduler, num_workers=workers, optimize_graph=False)
+                    dask.compute(
+                        *tasks, scheduler=scheduler, num_workers=workers, optimize_graph=False
+                    )
                 )
 
         return run, None
@@ -488,7 +490,7 @@ def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., An
         futures = [client.submit(fn, *a, pure=False) for a in args]
         position = {f.key: i for i, f in enumerate(futures)}
         out: list[Any] = [None] * len(futures)
-        for fut in as_completed(futures):
+        for fut in as_completed(futures, loop=client.loop):
             res = fut.result()
             out[position[fut.key]] = res
             if on_result is not None:

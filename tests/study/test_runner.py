@@ -1,0 +1,174 @@
+"""Running studies: every scheduler writes the same members; resume, failures, status."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from standin import failing_member, standin_member
+from study_helpers import TINY_FIXED, assert_same_member, tiny_study_text, write_study
+
+from isa_data.cli import main
+from isa_data.io import open_sample
+from isa_data.study import load_study, run_study, study_status
+from isa_data.study.seeds import seed_from_attrs
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _members(study_file: Path, output: Path | None = None) -> dict[str, Path]:
+    s = load_study(study_file, output=output)
+    return {m.name: s.member_path(m) for m in s.members()}
+
+
+def test_threads_processes_and_distributed_write_identical_members(tmp_path: Path) -> None:
+    """The real pipeline (generate + analyse) on three schedulers: bit-identical files."""
+    from dask.distributed import LocalCluster
+
+    path = write_study(tmp_path, tiny_study_text())
+    outs = {k: tmp_path / k for k in ("threads", "processes", "distributed")}
+    r = run_study(load_study(path, output=outs["threads"]), workers=2, progress=False)
+    assert len(r.results) == 4 and not r.failed, r.failed
+    r = run_study(load_study(path, output=outs["processes"]), scheduler="processes",
+                  workers=2, progress=False)
+    assert not r.failed, r.failed
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                      dashboard_address=None) as cluster:
+        r = run_study(load_study(path, output=outs["distributed"]),
+                      scheduler=cluster.scheduler_address, progress=False)
+    assert len(r.results) == 4 and not r.failed, r.failed
+    ref = _members(path, outs["threads"])
+    for key in ("processes", "distributed"):
+        for name, file in _members(path, outs[key]).items():
+            assert_same_member(ref[name], file)
+    # Members differ from one another (the streams are really per member).
+    a, b = (open_sample(ref[n]) for n in ("m-0_r00", "m-0_r01"))
+    assert not np.array_equal(a["void"].values, b["void"].values)
+    # The member records its stream and index.
+    attrs = a.attrs
+    seed = seed_from_attrs(attrs)
+    assert seed.entropy == 11 and seed.spawn_key == (0, 0)
+    assert list(attrs["study_index"]) == [0, 0]
+    assert "particle_x" not in a and "plane_pvr" not in a  # keep_particles = false
+    assert "void" in a  # keep_voxels = true
+
+
+def test_member_command_regenerates_bit_identical(tmp_path: Path, tiny_study: Path) -> None:
+    run_study(tiny_study, progress=False, workers=1)
+    out = tmp_path / "again.nc"
+    # Default threads of the generator here (the run used 1 per worker).
+    assert main(["study", "member", str(tiny_study), "--index", "1,1", "-o", str(out)]) == 0
+    assert_same_member(_members(tiny_study)["m-1_r01"], out)
+    assert main(["study", "member", str(tiny_study), "--index", "1,5", "-o", str(out)]) == 2
+    assert main(["study", "member", str(tiny_study), "--index", "x", "-o", str(out)]) == 2
+
+
+def test_rerun_skips_complete_members(tmp_path: Path) -> None:
+    path = write_study(tmp_path, tiny_study_text())
+    first = run_study(path, member_fn=standin_member, progress=False)
+    assert len(first.results) == 4 and first.skipped == 0
+    stamp = {n: p.stat().st_mtime_ns for n, p in _members(path).items()}
+    again = run_study(path, member_fn=standin_member, progress=False)
+    assert again.results == [] and again.skipped == 4
+    assert stamp == {n: p.stat().st_mtime_ns for n, p in _members(path).items()}
+    st = study_status(path)
+    assert st.complete and len(st.done) == 4
+
+
+def test_failing_member_is_reported_and_the_others_go_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = write_study(tmp_path, tiny_study_text())
+    report = run_study(path, member_fn=failing_member, progress=False, workers=2)
+    assert len(report.failed) == 2  # mu = 0.8 fails, mu = 0.5 is written
+    assert all("deliberate failure" in r.error for r in report.failed)
+    st = study_status(path)
+    assert len(st.done) == 2 and len(st.failed) == 2 and not st.missing
+    assert all(m.index[0] == 1 for m, _ in st.failed)
+    assert "RuntimeError: deliberate failure" in st.summary()
+    record = json.loads(load_study(path).failure_path(st.failed[0][0]).read_text())
+    assert "Traceback" in record["traceback"]
+    assert main(["study", "status", str(path)]) == 0
+    assert "2 failed" in capsys.readouterr().out
+    # A later run with a working pipeline completes them and clears the records.
+    report = run_study(path, member_fn=standin_member, progress=False)
+    assert len(report.results) == 2 and not report.failed
+    st = study_status(path)
+    assert st.complete and not list(load_study(path).members_dir.glob("*.failed.json"))
+
+
+def test_changed_definition_in_the_same_folder_is_refused(tmp_path: Path) -> None:
+    path = write_study(tmp_path, tiny_study_text())
+    run_study(path, member_fn=standin_member, progress=False)
+    path.write_text(tiny_study_text().replace("seed = 11", "seed = 12"))
+    with pytest.raises(ValueError, match=r"different definition.*seed"):
+        run_study(path, member_fn=standin_member, progress=False)
+
+
+def test_unknown_scheduler(tmp_path: Path) -> None:
+    path = write_study(tmp_path, tiny_study_text())
+    with pytest.raises(ValueError, match="scheduler 'gpu'"):
+        run_study(path, scheduler="gpu", progress=False)
+
+
+def _cli(*args: str) -> subprocess.Popen[bytes]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen(
+        [sys.executable, "-W", "ignore", "-m", "isa_data", "study", *args],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )
+
+
+def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path: Path) -> None:
+    """Kill a real CLI run after its first member file, rerun, compare with a clean run."""
+    text = (
+        '[study]\nseed = 3\nrealizations = 6\noutput = "killed"\n'
+        "[fixed]\ndiameter = 30.0\nheight = 10.0\neps = 0.4\ntarget_pvr = 0.4\n"
+        "[sweep]\nmu = [0.6, 0.8]\n"
+    )
+    path = write_study(tmp_path, text)
+    study = load_study(path)
+    proc = _cli("run", str(path), "--workers", "1", "--no-progress")
+    deadline = time.monotonic() + 120
+    while not list(study.members_dir.glob("m-*.nc")):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no member appeared in 120 s"
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = list(study.members_dir.glob("m-*.nc"))
+    assert 0 < len(done) < study.size, "the kill came too late to test a resume"
+    for f in done:  # every visible member file is complete
+        open_sample(f)
+    rerun = _cli("run", str(path), "--workers", "1", "--no-progress")
+    out, err = rerun.communicate(timeout=300)
+    assert rerun.returncode == 0, err.decode()
+    assert f"{len(done)} already done" in out.decode()
+    assert not list(study.members_dir.glob(".*.tmp"))
+    clean = _cli("run", str(path), "--workers", "1", "--no-progress",
+                 "--output", str(tmp_path / "clean"))
+    assert clean.communicate(timeout=300)[0] and clean.returncode == 0
+    resumed, fresh = _members(path), _members(path, tmp_path / "clean")
+    for name in resumed:
+        assert_same_member(resumed[name], fresh[name])
+
+
+def test_cli_run_and_status(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = write_study(
+        tmp_path,
+        f'[study]\nseed = 2\nrealizations = 2\noutput = "o"\n[fixed]\n{TINY_FIXED}'
+        "target_pvr = 0.4\n",
+    )
+    assert main(["study", "status", str(path)]) == 0
+    assert "0 done, 2 missing" in capsys.readouterr().out
+    assert main(["study", "run", str(path), "--no-progress", "--scheduler", "synchronous"]) == 0
+    assert "2 members written" in capsys.readouterr().out
+    assert main(["study", "status", str(path)]) == 0
+    assert "2 done, 0 missing, 0 failed" in capsys.readouterr().out
