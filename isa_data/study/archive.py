@@ -146,7 +146,9 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
     full["realization"] = list(range(study.realizations))
     combined = combined.reindex(full)
     other = [d for d in combined.dims if d not in dims]
-    combined = combined.transpose(*dims, *other)
+    # One chunk along the study dims: analysed quantities are small, and one task per
+    # member and variable would make aggregation slow for large studies.
+    combined = combined.transpose(*dims, *other).chunk({d: -1 for d in dims})
     for name, var in combined.data_vars.items():
         source_var = pieces[0][name] if name in pieces[0] else None
         if source_var is not None:
