@@ -3,7 +3,9 @@
 :func:`open_study` combines every member file into one Dataset with a dimension per
 swept quantity (``air_voids`` is swept on ``air_voids_target``, since the measured
 ``air_voids`` is a data variable) and ``realization``, lazily: each member is opened with
-dask and nothing is read until values are asked for.
+dask. Each member file is read once for its analysed quantities (small; the voxel
+field is never read) and closed at once, so that no file stays open behind the
+Dataset (see :func:`_read_shared` for why).
 
 What is kept: the analysed quantities (scalars such as ``cn_mean``, profiles on ``z`` or
 ``radius``, histograms on ``cn``, per-void tables on ``void``). What is dropped: the voxel
@@ -20,11 +22,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xarray as xr
 
-from ..io import open_sample
+from ..io import NETCDF_LOCK, open_sample
 from ..params import ISAParams
 from .definition import AIR_VOIDS, Study, load_study, study_from_dict, sweep_dim
 
@@ -78,6 +81,20 @@ def _drop_unshared(ds: xr.Dataset) -> xr.Dataset:
     return ds.drop_vars([c for c in ds.coords if c in ds.dims and c not in used])
 
 
+def _read_shared(path: Path) -> tuple[xr.Dataset, dict[str, Any]]:
+    """The analysed quantities of one member file, read, and the file closed.
+
+    Files are not left open lazily: with netCDF-C/HDF5, a member file held open by a
+    lazy Dataset and opened again eagerly (open_member, figures) crashed the process
+    (segmentation fault, reproducible in the figure tests). The analysed quantities are
+    small (the voxel field is never read), and the combined result is dask-backed.
+    """
+    with NETCDF_LOCK, xr.open_dataset(path, engine="netcdf4") as raw:
+        attrs = dict(raw.attrs)
+        ds = _drop_unshared(raw).load()
+    return ds, attrs
+
+
 def open_study(source: Study | str | Path) -> xr.Dataset:
     """Every completed member of a study as one lazy Dataset.
 
@@ -107,9 +124,7 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
         path = study.member_path(m)
         if not path.is_file():
             continue
-        ds = xr.open_dataset(path, engine="netcdf4", chunks={})
-        member_attrs = dict(ds.attrs)
-        ds = _drop_unshared(ds)
+        ds, member_attrs = _read_shared(path)
         for d in ds.dims:  # dims without coordinates (e.g. void) get integer positions
             if d not in ds.coords:
                 ds = ds.assign_coords({d: np.arange(ds.sizes[d])})

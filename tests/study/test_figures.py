@@ -1,0 +1,86 @@
+"""Figures and tables of a study: every one made, labelled, with realizations' spread."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pytest
+from standin import standin_member
+from study_helpers import write_study
+
+from isa_data.cli import main
+from isa_data.study import aggregate, load_study, open_study, run_study
+from isa_data.study import figures as F
+
+TEXT = (
+    '[study]\nseed = 9\nrealizations = 3\noutput = "o"\n'
+    "[fixed]\ndiameter = 12.0\nheight = 4.0\neps = 0.4\n"
+    "[sweep]\ntarget_pvr = [0.2, 0.35, 0.5]\n"
+)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory: pytest.TempPathFactory):
+    path = write_study(tmp_path_factory.mktemp("fig"), TEXT)
+    run_study(path, member_fn=standin_member, progress=False)
+    s = load_study(path)
+    ds = open_study(s)
+    return s, ds.compute(), aggregate(ds).compute()
+
+
+@pytest.mark.parametrize("name", [n for n in F.FIGURES if n != "calibration"])
+def test_each_figure_has_labelled_axes_and_legend(study, name: str) -> None:
+    s, ds, agg = study
+    fig = F.FIGURES[name](ds, agg, s)
+    try:
+        axes = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+        assert axes
+        for ax in axes:
+            if not ax.get_xlabel():  # colorbars
+                continue
+            assert ax.get_ylabel()
+            assert "(" in ax.get_xlabel() or "ln" in ax.get_xlabel()  # units or log axis
+        if name not in ("fig02_slices",):
+            assert any(ax.get_legend() is not None for ax in axes), "no legend"
+    finally:
+        plt.close(fig)
+
+
+def test_profile_band_comes_from_realizations(study) -> None:
+    s, ds, agg = study
+    fig = F.fig_vertical_profile(ds, agg, s)
+    ax = fig.axes[0]
+    assert len(ax.lines) == 3 and len(ax.collections) == 3  # a line and a band per level
+    plt.close(fig)
+
+
+def test_write_figures_and_tables(study, tmp_path: Path) -> None:
+    s, ds, agg = study
+    messages: list[str] = []
+    written = F.write_figures(s, tmp_path, log=messages.append)
+    names = {p.name for p in written}
+    for n in F.FIGURES:
+        if n != "calibration":
+            assert f"{n}.png" in names
+    assert any("calibration" in m for m in messages)  # reported, not silently skipped
+    for p in written:
+        assert p.stat().st_size > (10_000 if p.suffix == ".png" else 100)
+        if p.suffix == ".png":
+            assert p.read_bytes()[:4] == b"\x89PNG"
+    for t in ("table_cn_mean", "table_delta", "table_weibull"):
+        assert f"{t}.csv" in names and f"{t}.md" in names
+    rows = list(csv.DictReader(open(tmp_path / "table_delta.csv")))
+    assert len(rows) == 3
+    dx, dy = float(rows[0]["delta_x"]), float(rows[0]["delta_y"])
+    assert float(rows[0]["rel_diff_x_y_pct"]) == pytest.approx(200 * (dx - dy) / (dx + dy))
+    cn = list(csv.DictReader(open(tmp_path / "table_cn_mean.csv")))
+    assert float(cn[1]["cn_mean"]) == pytest.approx(float(agg["cn_mean_mean"][1]))
+    assert "| target_pvr |" in (tmp_path / "table_weibull.md").read_text()
+
+
+def test_cli_figures(study, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    s, _, _ = study
+    assert main(["study", "figures", str(s.source), "-o", str(tmp_path / "f")]) == 0
+    assert "fig04_vertical_profile.png" in capsys.readouterr().out
