@@ -81,6 +81,23 @@ def _drop_unshared(ds: xr.Dataset) -> xr.Dataset:
     return ds.drop_vars([c for c in ds.coords if c in ds.dims and c not in used])
 
 
+def _check_archive(study: Study) -> None:
+    """Refuse to label an archive with a definition that did not write it."""
+    from .runner import _definition_record
+
+    record = study.output / "study.json"
+    if record.is_file():
+        old = json.loads(record.read_text())
+        new = _definition_record(study)
+        diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+        if diff and diff != ["realizations"]:
+            raise ValueError(
+                f"{study.output} was written by a different definition of study "
+                f"{old.get('name')!r} (changed: {', '.join(diff)}); run the study again "
+                "into a new output folder, or open the folder itself."
+            )
+
+
 def _read_shared(path: Path) -> tuple[xr.Dataset, dict[str, Any]]:
     """The analysed quantities of one member file, read, and the file closed.
 
@@ -118,6 +135,7 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
         If no member is done yet.
     """
     study = resolve_study(source)
+    _check_archive(study)
     pieces = []
     pvr: dict[tuple[int, ...], float] = {}
     for m in study.members():

@@ -154,7 +154,7 @@ def fig_vertical_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figur
     """Fig 4: air voids of each sampling plane against height, per level."""
     _need(agg, "air_voids_profile_mean")
     lv = levels(study)
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    fig, ax = plt.subplots(figsize=(5.5, 6.5))
     for level, c in zip(lv, _colors(len(lv)), strict=True):
         mean = agg["air_voids_profile_mean"].sel(level.select)
         std = agg["air_voids_profile_std"].sel(level.select)
@@ -166,7 +166,7 @@ def fig_vertical_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figur
     ax.set_ylabel("height z (mm)")
     ax.set_title(f"{study.name}: vertical air void profile (mean ± 1 s.d. over realizations)",
                  fontsize=9)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
@@ -244,11 +244,12 @@ def _densest_porous_member(agg: xr.Dataset, study: Study) -> tuple[int, ...]:
 
 
 def fig_void_channels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
-    """Fig 7 (fallback view): the largest face-connected voids of a central sub-volume.
+    """Fig 7 (fallback view): the face-connected voids of a central block, as voxels.
 
-    Used when :func:`isa_data.mesh.render_core` is not available; a 3D scatter of the
-    voxels of the ten largest 6-connected voids, coloured by void, and a side view of
-    the void fraction along y.
+    Used when :func:`isa_data.mesh.render_core` is not available. The block (at most 24
+    grid points each way) is cut from realization 0 of the most porous level; each
+    of its eight largest 6-connected voids has its own colour, smaller ones are grey.
+    Beside it, the void fraction through the block along y shows where channels run.
     """
     import cc3d
 
@@ -258,41 +259,49 @@ def fig_void_channels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
         raise MissingQuantity("the member holds no voxel field (set keep_voxels = true)")
     void = m["void"].values
     nz, ny, nx = void.shape
-    half = min(ny, nx, 60) // 2
-    cy, cx = ny // 2, nx // 2
-    sub = void[: min(nz, 80), cy - half : cy + half, cx - half : cx + half]
+    n = min(24, nz, ny, nx)
+    z0, y0, x0 = (nz - n) // 2, (ny - n) // 2, (nx - n) // 2
+    block = void[z0 : z0 + n, y0 : y0 + n, x0 : x0 + n]
     z, y, x = (m[c].values for c in ("z", "y", "x"))
-    z, y, x = z[: sub.shape[0]], y[cy - half : cy + half], x[cx - half : cx + half]
-    labels = cc3d.connected_components(sub, connectivity=6)
+    dz, dy, dx = (float(np.diff(c[:2])[0]) if c.size > 1 else 1.0 for c in (z, y, x))
+    labels = cc3d.connected_components(block, connectivity=6)
     counts = np.bincount(labels.ravel())
     counts[0] = 0
-    top = np.argsort(counts)[::-1][:10]
-    top = top[counts[top] > 0]
-    fig = plt.figure(figsize=(10, 4.8))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    colors = plt.get_cmap("tab10")
-    rng = np.random.default_rng(0)
+    order = np.argsort(counts)[::-1]
+    top = [int(k) for k in order[:8] if counts[k] > 0]
+    palette = plt.get_cmap("tab10")
+    colors = np.zeros((*block.shape, 4))
+    colors[block] = (0.6, 0.6, 0.6, 0.25)
     for j, lab in enumerate(top):
-        kz, ky, kx = np.nonzero(labels == lab)
-        if kz.size > 4000:  # thin the largest voids so the figure stays light
-            keep = rng.choice(kz.size, 4000, replace=False)
-            kz, ky, kx = kz[keep], ky[keep], kx[keep]
-        ax.scatter(x[kx], y[ky], z[kz], s=2, color=colors(j % 10), alpha=0.6,
-                   label=f"void {j + 1}: {counts[lab]} points")
+        colors[labels == lab] = (*palette(j % 10)[:3], 0.85)
+    fig = plt.figure(figsize=(11, 5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    # voxels() takes (x, y, z) order; edges in mm so the axes carry units.
+    gx = x[x0] - dx / 2 + dx * np.arange(n + 1)
+    gy = y[y0] - dy / 2 + dy * np.arange(n + 1)
+    gz = z[z0] - dz / 2 + dz * np.arange(n + 1)
+    X, Y, Z = np.meshgrid(gx, gy, gz, indexing="ij")
+    ax.voxels(X, Y, Z, block.transpose(2, 1, 0), facecolors=colors.transpose(2, 1, 0, 3),
+              edgecolor=None, linewidth=0)
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color=palette(j % 10), label=f"void {j + 1}: "
+                     f"{counts[lab] * dx * dy * dz:.3g} mm³") for j, lab in enumerate(top)]
+    handles.append(Patch(color=(0.6, 0.6, 0.6), alpha=0.4, label="smaller voids"))
+    ax.legend(handles=handles, fontsize=6, loc="upper left")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
-    ax.set_title("largest face-connected voids of a central block", fontsize=9)
-    ax.legend(fontsize=6, loc="upper left", markerscale=3)
+    ax.set_title(f"face-connected voids of a central {n}³ block", fontsize=9)
     ax2 = fig.add_subplot(1, 2, 2)
-    side = sub.mean(axis=1)
-    im = ax2.imshow(side, origin="lower", cmap="Greys", aspect="auto",
-                    extent=(x[0], x[-1], z[0], z[-1]))
+    side = block.mean(axis=1)
+    im = ax2.imshow(side, origin="lower", cmap="Greys", aspect="equal", vmin=0, vmax=1,
+                    extent=(gx[0], gx[-1], gz[0], gz[-1]))
     fig.colorbar(im, ax=ax2, label="void fraction along y (1)")
     ax2.set_xlabel("x (mm)")
     ax2.set_ylabel("z (mm)")
-    ax2.set_title("side view: void fraction through the block (dark = channels)", fontsize=9)
-    av = float(m["void"].values[m["mask"].values].mean())
+    ax2.set_title("the same block seen along y (dark: void all through)", fontsize=9)
+    av = float(void[m["mask"].values].mean())
     fig.suptitle(f"{study.name}: void channels of member {','.join(map(str, index))} "
                  f"({100 * av:.1f} % air voids)", fontsize=10)
     fig.tight_layout()
@@ -456,7 +465,8 @@ def fig_calibration(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
         y = 100 * np.array(rec["curve_air_voids"])
         s = 100 * np.array(rec["curve_std"])
         ax.errorbar(x, y, yerr=s, fmt="o-", ms=3, color=f"C{j % 10}", capsize=2,
-                    label=f"probes ({rec['realizations']} samples each), set {key[:6]}")
+                    label=f"measured ({rec['realizations']} samples per probe)"
+                    + (f", parameter set {key[:6]}" if len(data) > 1 else ""))
         ax.plot(100 * np.array(rec["target_pvr"]), 100 * np.array(rec["air_voids"]), "x",
                 color="k", ms=8, label="requested levels" if j == 0 else None)
     ax.set_xlabel("target planar void ratio (%)")
@@ -639,7 +649,7 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
             log(f"not written: {name}: {reason}")
             continue
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=150, format="png")
+            fig.savefig(tmp, dpi=150, format="png", bbox_inches="tight")
         plt.close(fig)
         written.append(path)
     ds = ds.compute()

@@ -57,7 +57,7 @@ def test_profile_band_comes_from_realizations(study) -> None:
 
 
 def test_write_figures_and_tables(study, tmp_path: Path) -> None:
-    s, ds, agg = study
+    s, _, agg = study
     messages: list[str] = []
     written = F.write_figures(s, tmp_path, log=messages.append)
     names = {p.name for p in written}
