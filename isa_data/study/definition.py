@@ -265,11 +265,11 @@ def study_from_dict(
     name = study.get("name") or (source.stem if source is not None else "study")
     base = source.parent if source is not None else Path.cwd()
     if output is not None:
-        out = Path(output)
+        out = Path(output).resolve()
     elif "output" in study:
-        out = base / study["output"]
+        out = (base / study["output"]).resolve()
     else:
-        out = base / "runs" / name
+        out = (base / "runs" / name).resolve()
 
     calib = tables["calibration"]
     _check_keys(calib, _CALIBRATION_KEYS, "calibration", fail)

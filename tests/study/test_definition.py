@@ -21,7 +21,7 @@ def test_valid_definition_layout(tmp_path: Path) -> None:
     assert s.dims == ("mu", "air_voids_target", "realization")
     assert s.shape == (2, 3, 3)
     assert s.size == 18
-    assert s.output == tmp_path / "o"  # relative to the TOML file
+    assert s.output == (tmp_path / "o").resolve()  # relative to the TOML file
     members = list(s.members())
     assert len(members) == 18 and members[0].index == (0, 0, 0) and members[-1].index == (1, 2, 2)
     assert members[5].values == {"mu": 0.5, "air_voids": 0.2}
@@ -31,7 +31,7 @@ def test_valid_definition_layout(tmp_path: Path) -> None:
 
 def test_defaults(tmp_path: Path) -> None:
     s = load_study(write_study(tmp_path, f"[study]\nseed = 1\n[fixed]\n{TINY_FIXED}"))
-    assert s.realizations == 15 and s.shape == (15,) and s.output == tmp_path / "runs" / "s"
+    assert s.realizations == 15 and s.shape == (15,) and s.output == (tmp_path / "runs" / "s").resolve()
 
 
 @pytest.mark.parametrize(
