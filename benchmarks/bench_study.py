@@ -53,6 +53,8 @@ def main() -> int:
                     help="realizations per level to run (default: the study's)")
     ap.add_argument("--workers", default="1,2", help="worker counts, e.g. 1,2")
     ap.add_argument("--scheduler", default="threads", help="threads (default) or processes")
+    ap.add_argument("--cache", type=Path, default=None,
+                    help="calibration.json to start from (default: the study's own, if any)")
     ap.add_argument("--skip-loop", action="store_true", help="do not time the plain loop")
     args = ap.parse_args()
     warnings.simplefilter("ignore", RuntimeWarning)
@@ -65,6 +67,11 @@ def main() -> int:
         print(f"study {full.name}: {full.shape[:-1]} levels x {realizations} of "
               f"{full.realizations} realizations ({base.size} of {full.size} members), "
               f"grid {_grid(base)}")
+        cache = args.cache or full.calibration_path
+        if cache.is_file():
+            base.output.mkdir(parents=True)
+            shutil.copy(cache, base.calibration_path)
+            print(f"calibration cache from {cache}")
         t0 = time.perf_counter()
         params, _ = member_params(base)
         t_cal = time.perf_counter() - t0

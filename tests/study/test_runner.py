@@ -172,3 +172,17 @@ def test_cli_run_and_status(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert "2 members written" in capsys.readouterr().out
     assert main(["study", "status", str(path)]) == 0
     assert "2 done, 0 missing, 0 failed" in capsys.readouterr().out
+
+
+def test_same_samples_across_eps_are_one_stack_on_several_grids(tmp_path: Path) -> None:
+    path = write_study(
+        tmp_path,
+        '[study]\nseed = 8\nrealizations = 2\noutput = "o"\nkeep_particles = true\n'
+        'same_samples_across = ["eps"]\n'
+        "[fixed]\ndiameter = 12.0\nheight = 4.0\ntarget_pvr = 0.4\n[sweep]\neps = [0.4, 0.5]\n",
+    )
+    assert not run_study(path, progress=False, workers=1).failed
+    m = {n: open_sample(p) for n, p in _members(path).items()}
+    np.testing.assert_array_equal(m["m-0_r01"]["particle_r"], m["m-1_r01"]["particle_r"])
+    assert m["m-0_r01"].sizes["x"] != m["m-1_r01"].sizes["x"]  # two grids
+    assert not np.array_equal(m["m-0_r00"]["particle_r"][:50], m["m-0_r01"]["particle_r"][:50])
