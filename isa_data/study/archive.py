@@ -13,8 +13,9 @@ field (``void``, ``mask``; members of different ``eps`` have different grids, an
 of voxel fields would not fit in memory anyway; open one member with :func:`open_member`)
 and particle/plane tables. Quantities on a coordinate that differs between members
 (``z`` when ``eps`` or ``height`` is swept) are aligned on the union of coordinates and
-are NaN where a member has no value; per-void tables (``void_lambda``) are padded with
-NaN to the longest. Booleans (``percolates``) become floats 0/1 so that a mean is the
+are NaN where a member has no value. Of the per-void tables only ``void_lambda`` is
+kept, by position along ``void_label`` (labels differ between members), padded with NaN
+to the longest; the others would weigh hundreds of MB in a large study. Booleans (``percolates``) become floats 0/1 so that a mean is the
 fraction of realizations, and missing members are NaN throughout.
 """
 
@@ -68,6 +69,13 @@ def open_member(source: Study | str | Path, index: tuple[int, ...]) -> xr.Datase
     return open_sample(study.member_path(study.member(index)))
 
 
+#: Per-void tables: of these only ``void_lambda`` is kept (the Weibull figures need it);
+#: the others (voxels, volume, extent, touches) of every member of a large study would
+#: take hundreds of MB. :func:`open_member` gives a member's full table.
+_VOID_DIM = "void_label"
+_KEPT_VOID_TABLES = ("void_lambda",)
+
+
 def _drop_unshared(ds: xr.Dataset) -> xr.Dataset:
     drop = [
         n
@@ -75,8 +83,13 @@ def _drop_unshared(ds: xr.Dataset) -> xr.Dataset:
         if set(v.dims) == {"z", "y", "x"}
         or str(n).startswith(("particle_", "plane_"))
         or any(d in ("particle", "plane") for d in v.dims)
+        or (_VOID_DIM in v.dims and n not in _KEPT_VOID_TABLES and n != _VOID_DIM)
     ]
     ds = ds.drop_vars(drop)
+    if _VOID_DIM in ds.dims:
+        # Labels differ from member to member: align per-void tables by position.
+        ds = ds.drop_vars(_VOID_DIM, errors="ignore")
+        ds = ds.assign_coords({_VOID_DIM: np.arange(ds.sizes[_VOID_DIM])})
     used = {d for v in ds.data_vars.values() for d in v.dims}
     return ds.drop_vars([c for c in ds.coords if c in ds.dims and c not in used])
 

@@ -88,7 +88,7 @@ def default_member_fn(
         )
         ds.attrs["isa_analysed"] = 0
         return ds
-    ds = analyse(ds)
+    ds = analyse(ds, threads=threads)
     ds.attrs["isa_analysed"] = 1
     return ds
 

@@ -35,7 +35,9 @@ def standin_member(params: ISAParams, seed: np.random.SeedSequence, threads=None
     ds["delta"] = (("axis",), 1 + 0.01 * rng.random(3))
     ds = ds.assign_coords(axis=["x", "y", "z"])
     n = int(rng.integers(8, 30))
-    ds["void_lambda"] = (("pore",), np.sort(rng.weibull(0.8, n) / 3).clip(1e-4, 1))
+    ds["void_lambda"] = (("void_label",), np.sort(rng.weibull(0.8, n) / 3).clip(1e-4, 1))
+    ds["void_volume"] = (("void_label",), rng.random(n))
+    ds = ds.assign_coords(void_label=2 * np.arange(n) + 1)  # labels, not positions
     ds["weibull_beta"] = ((), 0.8 + 0.05 * rng.random())
     ds["weibull_theta"] = ((), 0.3 + 0.02 * rng.random())
     ds["weibull_ks_pvalue"] = ((), rng.random())

@@ -47,9 +47,11 @@ def test_open_study_dims_coords_and_laziness(done_study: Path) -> None:
     assert ds.sizes["z"] > member.sizes["z"]
     # Ragged per-void tables padded with NaN.
     lam = ds["void_lambda"].sel(mu=0.8, eps=0.4, realization=2).values
-    n = member.sizes["pore"]
+    n = member.sizes["void_label"]
     np.testing.assert_array_equal(lam[:n], member["void_lambda"].values)
     assert np.isnan(lam[n:]).all()
+    assert ds["void_label"].values.tolist() == list(range(ds.sizes["void_label"]))
+    assert "void_volume" not in ds  # only void_lambda of the per-void tables is kept
     assert ds["percolates"].dtype == np.float64
 
 
