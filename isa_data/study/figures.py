@@ -339,7 +339,7 @@ def fig_weibull_probability(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Fi
         bs = float(np.nan_to_num(agg["weibull_beta_std"].sel(level.select)))
         line = np.linspace(np.log(values[0]), np.log(values[-1]), 50)
         ax.plot(line, beta * (line - np.log(theta)), color=c,
-                label=f"{level.label}: β = {beta:.2f} ± {bs:.2f}, θ = {theta:.3g}")
+                label=f"{level.label}: β = {beta:.3f} ± {bs:.1g}, θ = {theta:.3g}")
     ax.set_xlabel("ln λ  (λ = V_void / V_max, 1)")
     ax.set_ylabel("ln(−ln(1 − F))")
     ax.set_title(f"{study.name}: Weibull probability plot (points: realization 0; "
@@ -399,7 +399,7 @@ def _against_air_voids(ds: xr.Dataset, agg: xr.Dataset, study: Study, ax: Any, n
         b, log_a = np.polyfit(np.log(x_all[ok]), np.log(y_all[ok]), 1)
         grid = np.linspace(x_all[ok].min(), x_all[ok].max(), 100)
         ax.plot(grid, np.exp(log_a) * grid**b, "--", color="C3",
-                label=f"power law {np.exp(log_a):.3g} · AV^{b:.2f}")
+                label=f"power law {np.exp(log_a):.3g} · AV^{b:.2f} (AV in %)")
     units = _units(ds[name])
     ax.set_xlabel("air void content (%)")
     ax.set_ylabel(f"{ds[name].attrs.get('long_name', name)}" + (f" ({units})" if units else ""))
