@@ -92,9 +92,9 @@ def main() -> int:
             pipeline = report.compute_seconds
             overhead = 1 - (pipeline / n) / wall
             eff = walls[min(walls)] * min(walls) / (n * wall) if n != min(walls) else 1.0
-            print(f"{n} worker(s) ({args.scheduler}): wall {wall:7.1f} s | generation+analysis {pipeline:7.1f} s "
-                  f"summed | efficiency {100 * eff:5.1f} % | outside gen+analysis "
-                  f"{100 * overhead:5.1f} %")
+            print(f"{n} worker(s) ({args.scheduler}): wall {wall:7.1f} s | "
+                  f"generation+analysis {pipeline:7.1f} s summed | "
+                  f"efficiency {100 * eff:5.1f} % | outside gen+analysis {100 * overhead:5.1f} %")
             if realizations != full.realizations:
                 print(f"    extrapolated to the full study ({full.size} members): "
                       f"{wall * full.realizations / realizations:7.1f} s "
@@ -123,7 +123,7 @@ def main() -> int:
     return 0
 
 
-def _grid(study) -> str:  # noqa: ANN001
+def _grid(study) -> str:
     from isa_data.params import ISAParams
 
     p = {k: v for k, v in study.fixed.items() if k != "air_voids"}

@@ -8,15 +8,16 @@ field is never read) and closed at once, so that no file stays open behind the
 Dataset (see :func:`_read_shared` for why).
 
 What is kept: the analysed quantities (scalars such as ``cn_mean``, profiles on ``z`` or
-``radius``, histograms on ``cn``, per-void tables on ``void``). What is dropped: the voxel
+``radius``, histograms on ``cn``, ``void_lambda`` on ``void_label``). What is dropped: the voxel
 field (``void``, ``mask``; members of different ``eps`` have different grids, and a study
 of voxel fields would not fit in memory anyway; open one member with :func:`open_member`)
 and particle/plane tables. Quantities on a coordinate that differs between members
 (``z`` when ``eps`` or ``height`` is swept) are aligned on the union of coordinates and
 are NaN where a member has no value. Of the per-void tables only ``void_lambda`` is
 kept, by position along ``void_label`` (labels differ between members), padded with NaN
-to the longest; the others would weigh hundreds of MB in a large study. Booleans (``percolates``) become floats 0/1 so that a mean is the
-fraction of realizations, and missing members are NaN throughout.
+to the longest; the others would weigh hundreds of MB in a large study. Booleans
+(``percolates``) become floats 0/1 so that a mean is the fraction of realizations, and
+missing members are NaN throughout.
 """
 
 from __future__ import annotations

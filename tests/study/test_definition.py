@@ -31,7 +31,8 @@ def test_valid_definition_layout(tmp_path: Path) -> None:
 
 def test_defaults(tmp_path: Path) -> None:
     s = load_study(write_study(tmp_path, f"[study]\nseed = 1\n[fixed]\n{TINY_FIXED}"))
-    assert s.realizations == 15 and s.shape == (15,) and s.output == (tmp_path / "runs" / "s").resolve()
+    assert s.realizations == 15 and s.shape == (15,)
+    assert s.output == (tmp_path / "runs" / "s").resolve()
 
 
 @pytest.mark.parametrize(
