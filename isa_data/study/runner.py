@@ -314,6 +314,19 @@ class StudyStatus:
         ]
         for m, err in self.failed:
             lines.append(f"  failed {m.name} (index {','.join(map(str, m.index))}): {err}")
+        if s.calibration_path.is_file():
+            try:
+                records = json.loads(s.calibration_path.read_text()).values()
+            except (OSError, ValueError):
+                records = []
+            for rec in records:
+                pairs = ", ".join(
+                    f"{100 * a:.1f} % -> target_pvr {p:.4f} (measured {100 * m:.2f} %)"
+                    for a, p, m in zip(rec["air_voids"], rec["target_pvr"], rec["achieved"],
+                                       strict=True)
+                )
+                flag = "" if rec.get("converged") else " NOT within tolerance"
+                lines.append(f"  calibration{flag}: {pairs}")
         if self.missing:
             shown = ", ".join(m.name for m in self.missing[:8])
             more = f" and {len(self.missing) - 8} more" if len(self.missing) > 8 else ""
