@@ -14,6 +14,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0+unknown"
 
+from .analysis import analyse
 from .io import SampleFileError, open_sample, save
 from .params import ISAParams
 
@@ -21,6 +22,7 @@ __all__ = [
     "ISAParams",
     "SampleFileError",
     "__version__",
+    "analyse",
     "open_sample",
     "save",
 ]

@@ -1,0 +1,100 @@
+"""Shared plumbing of the analyses: input checks and threads over z slabs.
+
+Every analysis takes the same three things: a boolean ``void`` field, a boolean
+``mask`` of the sample (true where a grid point belongs to the sample) and the grid
+``spacing`` (dz, dy, dx) in mm, which may differ per axis. Nothing here assumes the
+field came from the ISA generator, so CT stacks go through the same code.
+
+Kernels are numba functions compiled with ``nogil=True``; parallelism is plain Python
+threads, each running one kernel call on a contiguous slab of z planes (never numba
+``parallel=True``, whose threading layer aborts when called from several threads).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from itertools import pairwise
+from typing import TypeVar
+
+import numpy as np
+from numba import njit
+
+T = TypeVar("T")
+
+
+def check_field(
+    void: np.ndarray, mask: np.ndarray, spacing: Sequence[float] | None = None
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
+    """Validate a void field, its mask and spacing; return them as kernels want them.
+
+    Returns ``void`` and ``mask`` as uint8 views (no copy) and the spacing as floats.
+    """
+    void = np.asarray(void)
+    mask = np.asarray(mask)
+    if void.dtype != bool or mask.dtype != bool:
+        raise ValueError(
+            f"void and mask must be boolean arrays; got {void.dtype} and {mask.dtype}. "
+            "Threshold a grey-value stack first (e.g. void = image < level)."
+        )
+    if void.ndim != 3 or void.shape != mask.shape:
+        raise ValueError(
+            f"void and mask must be 3-d arrays (z, y, x) of one shape; "
+            f"got {void.shape} and {mask.shape}."
+        )
+    if spacing is None:
+        spacing = (1.0, 1.0, 1.0)
+    sp = tuple(float(s) for s in spacing)
+    if len(sp) != 3 or not all(np.isfinite(s) and s > 0 for s in sp):
+        raise ValueError(
+            f"spacing must be three positive grid steps (dz, dy, dx) in mm; got {spacing!r}."
+        )
+    void = np.ascontiguousarray(void).view(np.uint8)
+    mask = np.ascontiguousarray(mask).view(np.uint8)
+    return void, mask, (sp[0], sp[1], sp[2])
+
+
+def n_threads(threads: int | None) -> int:
+    """Number of worker threads: ``threads`` if given, else the usable CPU count."""
+    if threads is None:
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # pragma: no cover - not Linux
+            return max(1, os.cpu_count() or 1)
+    if threads < 1:
+        raise ValueError(f"threads = {threads} must be at least 1.")
+    return int(threads)
+
+
+def slabs(nz: int, threads: int) -> list[tuple[int, int]]:
+    """Split z planes 0..nz into at most ``threads`` contiguous, near-equal slabs."""
+    k = max(1, min(threads, nz))
+    edges = np.linspace(0, nz, k + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in pairwise(edges) if b > a]
+
+
+def over_slabs(fn: Callable[[int, int], T], nz: int, threads: int | None) -> list[T]:
+    """Run ``fn(z0, z1)`` on every slab, in threads when more than one; results in order."""
+    parts = slabs(nz, n_threads(threads))
+    if len(parts) == 1:
+        return [fn(*parts[0])]
+    with ThreadPoolExecutor(max_workers=len(parts)) as pool:
+        return list(pool.map(lambda p: fn(*p), parts))
+
+
+@njit(nogil=True, cache=True)
+def _void_outside_mask(void, mask):  # pragma: no cover - compiled
+    flat_v = void.ravel()
+    flat_m = mask.ravel()
+    for i in range(flat_v.size):
+        if flat_v[i] and not flat_m[i]:
+            return True
+    return False
+
+
+def void_in_mask(void: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``void & mask`` as bool, copying only if some void point lies outside the mask."""
+    if _void_outside_mask(void.view(np.uint8), mask.view(np.uint8)):
+        return void.view(bool) & mask.view(bool)
+    return void.view(bool)

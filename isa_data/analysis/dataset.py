@@ -1,0 +1,228 @@
+"""The labelled layer: run every analysis on a sample Dataset and add the results.
+
+Names, units and long names come from :data:`isa_data.schema.VARIABLES`; the options
+an analysis ran with are stored in the attributes of its results and, all together,
+in the Dataset attribute ``analysis_options`` (JSON).
+"""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import xarray as xr
+
+from .. import schema
+from .coordination import coordination, delta_anisotropy, directional_connections
+from .distance import matter_distance
+from .lattice import lattice_counts
+from .porosity import air_voids, air_voids_profile, radial_air_voids
+from .surface import surface_from_counts
+from .voids import label_voids, void_table
+from .weibull import fit_weibull
+
+__all__ = ["ANALYSIS_VARIABLES", "analyse"]
+
+#: Every name :func:`analyse` adds (data variables and new coordinates).
+ANALYSIS_VARIABLES: tuple[str, ...] = (
+    "air_voids",
+    "air_voids_profile",
+    "radius",
+    "radial_air_voids",
+    "radial_air_voids_mean",
+    "cn",
+    "cn_histogram",
+    "cn_mean",
+    "axis",
+    "delta",
+    "anisotropy",
+    "delta_anisotropy",
+    "void_label",
+    "void_voxels",
+    "void_volume",
+    "void_lambda",
+    "void_extent",
+    "void_touches_top",
+    "void_touches_bottom",
+    "void_touches_side",
+    "void_count",
+    "weibull_beta",
+    "weibull_theta",
+    "weibull_ks_statistic",
+    "weibull_ks_pvalue",
+    "percolates",
+    "effective_air_voids",
+    "effective_air_voids_profile",
+    "surface_area",
+    "specific_surface",
+    "surface_per_void_volume",
+    "matter_distance",
+    "matter_distance_mean",
+    "matter_distance_max",
+    "matter_distance_histogram",
+)
+
+
+def analyse(
+    ds: xr.Dataset,
+    *,
+    connectivity: int = 26,
+    radial_bin_mm: float = 2.0,
+    distance_bin_mm: float | None = None,
+    min_void_voxels: int = 1,
+    threads: int | None = None,
+) -> xr.Dataset:
+    """Analyse a sample's void structure; return the Dataset with every result added.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        An isa-data sample: boolean ``void`` and ``mask`` on (z, y, x), evenly spaced
+        coordinates in mm (generated, or a CT import).
+    connectivity : {26, 18, 6}
+        Neighbourhood of the coordination numbers (default 26, the paper's). Voids are
+        always 6-connected, as in the paper.
+    radial_bin_mm : float
+        Annulus width of the radial profile, mm (default 2).
+    distance_bin_mm : float, optional
+        Bin width of the matter-distance histogram, mm (default: the largest grid step).
+    min_void_voxels : int
+        Voids with fewer points are left out of the per-void table and the Weibull fit
+        (default 1: keep all, as the paper).
+    threads : int, optional
+        Worker threads (default: all usable CPUs).
+
+    Returns
+    -------
+    xarray.Dataset
+        A shallow copy of ``ds`` with the variables of :data:`ANALYSIS_VARIABLES`
+        (values already present under these names, e.g. the generator's ``air_voids``,
+        are replaced by the measured ones). The radial profile is taken about the
+        centroid of the mask (x = y = 0 for a generated disc); its position is in the
+        attributes ``axis_y`` and ``axis_x`` (mm) of ``radial_air_voids``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from isa_data.schema import voxel_dataset
+    >>> c = np.arange(8) * 0.5
+    >>> void = np.zeros((8, 8, 8), bool); void[2:6, 2:6, 2:6] = True
+    >>> out = analyse(voxel_dataset(void, np.ones_like(void), z=c, y=c, x=c))
+    >>> float(out.air_voids), int(out.void_count), float(out.delta.sel(axis="z"))
+    (0.125, 1, 0.75)
+    """
+    schema.require_voxel_field(ds)
+    spacing = schema.spacing(ds)
+    void = np.ascontiguousarray(ds["void"].values)
+    mask = np.ascontiguousarray(ds["mask"].values)
+    if void.dtype != bool or mask.dtype != bool:
+        raise ValueError(
+            f"'void' and 'mask' must be boolean; got {void.dtype} and {mask.dtype}. "
+            "Open samples with isa_data.open_sample, which restores them."
+        )
+
+    # The distance transform (C++, releases the GIL) runs beside the numba passes.
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        distance_job = pool.submit(
+            matter_distance, void, mask, spacing, bin_width=distance_bin_mm, threads=1
+        )
+        counts = lattice_counts(void, mask, connectivity=connectivity, threads=threads)
+        labels, n = label_voids(void, mask)
+        table = void_table(labels, n, mask, spacing, min_voxels=min_void_voxels, threads=threads)
+        del labels
+        radial = radial_air_voids(void, mask, spacing, bin_width=radial_bin_mm, threads=threads)
+        dist = distance_job.result()
+
+    coord = coordination(void, mask, connectivity=connectivity, counts=counts)
+    delta = directional_connections(void, mask, counts=counts)
+    surf = surface_from_counts(counts, spacing)
+    weib = fit_weibull(table.lam)
+
+    y0, x0 = float(ds["y"].values[0]), float(ds["x"].values[0])
+    axis_y = y0 + radial.centre[0] * spacing[1]
+    axis_x = x0 + radial.centre[1] * spacing[2]
+    options = {
+        "connectivity": int(connectivity),
+        "void_connectivity": 6,
+        "radial_bin_mm": float(radial_bin_mm),
+        "distance_bin_mm": float(dist.bin_width),
+        "min_void_voxels": int(min_void_voxels),
+        "surface_method": "Crofton intersection counting, 13 lattice directions",
+    }
+    void_attrs = {"connectivity": 6, "min_void_voxels": int(min_void_voxels)}
+    edges = dist.bin_edges
+    new = xr.Dataset(
+        {
+            "air_voids": ((), air_voids(void, mask, counts=counts)),
+            "air_voids_profile": (("z",), air_voids_profile(void, mask, counts=counts)),
+            "radial_air_voids": (
+                ("z", "radius"),
+                radial.per_plane,
+                {"bin_width_mm": radial.bin_width, "axis_y": axis_y, "axis_x": axis_x},
+            ),
+            "radial_air_voids_mean": (
+                ("radius",),
+                radial.mean,
+                {"bin_width_mm": radial.bin_width, "axis_y": axis_y, "axis_x": axis_x},
+            ),
+            "cn_histogram": (("cn",), coord.histogram, {"connectivity": int(connectivity)}),
+            "cn_mean": ((), coord.mean, {"connectivity": int(connectivity)}),
+            "delta": (("axis",), delta),
+            "delta_anisotropy": (("anisotropy",), delta_anisotropy(delta)),
+            "void_voxels": (("void_label",), table.voxels, void_attrs),
+            "void_volume": (("void_label",), table.volume, void_attrs),
+            "void_lambda": (("void_label",), table.lam, void_attrs),
+            "void_extent": (("void_label", "axis"), table.extent, void_attrs),
+            "void_touches_top": (("void_label",), table.touches_top, void_attrs),
+            "void_touches_bottom": (("void_label",), table.touches_bottom, void_attrs),
+            "void_touches_side": (("void_label",), table.touches_side, void_attrs),
+            "void_count": ((), table.count, {**void_attrs, "count_all_sizes": table.total_count}),
+            "weibull_beta": ((), weib.beta, void_attrs),
+            "weibull_theta": ((), weib.theta, void_attrs),
+            "weibull_ks_statistic": ((), weib.ks_statistic, void_attrs),
+            "weibull_ks_pvalue": ((), weib.ks_pvalue, void_attrs),
+            "percolates": ((), table.percolates, {"connectivity": 6}),
+            "effective_air_voids": ((), table.effective_air_voids, {"connectivity": 6}),
+            "effective_air_voids_profile": (
+                ("z",),
+                table.effective_profile,
+                {"connectivity": 6},
+            ),
+            "surface_area": ((), surf.area, {"method": options["surface_method"]}),
+            "specific_surface": (
+                (),
+                surf.specific_surface,
+                {"window_volume_mm3": surf.window_volume},
+            ),
+            "surface_per_void_volume": (
+                (),
+                surf.surface_per_void_volume,
+                {"void_volume_mm3": surf.void_volume},
+            ),
+            "matter_distance_mean": ((), dist.mean),
+            "matter_distance_max": ((), dist.max),
+            "matter_distance_histogram": (
+                ("matter_distance",),
+                dist.histogram,
+                {"bin_width_mm": dist.bin_width},
+            ),
+        },
+        coords={
+            "radius": ("radius", radial.radius),
+            "cn": ("cn", np.arange(27)),
+            "axis": ("axis", np.array(["x", "y", "z"])),
+            "anisotropy": ("anisotropy", np.array(["x_y", "z_xy"])),
+            "void_label": ("void_label", table.label),
+            "matter_distance": ("matter_distance", 0.5 * (edges[:-1] + edges[1:])),
+        },
+    )
+    out = ds.copy(deep=False)
+    out = out.drop_vars([v for v in ANALYSIS_VARIABLES if v in out.variables])
+    out = out.assign_coords(new.coords).assign(new.data_vars)
+    out.attrs = dict(ds.attrs)
+    out.attrs["analysis_options"] = json.dumps(options)
+    for name in ANALYSIS_VARIABLES:
+        out[name].attrs.pop("units", None)
+        out[name].attrs.pop("long_name", None)
+    return schema.annotate(out)

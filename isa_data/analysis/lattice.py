@@ -1,0 +1,239 @@
+"""One pass over the lattice: every neighbour count the local measures need.
+
+Coordination numbers, directional connections and the intersection counts of the
+surface estimator all look at a point and its lattice neighbours. Doing them in one
+pass of one numba kernel reads the field once, which matters at 10^9 points.
+
+Conventions (shared by every measure built on these counts):
+
+* A point counts only inside the mask. Neighbours outside the field or outside the
+  mask count as non-void **and** as not being part of the sample: a void point on the
+  mask border is not given an interface with the air around a core, and the outer
+  boundary of the sample is not void surface.
+* The 13 "forward" lattice directions ``(dz, dy, dx)`` below, together with their
+  opposites, are the 26 neighbour offsets. Each unordered pair of neighbouring points
+  is visited once, from its first point along a forward direction.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ._common import check_field, over_slabs
+
+__all__ = ["FORWARD_DIRECTIONS", "LatticeCounts", "lattice_counts", "neighbour_offsets"]
+
+#: The 13 lattice directions (dz, dy, dx) with a positive first non-zero component.
+FORWARD_DIRECTIONS = np.array(
+    [
+        (dz, dy, dx)
+        for dz in (-1, 0, 1)
+        for dy in (-1, 0, 1)
+        for dx in (-1, 0, 1)
+        if (dz, dy, dx) > (0, 0, 0)
+    ],
+    dtype=np.int64,
+)
+#: Index in FORWARD_DIRECTIONS of the axis directions x, y, z.
+AXIS_INDEX = {
+    "x": int(np.flatnonzero((FORWARD_DIRECTIONS == (0, 0, 1)).all(axis=1))[0]),
+    "y": int(np.flatnonzero((FORWARD_DIRECTIONS == (0, 1, 0)).all(axis=1))[0]),
+    "z": int(np.flatnonzero((FORWARD_DIRECTIONS == (1, 0, 0)).all(axis=1))[0]),
+}
+
+
+def neighbour_offsets(connectivity: int) -> np.ndarray:
+    """The neighbour offsets (dz, dy, dx) of 6-, 18- or 26-connectivity, shape (n, 3).
+
+    6: faces; 18: faces and edges; 26: faces, edges and corners.
+    """
+    if connectivity not in (6, 18, 26):
+        raise ValueError(
+            f"connectivity = {connectivity!r} is not a 3-d lattice connectivity; "
+            "use 6 (faces), 18 (faces, edges) or 26 (faces, edges, corners; the paper's)."
+        )
+    full = np.concatenate([FORWARD_DIRECTIONS, -FORWARD_DIRECTIONS])
+    order = np.abs(full).sum(axis=1)
+    limit = {6: 1, 18: 2, 26: 3}[connectivity]
+    return np.ascontiguousarray(full[order <= limit])
+
+
+class LatticeCounts(NamedTuple):
+    """Raw neighbour counts of a void field inside its mask.
+
+    Attributes
+    ----------
+    cn_counts : ndarray, int64, shape (27,)
+        Number of void points with coordination number 0..26.
+    pairs : ndarray, int64, shape (13,)
+        Void-void neighbour pairs along each of ``FORWARD_DIRECTIONS``.
+    interfaces : ndarray, int64, shape (13,)
+        Void-matter neighbour pairs (both points in the mask) along each direction.
+    void_per_z, mask_per_z : ndarray, int64, shape (nz,)
+        Void points and sample points of each z plane.
+    connectivity : int
+        Connectivity the coordination numbers were counted with.
+    """
+
+    cn_counts: np.ndarray
+    pairs: np.ndarray
+    interfaces: np.ndarray
+    void_per_z: np.ndarray
+    mask_per_z: np.ndarray
+    connectivity: int
+
+
+@njit(nogil=True, cache=True, inline="always")
+def _row_pairs(vp, mp, vq, mq, cp, cq, sbuf, dx, cf):  # pragma: no cover - compiled
+    # Pairs (row p at x, row q at x + dx). The rows are first sliced so that both are
+    # indexed by the same loop counter from 0: branch-free, non-negative indices and
+    # no aliasing let LLVM vectorise the loops (counters are updated in separate loops).
+    nx = vp.shape[0]
+    xa = 1 if dx < 0 else 0
+    xb = nx - 1 if dx > 0 else nx
+    n = xb - xa
+    vp = vp[xa:xb]
+    mp = mp[xa:xb]
+    vq = vq[xa + dx : xb + dx]
+    mq = mq[xa + dx : xb + dx]
+    d = 0
+    s_tot = 0
+    for x in range(n):
+        a = vp[x] & mp[x]
+        b = vq[x] & mq[x]
+        d += np.int64(mp[x] & mq[x] & (a ^ b))
+        s = a & b
+        s_tot += np.int64(s)
+        sbuf[x] = s
+    if cf and s_tot:
+        cp = cp[xa:xb]
+        cq = cq[xa + dx : xb + dx]
+        for x in range(n):
+            cp[x] += sbuf[x]
+        for x in range(n):
+            cq[x] += sbuf[x]
+    return d, s_tot
+
+
+@njit(nogil=True, cache=True)
+def _lattice_slab(
+    void, mask, z0, z1, forward, conn, cn, pairs, diffs, void_z, mask_z
+):  # pragma: no cover - compiled
+    # Coordination numbers are accumulated from the pairs into two rolling planes of
+    # counters (plane z and z + 1), so each pair is read once, not twice.
+    nz, ny, nx = void.shape
+    nf = forward.shape[0]
+    cur = np.zeros((ny, nx), np.uint8)
+    nxt = np.zeros((ny, nx), np.uint8)
+    scratch = np.zeros(nx, np.uint8)
+    sbuf = np.zeros(nx, np.uint8)
+    if z0 > 0:
+        # Pairs from plane z0 - 1 into z0 belong to the previous slab's totals but
+        # still add to the coordination numbers of plane z0.
+        z = z0 - 1
+        for y in range(ny):
+            for i in range(nf):
+                if forward[i, 0] != 1:
+                    continue
+                yy = y + forward[i, 1]
+                if yy < 0 or yy >= ny:
+                    continue
+                _row_pairs(
+                    void[z, y],
+                    mask[z, y],
+                    void[z + 1, yy],
+                    mask[z + 1, yy],
+                    scratch,
+                    cur[yy],
+                    sbuf,
+                    forward[i, 2],
+                    conn[i],
+                )
+    for z in range(z0, z1):
+        for y in range(ny):
+            for i in range(nf):
+                zz = z + forward[i, 0]
+                yy = y + forward[i, 1]
+                if zz >= nz or yy < 0 or yy >= ny:
+                    continue
+                cq = cur[yy] if zz == z else nxt[yy]
+                d, s = _row_pairs(
+                    void[z, y],
+                    mask[z, y],
+                    void[zz, yy],
+                    mask[zz, yy],
+                    cur[y],
+                    cq,
+                    sbuf,
+                    forward[i, 2],
+                    conn[i],
+                )
+                diffs[i] += d
+                pairs[i] += s
+        nv = 0
+        nm = 0
+        for y in range(ny):
+            for x in range(nx):
+                m = mask[z, y, x]
+                nm += m
+                if void[z, y, x] & m:
+                    nv += 1
+                    cn[cur[y, x]] += 1
+        void_z[z] += nv
+        mask_z[z] += nm
+        cur, nxt = nxt, cur
+        nxt[:, :] = 0
+
+
+def lattice_counts(
+    void: np.ndarray,
+    mask: np.ndarray,
+    *,
+    connectivity: int = 26,
+    threads: int | None = None,
+) -> LatticeCounts:
+    """Count coordination numbers, void pairs and void-matter pairs in one pass.
+
+    Parameters
+    ----------
+    void, mask : ndarray of bool, shape (nz, ny, nx)
+        Void field and sample mask. Void points outside the mask are ignored.
+    connectivity : {6, 18, 26}
+        Neighbourhood of the coordination numbers (26, the paper's, by default).
+    threads : int, optional
+        Worker threads over z slabs (default: all usable CPUs).
+
+    Returns
+    -------
+    LatticeCounts
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> void = np.zeros((4, 4, 4), bool); void[1:3, 1:3, 1:3] = True
+    >>> c = lattice_counts(void, np.ones_like(void))
+    >>> int(c.cn_counts[7]), int(c.pairs[AXIS_INDEX["x"]])
+    (8, 4)
+    """
+    v, m, _ = check_field(void, mask)
+    neigh = neighbour_offsets(connectivity)
+    conn = np.array(
+        [int((neigh == d).all(axis=1).any()) for d in FORWARD_DIRECTIONS], dtype=np.uint8
+    )
+    nz = v.shape[0]
+
+    def run(z0: int, z1: int) -> tuple[np.ndarray, ...]:
+        cn = np.zeros(27, np.int64)
+        pairs = np.zeros(13, np.int64)
+        diffs = np.zeros(13, np.int64)
+        vz = np.zeros(nz, np.int64)
+        mz = np.zeros(nz, np.int64)
+        _lattice_slab(v, m, z0, z1, FORWARD_DIRECTIONS, conn, cn, pairs, diffs, vz, mz)
+        return cn, pairs, diffs, vz, mz
+
+    parts = over_slabs(run, nz, threads)
+    cn, pairs, diffs, vz, mz = (sum(p[k] for p in parts) for k in range(5))
+    return LatticeCounts(cn, pairs, diffs, vz, mz, connectivity)

@@ -1,0 +1,255 @@
+"""Void reconstruction: 6-connected voids, their sizes, extents, contacts and percolation.
+
+Two void points belong to the same void only if they share a face (6-connectivity), as
+in the ISA papers. Decisions, for any field (virtual or CT):
+
+* Only void points inside the mask are labelled.
+* "Top" and "bottom" are the highest and lowest z planes that hold sample points. A
+  void touches the top (bottom) if it has a point in that plane.
+* A void touches the side if one of its points has a lateral face neighbour (along y
+  or x) outside the mask or outside the field: for a disc, it reaches the mantle.
+* A void percolates if it touches both top and bottom; ``effective_air_voids`` is the
+  content of such voids (their points / sample points), per sample and per z plane.
+* ``min_voxels`` drops voids smaller than that many points from the per-void table
+  and from the Weibull fit (default 1: keep all, as the paper); percolation always
+  uses every void.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import cc3d
+import numpy as np
+from numba import njit
+
+from ._common import check_field, over_slabs, void_in_mask
+
+__all__ = ["Voids", "label_voids", "void_table", "voids"]
+
+
+def label_voids(void: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """Label the 6-connected voids inside the mask.
+
+    Returns the label field (uint32, 0 = not void, voids 1..n in raster order of their
+    first point) and n.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> void = np.zeros((1, 3, 3), bool); void[0, 0, 0] = void[0, 1, 1] = True
+    >>> label_voids(void, np.ones_like(void))[1]   # corner contact does not connect
+    2
+    """
+    check_field(void, mask)
+    v = void_in_mask(np.asarray(void), np.asarray(mask))
+    labels, n = cc3d.connected_components(
+        np.ascontiguousarray(v), connectivity=6, return_N=True, out_dtype=np.uint32
+    )
+    return labels, int(n)
+
+
+@njit(nogil=True, cache=True)
+def _void_slab(labels, mask, z0, z1, perc, count, lo, hi, side, perc_z, mask_z):  # pragma: no cover
+    _, ny, nx = labels.shape
+    for z in range(z0, z1):
+        pz = 0
+        mz = 0
+        for y in range(ny):
+            for x in range(nx):
+                mz += mask[z, y, x]
+                lab = labels[z, y, x]
+                if lab == 0:
+                    continue
+                count[lab] += 1
+                if z < lo[lab, 0]:
+                    lo[lab, 0] = z
+                if z > hi[lab, 0]:
+                    hi[lab, 0] = z
+                if y < lo[lab, 1]:
+                    lo[lab, 1] = y
+                if y > hi[lab, 1]:
+                    hi[lab, 1] = y
+                if x < lo[lab, 2]:
+                    lo[lab, 2] = x
+                if x > hi[lab, 2]:
+                    hi[lab, 2] = x
+                if perc[lab]:
+                    pz += 1
+                if side[lab] == 0:
+                    if (
+                        y == 0
+                        or y == ny - 1
+                        or x == 0
+                        or x == nx - 1
+                        or mask[z, y - 1, x] == 0
+                        or mask[z, y + 1, x] == 0
+                        or mask[z, y, x - 1] == 0
+                        or mask[z, y, x + 1] == 0
+                    ):
+                        side[lab] = 1
+        perc_z[z] = pz
+        mask_z[z] = mz
+
+
+class Voids(NamedTuple):
+    """The voids of a sample and its percolation.
+
+    Per-void arrays (length n_kept, voids ordered by label) and sample-level values.
+
+    Attributes
+    ----------
+    label : ndarray of int64
+        Label of each kept void in the label field.
+    voxels : ndarray of int64
+        Points of each void.
+    volume : ndarray of float
+        Volume, mm^3 (points times voxel volume).
+    lam : ndarray of float
+        lambda = V / V_max (V_max: the largest kept void).
+    extent : ndarray of float, shape (n_kept, 3)
+        Bounding-box size along x, y, z in mm (points spanned times spacing).
+    touches_top, touches_bottom, touches_side : ndarray of bool
+    count : int
+        Number of kept voids.
+    total_count : int
+        Number of voids before ``min_voxels``.
+    percolates : bool
+        Some void connects top and bottom.
+    effective_air_voids : float
+        Points of percolating voids / sample points.
+    effective_profile : ndarray, shape (nz,)
+        The same per z plane (NaN on planes without sample points).
+    min_voxels : int
+    """
+
+    label: np.ndarray
+    voxels: np.ndarray
+    volume: np.ndarray
+    lam: np.ndarray
+    extent: np.ndarray
+    touches_top: np.ndarray
+    touches_bottom: np.ndarray
+    touches_side: np.ndarray
+    count: int
+    total_count: int
+    percolates: bool
+    effective_air_voids: float
+    effective_profile: np.ndarray
+    min_voxels: int
+
+
+def void_table(
+    labels: np.ndarray,
+    n: int,
+    mask: np.ndarray,
+    spacing: Sequence[float] = (1.0, 1.0, 1.0),
+    *,
+    min_voxels: int = 1,
+    threads: int | None = None,
+) -> Voids:
+    """Per-void properties and percolation from a label field (see :func:`label_voids`).
+
+    Parameters
+    ----------
+    labels : ndarray of unsigned int, shape (nz, ny, nx)
+        0 = not void, 1..n = voids.
+    n : int
+        Number of labels.
+    mask : ndarray of bool
+        The sample mask the labels were made in.
+    spacing : (dz, dy, dx)
+        Grid steps, mm.
+    min_voxels : int
+        Keep only voids with at least this many points in the table (default 1: all).
+    threads : int, optional
+        Worker threads over z slabs.
+    """
+    _, m, (dz, dy, dx) = check_field(mask, mask, spacing)
+    labels = np.ascontiguousarray(labels)
+    if labels.shape != m.shape or labels.dtype.kind != "u":
+        raise ValueError(
+            f"labels must be an unsigned integer field of the mask's shape {m.shape}; "
+            f"got {labels.dtype} {labels.shape}."
+        )
+    if int(min_voxels) < 1:
+        raise ValueError(f"min_voxels = {min_voxels} must be at least 1 (1 keeps all voids).")
+    nz = m.shape[0]
+    planes = np.flatnonzero(m.reshape(nz, -1).any(axis=1)) if nz else np.array([], int)
+    perc = np.zeros(n + 1, np.uint8)
+    if planes.size:
+        top = np.unique(labels[planes[-1]])
+        bottom = np.unique(labels[planes[0]])
+        top, bottom = top[top > 0], bottom[bottom > 0]
+        perc[np.intersect1d(top, bottom)] = 1
+    else:
+        top = bottom = np.array([], labels.dtype)
+    perc_z = np.zeros(nz, np.int64)
+    mask_z = np.zeros(nz, np.int64)
+    big = np.iinfo(np.int64).max
+
+    def run(z0: int, z1: int) -> tuple[np.ndarray, ...]:
+        count = np.zeros(n + 1, np.int64)
+        lo = np.full((n + 1, 3), big, np.int64)
+        hi = np.full((n + 1, 3), -1, np.int64)
+        side = np.zeros(n + 1, np.uint8)
+        _void_slab(labels, m, z0, z1, perc, count, lo, hi, side, perc_z, mask_z)
+        return count, lo, hi, side
+
+    parts = over_slabs(run, nz, threads)
+    count = np.sum([p[0] for p in parts], axis=0)
+    lo = np.min([p[1] for p in parts], axis=0)
+    hi = np.max([p[2] for p in parts], axis=0)
+    side = np.max([p[3] for p in parts], axis=0).astype(bool)
+
+    keep = np.flatnonzero(count >= int(min_voxels))
+    keep = keep[keep > 0]
+    voxels = count[keep]
+    vmax = voxels.max() if voxels.size else 0
+    extent = ((hi[keep] - lo[keep] + 1) * np.array([dz, dy, dx]))[:, ::-1]  # z,y,x -> x,y,z
+    total = mask_z.sum()
+    perc_points = perc_z.sum()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        profile = np.where(mask_z > 0, perc_z / np.maximum(mask_z, 1), np.nan)
+    return Voids(
+        label=keep.astype(np.int64),
+        voxels=voxels.astype(np.int64),
+        volume=voxels * (dz * dy * dx),
+        lam=voxels / vmax if vmax else voxels.astype(np.float64),
+        extent=np.ascontiguousarray(extent, dtype=np.float64),
+        touches_top=np.isin(keep, top),
+        touches_bottom=np.isin(keep, bottom),
+        touches_side=side[keep],
+        count=int(keep.size),
+        total_count=int(n),
+        percolates=bool(perc.any()),
+        effective_air_voids=float(perc_points / total) if total else float("nan"),
+        effective_profile=profile,
+        min_voxels=int(min_voxels),
+    )
+
+
+def voids(
+    void: np.ndarray,
+    mask: np.ndarray,
+    spacing: Sequence[float] = (1.0, 1.0, 1.0),
+    *,
+    min_voxels: int = 1,
+    threads: int | None = None,
+) -> Voids:
+    """Label the 6-connected voids and measure them (see :func:`void_table`).
+
+    Examples
+    --------
+    A vertical channel through the sample percolates; a small pore does not.
+
+    >>> import numpy as np
+    >>> void = np.zeros((5, 6, 6), bool)
+    >>> void[:, 1, 1] = True; void[2, 3:5, 3:5] = True
+    >>> v = voids(void, np.ones_like(void), (0.5, 1.0, 1.0))
+    >>> v.count, v.voxels.tolist(), v.percolates, v.touches_side.tolist()
+    (2, [5, 4], True, [False, False])
+    """
+    labels, n = label_voids(void, mask)
+    return void_table(labels, n, mask, spacing, min_voxels=min_voxels, threads=threads)
