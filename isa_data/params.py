@@ -168,7 +168,7 @@ class ISAParams:
         if _grid_count(self.height, self.dz_mm) < 1:
             raise ValueError(
                 f"ISAParams: dz = {self.dz_mm} mm leaves no sampling plane in a height of "
-                f"{self.height} mm; allowed dz < {self.height / 2} mm."
+                f"{self.height} mm; allowed dz < {self.height} mm."
             )
 
     # ------------------------------------------------------------------ derived values
@@ -370,7 +370,9 @@ def _as_count(name: str, value: Any) -> int:
 
 def _as_schedule(rows: Any) -> tuple[tuple[float, int], ...]:
     try:
-        out = tuple((_as_float("schedule bound", b), _as_count("schedule seeds", n)) for b, n in rows)
+        out = tuple(
+            (_as_float("schedule bound", b), _as_count("schedule seeds", n)) for b, n in rows
+        )
     except (TypeError, ValueError) as exc:
         raise ValueError(
             f"ISAParams: schedule = {rows!r} is not valid ({exc}); give rows "
