@@ -148,7 +148,7 @@ def analyse(
         "radial_bin_mm": float(radial_bin_mm),
         "distance_bin_mm": float(dist.bin_width),
         "min_void_voxels": int(min_void_voxels),
-        "surface_method": "Crofton intersection counting, 13 lattice directions",
+        "surface_method": "Crofton intersection counting, 49 lattice directions",
     }
     void_attrs = {"connectivity": 6, "min_void_voxels": int(min_void_voxels)}
     edges = dist.bin_edges

@@ -17,6 +17,7 @@ Conventions (shared by every measure built on these counts):
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -24,7 +25,13 @@ from numba import njit
 
 from ._common import check_field, over_slabs
 
-__all__ = ["FORWARD_DIRECTIONS", "LatticeCounts", "lattice_counts", "neighbour_offsets"]
+__all__ = [
+    "FAR_DIRECTIONS",
+    "FORWARD_DIRECTIONS",
+    "LatticeCounts",
+    "lattice_counts",
+    "neighbour_offsets",
+]
 
 #: The 13 lattice directions (dz, dy, dx) with a positive first non-zero component.
 FORWARD_DIRECTIONS = np.array(
@@ -34,6 +41,20 @@ FORWARD_DIRECTIONS = np.array(
         for dy in (-1, 0, 1)
         for dx in (-1, 0, 1)
         if (dz, dy, dx) > (0, 0, 0)
+    ],
+    dtype=np.int64,
+)
+#: The 36 further primitive lattice directions with components in -2..2 (at least one
+#: of size 2), positive first: lines of the surface estimator only.
+FAR_DIRECTIONS = np.array(
+    [
+        (dz, dy, dx)
+        for dz in range(-2, 3)
+        for dy in range(-2, 3)
+        for dx in range(-2, 3)
+        if (dz, dy, dx) > (0, 0, 0)
+        and max(abs(dz), abs(dy), abs(dx)) == 2
+        and math.gcd(abs(dz), abs(dy), abs(dx)) == 1
     ],
     dtype=np.int64,
 )
@@ -72,6 +93,8 @@ class LatticeCounts(NamedTuple):
         Void-void neighbour pairs along each of ``FORWARD_DIRECTIONS``.
     interfaces : ndarray, int64, shape (13,)
         Void-matter neighbour pairs (both points in the mask) along each direction.
+    far_interfaces : ndarray, int64, shape (36,)
+        The same along ``FAR_DIRECTIONS`` (pairs p, p + d of points two steps apart).
     void_per_z, mask_per_z : ndarray, int64, shape (nz,)
         Void points and sample points of each z plane.
     connectivity : int
@@ -81,6 +104,7 @@ class LatticeCounts(NamedTuple):
     cn_counts: np.ndarray
     pairs: np.ndarray
     interfaces: np.ndarray
+    far_interfaces: np.ndarray
     void_per_z: np.ndarray
     mask_per_z: np.ndarray
     connectivity: int
@@ -118,9 +142,28 @@ def _row_pairs(vp, mp, vq, mq, cp, cq, sbuf, dx, cf):  # pragma: no cover - comp
     return d, s_tot
 
 
+@njit(nogil=True, cache=True, inline="always")
+def _row_interfaces(vp, mp, vq, mq, dx):  # pragma: no cover - compiled
+    # Void-matter pairs (row p at x, row q at x + dx), both in the mask; |dx| <= 2.
+    nx = vp.shape[0]
+    xa = -dx if dx < 0 else 0
+    xb = nx - dx if dx > 0 else nx
+    if xb <= xa:
+        return 0
+    n = xb - xa
+    vp = vp[xa:xb]
+    mp = mp[xa:xb]
+    vq = vq[xa + dx : xb + dx]
+    mq = mq[xa + dx : xb + dx]
+    d = 0
+    for x in range(n):
+        d += np.int64(mp[x] & mq[x] & ((vp[x] & mp[x]) ^ (vq[x] & mq[x])))
+    return d
+
+
 @njit(nogil=True, cache=True)
 def _lattice_slab(
-    void, mask, z0, z1, forward, conn, cn, pairs, diffs, void_z, mask_z
+    void, mask, z0, z1, forward, conn, far, cn, pairs, diffs, far_diffs, void_z, mask_z
 ):  # pragma: no cover - compiled
     # Coordination numbers are accumulated from the pairs into two rolling planes of
     # counters (plane z and z + 1), so each pair is read once, not twice.
@@ -173,6 +216,14 @@ def _lattice_slab(
                 )
                 diffs[i] += d
                 pairs[i] += s
+            for i in range(far.shape[0]):
+                zz = z + far[i, 0]
+                yy = y + far[i, 1]
+                if zz >= nz or yy < 0 or yy >= ny:
+                    continue
+                far_diffs[i] += _row_interfaces(
+                    void[z, y], mask[z, y], void[zz, yy], mask[zz, yy], far[i, 2]
+                )
         nv = 0
         nm = 0
         for y in range(ny):
@@ -229,11 +280,15 @@ def lattice_counts(
         cn = np.zeros(27, np.int64)
         pairs = np.zeros(13, np.int64)
         diffs = np.zeros(13, np.int64)
+        far_diffs = np.zeros(len(FAR_DIRECTIONS), np.int64)
         vz = np.zeros(nz, np.int64)
         mz = np.zeros(nz, np.int64)
-        _lattice_slab(v, m, z0, z1, FORWARD_DIRECTIONS, conn, cn, pairs, diffs, vz, mz)
-        return cn, pairs, diffs, vz, mz
+        _lattice_slab(
+            v, m, z0, z1, FORWARD_DIRECTIONS, conn, FAR_DIRECTIONS,
+            cn, pairs, diffs, far_diffs, vz, mz,
+        )  # fmt: skip
+        return cn, pairs, diffs, far_diffs, vz, mz
 
     parts = over_slabs(run, nz, threads)
-    cn, pairs, diffs, vz, mz = (sum(p[k] for p in parts) for k in range(5))
-    return LatticeCounts(cn, pairs, diffs, vz, mz, connectivity)
+    cn, pairs, diffs, far_diffs, vz, mz = (sum(p[k] for p in parts) for k in range(6))
+    return LatticeCounts(cn, pairs, diffs, far_diffs, vz, mz, connectivity)

@@ -1,21 +1,25 @@
-"""Void-matter interface area by Crofton intersection counting over 13 lattice directions.
+"""Void-matter interface area by Crofton intersection counting over 49 lattice directions.
 
 Method (Ohser & Mücklich, *Statistical Analysis of Microstructures*, 2000, ch. 4; the
 Crofton formula of integral geometry). A surface of area S in a window of volume V is
 hit by test lines of direction u at P_L(u) points per unit line length, and the mean of
-P_L over all directions is S / (2 V). On the lattice, the test lines are the 13 lattice
-directions d_i (and their opposites): every point p starts a segment p -> p + d_i of
-physical length |d_i|, and a void-matter pair (one end void, the other matter) is one
-intersection. Hence, with N_i the number of such pairs along d_i and v = dz dy dx the
-voxel volume,
+P_L over all directions is S / (2 V). On the lattice, the test lines run along
+primitive lattice vectors d_i: the 13 neighbour directions and the 36 further ones with
+components in -2..2 (such as (0, 1, 2)), 49 in all, with their opposites. Every point p
+starts a segment p -> p + d_i of physical length |d_i| (no lattice point lies between),
+and a void-matter pair (one end void, the other matter) is one intersection. Hence,
+with N_i the number of such pairs along d_i and v = dz dy dx the voxel volume,
 
     S = 2 v sum_i w_i N_i / |d_i|,
 
 where w_i is the fraction of the sphere of directions closer to ±d_i than to any other
-lattice direction (the Voronoi solid angle; computed for the actual, possibly
-anisotropic, spacing). It is unbiased for surfaces whose normals are spread over the
-sphere, within about 1 to 3 % of analytic spheres and cylinders from a radius of 10 voxels
-on, while counting voxel faces overestimates a sphere by about 50 %.
+of the 49 (the Voronoi solid angle; computed for the actual, possibly anisotropic,
+spacing). The response of this estimator to a plane of any orientation is within 2 %
+of the truth on a cubic grid (13 directions alone: 7 %, worst for planes facing a grid
+axis) and within about 5 % on grids up to 2:1 anisotropic; on spheres and cylinders of
+radius >= 10 voxels it is within about 1 to 3 %. Counting voxel faces overestimates a
+sphere by about 50 %. Void layers thinner than about two grid steps are partly missed
+by the longer segments.
 
 Decisions: only pairs with both points in the mask count, so the outer boundary of the
 sample (void against the air around a core, or the edge of the field) is not void
@@ -23,8 +27,8 @@ surface. The window volume is the mask volume (sample points times voxel volume)
 edge correction is applied: the area is that of the interface seen inside the mask,
 exact in expectation for surfaces away from the mask boundary; where void meets the
 boundary, the oblique test lines that leave the mask there are lost, which
-underestimates the area of such surfaces by a fraction of order (one voxel / sample
-size) - about 1 to 2 % on the default sample.
+underestimates the area of such surfaces by a fraction of order (one or two voxels /
+sample size), about 1 to 2 % on the default sample.
 """
 
 from __future__ import annotations
@@ -36,9 +40,19 @@ from typing import NamedTuple
 import numpy as np
 
 from ._common import check_field
-from .lattice import AXIS_INDEX, FORWARD_DIRECTIONS, LatticeCounts, lattice_counts
+from .lattice import (
+    AXIS_INDEX,
+    FAR_DIRECTIONS,
+    FORWARD_DIRECTIONS,
+    LatticeCounts,
+    lattice_counts,
+)
+
+#: All lines of the estimator: the 13 neighbour directions, then the 36 further ones.
+DIRECTIONS = np.concatenate([FORWARD_DIRECTIONS, FAR_DIRECTIONS])
 
 __all__ = [
+    "DIRECTIONS",
     "Surface",
     "crofton_weights",
     "face_count_area",
@@ -47,35 +61,38 @@ __all__ = [
 ]
 
 #: Points of the Fibonacci sphere used to measure the Voronoi solid angles.
-_SPHERE_POINTS = 400_000
+_SPHERE_POINTS = 100_000
 
 
 @lru_cache(maxsize=64)
 def _weights(dz: float, dy: float, dx: float) -> tuple[float, ...]:
-    d = FORWARD_DIRECTIONS * np.array([dz, dy, dx])
+    d = DIRECTIONS * np.array([dz, dy, dx])
     u = d / np.linalg.norm(d, axis=1, keepdims=True)
     n = _SPHERE_POINTS
-    k = np.arange(n) + 0.5
-    cos_t = 1.0 - 2.0 * k / n  # equal-area spiral: each point stands for 4 pi / n sr
-    sin_t = np.sqrt(1.0 - cos_t**2)
-    phi = np.pi * (1.0 + 5**0.5) * k
-    pts = np.stack([cos_t, sin_t * np.sin(phi), sin_t * np.cos(phi)], axis=1)
-    nearest = np.abs(pts @ u.T).argmax(axis=1)  # ±d_i is one direction of test lines
-    w = np.bincount(nearest, minlength=len(u)) / n
+    w = np.zeros(len(u))
+    for start in range(0, n, 25_000):  # in chunks: a few MB of temporaries
+        k = np.arange(start, min(n, start + 25_000)) + 0.5
+        cos_t = 1.0 - 2.0 * k / n  # equal-area spiral: each point stands for 4 pi / n sr
+        sin_t = np.sqrt(1.0 - cos_t**2)
+        phi = np.pi * (1.0 + 5**0.5) * k
+        pts = np.stack([cos_t, sin_t * np.sin(phi), sin_t * np.cos(phi)], axis=1)
+        nearest = np.abs(pts @ u.T).argmax(axis=1)  # ±d_i is one direction of test lines
+        w += np.bincount(nearest, minlength=len(u))
+    w /= n
     return tuple(float(x) for x in w)
 
 
 def crofton_weights(spacing: Sequence[float]) -> np.ndarray:
-    """Voronoi solid-angle weights of the 13 lattice directions for a grid spacing.
+    """Voronoi solid-angle weights of the 49 line directions for a grid spacing.
 
-    Returns shape (13,), summing to 1, in the order of
-    :data:`~isa_data.analysis.lattice.FORWARD_DIRECTIONS`.
+    Returns shape (49,), summing to 1, in the order of :data:`DIRECTIONS` (the 13
+    neighbour directions of ``lattice.FORWARD_DIRECTIONS`` first).
 
     Examples
     --------
     >>> w = crofton_weights((1.0, 1.0, 1.0))
-    >>> round(float(w.sum()), 6), w.round(3).tolist()[:3]   # (0,0,1), (0,1,-1), (0,1,0)
-    (1.0, [0.092, 0.074, 0.092])
+    >>> round(float(w.sum()), 6), bool(w[0] == w[2])   # (0,0,1) and (0,1,0) alike
+    (1.0, True)
     """
     sp = tuple(float(s) for s in spacing)
     if len(sp) != 3 or not all(s > 0 for s in sp):
@@ -109,8 +126,9 @@ def surface_from_counts(counts: LatticeCounts, spacing: Sequence[float]) -> Surf
     """The :class:`Surface` of already made lattice counts (see :func:`surface_area`)."""
     dz, dy, dx = (float(s) for s in spacing)
     voxel = dz * dy * dx
-    lengths = np.linalg.norm(FORWARD_DIRECTIONS * np.array([dz, dy, dx]), axis=1)
-    area = float(2.0 * voxel * (crofton_weights((dz, dy, dx)) * counts.interfaces / lengths).sum())
+    lengths = np.linalg.norm(DIRECTIONS * np.array([dz, dy, dx]), axis=1)
+    n = np.concatenate([counts.interfaces, counts.far_interfaces])
+    area = float(2.0 * voxel * (crofton_weights((dz, dy, dx)) * n / lengths).sum())
     window = float(counts.mask_per_z.sum()) * voxel
     void_volume = float(counts.void_per_z.sum()) * voxel
     return Surface(
@@ -129,7 +147,7 @@ def surface_area(
     *,
     threads: int | None = None,
 ) -> Surface:
-    """Void-matter interface area and specific surfaces (Crofton, 13 directions).
+    """Void-matter interface area and specific surfaces (Crofton, 49 directions).
 
     Parameters
     ----------
