@@ -33,6 +33,7 @@ sample size), about 1 to 2 % on the default sample.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from functools import lru_cache
 from typing import NamedTuple
@@ -79,6 +80,25 @@ def _weights(dz: float, dy: float, dx: float) -> tuple[float, ...]:
         nearest = np.abs(pts @ u.T).argmax(axis=1)  # ±d_i is one direction of test lines
         w += np.bincount(nearest, minlength=len(u))
     w /= n
+    # The spiral is not exactly symmetric: average over the symmetries of the grid
+    # (reflection of each axis, exchange of axes of equal spacing), so that mirrored or
+    # rotated fields give identical areas.
+    index = {tuple(v): i for i, v in enumerate(DIRECTIONS)}
+    steps = (dz, dy, dx)
+    perms = [
+        p
+        for p in itertools.permutations(range(3))
+        if all(steps[p[k]] == steps[k] for k in range(3))
+    ]
+    w_sym = np.zeros_like(w)
+    count = 0
+    for perm in perms:
+        for signs in itertools.product((1, -1), repeat=3):
+            mapped = DIRECTIONS[:, list(perm)] * np.array(signs)
+            canon = [tuple(v) if tuple(v) > (0, 0, 0) else tuple(-v) for v in mapped]
+            w_sym += w[[index[c] for c in canon]]
+            count += 1
+    w = w_sym / count
     return tuple(float(x) for x in w)
 
 
@@ -91,7 +111,7 @@ def crofton_weights(spacing: Sequence[float]) -> np.ndarray:
     Examples
     --------
     >>> w = crofton_weights((1.0, 1.0, 1.0))
-    >>> round(float(w.sum()), 6), bool(w[0] == w[2])   # (0,0,1) and (0,1,0) alike
+    >>> round(float(w.sum()), 6), bool(abs(w[0] - w[2]) < 1e-12)   # (0,0,1), (0,1,0) alike
     (1.0, True)
     """
     sp = tuple(float(s) for s in spacing)
