@@ -1,11 +1,17 @@
 """Matter distance: Euclidean distance of every matter point to the nearest void point.
 
 Matter points are the sample points (mask) that are not void. The distance is
-physical (mm) on the anisotropic grid, computed with the exact separable Euclidean
-distance transform of the ``edt`` package. Only void points inside the mask are
-targets; points outside the mask or the field are never void, so a matter point near
-the sample boundary measures to the nearest void of the sample, not to the air around.
-Compare samples only at equal resolution, or with relative measures (paper).
+physical (mm) on the anisotropic grid and exact: the separable squared-distance
+transform of Felzenszwalb & Huttenlocher (Theory of Computing 8, 2012), one 1-d pass per
+axis (x by two sweeps, then the lower envelope of parabolas along y and along z). The
+last pass along z feeds the statistics directly, so the distance field itself is
+never stored: one float32 field of squared distances is the only large temporary.
+Planes are processed by threads over z slabs (passes x, y), then over y slabs (z).
+
+Only void points inside the mask are targets; points outside the mask or the field
+are never void, so a matter point near the sample boundary measures to the nearest
+void of the sample, not to the air around. Compare samples only at equal resolution,
+or with relative measures (paper).
 """
 
 from __future__ import annotations
@@ -13,28 +19,114 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import NamedTuple
 
-import edt
 import numpy as np
 from numba import njit
 
-from ._common import check_field, n_threads, over_slabs, void_in_mask
+from ._common import check_field, over_slabs
 
 __all__ = ["MatterDistance", "matter_distance"]
 
+_INF = np.float32(np.inf)
+
 
 @njit(nogil=True, cache=True)
-def _stats_slab(dist, void, mask, z0, z1, inv_bw, hist, acc):  # pragma: no cover - compiled
-    _, ny, nx = dist.shape
+def _envelope(f, n, s, v, zb, out):  # pragma: no cover - compiled
+    # out[q] = min_p f[p] + ((q - p) s)^2 over the n samples of f (inf = no site).
+    k = -1
+    for q in range(n):
+        fq = f[q]
+        if fq == np.inf:
+            continue
+        if k < 0:
+            k = 0
+            v[0] = q
+            zb[0] = -np.inf
+            zb[1] = np.inf
+            continue
+        xq = q * s
+        while True:
+            p = v[k]
+            xp = p * s
+            cut = ((fq + xq * xq) - (f[p] + xp * xp)) / (2.0 * (xq - xp))
+            if cut <= zb[k]:
+                k -= 1
+            else:
+                break
+        k += 1
+        v[k] = q
+        zb[k] = cut
+        zb[k + 1] = np.inf
+    if k < 0:
+        for q in range(n):
+            out[q] = np.inf
+        return
+    j = 0
+    for q in range(n):
+        xq = q * s
+        while zb[j + 1] < xq:
+            j += 1
+        d = xq - v[j] * s
+        out[q] = d * d + f[v[j]]
+
+
+@njit(nogil=True, cache=True)
+def _planes_xy(void, mask, z0, z1, dy, dx, sq):  # pragma: no cover - compiled
+    _, ny, nx = void.shape
+    f = np.empty(ny, np.float64)
+    out = np.empty(ny, np.float64)
+    v = np.empty(ny, np.int64)
+    zb = np.empty(ny + 1, np.float64)
+    for z in range(z0, z1):
+        # along x: distance (in points) to the nearest void of the row, two sweeps
+        for y in range(ny):
+            row = sq[z, y]
+            last = -1
+            for x in range(nx):
+                if void[z, y, x] and mask[z, y, x]:
+                    last = x
+                row[x] = np.inf if last < 0 else (x - last)
+            last = -1
+            for x in range(nx - 1, -1, -1):
+                if void[z, y, x] and mask[z, y, x]:
+                    last = x
+                if last >= 0 and last - x < row[x]:
+                    row[x] = last - x
+            for x in range(nx):
+                if row[x] != np.inf:
+                    row[x] = (row[x] * dx) ** 2
+        # along y: lower envelope per column
+        for x in range(nx):
+            for y in range(ny):
+                f[y] = sq[z, y, x]
+            _envelope(f, ny, dy, v, zb, out)
+            for y in range(ny):
+                sq[z, y, x] = out[y]
+
+
+@njit(nogil=True, cache=True)
+def _columns_z(sq, void, mask, y0, y1, dz, inv_bw, hist, acc):  # pragma: no cover - compiled
+    nz, _, nx = sq.shape
+    buf = np.empty((nz, nx), np.float64)
+    f = np.empty(nz, np.float64)
+    out = np.empty(nz, np.float64)
+    v = np.empty(nz, np.int64)
+    zb = np.empty(nz + 1, np.float64)
+    nb = hist.shape[0]
     total = 0.0
     top = 0.0
     n = 0
-    nb = hist.shape[0]
-    for z in range(z0, z1):
-        for y in range(ny):
+    for y in range(y0, y1):
+        for z in range(nz):
             for x in range(nx):
-                if mask[z, y, x] == 0 or void[z, y, x]:
-                    continue
-                d = dist[z, y, x]
+                buf[z, x] = sq[z, y, x]
+        for x in range(nx):
+            for z in range(nz):
+                f[z] = buf[z, x]
+            _envelope(f, nz, dz, v, zb, out)
+            for z in range(nz):
+                if mask[z, y, x] == 0 or void[z, y, x] or out[z] == np.inf:
+                    continue  # not matter, or no void anywhere to measure to
+                d = np.sqrt(out[z])
                 total += d
                 if d > top:
                     top = d
@@ -89,7 +181,7 @@ def matter_distance(
     bin_width : float, optional
         Histogram bin width in mm; default the largest grid step.
     threads : int, optional
-        Threads for the transform and the statistics.
+        Worker threads (default: all usable CPUs).
 
     Examples
     --------
@@ -104,33 +196,31 @@ def matter_distance(
         bin_width = max(sp)
     if not (np.isfinite(bin_width) and bin_width > 0):
         raise ValueError(f"bin_width = {bin_width!r} mm must be a positive length.")
-    vm = void_in_mask(np.asarray(void), np.asarray(mask))
     nan = float("nan")
     empty = MatterDistance(
         nan, nan, np.array([0.0, bin_width]), np.zeros(1), np.zeros(1, np.int64), float(bin_width)
     )
-    if v.size == 0 or not vm.any():
+    nz, ny, nx = v.shape
+    if v.size == 0:
         return empty
-    not_void = np.logical_not(vm)
-    dist = edt.edt(not_void, anisotropy=sp, black_border=False, parallel=n_threads(threads))
-    del not_void
-    diag = float(np.sqrt(sum((n * s) ** 2 for n, s in zip(v.shape, sp, strict=True))))
+    dz, dy, dx = sp
+    sq = np.empty((nz, ny, nx), np.float32)
+    over_slabs(lambda z0, z1: _planes_xy(v, m, z0, z1, dy, dx, sq), nz, threads)
+    diag = float(np.sqrt(sum((k * s) ** 2 for k, s in zip(v.shape, sp, strict=True))))
     nb = int(diag / bin_width) + 2
-    nz = v.shape[0]
-    vu = vm.view(np.uint8)
 
-    def run(z0: int, z1: int) -> tuple[np.ndarray, np.ndarray]:
+    def run(y0: int, y1: int) -> tuple[np.ndarray, np.ndarray]:
         hist = np.zeros(nb, np.int64)
         acc = np.zeros(3)
-        _stats_slab(dist, vu, m, z0, z1, 1.0 / bin_width, hist, acc)
+        _columns_z(sq, v, m, y0, y1, dz, 1.0 / bin_width, hist, acc)
         return hist, acc
 
-    parts = over_slabs(run, nz, threads)
+    parts = over_slabs(run, ny, threads)
     counts = np.sum([p[0] for p in parts], axis=0)
     total = sum(p[1][0] for p in parts)
     top = max(p[1][1] for p in parts)
     n = sum(p[1][2] for p in parts)
-    if n == 0:
+    if n == 0 or not np.isfinite(top):  # no matter point, or no void to measure to
         return empty
     last = int(np.flatnonzero(counts)[-1]) + 1
     counts = counts[:last]
