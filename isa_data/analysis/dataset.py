@@ -8,7 +8,6 @@ in the Dataset attribute ``analysis_options`` (JSON).
 from __future__ import annotations
 
 import json
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import xarray as xr
@@ -122,17 +121,12 @@ def analyse(
             "Open samples with isa_data.open_sample, which restores them."
         )
 
-    # The distance transform (C++, releases the GIL) runs beside the numba passes.
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        distance_job = pool.submit(
-            matter_distance, void, mask, spacing, bin_width=distance_bin_mm, threads=1
-        )
-        counts = lattice_counts(void, mask, connectivity=connectivity, threads=threads)
-        labels, n = label_voids(void, mask)
-        table = void_table(labels, n, mask, spacing, min_voxels=min_void_voxels, threads=threads)
-        del labels
-        radial = radial_air_voids(void, mask, spacing, bin_width=radial_bin_mm, threads=threads)
-        dist = distance_job.result()
+    counts = lattice_counts(void, mask, connectivity=connectivity, threads=threads)
+    labels, n = label_voids(void, mask)
+    table = void_table(labels, n, mask, spacing, min_voxels=min_void_voxels, threads=threads)
+    del labels  # free the label field (4 bytes a point) before the distance transform
+    radial = radial_air_voids(void, mask, spacing, bin_width=radial_bin_mm, threads=threads)
+    dist = matter_distance(void, mask, spacing, bin_width=distance_bin_mm, threads=threads)
 
     coord = coordination(void, mask, connectivity=connectivity, counts=counts)
     delta = directional_connections(void, mask, counts=counts)

@@ -76,8 +76,13 @@ def _weights(dz: float, dy: float, dx: float) -> tuple[float, ...]:
         cos_t = 1.0 - 2.0 * k / n  # equal-area spiral: each point stands for 4 pi / n sr
         sin_t = np.sqrt(1.0 - cos_t**2)
         phi = np.pi * (1.0 + 5**0.5) * k
-        pts = np.stack([cos_t, sin_t * np.sin(phi), sin_t * np.cos(phi)], axis=1)
-        nearest = np.abs(pts @ u.T).argmax(axis=1)  # ±d_i is one direction of test lines
+        # |p . u| without BLAS (a matmul of this shape is slow with busy BLAS threads)
+        dots = np.abs(
+            cos_t[:, None] * u[:, 0]
+            + (sin_t * np.sin(phi))[:, None] * u[:, 1]
+            + (sin_t * np.cos(phi))[:, None] * u[:, 2]
+        )
+        nearest = dots.argmax(axis=1)  # ±d_i is one direction of test lines
         w += np.bincount(nearest, minlength=len(u))
     w /= n
     # The spiral is not exactly symmetric: average over the symmetries of the grid
