@@ -110,7 +110,7 @@ def ours(void, mask, sp, repeat):
     rows.append(("6-connected labels (cc3d)", t))
     t, tab = timed(lambda: A.void_table(labels, n, mask, sp), repeat)
     rows.append(("void table, contacts, percolation", t))
-    del labels
+    labels = None  # free the label field before the distance transform
     t, _ = timed(lambda: A.fit_weibull(tab.lam), repeat)
     rows.append(("Weibull MLE + KS", t))
     t, _ = timed(lambda: A.matter_distance(void, mask, sp), repeat)
