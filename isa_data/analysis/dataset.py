@@ -101,6 +101,24 @@ def analyse(
         centroid of the mask (x = y = 0 for a generated disc); its position is in the
         attributes ``axis_y`` and ``axis_x`` (mm) of ``radial_air_voids``.
 
+    Notes
+    -----
+    Decisions shared by every measure, so that virtual samples and CT stacks are
+    measured alike:
+
+    * Only points inside the mask belong to the sample; void outside it is ignored.
+    * Neighbours outside the field or outside the mask count as non-void (coordination
+      numbers, delta) and are not matter either (surface, matter distance).
+    * The surface is the void-matter interface inside the mask: the outer boundary of
+      the sample is not void surface. The window volume is the mask volume (sample
+      points times voxel volume). Method: Crofton intersection counting over 49
+      lattice directions (:mod:`isa_data.analysis.surface`).
+    * Voids are 6-connected. "Top" and "bottom" are the highest and lowest planes
+      holding sample points; a void touches the side if it reaches the lateral
+      boundary of the mask (for a disc, its mantle) or of the field.
+    * The per-void dimension is called ``void_label`` (its coordinate holds the
+      labels), because ``void`` already names the voxel field.
+
     Examples
     --------
     >>> import numpy as np

@@ -69,11 +69,16 @@ def _envelope(f, n, s, v, zb, out):  # pragma: no cover - compiled
         out[q] = d * d + f[v[j]]
 
 
+#: Columns gathered together in the y and z passes: one 64-byte cache line of float32
+#: per grid row instead of one per point, which matters once a plane outgrows the cache.
+_BLOCK = 16
+
+
 @njit(nogil=True, cache=True)
 def _planes_xy(void, mask, z0, z1, dy, dx, sq):  # pragma: no cover - compiled
     _, ny, nx = void.shape
-    f = np.empty(ny, np.float64)
-    out = np.empty(ny, np.float64)
+    fb = np.empty((_BLOCK, ny), np.float64)
+    ob = np.empty((_BLOCK, ny), np.float64)
     v = np.empty(ny, np.int64)
     zb = np.empty(ny + 1, np.float64)
     for z in range(z0, z1):
@@ -94,21 +99,24 @@ def _planes_xy(void, mask, z0, z1, dy, dx, sq):  # pragma: no cover - compiled
             for x in range(nx):
                 if row[x] != np.inf:
                     row[x] = (row[x] * dx) ** 2
-        # along y: lower envelope per column
-        for x in range(nx):
+        # along y: lower envelope per column, columns gathered in blocks
+        for x0 in range(0, nx, _BLOCK):
+            w = min(_BLOCK, nx - x0)
             for y in range(ny):
-                f[y] = sq[z, y, x]
-            _envelope(f, ny, dy, v, zb, out)
+                for k in range(w):
+                    fb[k, y] = sq[z, y, x0 + k]
+            for k in range(w):
+                _envelope(fb[k], ny, dy, v, zb, ob[k])
             for y in range(ny):
-                sq[z, y, x] = out[y]
+                for k in range(w):
+                    sq[z, y, x0 + k] = ob[k, y]
 
 
 @njit(nogil=True, cache=True)
 def _columns_z(sq, void, mask, y0, y1, dz, inv_bw, hist, acc):  # pragma: no cover - compiled
     nz, _, nx = sq.shape
-    buf = np.empty((nz, nx), np.float64)
-    f = np.empty(nz, np.float64)
-    out = np.empty(nz, np.float64)
+    fb = np.empty((_BLOCK, nz), np.float64)
+    ob = np.empty((_BLOCK, nz), np.float64)
     v = np.empty(nz, np.int64)
     zb = np.empty(nz + 1, np.float64)
     nb = hist.shape[0]
@@ -116,25 +124,28 @@ def _columns_z(sq, void, mask, y0, y1, dz, inv_bw, hist, acc):  # pragma: no cov
     top = 0.0
     n = 0
     for y in range(y0, y1):
-        for z in range(nz):
-            for x in range(nx):
-                buf[z, x] = sq[z, y, x]
-        for x in range(nx):
+        for x0 in range(0, nx, _BLOCK):
+            w = min(_BLOCK, nx - x0)
             for z in range(nz):
-                f[z] = buf[z, x]
-            _envelope(f, nz, dz, v, zb, out)
+                for k in range(w):
+                    fb[k, z] = sq[z, y, x0 + k]
+            for k in range(w):
+                _envelope(fb[k], nz, dz, v, zb, ob[k])
             for z in range(nz):
-                if mask[z, y, x] == 0 or void[z, y, x] or out[z] == np.inf:
-                    continue  # not matter, or no void anywhere to measure to
-                d = np.sqrt(out[z])
-                total += d
-                if d > top:
-                    top = d
-                n += 1
-                b = int(d * inv_bw)
-                if b >= nb:
-                    b = nb - 1
-                hist[b] += 1
+                for k in range(w):
+                    x = x0 + k
+                    d2 = ob[k, z]
+                    if mask[z, y, x] == 0 or void[z, y, x] or d2 == np.inf:
+                        continue  # not matter, or no void anywhere to measure to
+                    d = np.sqrt(d2)
+                    total += d
+                    if d > top:
+                        top = d
+                    n += 1
+                    b = int(d * inv_bw)
+                    if b >= nb:
+                        b = nb - 1
+                    hist[b] += 1
     acc[0] = total
     acc[1] = top
     acc[2] = n
