@@ -142,28 +142,83 @@ def _row_pairs(vp, mp, vq, mq, cp, cq, sbuf, dx, cf):  # pragma: no cover - comp
     return d, s_tot
 
 
+_U1 = np.uint64(1)
+_M1 = np.uint64(0x5555555555555555)
+_M2 = np.uint64(0x3333333333333333)
+_M4 = np.uint64(0x0F0F0F0F0F0F0F0F)
+_H01 = np.uint64(0x0101010101010101)
+
+
 @njit(nogil=True, cache=True, inline="always")
-def _row_interfaces(vp, mp, vq, mq, dx):  # pragma: no cover - compiled
-    # Void-matter pairs (row p at x, row q at x + dx), both in the mask; |dx| <= 2.
-    nx = vp.shape[0]
-    xa = -dx if dx < 0 else 0
-    xb = nx - dx if dx > 0 else nx
-    if xb <= xa:
-        return 0
-    n = xb - xa
-    vp = vp[xa:xb]
-    mp = mp[xa:xb]
-    vq = vq[xa + dx : xb + dx]
-    mq = mq[xa + dx : xb + dx]
-    d = 0
-    for x in range(n):
-        d += np.int64(mp[x] & mq[x] & ((vp[x] & mp[x]) ^ (vq[x] & mq[x])))
-    return d
+def _popcount(x):  # pragma: no cover - compiled
+    # SWAR bit count; LLVM turns the idiom into the popcnt instruction.
+    x = x - ((x >> _U1) & _M1)
+    x = (x & _M2) + ((x >> np.uint64(2)) & _M2)
+    x = (x + (x >> np.uint64(4))) & _M4
+    return (x * _H01) >> np.uint64(56)
+
+
+@njit(nogil=True, cache=True)
+def _pack_planes(void, mask, z0, z1, pv, pm):  # pragma: no cover - compiled
+    # Bit rows: pv = void & mask, pm = mask, 64 points of a row per word.
+    _, ny, nx = void.shape
+    for z in range(z0, z1):
+        for y in range(ny):
+            vr = void[z, y]
+            mr = mask[z, y]
+            for w in range(pv.shape[2]):
+                a = np.uint64(0)
+                b = np.uint64(0)
+                for bit in range(min(64, nx - 64 * w)):
+                    x = 64 * w + bit
+                    m = np.uint64(mr[x])
+                    b |= m << np.uint64(bit)
+                    a |= (np.uint64(vr[x]) & m) << np.uint64(bit)
+                pv[z - z0, y, w] = a
+                pm[z - z0, y, w] = b
+
+
+@njit(nogil=True, cache=True)
+def _far_slab(pv, pm, z0, z1, nz, far, out):  # pragma: no cover - compiled
+    # Void-matter pairs along the far directions on bit rows; plane z0 is row 0 of pv.
+    # Word w of row q shifted by dx (bit x holds point x + dx) is built from words w and
+    # w +- 1. Flat indices, not row views: views in this loop cost reference counting.
+    _, ny, nw = pv.shape
+    v = pv.ravel()
+    m = pm.ravel()
+    zero = np.uint64(0)
+    for i in range(far.shape[0]):
+        dz = far[i, 0]
+        dy = far[i, 1]
+        dx = far[i, 2]
+        s = np.uint64(abs(dx))
+        r = np.uint64(64 - abs(dx))
+        acc = np.uint64(0)
+        for z in range(z0, min(z1, nz - dz)):
+            for y in range(max(0, -dy), min(ny, ny - dy)):
+                bp = ((z - z0) * ny + y) * nw
+                bq = ((z - z0 + dz) * ny + y + dy) * nw
+                for w in range(nw):
+                    if dx == 0:
+                        qv = v[bq + w]
+                        qm = m[bq + w]
+                    elif dx > 0:
+                        nv = v[bq + w + 1] if w + 1 < nw else zero
+                        nm = m[bq + w + 1] if w + 1 < nw else zero
+                        qv = (v[bq + w] >> s) | (nv << r)
+                        qm = (m[bq + w] >> s) | (nm << r)
+                    else:
+                        pv_ = v[bq + w - 1] if w > 0 else zero
+                        pm_ = m[bq + w - 1] if w > 0 else zero
+                        qv = (v[bq + w] << s) | (pv_ >> r)
+                        qm = (m[bq + w] << s) | (pm_ >> r)
+                    acc += _popcount(m[bp + w] & qm & (v[bp + w] ^ qv))
+        out[i] += np.int64(acc)
 
 
 @njit(nogil=True, cache=True)
 def _lattice_slab(
-    void, mask, z0, z1, forward, conn, far, cn, pairs, diffs, far_diffs, void_z, mask_z
+    void, mask, z0, z1, forward, conn, cn, pairs, diffs, void_z, mask_z
 ):  # pragma: no cover - compiled
     # Coordination numbers are accumulated from the pairs into two rolling planes of
     # counters (plane z and z + 1), so each pair is read once, not twice.
@@ -216,14 +271,6 @@ def _lattice_slab(
                 )
                 diffs[i] += d
                 pairs[i] += s
-            for i in range(far.shape[0]):
-                zz = z + far[i, 0]
-                yy = y + far[i, 1]
-                if zz >= nz or yy < 0 or yy >= ny:
-                    continue
-                far_diffs[i] += _row_interfaces(
-                    void[z, y], mask[z, y], void[zz, yy], mask[zz, yy], far[i, 2]
-                )
         nv = 0
         nm = 0
         for y in range(ny):
@@ -283,10 +330,14 @@ def lattice_counts(
         far_diffs = np.zeros(len(FAR_DIRECTIONS), np.int64)
         vz = np.zeros(nz, np.int64)
         mz = np.zeros(nz, np.int64)
-        _lattice_slab(
-            v, m, z0, z1, FORWARD_DIRECTIONS, conn, FAR_DIRECTIONS,
-            cn, pairs, diffs, far_diffs, vz, mz,
-        )  # fmt: skip
+        _lattice_slab(v, m, z0, z1, FORWARD_DIRECTIONS, conn, cn, pairs, diffs, vz, mz)
+        # far directions reach 2 planes on: pack the slab and those planes into bit rows
+        top = min(nz, z1 + 2)
+        nw = (v.shape[2] + 63) // 64
+        pv = np.zeros((top - z0, v.shape[1], nw), np.uint64)
+        pm = np.zeros_like(pv)
+        _pack_planes(v, m, z0, top, pv, pm)
+        _far_slab(pv, pm, z0, z1, nz, FAR_DIRECTIONS, far_diffs)
         return cn, pairs, diffs, far_diffs, vz, mz
 
     parts = over_slabs(run, nz, threads)
