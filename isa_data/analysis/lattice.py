@@ -111,34 +111,33 @@ class LatticeCounts(NamedTuple):
 
 
 @njit(nogil=True, cache=True, inline="always")
-def _row_pairs(vp, mp, vq, mq, cp, cq, sbuf, dx, cf):  # pragma: no cover - compiled
-    # Pairs (row p at x, row q at x + dx). The rows are first sliced so that both are
-    # indexed by the same loop counter from 0: branch-free, non-negative indices and
-    # no aliasing let LLVM vectorise the loops (counters are updated in separate loops).
-    nx = vp.shape[0]
+def _row_pairs(vf, mf, bp, bq, cp, cpb, cq, cqb, sbuf, nx, dx, cf):  # pragma: no cover
+    # Pairs (point bp + x, point bq + x + dx) of two rows of the flat field. Unsigned
+    # indices from a common counter, branch-free bodies and no aliasing let LLVM
+    # vectorise the loops; the counters (of planes cp, cq) are updated in separate loops.
     xa = 1 if dx < 0 else 0
     xb = nx - 1 if dx > 0 else nx
-    n = xb - xa
-    vp = vp[xa:xb]
-    mp = mp[xa:xb]
-    vq = vq[xa + dx : xb + dx]
-    mq = mq[xa + dx : xb + dx]
+    n = np.uint64(xb - xa)
+    ip = np.uint64(bp + xa)
+    iq = np.uint64(bq + xa + dx)
     d = 0
     s_tot = 0
     for x in range(n):
-        a = vp[x] & mp[x]
-        b = vq[x] & mq[x]
-        d += np.int64(mp[x] & mq[x] & (a ^ b))
+        mp = mf[ip + x]
+        mq = mf[iq + x]
+        a = vf[ip + x] & mp
+        b = vf[iq + x] & mq
+        d += np.int64(mp & mq & (a ^ b))
         s = a & b
         s_tot += np.int64(s)
         sbuf[x] = s
     if cf and s_tot:
-        cp = cp[xa:xb]
-        cq = cq[xa + dx : xb + dx]
+        jp = np.uint64(cpb + xa)
+        jq = np.uint64(cqb + xa + dx)
         for x in range(n):
-            cp[x] += sbuf[x]
+            cp[jp + x] += sbuf[x]
         for x in range(n):
-            cq[x] += sbuf[x]
+            cq[jq + x] += sbuf[x]
     return d, s_tot
 
 
@@ -224,9 +223,12 @@ def _lattice_slab(
     # counters (plane z and z + 1), so each pair is read once, not twice.
     nz, ny, nx = void.shape
     nf = forward.shape[0]
-    cur = np.zeros((ny, nx), np.uint8)
-    nxt = np.zeros((ny, nx), np.uint8)
-    scratch = np.zeros(nx, np.uint8)
+    plane = ny * nx
+    vf = void.ravel()
+    mf = mask.ravel()
+    cur = np.zeros(plane, np.uint8)
+    nxt = np.zeros(plane, np.uint8)
+    scratch = np.zeros(plane, np.uint8)
     sbuf = np.zeros(nx, np.uint8)
     if z0 > 0:
         # Pairs from plane z0 - 1 into z0 belong to the previous slab's totals but
@@ -239,17 +241,8 @@ def _lattice_slab(
                 yy = y + forward[i, 1]
                 if yy < 0 or yy >= ny:
                     continue
-                _row_pairs(
-                    void[z, y],
-                    mask[z, y],
-                    void[z + 1, yy],
-                    mask[z + 1, yy],
-                    scratch,
-                    cur[yy],
-                    sbuf,
-                    forward[i, 2],
-                    conn[i],
-                )
+                _row_pairs(vf, mf, z * plane + y * nx, (z + 1) * plane + yy * nx,
+                           scratch, y * nx, cur, yy * nx, sbuf, nx, forward[i, 2], conn[i])
     for z in range(z0, z1):
         for y in range(ny):
             for i in range(nf):
@@ -257,33 +250,24 @@ def _lattice_slab(
                 yy = y + forward[i, 1]
                 if zz >= nz or yy < 0 or yy >= ny:
                     continue
-                cq = cur[yy] if zz == z else nxt[yy]
-                d, s = _row_pairs(
-                    void[z, y],
-                    mask[z, y],
-                    void[zz, yy],
-                    mask[zz, yy],
-                    cur[y],
-                    cq,
-                    sbuf,
-                    forward[i, 2],
-                    conn[i],
-                )
+                cq = cur if zz == z else nxt
+                d, s = _row_pairs(vf, mf, z * plane + y * nx, zz * plane + yy * nx,
+                                  cur, y * nx, cq, yy * nx, sbuf, nx, forward[i, 2], conn[i])
                 diffs[i] += d
                 pairs[i] += s
         nv = 0
         nm = 0
-        for y in range(ny):
-            for x in range(nx):
-                m = mask[z, y, x]
-                nm += m
-                if void[z, y, x] & m:
-                    nv += 1
-                    cn[cur[y, x]] += 1
+        base = z * plane
+        for k in range(plane):
+            m = mf[base + k]
+            nm += m
+            if vf[base + k] & m:
+                nv += 1
+                cn[cur[k]] += 1
         void_z[z] += nv
         mask_z[z] += nm
         cur, nxt = nxt, cur
-        nxt[:, :] = 0
+        nxt[:] = 0
 
 
 def lattice_counts(
