@@ -221,9 +221,12 @@ def main() -> None:
 
     repeat = args.repeat if void.size < 5e7 else 1
     rss_before = rss_gb()
+    cpu0 = time.process_time()
     with PeakRSS() as mem:
         t_total, out = timed(lambda: isa_data.analyse(ds), repeat)
-    print(f"\nisa_data.analyse(ds): {t_total:.3f} s (best of {repeat}); "
+    cpu = (time.process_time() - cpu0) / repeat
+    print(f"\nisa_data.analyse(ds): {t_total:.3f} s wall (best of {repeat}), "
+          f"{cpu:.3f} s CPU per run (all threads); "
           f"RSS {rss_before:.2f} GB before, peak {mem.peak:.2f} GB during "
           f"(+{mem.peak - rss_before:.2f} GB)")
     print(f"  voids {int(out.void_count)}, cn_mean {float(out.cn_mean):.2f}, "
