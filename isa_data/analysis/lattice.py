@@ -13,6 +13,10 @@ Conventions (shared by every measure built on these counts):
 * The 13 "forward" lattice directions ``(dz, dy, dx)`` below, together with their
   opposites, are the 26 neighbour offsets. Each unordered pair of neighbouring points
   is visited once, from its first point along a forward direction.
+* The surface estimator also needs void-matter pairs two steps apart along the 36
+  ``FAR_DIRECTIONS``. Those only need counting, so they are counted on rows packed
+  64 points to a machine word (xor, and, popcount), right after the byte pass over
+  the same slab while it is in cache.
 """
 
 from __future__ import annotations
