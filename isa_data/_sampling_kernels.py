@@ -41,10 +41,9 @@ def rasterize_slab(out, k_lo, k_hi, zs, ys, xs, pz, py, px, pr, rmax):
             j1 = min(int(math.ceil((py[p] + rc - y0) / hy)) + 1, ny - 1)
             for j in range(j0, j1 + 1):
                 dy = ys[j] - py[p]
-                rx2 = rc2 - dy * dy
-                if rx2 < 0.0:
-                    continue
-                rx = math.sqrt(rx2)
+                # Not "skip if negative": r^2 - dz^2 - dy^2 can round below zero while
+                # the exact test, summed in another order, still passes.
+                rx = math.sqrt(max(rc2 - dy * dy, 0.0))
                 i0 = max(int(math.floor((px[p] - rx - x0) / hx)) - 1, 0)
                 i1 = min(int(math.ceil((px[p] + rx - x0) / hx)) + 1, nx - 1)
                 for i in range(i0, i1 + 1):

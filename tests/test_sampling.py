@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import reference
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from isa_data import ISAParams
@@ -27,7 +27,8 @@ def test_matches_brute_force_exactly(seed):
         np.testing.assert_array_equal(got, want)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=60, deadline=None)
+@example(cx=0.0, cy=0.0, cz=1.0, r=1.0, h=0.1)  # r^2 - dz^2 - dy^2 rounds below zero
 @given(
     cx=st.floats(-1, 1), cy=st.floats(-1, 1), cz=st.floats(-1, 1),
     r=st.floats(0.01, 2.5), h=st.sampled_from([0.1, 0.25, 0.4]),
