@@ -28,8 +28,10 @@ def rasterize_slab(out, k_lo, k_hi, zs, ys, xs, pz, py, px, pr, rmax):
     hx = (xs[-1] - xs[0]) / (nx - 1) if nx > 1 else 1.0
     for k in range(k_lo, k_hi):
         z = zs[k]
-        a = np.searchsorted(pz, z - rmax, side="left")
-        b = np.searchsorted(pz, z + rmax, side="right")
+        # Widened by a few ulps: z - pz rounds, and the exact test below decides.
+        pad = rmax + 8.0 * np.finfo(np.float64).eps * (abs(z) + rmax)
+        a = np.searchsorted(pz, z - pad, side="left")
+        b = np.searchsorted(pz, z + pad, side="right")
         for p in range(a, b):
             dz = z - pz[p]
             r2 = pr[p] * pr[p]

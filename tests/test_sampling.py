@@ -29,6 +29,7 @@ def test_matches_brute_force_exactly(seed):
 
 @settings(max_examples=60, deadline=None)
 @example(cx=0.0, cy=0.0, cz=1.0, r=1.0, h=0.1)  # r^2 - dz^2 - dy^2 rounds below zero
+@example(cx=0.0, cy=0.0, cz=2.0972384888415122e-104, r=1.0, h=0.1)  # z - cz rounds to -r
 @given(
     cx=st.floats(-1, 1), cy=st.floats(-1, 1), cz=st.floats(-1, 1),
     r=st.floats(0.01, 2.5), h=st.sampled_from([0.1, 0.25, 0.4]),
