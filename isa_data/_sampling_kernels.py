@@ -28,8 +28,10 @@ def rasterize_slab(out, k_lo, k_hi, zs, ys, xs, pz, py, px, pr, rmax):
     hx = (xs[-1] - xs[0]) / (nx - 1) if nx > 1 else 1.0
     for k in range(k_lo, k_hi):
         z = zs[k]
-        a = np.searchsorted(pz, z - rmax, side="left")
-        b = np.searchsorted(pz, z + rmax, side="right")
+        # Widened by a few ulps: z - pz rounds, and the exact test below decides.
+        pad = rmax + 8.0 * np.finfo(np.float64).eps * (abs(z) + rmax)
+        a = np.searchsorted(pz, z - pad, side="left")
+        b = np.searchsorted(pz, z + pad, side="right")
         for p in range(a, b):
             dz = z - pz[p]
             r2 = pr[p] * pr[p]
@@ -41,10 +43,9 @@ def rasterize_slab(out, k_lo, k_hi, zs, ys, xs, pz, py, px, pr, rmax):
             j1 = min(int(math.ceil((py[p] + rc - y0) / hy)) + 1, ny - 1)
             for j in range(j0, j1 + 1):
                 dy = ys[j] - py[p]
-                rx2 = rc2 - dy * dy
-                if rx2 < 0.0:
-                    continue
-                rx = math.sqrt(rx2)
+                # Not "skip if negative": r^2 - dz^2 - dy^2 can round below zero while
+                # the exact test, summed in another order, still passes.
+                rx = math.sqrt(max(rc2 - dy * dy, 0.0))
                 i0 = max(int(math.floor((px[p] - rx - x0) / hx)) - 1, 0)
                 i1 = min(int(math.ceil((px[p] + rx - x0) / hx)) + 1, nx - 1)
                 for i in range(i0, i1 + 1):
