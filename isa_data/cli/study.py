@@ -44,8 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     member.add_argument("--index", required=True,
                         help="sweep positions then the realization, e.g. 0,2,7")
     member.add_argument("-o", "--out", type=Path, required=True, help="NetCDF file to write")
-    member.add_argument("--threads", type=int, default=None,
-                        help="threads of the generator (default: all cores)")
+    member.add_argument("--threads", type=int, default=1,
+                        help="threads of generate and analyse (default 1, as in study runs: "
+                        "analyse's matter_distance_mean is summed in an order that depends "
+                        "on the threads, so other counts can differ in the last bits)")
     member.add_argument("--output", type=Path, default=None,
                         help="the study's output folder (holds its calibration)")
     member.set_defaults(func=_member)

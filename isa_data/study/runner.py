@@ -66,37 +66,11 @@ _LOCAL_SCHEDULERS = ("threads", "processes", "synchronous")
 def default_member_fn(
     params: ISAParams, seed: np.random.SeedSequence, threads: int | None = None
 ) -> xr.Dataset:
-    """Generate one sample and analyse it: the product's member pipeline.
-
-    If this installation has no ``isa_data.analyse`` yet, the member holds the
-    generator's own measures only (``air_voids``, ``air_voids_profile``), its attribute
-    ``isa_analysed`` is 0 and a warning says so; figures needing analysed quantities
-    then report them missing.
-    """
+    """Generate one sample and analyse it: the product's member pipeline."""
+    from ..analysis import analyse
     from ..generate import generate
 
-    ds = generate(params, seed, threads=threads)
-    analyse = _analyse_function()
-    if analyse is None:
-        import warnings
-
-        warnings.warn(
-            "isa_data.analyse is not available: study members hold the generator's "
-            "measures only (air_voids, air_voids_profile).",
-            RuntimeWarning,
-            stacklevel=2,
-        )
-        ds.attrs["isa_analysed"] = 0
-        return ds
-    ds = analyse(ds, threads=threads)
-    ds.attrs["isa_analysed"] = 1
-    return ds
-
-
-def _analyse_function() -> Callable[[xr.Dataset], xr.Dataset] | None:
-    import isa_data
-
-    return getattr(isa_data, "analyse", None)
+    return analyse(generate(params, seed, threads=threads), threads=threads)
 
 
 def _is_particle_variable(name: str, var: xr.Variable) -> bool:

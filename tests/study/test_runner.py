@@ -63,7 +63,7 @@ def test_threads_processes_and_distributed_write_identical_members(tmp_path: Pat
 def test_member_command_regenerates_bit_identical(tmp_path: Path, tiny_study: Path) -> None:
     run_study(tiny_study, progress=False, workers=1)
     out = tmp_path / "again.nc"
-    # Default threads of the generator here (the run used 1 per worker).
+    # The run used 1 thread per worker, as the member command does by default.
     assert main(["study", "member", str(tiny_study), "--index", "1,1", "-o", str(out)]) == 0
     assert_same_member(_members(tiny_study)["m-1_r01"], out)
     assert main(["study", "member", str(tiny_study), "--index", "1,5", "-o", str(out)]) == 2
