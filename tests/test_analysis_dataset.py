@@ -131,3 +131,25 @@ def test_cli_errors_are_one_line_and_write_nothing(tmp_path, capsys):
 
 def test_analyse_is_exported():
     assert isa_data.analyse is analyse and "analyse" in isa_data.__all__
+
+
+def test_ct_like_stack_anisotropic_and_off_centre():
+    # A CT-like stack: anisotropic grid, a core that does not fill the field and is off
+    # centre, and one spherical pore of radius 4 mm (10 points across at dz = 0.4).
+    dz, dy, dx = 0.4, 0.25, 0.25
+    z = np.arange(40) * dz
+    y = np.arange(80) * dy
+    x = np.arange(96) * dx
+    zz, yy, xx = np.meshgrid(z, y, x, indexing="ij", sparse=True)
+    cy, cx = 10.0, 12.5
+    mask = np.broadcast_to((yy - cy) ** 2 + (xx - cx) ** 2 <= 9.5**2, (40, 80, 96)).copy()
+    void = ((zz - 8.0) ** 2 + (yy - cy) ** 2 + (xx - cx) ** 2 <= 16.0) & mask
+    out = analyse(voxel_dataset(void, mask, z=z, y=y, x=x))
+    assert out.radial_air_voids.attrs["axis_y"] == pytest.approx(cy, abs=0.01)
+    assert out.radial_air_voids.attrs["axis_x"] == pytest.approx(cx, abs=0.01)
+    assert float(out.surface_area) == pytest.approx(4 * np.pi * 16, rel=0.05)
+    assert float(out.void_volume[0]) == pytest.approx(4 / 3 * np.pi * 64, rel=0.03)
+    assert int(out.void_count) == 1 and not bool(out.void_touches_side[0])
+    # the pore sits on the axis: the first annuli are void, the outer ones not
+    assert float(out.radial_air_voids_mean[0]) > 0.3
+    assert float(out.radial_air_voids_mean[-1]) == 0.0
