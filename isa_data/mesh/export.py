@@ -1,0 +1,107 @@
+"""One call from a sample to a mesh file: select, then mesh, then write (what the CLI runs)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import xarray as xr
+
+from .image import write_vti
+from .select import PHASES, coarsen, crop, keep_voids, parse_keep
+from .surface import SURFACE_FORMATS, surface_mesh, write_surface
+from .volume import VOLUME_FORMATS, voxel_mesh, write_volume
+
+__all__ = ["FORMATS", "export_mesh", "prepare"]
+
+#: Every format :func:`export_mesh` writes.
+FORMATS: tuple[str, ...] = (*SURFACE_FORMATS, *VOLUME_FORMATS, "vti")
+
+
+def prepare(
+    ds: xr.Dataset,
+    *,
+    box: Sequence[float] | None = None,
+    cylinder: Sequence[float] | None = None,
+    coarsen_by: int = 1,
+    coarsen_rule: str = "majority",
+    keep: str | None = None,
+) -> xr.Dataset:
+    """Apply the selection options in the order crop -> coarsen -> keep."""
+    if keep is not None:
+        parse_keep(keep)  # fail on a bad option before any work
+    if box is not None or cylinder is not None:
+        ds = crop(ds, box=box, cylinder=cylinder)
+    ds = coarsen(ds, coarsen_by, rule=coarsen_rule)
+    if keep is not None:
+        ds = keep_voids(ds, keep)
+    return ds
+
+
+def export_mesh(
+    ds: xr.Dataset,
+    path: str | os.PathLike[str],
+    *,
+    phase: str = "void",
+    format: str | None = None,
+    box: Sequence[float] | None = None,
+    cylinder: Sequence[float] | None = None,
+    coarsen_by: int = 1,
+    coarsen_rule: str = "majority",
+    keep: str | None = None,
+    smooth: int = 0,
+    decimate_to: float | None = None,
+) -> Path:
+    """Mesh one phase of a sample and write it; every option is checked before any work.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A sample.
+    path : path-like
+        Output file, written atomically (no file at all on error).
+    phase : {"void", "matter"}
+        Phase to mesh (the .vti image always holds both, with the chosen options).
+    format : {"stl", "ply", "obj", "vtu", "msh", "vti"}, optional
+        By default the file suffix.
+    box, cylinder, coarsen_by, coarsen_rule, keep
+        See :func:`isa_data.mesh.crop`, :func:`~isa_data.mesh.coarsen`,
+        :func:`~isa_data.mesh.keep_voids`.
+    smooth, decimate_to
+        Surface formats only: Taubin iterations and fraction of triangles kept.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+    """
+    path = Path(path)
+    fmt = (format or path.suffix.lstrip(".")).lower()
+    if fmt not in FORMATS:
+        raise ValueError(f"format {fmt!r} is not known; choose one of {', '.join(FORMATS)}.")
+    if format is not None and path.suffix and path.suffix.lstrip(".").lower() != fmt:
+        raise ValueError(
+            f"output {path.name!r} does not end in .{fmt}; name it *.{fmt} or drop --format."
+        )
+    if phase not in PHASES:
+        raise ValueError(f"phase = {phase!r} is not known; choose one of {', '.join(PHASES)}.")
+    if fmt not in SURFACE_FORMATS and (smooth or decimate_to is not None):
+        raise ValueError(
+            f"smoothing and decimation apply to surfaces (stl, ply, obj), not to {fmt}."
+        )
+    if isinstance(smooth, bool) or not isinstance(smooth, int) or smooth < 0:
+        raise ValueError(f"smooth must be an integer >= 0 (Taubin iterations); got {smooth!r}.")
+    if decimate_to is not None and not 0 < decimate_to <= 1:
+        raise ValueError(
+            f"decimate must be in (0, 1] (fraction of triangles kept); got {decimate_to}."
+        )
+    ds = prepare(
+        ds, box=box, cylinder=cylinder, coarsen_by=coarsen_by, coarsen_rule=coarsen_rule, keep=keep
+    )
+    if fmt in SURFACE_FORMATS:
+        mesh = surface_mesh(ds, phase, smooth=smooth, decimate_to=decimate_to)
+        return write_surface(mesh, path, fmt)
+    if fmt in VOLUME_FORMATS:
+        return write_volume(voxel_mesh(ds, phase), path, fmt)
+    return write_vti(ds, path)

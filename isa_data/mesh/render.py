@@ -1,0 +1,2 @@
+def render_core(*a, **k):
+    raise NotImplementedError

@@ -1,0 +1,376 @@
+"""Watertight triangulated surfaces of a phase: marching cubes in mm, smoothing, decimation.
+
+How closure is guaranteed: the phase field is padded with one layer of "not phase",
+so the surface never runs into the edge of the grid and every component closes.
+Marching cubes on a 0/1 field meets a tie on every ambiguous face (the bilinear
+saddle value is exactly 0.5); the iso level is therefore set just above 0.5, which
+resolves every tie the same way in both cubes sharing the face (the phase is
+separated across diagonals, matching the 6-connected labelling of voids), and the
+vertices, which then sit 1 % off the edge midpoints, are snapped back onto them.
+The result is a closed, consistently oriented 2-manifold (outward normals), checked
+by :meth:`TriangleMesh.is_closed`.
+
+Geometry of the raw (unsmoothed) surface: its faces lie half a grid step outside the
+outermost phase points, with 45-degree chamfers along edges. For an a x b x c box of
+points on a unit grid the enclosed volume is exactly ``abc - (a+b+c)/2 + 2/3`` and
+the area ``2[(a-1)(b-1) + (b-1)(c-1) + (c-1)(a-1)] + 2*sqrt(2)*(a+b+c-3) + sqrt(3)``
+(tested). For a digitised sphere of radius R grid steps the volume is within about
+1 % of 4/3 pi R^3 and the area some 3 to 9 % above 4 pi R^2 (the staircase);
+Taubin smoothing brings the area within a few per cent.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+import xarray as xr
+from skimage.measure import marching_cubes
+
+from ..io import atomic_path
+from ..schema import spacing
+from .select import phase_field
+
+__all__ = [
+    "SURFACE_FORMATS",
+    "TriangleMesh",
+    "decimate",
+    "surface_from_field",
+    "surface_mesh",
+    "taubin_smooth",
+    "write_surface",
+]
+
+#: Surface file formats and their usual file suffix.
+SURFACE_FORMATS: dict[str, str] = {"stl": ".stl", "ply": ".ply", "obj": ".obj"}
+
+# Iso level for 0/1 fields, just above the tie value 0.5 (see the module docstring).
+_LEVEL = 0.51
+
+
+@dataclass(frozen=True)
+class TriangleMesh:
+    """A triangulated surface in mm.
+
+    Attributes
+    ----------
+    vertices : numpy.ndarray of float64, shape (n, 3)
+        Vertex positions (x, y, z) in mm.
+    faces : numpy.ndarray of int64, shape (m, 3)
+        Vertex indices of each triangle, counter-clockwise seen from outside the phase.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    def _corners(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        v = self.vertices
+        return v[self.faces[:, 0]], v[self.faces[:, 1]], v[self.faces[:, 2]]
+
+    @property
+    def area(self) -> float:
+        """Total surface area, mm2."""
+        a, b, c = self._corners()
+        return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
+
+    @property
+    def volume(self) -> float:
+        """Enclosed volume, mm3 (divergence theorem; positive for outward orientation)."""
+        a, b, c = self._corners()
+        return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+    def is_closed(self) -> bool:
+        """True if every edge is shared by exactly two faces, in opposite directions.
+
+        That is a watertight surface with consistent orientation (each directed edge
+        appears once and its reverse once).
+        """
+        f = self.faces
+        if f.size == 0:
+            return False
+        directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        n = np.int64(self.vertices.shape[0])
+        key = directed[:, 0].astype(np.int64) * n + directed[:, 1]
+        rev = directed[:, 1].astype(np.int64) * n + directed[:, 0]
+        key_sorted = np.sort(key)
+        if np.any(key_sorted[1:] == key_sorted[:-1]):
+            return False  # a directed edge used twice: non-manifold or flipped face
+        pos = np.searchsorted(key_sorted, rev)
+        pos = np.minimum(pos, key_sorted.size - 1)
+        return bool(np.all(key_sorted[pos] == rev))
+
+
+def _snap_to_midpoints(verts: np.ndarray) -> np.ndarray:
+    """Put vertices that lie on a lattice edge exactly at its midpoint (index space)."""
+    fl = np.floor(verts)
+    frac = verts - fl
+    on_edge = (frac > 1e-6) & (frac < 1 - 1e-6)
+    return np.where(on_edge, fl + 0.5, np.round(verts))
+
+
+def surface_from_field(
+    field: np.ndarray,
+    *,
+    spacing_zyx: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    origin_zyx: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> TriangleMesh:
+    """Closed marching-cubes surface of a boolean field on a regular grid.
+
+    Parameters
+    ----------
+    field : numpy.ndarray of bool, shape (nz, ny, nx)
+        True on the phase.
+    spacing_zyx, origin_zyx : tuple of float
+        Grid step and position of point (0, 0, 0), in mm, in (z, y, x) order.
+
+    Returns
+    -------
+    TriangleMesh
+        Vertices in (x, y, z) order, outward orientation.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = surface_from_field(np.ones((2, 3, 4), bool))
+    >>> m.is_closed(), round(m.volume, 4)
+    (True, 20.1667)
+    """
+    field = np.asarray(field, dtype=bool)
+    if field.ndim != 3:
+        raise ValueError(f"field must be 3-d (z, y, x); got shape {field.shape}.")
+    if not field.any():
+        raise ValueError("the phase has no grid point, so it has no surface; check phase and crop.")
+    # Work on the bounding box of the phase only: far less to scan on sparse phases.
+    lo, hi = [], []
+    for axis in range(3):
+        other = tuple(a for a in range(3) if a != axis)
+        nz = np.flatnonzero(field.any(axis=other))
+        lo.append(int(nz[0]))
+        hi.append(int(nz[-1]) + 1)
+    sub = field[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+    padded = np.zeros(tuple(s + 2 for s in sub.shape), dtype=np.float32)
+    padded[1:-1, 1:-1, 1:-1] = sub
+    verts, faces, _, _ = marching_cubes(
+        padded, level=_LEVEL, method="lewiner", allow_degenerate=False
+    )
+    verts = _snap_to_midpoints(verts.astype(np.float64))
+    sz, sy, sx = (float(s) for s in spacing_zyx)
+    oz, oy, ox = (float(o) for o in origin_zyx)
+    xyz = np.empty_like(verts)
+    xyz[:, 0] = ox + (verts[:, 2] - 1 + lo[2]) * sx
+    xyz[:, 1] = oy + (verts[:, 1] - 1 + lo[1]) * sy
+    xyz[:, 2] = oz + (verts[:, 0] - 1 + lo[0]) * sz
+    faces = faces.astype(np.int64)
+    mesh = TriangleMesh(xyz, faces)
+    if mesh.volume < 0:  # (z, y, x) -> (x, y, z) is a reflection; make normals point out
+        mesh = TriangleMesh(xyz, faces[:, ::-1].copy())
+    return mesh
+
+
+def taubin_smooth(
+    mesh: TriangleMesh, iterations: int, *, lamb: float = 0.5, mu: float = -0.53
+) -> TriangleMesh:
+    """Taubin (lambda|mu) smoothing: removes the staircase without shrinking the surface.
+
+    Each iteration is a Laplacian step with ``lamb`` (shrinks) and one with ``mu``
+    (inflates back), with the uniform umbrella operator. Only vertices move, so the
+    surface stays closed and consistently oriented.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = surface_from_field(np.ones((6, 6, 6), bool))
+    >>> s = taubin_smooth(m, 10)
+    >>> s.is_closed(), abs(s.volume / m.volume - 1) < 0.05
+    (True, True)
+    """
+    if (
+        isinstance(iterations, bool)
+        or not isinstance(iterations, int | np.integer)
+        or iterations < 0
+    ):
+        raise ValueError(f"smoothing iterations must be an integer >= 0; got {iterations!r}.")
+    if iterations == 0:
+        return mesh
+    n = mesh.vertices.shape[0]
+    f = mesh.faces
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    adj = sp.coo_matrix((np.ones(i.size), (i, j)), shape=(n, n)).tocsr()
+    adj = ((adj + adj.T) > 0).astype(np.float64)
+    deg = np.asarray(adj.sum(axis=1)).ravel()
+    walk = sp.diags(1.0 / np.maximum(deg, 1)) @ adj  # mean of the neighbours
+    v = mesh.vertices.copy()
+    for _ in range(int(iterations)):
+        v += lamb * (walk @ v - v)
+        v += mu * (walk @ v - v)
+    return TriangleMesh(v, f)
+
+
+def decimate(mesh: TriangleMesh, keep: float) -> TriangleMesh:
+    """Reduce the number of triangles to about ``keep`` times the present one.
+
+    Quadric edge collapse (the ``fast-simplification`` package). The result is checked:
+    if a collapse opened the surface, ValueError says so (use coarsening instead).
+
+    Parameters
+    ----------
+    mesh : TriangleMesh
+        A closed surface.
+    keep : float
+        Fraction of triangles to keep, 0 < keep <= 1.
+    """
+    if not 0 < keep <= 1:
+        raise ValueError(
+            f"decimate fraction must be in (0, 1] (fraction of triangles kept); got {keep}."
+        )
+    if keep == 1:
+        return mesh
+    try:
+        import fast_simplification
+    except ImportError:  # pragma: no cover - it is a dependency
+        raise ValueError(
+            "decimation needs the fast-simplification package: pip install fast-simplification"
+        ) from None
+    points, faces = fast_simplification.simplify(
+        mesh.vertices.astype(np.float32), mesh.faces.astype(np.int32), target_reduction=1.0 - keep
+    )
+    faces = np.asarray(faces, dtype=np.int64)
+    # Drop vertices no face uses any more, so writers give a clean file.
+    used = np.zeros(len(points), bool)
+    used[faces.ravel()] = True
+    remap = np.cumsum(used) - 1
+    out = TriangleMesh(np.asarray(points, dtype=np.float64)[used], remap[faces])
+    if not out.is_closed():
+        raise ValueError(
+            f"decimating to {keep:g} of the triangles opened the surface; keep more "
+            "triangles or coarsen the grid (--coarsen) instead."
+        )
+    return out
+
+
+def surface_mesh(
+    ds: xr.Dataset,
+    phase: str = "void",
+    *,
+    smooth: int = 0,
+    decimate_to: float | None = None,
+) -> TriangleMesh:
+    """Watertight surface of one phase of a sample, in mm.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A sample (``void`` and ``mask`` on z, y, x in mm); crop, coarsen or keep voids
+        first with :mod:`isa_data.mesh.select`.
+    phase : {"void", "matter"}
+        The phase whose boundary is meshed (``"matter"`` is mask and not void).
+    smooth : int
+        Taubin smoothing iterations (0: the raw marching-cubes surface).
+    decimate_to : float, optional
+        Fraction of triangles to keep after smoothing (quadric edge collapse).
+
+    Returns
+    -------
+    TriangleMesh
+        Closed surface with outward normals, vertices (x, y, z) in mm.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from isa_data.schema import voxel_dataset
+    >>> c = np.arange(8) * 0.5
+    >>> v = np.zeros((8, 8, 8), bool); v[2:6, 2:6, 2:6] = True
+    >>> m = surface_mesh(voxel_dataset(v, np.ones_like(v), z=c, y=c, x=c), "void")
+    >>> m.is_closed(), round(m.volume, 4)    # 4**3 - 6 + 2/3 grid cells of 0.125 mm3
+    (True, 7.3333)
+    """
+    field = phase_field(ds, phase)
+    origin = tuple(float(ds[n].values[0]) for n in ("z", "y", "x"))
+    mesh = surface_from_field(field, spacing_zyx=spacing(ds), origin_zyx=origin)  # type: ignore[arg-type]
+    mesh = taubin_smooth(mesh, smooth)
+    if decimate_to is not None:
+        mesh = decimate(mesh, float(decimate_to))
+    return mesh
+
+
+def _face_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return n / np.where(length > 0, length, 1.0)
+
+
+def _write_stl(mesh: TriangleMesh, fh) -> None:
+    v, f = mesh.vertices, mesh.faces
+    rec = np.zeros(
+        f.shape[0],
+        dtype=[("n", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")],
+    )
+    rec["n"] = _face_normals(v, f)
+    rec["v"] = v[f]
+    header = b"isa-data surface mesh, units mm".ljust(80, b" ")
+    fh.write(header)
+    fh.write(struct.pack("<I", f.shape[0]))
+    fh.write(rec.tobytes())
+
+
+def _write_ply(mesh: TriangleMesh, fh) -> None:
+    v, f = mesh.vertices, mesh.faces
+    header = (
+        "ply\nformat binary_little_endian 1.0\ncomment isa-data surface mesh, units mm\n"
+        f"element vertex {v.shape[0]}\nproperty double x\nproperty double y\nproperty double z\n"
+        f"element face {f.shape[0]}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    fh.write(header.encode("ascii"))
+    fh.write(np.ascontiguousarray(v, dtype="<f8").tobytes())
+    rec = np.empty(f.shape[0], dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    rec["n"] = 3
+    rec["i"] = f
+    fh.write(rec.tobytes())
+
+
+def _write_obj(mesh: TriangleMesh, fh) -> None:
+    fh.write(b"# isa-data surface mesh, units mm\n")
+    np.savetxt(fh, mesh.vertices, fmt="v %.9g %.9g %.9g")
+    np.savetxt(fh, mesh.faces + 1, fmt="f %d %d %d")
+
+
+_WRITERS = {"stl": _write_stl, "ply": _write_ply, "obj": _write_obj}
+
+
+def write_surface(
+    mesh: TriangleMesh, path: str | os.PathLike[str], format: str | None = None
+) -> Path:
+    """Write a surface to binary STL, binary PLY or OBJ, atomically.
+
+    Parameters
+    ----------
+    mesh : TriangleMesh
+        The surface.
+    path : path-like
+        Target file.
+    format : {"stl", "ply", "obj"}, optional
+        By default taken from the file suffix.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
+    """
+    path = Path(path)
+    fmt = (format or path.suffix.lstrip(".")).lower()
+    if fmt not in _WRITERS:
+        raise ValueError(
+            f"surface format {fmt!r} is not known; choose one of {', '.join(SURFACE_FORMATS)}."
+        )
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        _WRITERS[fmt](mesh, fh)
+    return path
