@@ -1,0 +1,113 @@
+"""``isa-data mesh``: a surface, volume mesh or image of one phase of a sample file."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..io import open_sample
+
+
+def _numbers(text: str, what: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(
+            f"--crop {what}: expected comma-separated numbers in mm, got {text!r}."
+        ) from None
+
+
+def parse_crop(text: str) -> dict[str, list[float]]:
+    """``box:z0,z1,y0,y1,x0,x1`` or ``cyl:cx,cy,r[,z0,z1]`` (mm) -> keyword for the crop."""
+    kind, sep, rest = text.partition(":")
+    if not sep or kind not in ("box", "cyl"):
+        raise ValueError(
+            f"--crop {text!r} is not understood; "
+            "use box:z0,z1,y0,y1,x0,x1 or cyl:cx,cy,r[,z0,z1] (mm)."
+        )
+    vals = _numbers(rest, kind)
+    if kind == "box":
+        if len(vals) != 6:
+            raise ValueError(f"--crop box needs 6 numbers z0,z1,y0,y1,x0,x1 (mm); got {len(vals)}.")
+        return {"box": vals}
+    if len(vals) not in (3, 5):
+        raise ValueError(
+            f"--crop cyl needs cx,cy,r or cx,cy,r,z0,z1 (mm); got {len(vals)} numbers."
+        )
+    return {"cylinder": vals}
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..mesh import export_mesh
+
+    crop = parse_crop(args.crop) if args.crop else {}
+    # Validate everything cheap before reading the sample.
+    if args.coarsen < 1:
+        raise ValueError(f"--coarsen must be an integer >= 1; got {args.coarsen}.")
+    if args.smooth < 0:
+        raise ValueError(f"--smooth must be an integer >= 0; got {args.smooth}.")
+    if args.decimate is not None and not 0 < args.decimate <= 1:
+        raise ValueError(
+            f"--decimate must be in (0, 1] (fraction of triangles kept); got {args.decimate}."
+        )
+    if args.keep is not None:
+        from ..mesh.select import parse_keep
+
+        parse_keep(args.keep)
+    ds = open_sample(args.sample)
+    out = export_mesh(
+        ds,
+        args.output,
+        phase=args.phase,
+        format=args.format,
+        coarsen_by=args.coarsen,
+        coarsen_rule=args.coarsen_rule,
+        keep=args.keep,
+        smooth=args.smooth,
+        decimate_to=args.decimate,
+        **crop,
+    )
+    print(f"wrote {out} ({out.stat().st_size / 2**20:.2f} MiB)")
+    return 0
+
+
+def register(subparsers) -> None:
+    from ..mesh import FORMATS
+
+    p = subparsers.add_parser(
+        "mesh",
+        help="write a surface (stl, ply, obj), volume mesh (vtu, msh) or image (vti) of a phase",
+        description=(
+            "Mesh one phase of a sample for FEM/CFD: a closed marching-cubes surface in mm "
+            "(stl, ply, obj), a hexahedral voxel mesh with phase and void-label cell data "
+            "(vtu, msh), or the voxel field as VTK image data for ParaView (vti). Options are "
+            "applied in the order crop, coarsen, keep."
+        ),
+    )
+    p.add_argument("sample", help="sample file (.nc) written by isa-data")
+    p.add_argument("-o", "--output", required=True, help="output file; its suffix gives the format")
+    p.add_argument("--phase", choices=("void", "matter"), default="void", help="phase to mesh")
+    p.add_argument(
+        "--format", choices=FORMATS, default=None, help="output format (default: suffix)"
+    )
+    p.add_argument(
+        "--crop",
+        metavar="ROI",
+        help="region in mm: box:z0,z1,y0,y1,x0,x1 or cyl:cx,cy,r[,z0,z1] (a sub-core)",
+    )
+    p.add_argument("--coarsen", type=int, default=1, metavar="N", help="merge N^3 blocks of points")
+    p.add_argument(
+        "--coarsen-rule",
+        choices=("majority", "any"),
+        default="majority",
+        help="coarse point is void if most (majority) or any of its points are",
+    )
+    p.add_argument(
+        "--keep",
+        metavar="WHICH",
+        help="keep only 'percolating' voids (bottom to top) or 'largest:N' voids",
+    )
+    p.add_argument("--smooth", type=int, default=0, metavar="N", help="Taubin smoothing iterations")
+    p.add_argument(
+        "--decimate", type=float, default=None, metavar="F", help="keep fraction F of the triangles"
+    )
+    p.set_defaults(func=run)
