@@ -25,7 +25,7 @@ from scipy import ndimage
 from ..schema import require_voxel_field, spacing
 from .select import coarsen as coarsen_sample
 from .select import keep_voids, phase_field
-from .surface import TriangleMesh, surface_from_field, taubin_smooth
+from .surface import TriangleMesh, _cross, surface_from_field, taubin_smooth
 
 __all__ = ["core_image", "render_core"]
 
@@ -72,10 +72,12 @@ def _rasterise(sx, sy, depth, normals, faces, width, height, zbuf, nbuf):  # pra
 
 def _vertex_normals(mesh: TriangleMesh) -> np.ndarray:
     v, f = mesh.vertices, mesh.faces
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # area-weighted
-    vn = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(vn, f[:, k], fn)
+    fn = _cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # area-weighted
+    n = v.shape[0]
+    idx = f.ravel()
+    vn = np.column_stack(
+        [np.bincount(idx, weights=np.repeat(fn[:, k], 3), minlength=n) for k in range(3)]
+    )
     return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-12)
 
 
@@ -149,6 +151,28 @@ def _frame(ds: xr.Dataset, cam: _Camera, width: int):
     return cam.frame(corners, width)
 
 
+def _inset(ds: xr.Dataset, inset_mm: float) -> xr.Dataset:
+    """The sample without the points closer than ``inset_mm`` (in xy) to the mask's edge.
+
+    Near a mould or core wall particles cannot pack (the wall effect), so a thin shell
+    of void runs all round the sample, connects everything and hides the inside.
+    """
+    if inset_mm <= 0:
+        return ds
+    _, sy, sx = spacing(ds)
+    mask = np.asarray(ds["mask"].values, bool)
+    inner = np.empty_like(mask)
+    for k in range(mask.shape[0]):
+        dist = ndimage.distance_transform_edt(np.pad(mask[k], 1), sampling=(sy, sx))[1:-1, 1:-1]
+        inner[k] = dist > inset_mm
+    if not inner.any():
+        raise ValueError(f"inset = {inset_mm} mm leaves no point of the sample; choose less.")
+    out = ds.copy()
+    out["mask"] = (("z", "y", "x"), inner)
+    out["void"] = (("z", "y", "x"), np.asarray(ds["void"].values, bool) & inner)
+    return out
+
+
 def _selected_voids(ds: xr.Dataset, voids: str) -> xr.Dataset:
     if voids == "all":
         return ds
@@ -170,6 +194,7 @@ def core_image(
     coarsen: int = 1,
     smooth: int = 4,
     voids: str = "percolating",
+    inset: float = 4.0,
 ) -> np.ndarray:
     """The rendered core as an RGB array (height, width, 3) of floats in [0, 1].
 
@@ -205,7 +230,7 @@ def core_image(
         rgb = shade * (1 - 0.75 * ao)[..., None] * grain[..., None]
         image[covered] = rgb[covered]
     else:
-        chosen = _selected_voids(ds, voids)
+        chosen = _selected_voids(_inset(ds, float(inset)), voids)
         void = phase_field(chosen, "void")
         if not void.any():
             raise ValueError("the sample has no void to render.")
@@ -236,6 +261,7 @@ def render_core(
     coarsen: int = 1,
     smooth: int = 4,
     voids: str = "percolating",
+    inset: float = 4.0,
     title: str | None = None,
     dpi: int = 150,
 ) -> Path:
@@ -261,6 +287,11 @@ def render_core(
     voids : str
         For ``phase="void"``: ``"percolating"`` (default; falls back to the largest void
         if none crosses the sample), ``"largest:N"`` or ``"all"``.
+    inset : float
+        For ``phase="void"``: leave out the voids within this distance (mm, in xy) of
+        the sample's side wall before choosing. The wall effect makes a thin void
+        shell all round a sample that connects everything and hides the inside; 0
+        keeps it.
     title : str, optional
         Title above the view.
     dpi : int
@@ -298,6 +329,7 @@ def render_core(
         coarsen=coarsen,
         smooth=smooth,
         voids=voids,
+        inset=inset,
     )
     h, w, _ = rgb.shape
     fig = Figure(figsize=(w / dpi, h / dpi + (0.3 if title else 0.0)), dpi=dpi)

@@ -33,6 +33,7 @@ from skimage.measure import marching_cubes
 
 from ..io import atomic_path
 from ..schema import spacing
+from . import _kernels as _k
 from .select import phase_field
 
 __all__ = [
@@ -52,6 +53,15 @@ SURFACE_FORMATS: dict[str, str] = {"stl": ".stl", "ply": ".ply", "obj": ".obj"}
 _LEVEL = 0.51
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n, 3) arrays (several times faster than numpy.cross)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
 @dataclass(frozen=True)
 class TriangleMesh:
     """A triangulated surface in mm.
@@ -60,7 +70,7 @@ class TriangleMesh:
     ----------
     vertices : numpy.ndarray of float64, shape (n, 3)
         Vertex positions (x, y, z) in mm.
-    faces : numpy.ndarray of int64, shape (m, 3)
+    faces : numpy.ndarray of int32 or int64, shape (m, 3)
         Vertex indices of each triangle, counter-clockwise seen from outside the phase.
     """
 
@@ -71,21 +81,15 @@ class TriangleMesh:
     def n_faces(self) -> int:
         return int(self.faces.shape[0])
 
-    def _corners(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        v = self.vertices
-        return v[self.faces[:, 0]], v[self.faces[:, 1]], v[self.faces[:, 2]]
-
     @property
     def area(self) -> float:
         """Total surface area, mm2."""
-        a, b, c = self._corners()
-        return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
+        return float(_k.area_volume(self.vertices, self.faces)[0])
 
     @property
     def volume(self) -> float:
         """Enclosed volume, mm3 (divergence theorem; positive for outward orientation)."""
-        a, b, c = self._corners()
-        return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+        return float(_k.area_volume(self.vertices, self.faces)[1])
 
     def is_closed(self) -> bool:
         """True if every edge is shared by exactly two faces, in opposite directions.
@@ -106,14 +110,6 @@ class TriangleMesh:
         pos = np.searchsorted(key_sorted, rev)
         pos = np.minimum(pos, key_sorted.size - 1)
         return bool(np.all(key_sorted[pos] == rev))
-
-
-def _snap_to_midpoints(verts: np.ndarray) -> np.ndarray:
-    """Put vertices that lie on a lattice edge exactly at its midpoint (index space)."""
-    fl = np.floor(verts)
-    frac = verts - fl
-    on_edge = (frac > 1e-6) & (frac < 1 - 1e-6)
-    return np.where(on_edge, fl + 0.5, np.round(verts))
 
 
 def surface_from_field(
@@ -159,19 +155,19 @@ def surface_from_field(
     padded = np.zeros(tuple(s + 2 for s in sub.shape), dtype=np.float32)
     padded[1:-1, 1:-1, 1:-1] = sub
     verts, faces, _, _ = marching_cubes(
-        padded, level=_LEVEL, method="lewiner", allow_degenerate=False
+        padded, level=_LEVEL, method="lewiner", allow_degenerate=True
     )
-    verts = _snap_to_midpoints(verts.astype(np.float64))
-    sz, sy, sx = (float(s) for s in spacing_zyx)
-    oz, oy, ox = (float(o) for o in origin_zyx)
-    xyz = np.empty_like(verts)
-    xyz[:, 0] = ox + (verts[:, 2] - 1 + lo[2]) * sx
-    xyz[:, 1] = oy + (verts[:, 1] - 1 + lo[1]) * sy
-    xyz[:, 2] = oz + (verts[:, 0] - 1 + lo[0]) * sz
-    faces = faces.astype(np.int64)
+    xyz = _k.snap_to_mm(
+        verts,
+        np.asarray(lo, np.float64),
+        np.asarray(spacing_zyx, np.float64),
+        np.asarray(origin_zyx, np.float64),
+    )
+    # skimage orients triangles counter-clockwise seen from the high-value side in index
+    # (z, y, x) space; the change to (x, y, z) is a reflection, which makes them
+    # counter-clockwise seen from outside the phase: outward, as STL and FEM expect.
+    # (Checked by the tests on every case: positive volume, consistent winding.)
     mesh = TriangleMesh(xyz, faces)
-    if mesh.volume < 0:  # (z, y, x) -> (x, y, z) is a reflection; make normals point out
-        mesh = TriangleMesh(xyz, faces[:, ::-1].copy())
     return mesh
 
 
@@ -302,20 +298,10 @@ def surface_mesh(
     return mesh
 
 
-def _face_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    return n / np.where(length > 0, length, 1.0)
-
-
 def _write_stl(mesh: TriangleMesh, fh) -> None:
     v, f = mesh.vertices, mesh.faces
-    rec = np.zeros(
-        f.shape[0],
-        dtype=[("n", "<f4", (3,)), ("v", "<f4", (3, 3)), ("attr", "<u2")],
-    )
-    rec["n"] = _face_normals(v, f)
-    rec["v"] = v[f]
+    rec = np.zeros((f.shape[0], 50), dtype=np.uint8)  # 12 float32 + a zero uint16 each
+    rec[:, :48] = _k.stl_floats(v, f).astype("<f4", copy=False).view(np.uint8)
     header = b"isa-data surface mesh, units mm".ljust(80, b" ")
     fh.write(header)
     fh.write(struct.pack("<I", f.shape[0]))

@@ -1,0 +1,80 @@
+"""Private numba kernels of the mesher: one pass over vertices or faces, no temporaries."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(nogil=True, cache=True)
+def snap_to_mm(verts, lo, step, origin):  # pragma: no cover - compiled
+    """Index-space (z, y, x) vertices of the padded grid -> (x, y, z) in mm.
+
+    Coordinates strictly between two lattice values are put on the edge midpoint
+    (marching cubes ran at a level just off 0.5 to break ties; see surface.py).
+    """
+    n = verts.shape[0]
+    out = np.empty((n, 3), np.float64)
+    for i in range(n):
+        for a in range(3):
+            v = np.float64(verts[i, a])
+            fl = np.floor(v)
+            frac = v - fl
+            if frac > 1e-4 and frac < 1 - 1e-4:
+                v = fl + 0.5
+            else:
+                v = np.floor(v + 0.5)
+            # padded index -> grid index -> mm; output axis order is reversed (x, y, z)
+            out[i, 2 - a] = origin[a] + (v - 1.0 + lo[a]) * step[a]
+    return out
+
+
+@njit(nogil=True, cache=True)
+def flip_faces(faces):  # pragma: no cover - compiled
+    """Reverse the orientation of every triangle in place (swap its last two vertices)."""
+    for i in range(faces.shape[0]):
+        t = faces[i, 1]
+        faces[i, 1] = faces[i, 2]
+        faces[i, 2] = t
+
+
+@njit(nogil=True, cache=True)
+def area_volume(v, f):  # pragma: no cover - compiled
+    """Total area and enclosed (signed) volume of a triangle mesh."""
+    area = 0.0
+    vol = 0.0
+    for i in range(f.shape[0]):
+        a, b, c = f[i, 0], f[i, 1], f[i, 2]
+        ax, ay, az = v[a, 0], v[a, 1], v[a, 2]
+        ux, uy, uz = v[b, 0] - ax, v[b, 1] - ay, v[b, 2] - az
+        wx, wy, wz = v[c, 0] - ax, v[c, 1] - ay, v[c, 2] - az
+        nx = uy * wz - uz * wy
+        ny = uz * wx - ux * wz
+        nz = ux * wy - uy * wx
+        area += 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
+        # det[a, b, c] = a . (b x c) = a . ((b - a) x (c - a))
+        vol += ax * nx + ay * ny + az * nz
+    return area, vol / 6.0
+
+
+@njit(nogil=True, cache=True)
+def stl_floats(v, f):  # pragma: no cover - compiled
+    """The 12 float32 of each binary STL record: unit normal, then the three vertices."""
+    m = f.shape[0]
+    out = np.empty((m, 12), np.float32)
+    for i in range(m):
+        a, b, c = f[i, 0], f[i, 1], f[i, 2]
+        ux, uy, uz = v[b, 0] - v[a, 0], v[b, 1] - v[a, 1], v[b, 2] - v[a, 2]
+        wx, wy, wz = v[c, 0] - v[a, 0], v[c, 1] - v[a, 1], v[c, 2] - v[a, 2]
+        nx = uy * wz - uz * wy
+        ny = uz * wx - ux * wz
+        nz = ux * wy - uy * wx
+        s = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if s > 0:
+            nx, ny, nz = nx / s, ny / s, nz / s
+        out[i, 0], out[i, 1], out[i, 2] = nx, ny, nz
+        for k in range(3):
+            out[i, 3 + k] = v[a, k]
+            out[i, 6 + k] = v[b, k]
+            out[i, 9 + k] = v[c, k]
+    return out

@@ -1,0 +1,428 @@
+"""Specification of isa_data.mesh: closed surfaces, voxel meshes, images, selection, CLI, render."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import xml.etree.ElementTree as ET
+
+import meshio
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from isa_data import io
+from isa_data.cli import main
+from isa_data.mesh import (
+    coarsen,
+    crop,
+    decimate,
+    export_mesh,
+    keep_voids,
+    phase_field,
+    read_vti,
+    render_core,
+    surface_from_field,
+    surface_mesh,
+    taubin_smooth,
+    void_labels,
+    voxel_mesh,
+    write_surface,
+    write_volume,
+    write_vti,
+)
+from isa_data.schema import voxel_dataset
+
+
+def sample(void, mask=None, step=(0.4, 0.5, 0.5), origin=(0.0, -3.0, -3.0)):
+    void = np.asarray(void, bool)
+    mask = np.ones_like(void) if mask is None else np.asarray(mask, bool)
+    coords = [o + s * np.arange(n) for o, s, n in zip(origin, step, void.shape, strict=True)]
+    return voxel_dataset(void, mask, z=coords[0], y=coords[1], x=coords[2])
+
+
+def ball(radius, pad=2):
+    n = 2 * radius + 1 + 2 * pad
+    c = np.arange(n) - (n - 1) / 2
+    z, y, x = np.meshgrid(c, c, c, indexing="ij")
+    return x * x + y * y + z * z <= radius * radius
+
+
+def as_trimesh(m):
+    return trimesh.Trimesh(m.vertices, m.faces, process=False)
+
+
+# ---------------------------------------------------------------- surfaces
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 1), (2, 3, 4), (5, 3, 7)])
+def test_box_surface_matches_the_chamfered_box_formulas(shape):
+    # A box of a x b x c points: faces half a step outside, 45-degree chamfers on edges,
+    # corner triangles. Exact: V = abc - (a+b+c)/2 + 2/3 and the area below.
+    h = 0.5
+    field = np.zeros(tuple(s + 4 for s in shape), bool)
+    field[2 : 2 + shape[0], 2 : 2 + shape[1], 2 : 2 + shape[2]] = True
+    m = surface_from_field(field, spacing_zyx=(h, h, h))
+    a, b, c = shape
+    volume = a * b * c - (a + b + c) / 2 + 2 / 3
+    area = (
+        2 * ((a - 1) * (b - 1) + (b - 1) * (c - 1) + (c - 1) * (a - 1))
+        + 2 * math.sqrt(2) * (a + b + c - 3)
+        + math.sqrt(3)
+    )
+    assert m.is_closed()
+    assert m.volume == pytest.approx(volume * h**3, rel=1e-12)
+    assert m.area == pytest.approx(area * h**2, rel=1e-12)
+
+
+@pytest.mark.parametrize("radius", [6, 10])
+def test_sphere_volume_and_area_against_the_analytic_sphere(radius):
+    # Documented tolerances: volume within 3 % of 4/3 pi R^3 and within 2 % of the
+    # voxel volume; raw area 0-12 % above 4 pi R^2 (staircase), within 3.5 % after
+    # 10 Taubin iterations, which also keep the volume within 3 %.
+    h = 0.4
+    field = ball(radius)
+    m = surface_from_field(field, spacing_zyx=(h, h, h))
+    exact_v, exact_a = 4 / 3 * math.pi * (radius * h) ** 3, 4 * math.pi * (radius * h) ** 2
+    t = as_trimesh(m)
+    assert m.is_closed() and t.is_watertight and t.is_winding_consistent
+    assert m.volume == pytest.approx(t.volume, rel=1e-9)
+    assert m.volume == pytest.approx(exact_v, rel=0.03)
+    assert m.volume == pytest.approx(field.sum() * h**3, rel=0.02)
+    assert 1.0 <= m.area / exact_a <= 1.12
+    s = taubin_smooth(m, 10)
+    assert s.is_closed()
+    assert s.area == pytest.approx(exact_a, rel=0.035)
+    assert s.volume == pytest.approx(exact_v, rel=0.03)
+
+
+def test_decimation_keeps_the_sphere_closed_and_close():
+    h = 0.4
+    m = taubin_smooth(surface_from_field(ball(10), spacing_zyx=(h, h, h)), 10)
+    d = decimate(m, 0.3)
+    t = as_trimesh(d)
+    assert d.is_closed() and t.is_watertight and t.is_winding_consistent
+    assert d.n_faces == pytest.approx(0.3 * m.n_faces, rel=0.05)
+    assert d.volume == pytest.approx(m.volume, rel=0.01)
+    with pytest.raises(ValueError, match="decimate fraction"):
+        decimate(m, 0.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    fraction=st.floats(0.1, 0.9),
+    shape=st.tuples(st.integers(1, 7), st.integers(1, 7), st.integers(1, 7)),
+)
+def test_random_fields_give_closed_outward_surfaces(seed, fraction, shape):
+    field = np.random.default_rng(seed).random(shape) < fraction
+    if not field.any():
+        field[0, 0, 0] = True
+    m = surface_from_field(field, spacing_zyx=(0.4, 0.5, 0.3))
+    t = as_trimesh(m)
+    assert m.is_closed()
+    assert t.is_watertight and t.is_winding_consistent
+    assert m.volume > 0 and m.volume == pytest.approx(t.volume, rel=1e-9)
+    # Each 6-connected component is one closed piece at least (diagonal contacts separate).
+    assert len(t.split(only_watertight=False)) >= void_labels(field)[1]
+
+
+def test_surface_scales_with_spacing_and_moves_with_origin():
+    field = np.random.default_rng(3).random((5, 6, 7)) < 0.5
+    unit = surface_from_field(field)
+    m = surface_from_field(field, spacing_zyx=(0.4, 0.5, 0.25), origin_zyx=(1.0, -2.0, 3.0))
+    expected = unit.vertices * [0.25, 0.5, 0.4] + [3.0, -2.0, 1.0]
+    np.testing.assert_allclose(m.vertices, expected)
+    assert m.volume == pytest.approx(unit.volume * 0.4 * 0.5 * 0.25)
+
+
+def test_matter_around_a_cavity_is_the_outer_box_minus_the_cavity():
+    void = np.zeros((8, 9, 10), bool)
+    void[3:5, 3:6, 4:7] = True  # 2 x 3 x 3 cavity away from every border
+    ds = sample(void, step=(1.0, 1.0, 1.0))
+    matter = surface_mesh(ds, "matter")
+    cavity = surface_mesh(ds, "void")
+
+    def box(a, b, c):
+        return a * b * c - (a + b + c) / 2 + 2 / 3
+
+    assert matter.is_closed() and cavity.is_closed()
+    assert cavity.volume == pytest.approx(box(2, 3, 3))
+    assert matter.volume == pytest.approx(box(8, 9, 10) - box(2, 3, 3))
+
+
+def test_outside_the_mask_is_neither_phase():
+    mask = np.zeros((4, 6, 6), bool)
+    mask[:, 1:5, 1:5] = True
+    void = np.zeros_like(mask)
+    void[:, 2, 2] = True
+    ds = sample(void, mask)
+    assert int(phase_field(ds, "matter").sum()) == mask.sum() - 4
+    assert int(phase_field(ds, "void").sum()) == 4
+    with pytest.raises(ValueError, match="phase"):
+        phase_field(ds, "air")
+
+
+@pytest.mark.parametrize("fmt", ["stl", "ply", "obj"])
+def test_surface_files_read_back_with_meshio_and_trimesh(tmp_path, fmt):
+    ds = sample(ball(5), step=(0.4, 0.4, 0.4))
+    m = surface_mesh(ds, "void", smooth=3)
+    path = write_surface(m, tmp_path / f"s.{fmt}")
+    back = meshio.read(path)
+    assert back.cells[0].type == "triangle" and len(back.cells[0].data) == m.n_faces
+    loaded = trimesh.load(path, force="mesh")  # merges STL's repeated vertices
+    assert loaded.is_watertight and loaded.is_winding_consistent
+    assert loaded.volume == pytest.approx(m.volume, rel=1e-5)
+    if fmt != "stl":
+        np.testing.assert_allclose(back.points, m.vertices, rtol=1e-8, atol=1e-8)
+    assert [p.name for p in tmp_path.iterdir()] == [f"s.{fmt}"]  # no temporary left
+
+
+def test_empty_phase_is_a_clear_error():
+    ds = sample(np.zeros((3, 3, 3), bool))
+    with pytest.raises(ValueError, match="no grid point"):
+        surface_mesh(ds, "void")
+
+
+# ---------------------------------------------------------------- volume meshes
+
+
+def test_voxel_mesh_cells_points_order_and_labels():
+    rng = np.random.default_rng(7)
+    void = rng.random((5, 6, 7)) < 0.4
+    ds = sample(void)
+    m = voxel_mesh(ds, "void")
+    cells = m.cells[0].data
+    assert m.cells[0].type == "hexahedron"
+    assert len(cells) == void.sum()
+    # Points: exactly the distinct corners of the void cells (slow obvious reference).
+    corners = {
+        (k + a, j + b, i + c)
+        for k, j, i in zip(*np.nonzero(void), strict=True)
+        for a, b, c in itertools.product((0, 1), repeat=3)
+    }
+    assert len(m.points) == len(corners)
+    assert len(np.unique(m.points.round(9), axis=0)) == len(m.points)
+    # VTK order: p1 - p0 = +dx, p3 - p0 = +dy, p4 - p0 = +dz, so the Jacobian is positive.
+    p = m.points[cells]
+    np.testing.assert_allclose(p[:, 1] - p[:, 0], np.broadcast_to([0.5, 0, 0], (len(cells), 3)))
+    np.testing.assert_allclose(p[:, 3] - p[:, 0], np.broadcast_to([0, 0.5, 0], (len(cells), 3)))
+    np.testing.assert_allclose(p[:, 4] - p[:, 0], np.broadcast_to([0, 0, 0.4], (len(cells), 3)))
+    np.testing.assert_allclose(p[:, 6] - p[:, 0], np.broadcast_to([0.5, 0.5, 0.4], (len(cells), 3)))
+    # Cell centres are the grid points of the phase, in mm.
+    centre = p.mean(axis=1)
+    k, j, i = np.nonzero(void)
+    expected = np.column_stack([-3 + 0.5 * i, -3 + 0.5 * j, 0.4 * k])
+    np.testing.assert_allclose(centre, expected, atol=1e-12)
+    labels, _ = void_labels(void)
+    np.testing.assert_array_equal(m.cell_data["void_label"][0], labels[k, j, i])
+    assert set(m.cell_data["phase"][0]) == {2}
+    matter = voxel_mesh(ds, "matter")
+    assert len(matter.cells[0].data) == (~void).sum()
+    assert set(matter.cell_data["phase"][0]) == {1}
+
+
+@pytest.mark.parametrize("fmt", ["vtu", "msh"])
+def test_volume_files_read_back_with_meshio(tmp_path, fmt):
+    void = np.random.default_rng(1).random((4, 5, 6)) < 0.5
+    m = voxel_mesh(sample(void), "void")
+    path = write_volume(m, tmp_path / f"v.{fmt}")
+    back = meshio.read(path)
+    assert back.cells[0].type == "hexahedron"
+    np.testing.assert_array_equal(back.cells[0].data, m.cells[0].data)
+    np.testing.assert_allclose(back.points, m.points)
+    np.testing.assert_array_equal(back.cell_data["void_label"][0], m.cell_data["void_label"][0])
+    if fmt == "vtu":
+        np.testing.assert_array_equal(back.cell_data["phase"][0], m.cell_data["phase"][0])
+
+
+# ---------------------------------------------------------------- images
+
+
+def test_vti_holds_the_field_with_spacing_and_origin(tmp_path):
+    rng = np.random.default_rng(2)
+    void = rng.random((4, 5, 6)) < 0.3
+    mask = np.ones_like(void)
+    mask[:, 0, :] = False
+    ds = sample(void, mask)
+    path = write_vti(ds, tmp_path / "f.vti")
+    img = read_vti(path)
+    assert img["spacing"] == pytest.approx((0.5, 0.5, 0.4), rel=1e-12)
+    assert img["origin"] == (-3.0, -3.0, 0.0)
+    expected = np.where(mask, np.where(void & mask, 2, 1), 0)
+    np.testing.assert_array_equal(img["phase"], expected)
+    np.testing.assert_array_equal(img["void_label"], void_labels(void & mask)[0])
+    # Independent decode: the XML header parses and the first block is x-fastest uint8.
+    raw = path.read_bytes()
+    head = raw[: raw.index(b"<AppendedData")].decode() + "</VTKFile>"
+    piece = ET.fromstring(head).find("ImageData/Piece")
+    assert piece.get("Extent") == "0 5 0 4 0 3"
+    start = raw.index(b"_", raw.index(b'encoding="raw">')) + 1
+    n = int(np.frombuffer(raw[start : start + 8], "<u8")[0])
+    assert n == void.size
+    flat = np.frombuffer(raw[start + 8 : start + 8 + n], np.uint8)
+    assert flat[1] == expected[0, 0, 1] and flat[6] == expected[0, 1, 0]
+
+
+# ---------------------------------------------------------------- selection
+
+
+def test_crop_box_and_cylinder():
+    c = np.arange(11) - 5.0
+    void = np.zeros((11, 11, 11), bool)
+    ds = voxel_dataset(void, np.ones_like(void), z=c + 5, y=c, x=c)
+    box = crop(ds, box=(2, 4, -1, 1, 0, 5))
+    np.testing.assert_array_equal(box.z.values, [2, 3, 4])
+    np.testing.assert_array_equal(box.x.values, [0, 1, 2, 3, 4, 5])
+    cyl = crop(ds, cylinder=(1.0, 0.0, 2.0, 0, 3))
+    assert cyl.mask.shape == (4, 5, 5)
+    yy, xx = np.meshgrid(cyl.y.values, cyl.x.values, indexing="ij")
+    np.testing.assert_array_equal(cyl.mask.values[0], (xx - 1) ** 2 + yy**2 <= 4)
+    with pytest.raises(ValueError, match="keeps no grid point"):
+        crop(ds, box=(20, 30, -1, 1, -1, 1))
+    with pytest.raises(ValueError, match="exactly one"):
+        crop(ds)
+
+
+def _slow_coarsen(void, mask, f, rule):
+    shape = tuple(n // f for n in void.shape)
+    cv, cm = np.zeros(shape, bool), np.zeros(shape, bool)
+    for k, j, i in np.ndindex(shape):
+        blk = np.s_[k * f : (k + 1) * f, j * f : (j + 1) * f, i * f : (i + 1) * f]
+        m, v = mask[blk].sum(), (void[blk] & mask[blk]).sum()
+        cm[k, j, i] = m >= f**3 / 2
+        cv[k, j, i] = cm[k, j, i] and (v > m / 2 if rule == "majority" else v > 0)
+    return cv, cm
+
+
+@pytest.mark.parametrize("rule", ["majority", "any"])
+@pytest.mark.parametrize("factor", [2, 3])
+def test_coarsen_matches_a_slow_reference(rule, factor):
+    rng = np.random.default_rng(factor)
+    void = rng.random((7, 8, 9)) < 0.4
+    mask = rng.random((7, 8, 9)) < 0.8
+    ds = sample(void, mask)
+    out = coarsen(ds, factor, rule=rule)
+    cv, cm = _slow_coarsen(void, mask, factor, rule)
+    np.testing.assert_array_equal(out.void.values, cv)
+    np.testing.assert_array_equal(out.mask.values, cm)
+    z = ds.z.values[: (7 // factor) * factor].reshape(-1, factor).mean(axis=1)
+    np.testing.assert_allclose(out.z.values, z)
+
+
+def test_keep_percolating_and_largest():
+    void = np.zeros((6, 7, 7), bool)
+    void[:, 1, 1] = True  # straight channel bottom to top
+    void[:3, 4, 4] = True  # lower half of a channel...
+    void[3:, 5, 5] = True  # ...continued only through an edge: not 6-connected
+    void[2:4, 1:3, 5] = True  # 4-point blob
+    ds = sample(void)
+    perc = keep_voids(ds, "percolating")
+    expected = np.zeros_like(void)
+    expected[:, 1, 1] = True
+    np.testing.assert_array_equal(perc.void.values, expected)
+    largest = keep_voids(ds, "largest:2")
+    assert largest.void.values.sum() == 6 + 4
+    assert keep_voids(ds, ("largest", 1)).void.values[:, 1, 1].all()
+    for bad in ("largest:0", "largest:x", "biggest", "percolating:2"):
+        with pytest.raises(ValueError, match="keep"):
+            keep_voids(ds, bad)
+
+
+# ---------------------------------------------------------------- export and CLI
+
+
+@pytest.fixture
+def sample_file(tmp_path):
+    c = np.arange(-6, 7) * 0.5
+    yy, xx = np.meshgrid(c, c, indexing="ij")
+    mask = np.broadcast_to(yy**2 + xx**2 <= 9, (10, 13, 13)).copy()
+    void = np.random.default_rng(0).random(mask.shape) < 0.3
+    void[:, 6, 6] = True  # a channel through the core
+    ds = voxel_dataset(void & mask, mask, z=np.arange(10) * 0.4, y=c, x=c)
+    return io.save(ds, tmp_path / "s.nc")
+
+
+@pytest.mark.parametrize("fmt", ["stl", "ply", "obj", "vtu", "msh", "vti"])
+def test_cli_writes_every_format(tmp_path, sample_file, fmt, capsys):
+    out = tmp_path / f"o.{fmt}"
+    code = main(["mesh", str(sample_file), "--phase", "matter", "--format", fmt, "-o", str(out)])
+    assert code == 0 and out.stat().st_size > 0
+    assert "wrote" in capsys.readouterr().out
+    if fmt in ("stl", "ply", "obj"):
+        assert trimesh.load(out, force="mesh").is_watertight
+    elif fmt == "vti":
+        ds = io.open_sample(sample_file)
+        assert (read_vti(out)["phase"] == 1).sum() == phase_field(ds, "matter").sum()
+    else:
+        ds = io.open_sample(sample_file)
+        assert len(meshio.read(out).cells[0].data) == phase_field(ds, "matter").sum()
+
+
+def test_cli_options_crop_coarsen_keep_smooth(tmp_path, sample_file):
+    out = tmp_path / "v.vtu"
+    args = ["mesh", str(sample_file), "-o", str(out), "--crop", "cyl:0,0,2", "--coarsen", "1"]
+    assert main([*args, "--keep", "percolating"]) == 0
+    ds = keep_voids(crop(io.open_sample(sample_file), cylinder=(0, 0, 2)), "percolating")
+    assert len(meshio.read(out).cells[0].data) == ds.void.values.sum() > 0
+    stl = tmp_path / "v.stl"
+    code = main(["mesh", str(sample_file), "-o", str(stl), "--smooth", "5", "--keep", "largest:1"])
+    assert code == 0 and trimesh.load(stl, force="mesh").is_watertight
+    assert main(["mesh", str(sample_file), "-o", str(tmp_path / "c.vti"), "--coarsen", "2"]) == 0
+    assert read_vti(tmp_path / "c.vti")["shape"] == (5, 6, 6)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--crop", "sphere:1,2"], "--crop"),
+        (["--crop", "box:1,2,3"], "6 numbers"),
+        (["--crop", "box:100,200,0,1,0,1"], "keeps no grid point"),
+        (["--keep", "largest:0"], "keep"),
+        (["--coarsen", "0"], "--coarsen"),
+        (["--coarsen", "50"], "larger than the grid"),
+        (["--decimate", "1.5"], "--decimate"),
+        (["--format", "vtu", "--smooth", "3"], "smoothing"),
+        (["--format", "ply"], "does not end in .ply"),
+    ],
+)
+def test_cli_bad_options_exit_2_with_one_line_and_no_file(
+    tmp_path, sample_file, capsys, extra, message
+):
+    out = tmp_path / ("o.vtu" if "vtu" in extra else "o.stl")
+    assert main(["mesh", str(sample_file), "-o", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err
+    assert list(tmp_path.iterdir()) == [sample_file]
+
+
+def test_cli_missing_sample_is_a_clear_error(tmp_path, capsys):
+    assert main(["mesh", str(tmp_path / "none.nc"), "-o", str(tmp_path / "o.stl")]) == 2
+    assert "no such sample file" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_export_mesh_refuses_unknown_format(tmp_path, sample_file):
+    with pytest.raises(ValueError, match="format"):
+        export_mesh(io.open_sample(sample_file), tmp_path / "o.xyz")
+
+
+# ---------------------------------------------------------------- render
+
+
+@pytest.mark.parametrize("phase", ["matter", "void"])
+def test_render_core_writes_a_png_of_the_core(tmp_path, sample_file, phase):
+    import matplotlib.image as mpimg
+
+    path = render_core(io.open_sample(sample_file), tmp_path / "c.png", phase, width=160, inset=0)
+    img = mpimg.imread(path)
+    assert img.shape[1] == 160 and img.shape[2] in (3, 4)
+    rgb = img[..., :3]
+    white = np.all(rgb > 0.98, axis=2)
+    assert 0.1 < white.mean() < 0.9  # background around a core that fills part of the view
+    if phase == "void":  # blue channels are drawn
+        assert np.any(rgb[..., 2] > rgb[..., 0] + 0.2)
+    with pytest.raises(ValueError, match="phase"):
+        render_core(io.open_sample(sample_file), tmp_path / "x.png", "air")
