@@ -224,11 +224,20 @@ def test_voxel_mesh_cells_points_order_and_labels():
     assert set(matter.cell_data["phase"][0]) == {1}
 
 
-@pytest.mark.parametrize("fmt", ["vtu", "msh"])
-def test_volume_files_read_back_with_meshio(tmp_path, fmt):
+@pytest.mark.parametrize(
+    ("fmt", "engine", "compress"),
+    [
+        ("vtu", "isa_data", True),
+        ("vtu", "isa_data", False),
+        ("vtu", "meshio", True),
+        ("msh", "", 0),
+    ],
+)
+def test_volume_files_read_back_with_meshio(tmp_path, fmt, engine, compress):
     void = np.random.default_rng(1).random((4, 5, 6)) < 0.5
     m = voxel_mesh(sample(void), "void")
-    path = write_volume(m, tmp_path / f"v.{fmt}")
+    kw = {"engine": engine, "compress": compress} if engine else {}
+    path = write_volume(m, tmp_path / f"v.{fmt}", **kw)
     back = meshio.read(path)
     assert back.cells[0].type == "hexahedron"
     np.testing.assert_array_equal(back.cells[0].data, m.cells[0].data)
@@ -254,7 +263,10 @@ def test_vti_holds_the_field_with_spacing_and_origin(tmp_path):
     expected = np.where(mask, np.where(void & mask, 2, 1), 0)
     np.testing.assert_array_equal(img["phase"], expected)
     np.testing.assert_array_equal(img["void_label"], void_labels(void & mask)[0])
-    # Independent decode: the XML header parses and the first block is x-fastest uint8.
+    # Uncompressed variant, decoded independently: the XML header parses and the first
+    # array is the x-fastest uint8 phase field.
+    path = write_vti(ds, tmp_path / "raw.vti", compress=False)
+    np.testing.assert_array_equal(read_vti(path)["phase"], expected)
     raw = path.read_bytes()
     head = raw[: raw.index(b"<AppendedData")].decode() + "</VTKFile>"
     piece = ET.fromstring(head).find("ImageData/Piece")

@@ -1,10 +1,10 @@
 """The voxel field as VTK image data (.vti) for ParaView, and a reader for it.
 
-Written as VTK XML with raw appended binary data (little endian, UInt64 block
-headers), uncompressed so that writing is a memory copy. The grid points of the
-sample are the image's points (``PointData``), so the image's origin is the first
-coordinate (x0, y0, z0) and its spacing the grid step (dx, dy, dz), both in mm; VTK
-orders points x fastest, then y, then z, which is the C order of a (z, y, x) array.
+Written as VTK XML with raw appended binary data (little endian, UInt64 headers),
+zlib-compressed in blocks by default (``compress=False``: writing is a plain copy).
+The grid points of the sample are the image's points (``PointData``), so the image's
+origin is the first coordinate (x0, y0, z0) and its spacing the grid step (dx, dy, dz),
+both in mm; VTK orders points x fastest, then y, then z, which is the C order of a (z, y, x) array.
 
 Arrays: ``phase`` (UInt8: 0 outside the sample, 1 matter, 2 void) and, unless
 disabled, ``void_label`` (Int32: 6-connected void number, 0 elsewhere).
@@ -21,18 +21,11 @@ import xarray as xr
 
 from ..io import atomic_path
 from ..schema import require_voxel_field, spacing
+from . import _vtkxml
 from .select import void_labels
 from .volume import PHASE_CODES
 
 __all__ = ["phase_codes", "read_vti", "write_vti"]
-
-_VTK_TYPES = {
-    np.dtype("uint8"): "UInt8",
-    np.dtype("int32"): "Int32",
-    np.dtype("float32"): "Float32",
-    np.dtype("float64"): "Float64",
-}
-_NUMPY_TYPES = {v: k for k, v in _VTK_TYPES.items()}
 
 
 def phase_codes(ds: xr.Dataset) -> np.ndarray:
@@ -45,7 +38,9 @@ def phase_codes(ds: xr.Dataset) -> np.ndarray:
     return out
 
 
-def write_vti(ds: xr.Dataset, path: str | os.PathLike[str], *, labels: bool = True) -> Path:
+def write_vti(
+    ds: xr.Dataset, path: str | os.PathLike[str], *, labels: bool = True, compress: bool = True
+) -> Path:
     """Write the voxel field of a sample as a VTK ImageData file (.vti), atomically.
 
     Parameters
@@ -56,6 +51,8 @@ def write_vti(ds: xr.Dataset, path: str | os.PathLike[str], *, labels: bool = Tr
         Target file.
     labels : bool
         Also write ``void_label`` (4 bytes per point; 1 byte per point without).
+    compress : bool
+        zlib-compress the arrays (VTK's ``vtkZLibDataCompressor``; ParaView reads it).
 
     Returns
     -------
@@ -82,24 +79,22 @@ def write_vti(ds: xr.Dataset, path: str | os.PathLike[str], *, labels: bool = Tr
     dz, dy, dx = spacing(ds)
     z0, y0, x0 = (float(ds[n].values[0]) for n in ("z", "y", "x"))
     extent = f"0 {nx - 1} 0 {ny - 1} 0 {nz - 1}"
+    compressor = f' compressor="{_vtkxml.COMPRESSOR}"' if compress else ""
     lines = [
         '<?xml version="1.0"?>',
-        '<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" header_type="UInt64">',
+        '<VTKFile type="ImageData" version="1.0" byte_order="LittleEndian" '
+        f'header_type="UInt64"{compressor}>',
         f'  <ImageData WholeExtent="{extent}" Origin="{x0!r} {y0!r} {z0!r}" '
         f'Spacing="{dx!r} {dy!r} {dz!r}" Direction="1 0 0 0 1 0 0 0 1">',
         f'    <Piece Extent="{extent}">',
         '      <PointData Scalars="phase">',
     ]
-    offset = 0
-    blobs = []
-    for name, arr in arrays.items():
-        data = np.ascontiguousarray(arr, dtype=arr.dtype.newbyteorder("<")).tobytes()
+    offsets, pieces = _vtkxml.encode(list(arrays.values()), compress)
+    for (name, arr), offset in zip(arrays.items(), offsets, strict=True):
         lines.append(
-            f'        <DataArray type="{_VTK_TYPES[arr.dtype]}" Name="{name}" '
+            f'        <DataArray type="{_vtkxml.vtk_type(arr)}" Name="{name}" '
             f'NumberOfComponents="1" format="appended" offset="{offset}"/>'
         )
-        blobs.append(np.uint64(len(data)).tobytes() + data)
-        offset += 8 + len(data)
     lines += [
         "      </PointData>",
         "      <CellData/>",
@@ -111,14 +106,14 @@ def write_vti(ds: xr.Dataset, path: str | os.PathLike[str], *, labels: bool = Tr
     target = Path(path)
     with atomic_path(target) as tmp, open(tmp, "wb") as fh:
         fh.write("\n".join(lines).encode("ascii"))
-        for blob in blobs:
-            fh.write(blob)
+        for piece in pieces:
+            fh.write(piece)
         fh.write(b"\n  </AppendedData>\n</VTKFile>\n")
     return target
 
 
 def read_vti(path: str | os.PathLike[str]) -> dict:
-    """Read a .vti file with raw appended data (as :func:`write_vti` writes).
+    """Read a .vti file with raw appended data, compressed or not (as :func:`write_vti` writes).
 
     Returns
     -------
@@ -147,10 +142,11 @@ def read_vti(path: str | os.PathLike[str]) -> dict:
         "spacing": tuple(float(v) for v in image.get("Spacing", "1 1 1").split()),
         "shape": shape,
     }
+    compressed = root.get("compressor") is not None
+    if compressed and root.get("compressor") != _vtkxml.COMPRESSOR:
+        raise ValueError(f"{path} uses compressor {root.get('compressor')!r}; only zlib is read.")
     for arr in image.iter("DataArray"):
-        off = under + int(arr.get("offset", "0"))
-        nbytes = int(np.frombuffer(raw, dtype="<u8", count=1, offset=off)[0])
-        dtype = _NUMPY_TYPES[arr.get("type", "")].newbyteorder("<")
-        values = np.frombuffer(raw, dtype=dtype, count=nbytes // dtype.itemsize, offset=off + 8)
+        dtype = _vtkxml.NUMPY_TYPES[arr.get("type", "")]
+        values = _vtkxml.decode(raw, under + int(arr.get("offset", "0")), dtype, compressed)
         out[arr.get("Name")] = values.reshape(shape)
     return out

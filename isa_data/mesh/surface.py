@@ -198,12 +198,15 @@ def taubin_smooth(
         return mesh
     n = mesh.vertices.shape[0]
     f = mesh.faces
-    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
-    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    adj = sp.coo_matrix((np.ones(i.size), (i, j)), shape=(n, n)).tocsr()
-    adj = ((adj + adj.T) > 0).astype(np.float64)
-    deg = np.asarray(adj.sum(axis=1)).ravel()
-    walk = sp.diags(1.0 / np.maximum(deg, 1)) @ adj  # mean of the neighbours
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
+    # One CSR build; duplicates (each edge is seen from both of its faces) are summed,
+    # then every stored neighbour gets weight 1 / degree: the umbrella operator.
+    adj = sp.csr_matrix((np.ones(i.size), (i, j)), shape=(n, n))
+    adj.sum_duplicates()
+    deg = np.diff(adj.indptr)
+    adj.data = np.repeat(1.0 / np.maximum(deg, 1), deg)
+    walk = adj
     v = mesh.vertices.copy()
     for _ in range(int(iterations)):
         v += lamb * (walk @ v - v)

@@ -20,6 +20,7 @@ import xarray as xr
 
 from ..io import atomic_path
 from ..schema import spacing
+from . import _vtkxml
 from .select import phase_field, void_labels
 
 __all__ = ["PHASE_CODES", "VOLUME_FORMATS", "voxel_mesh", "write_volume"]
@@ -104,12 +105,73 @@ def voxel_mesh(ds: xr.Dataset, phase: str = "void") -> meshio.Mesh:
     )
 
 
+def _write_vtu_hex(mesh: meshio.Mesh, fh, compress: bool) -> None:
+    """VTK XML unstructured grid of one hexahedron block, raw appended, zlib level 1.
+
+    meshio's own .vtu writer compresses at zlib's default level in 32 KiB blocks on one
+    thread and base64-encodes; for a million cells that takes several seconds, this a
+    fraction of it (see benchmarks/bench_mesh.py). The tests read these files back with
+    meshio.
+    """
+    (block,) = mesh.cells
+    if block.type != "hexahedron":
+        raise ValueError(f"the fast .vtu writer takes hexahedra only; got {block.type!r}.")
+    points = np.asarray(mesh.points, dtype=np.float64)
+    cells = np.asarray(block.data)
+    index_type = np.int32 if points.shape[0] < 2**31 else np.int64
+    n_cells = cells.shape[0]
+    arrays = [
+        points,
+        cells.astype(index_type, copy=False),
+        np.arange(8, 8 * n_cells + 1, 8, dtype=index_type),
+        np.full(n_cells, 12, dtype=np.uint8),  # VTK_HEXAHEDRON
+    ]
+    names = list(mesh.cell_data)
+    arrays += [np.asarray(mesh.cell_data[n][0]) for n in names]
+    offsets, pieces = _vtkxml.encode(arrays, compress)
+    compressor = f' compressor="{_vtkxml.COMPRESSOR}"' if compress else ""
+
+    def tag(arr, name, off, comps=""):
+        return (
+            f'<DataArray type="{_vtkxml.vtk_type(arr)}" Name="{name}"{comps} '
+            f'format="appended" offset="{off}"/>'
+        )
+
+    head = [
+        '<?xml version="1.0"?>',
+        '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" '
+        f'header_type="UInt64"{compressor}>',
+        "<UnstructuredGrid>",
+        f'<Piece NumberOfPoints="{points.shape[0]}" NumberOfCells="{n_cells}">',
+        "<Points>",
+        tag(arrays[0], "Points", offsets[0], ' NumberOfComponents="3"'),
+        "</Points>",
+        "<Cells>",
+        tag(arrays[1], "connectivity", offsets[1]),
+        tag(arrays[2], "offsets", offsets[2]),
+        tag(arrays[3], "types", offsets[3]),
+        "</Cells>",
+        "<CellData>",
+        *(tag(a, n, o) for a, n, o in zip(arrays[4:], names, offsets[4:], strict=True)),
+        "</CellData>",
+        "</Piece>",
+        "</UnstructuredGrid>",
+        '<AppendedData encoding="raw">',
+        "_",
+    ]
+    fh.write("\n".join(head).encode("ascii"))
+    for piece in pieces:
+        fh.write(piece)
+    fh.write(b"\n</AppendedData>\n</VTKFile>\n")
+
+
 def write_volume(
     mesh: meshio.Mesh,
     path: str | os.PathLike[str],
     format: str | None = None,
     *,
-    compression: str | None = "zlib",
+    compress: bool = True,
+    engine: str = "isa_data",
 ) -> Path:
     """Write a volume mesh to VTK unstructured grid (.vtu) or Gmsh (.msh 4.1, binary), atomically.
 
@@ -121,8 +183,16 @@ def write_volume(
         Target file.
     format : {"vtu", "msh"}, optional
         By default taken from the file suffix.
-    compression : {"zlib", None}
-        Compression of the .vtu arrays (ignored for .msh).
+    compress : bool
+        zlib-compress the .vtu arrays (ignored for .msh).
+    engine : {"isa_data", "meshio"}
+        .vtu writer: this package's raw-appended one (zlib level 1 on threads, fast) or
+        meshio's (base64, zlib default level, one thread). .msh is always meshio's.
+
+    Returns
+    -------
+    pathlib.Path
+        The path written.
     """
     path = Path(path)
     fmt = (format or path.suffix.lstrip(".")).lower()
@@ -130,9 +200,15 @@ def write_volume(
         raise ValueError(
             f"volume format {fmt!r} is not known; choose one of {', '.join(VOLUME_FORMATS)}."
         )
+    if engine not in ("isa_data", "meshio"):
+        raise ValueError(f"engine = {engine!r} is not known; choose 'isa_data' or 'meshio'.")
     with atomic_path(path) as tmp:
-        if fmt == "vtu":
-            meshio.write(tmp, mesh, file_format="vtu", binary=True, compression=compression)
+        if fmt == "vtu" and engine == "isa_data":
+            with open(tmp, "wb") as fh:
+                _write_vtu_hex(mesh, fh, compress)
+        elif fmt == "vtu":
+            comp = "zlib" if compress else None
+            meshio.write(tmp, mesh, file_format="vtu", binary=True, compression=comp)
         else:
             data = mesh.cell_data
             # Gmsh reads physical groups from "gmsh:physical"; the phase code is the natural one.
