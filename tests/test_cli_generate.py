@@ -33,8 +33,23 @@ def test_params_file_and_overrides(tmp_path):
     f = tmp_path / "p.toml"
     f.write_text(ISAParams(diameter=12, height=4, eps=0.5, mu=0.5).to_toml())
     out = tmp_path / "s.nc"
-    assert main(["generate", "--params", str(f), "--mu", "0.6", "--schedule", "0.4:30,0:60",
-                 "-q", "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "generate",
+                "--params",
+                str(f),
+                "--mu",
+                "0.6",
+                "--schedule",
+                "0.4:30,0:60",
+                "-q",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     p = ISAParams.from_json(open_sample(out).attrs["isa_params"])
     assert (p.mu, p.diameter, p.schedule) == (0.6, 12.0, ((0.4, 30), (0.0, 60)))
 
@@ -53,7 +68,10 @@ def test_bad_input_exit_2_one_line_no_file(tmp_path, args, words):
     out = tmp_path / "s.nc"
     proc = subprocess.run(
         [sys.executable, "-m", "isa_data", "generate", *SMALL, *args, "-o", str(out)],
-        capture_output=True, text=True, cwd=tmp_path, env=ENV,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=ENV,
     )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
@@ -63,8 +81,12 @@ def test_bad_input_exit_2_one_line_no_file(tmp_path, args, words):
 
 
 def test_help_gives_units():
-    proc = subprocess.run([sys.executable, "-m", "isa_data", "generate", "--help"],
-                          capture_output=True, text=True, env=ENV)
+    proc = subprocess.run(
+        [sys.executable, "-m", "isa_data", "generate", "--help"],
+        capture_output=True,
+        text=True,
+        env=ENV,
+    )
     assert proc.returncode == 0
     for name in ISAParams.field_names():
         assert f"--{name.replace('_', '-')}" in proc.stdout

@@ -18,11 +18,11 @@ from isa_data.cli import main
 from isa_data.mesh import (
     coarsen,
     crop,
-    decimate,
     export_mesh,
     keep_voids,
     phase_field,
     read_vti,
+    reduced_surface_from_field,
     render_core,
     surface_from_field,
     surface_mesh,
@@ -98,16 +98,44 @@ def test_sphere_volume_and_area_against_the_analytic_sphere(radius):
     assert s.volume == pytest.approx(exact_v, rel=0.03)
 
 
-def test_decimation_keeps_the_sphere_closed_and_close():
-    h = 0.4
-    m = taubin_smooth(surface_from_field(ball(10), spacing_zyx=(h, h, h)), 10)
-    d = decimate(m, 0.3)
+@pytest.mark.parametrize(
+    ("keep", "tol_v", "tol_a"), [(0.5, 0.02, 0.02), (0.25, 0.08, 0.05), (0.1, 0.12, 0.08)]
+)
+def test_decimation_keeps_the_sphere_closed_and_close(keep, tol_v, tol_a):
+    # Decimation by resampling: about `keep` of the triangles (within 25 %), closed;
+    # documented tolerances against the analytic sphere of 12 grid steps: volume 2 %,
+    # 8 %, 12 % and area 2 %, 5 %, 8 % at keep = 0.5, 0.25, 0.1 (coarser grids round
+    # the sphere off and shrink it).
+    h, radius = 0.4, 12
+    field = ball(radius)
+    full = surface_from_field(field, spacing_zyx=(h, h, h))
+    d = reduced_surface_from_field(field, keep, spacing_zyx=(h, h, h), origin_zyx=(1.0, 2.0, 3.0))
     t = as_trimesh(d)
     assert d.is_closed() and t.is_watertight and t.is_winding_consistent
-    assert d.n_faces == pytest.approx(0.3 * m.n_faces, rel=0.05)
-    assert d.volume == pytest.approx(m.volume, rel=0.01)
+    assert d.n_faces / full.n_faces == pytest.approx(keep, rel=0.25)
+    assert d.volume == pytest.approx(4 / 3 * math.pi * (radius * h) ** 3, rel=tol_v)
+    assert d.area == pytest.approx(4 * math.pi * (radius * h) ** 2, rel=tol_a)
+    centre = (field.shape[0] - 1) / 2 * h
+    np.testing.assert_allclose(t.center_mass, [3 + centre, 2 + centre, 1 + centre], atol=1e-3)
     with pytest.raises(ValueError, match="decimate fraction"):
-        decimate(m, 0.0)
+        reduced_surface_from_field(field, 0.0)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    fraction=st.floats(0.2, 0.8),
+    keep=st.floats(0.05, 0.9),
+)
+def test_decimated_random_fields_stay_closed(seed, fraction, keep):
+    field = np.random.default_rng(seed).random((12, 10, 11)) < fraction
+    try:
+        d = reduced_surface_from_field(field, keep, spacing_zyx=(0.4, 0.5, 0.3))
+    except ValueError as exc:  # allowed only when the coarse grid loses the whole phase
+        assert "removes the whole phase" in str(exc)
+        return
+    t = as_trimesh(d)
+    assert d.is_closed() and t.is_watertight and t.is_winding_consistent and d.volume > 0
 
 
 @settings(max_examples=25, deadline=None)
@@ -382,6 +410,10 @@ def test_cli_options_crop_coarsen_keep_smooth(tmp_path, sample_file):
     stl = tmp_path / "v.stl"
     code = main(["mesh", str(sample_file), "-o", str(stl), "--smooth", "5", "--keep", "largest:1"])
     assert code == 0 and trimesh.load(stl, force="mesh").is_watertight
+    full = len(trimesh.load(stl, force="mesh").faces)
+    code = main(["mesh", str(sample_file), "-o", str(stl), "--decimate", "0.3", "--smooth", "2"])
+    reduced = trimesh.load(stl, force="mesh")
+    assert code == 0 and reduced.is_watertight and len(reduced.faces) < 0.6 * full
     assert main(["mesh", str(sample_file), "-o", str(tmp_path / "c.vti"), "--coarsen", "2"]) == 0
     assert read_vti(tmp_path / "c.vti")["shape"] == (5, 6, 6)
 

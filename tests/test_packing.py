@@ -15,16 +15,21 @@ from isa_data import ISAParams, PackingWarning, pack_plane
 from isa_data import _packing_kernels as kernels
 from isa_data.packing import cell_size, domain_geometry, new_grid, pack_plane_arrays
 
-AUTHOR = ISAParams(domain="rectangle", width=100, length=100, n_first=500, r0=0.01, dr=0.01,
-                   target_pvr=0.30)
+AUTHOR = ISAParams(
+    domain="rectangle", width=100, length=100, n_first=500, r0=0.01, dr=0.01, target_pvr=0.30
+)
 TOL = 1e-9  # round-off allowed in contact tests, mm
 
 
 def gaps(p, params):
     """Per circle: distance to the domain edge and smallest gap to another circle."""
     hx, hy, disc = domain_geometry(params)
-    edge = np.array([reference.boundary_gap(x, y, hx, hy, disc)
-                     for x, y in zip(p.x, p.y, strict=True)]) - p.r
+    edge = (
+        np.array(
+            [reference.boundary_gap(x, y, hx, hy, disc) for x, y in zip(p.x, p.y, strict=True)]
+        )
+        - p.r
+    )
     d = np.hypot(p.x[:, None] - p.x[None, :], p.y[:, None] - p.y[None, :])
     between = d - p.r[:, None] - p.r[None, :]
     np.fill_diagonal(between, np.inf)
@@ -43,8 +48,9 @@ def check_plane(p, params):
 @pytest.mark.parametrize("growth", ["exact", "stepwise"])
 @pytest.mark.parametrize("domain", ["disc", "rectangle"])
 def test_plane_geometry_and_target(domain, growth):
-    params = ISAParams(domain=domain, diameter=30, width=30, length=20, growth=growth,
-                       target_pvr=0.35)
+    params = ISAParams(
+        domain=domain, diameter=30, width=30, length=20, growth=growth, target_pvr=0.35
+    )
     p = pack_plane_arrays(params, np.random.default_rng(5))
     check_plane(p, params)
     assert p.reached_target
@@ -76,9 +82,19 @@ def test_exact_growth_touches_and_stops():
     seed=st.integers(0, 2**32),
 )
 def test_any_plane_is_a_valid_packing(domain, size, aspect, n_first, target, r_max, growth, seed):
-    params = ISAParams(domain=domain, diameter=size, width=size, length=size * aspect,
-                       n_first=n_first, schedule=((0.5, 20), (0.0, 40)), target_pvr=target,
-                       r_max=r_max, growth=growth, dr=0.02, eps=size / 20)
+    params = ISAParams(
+        domain=domain,
+        diameter=size,
+        width=size,
+        length=size * aspect,
+        n_first=n_first,
+        schedule=((0.5, 20), (0.0, 40)),
+        target_pvr=target,
+        r_max=r_max,
+        growth=growth,
+        dr=0.02,
+        eps=size / 20,
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PackingWarning)
         p = pack_plane_arrays(params, np.random.default_rng(seed))
@@ -90,22 +106,74 @@ def test_any_plane_is_a_valid_packing(domain, size, aspect, n_first, target, r_m
 
 def _generation_setup(rng, n_fixed, n_new, disc, grow_fixed=True):
     """A domain with some fixed circles and new seeds placed by the real seeding kernel."""
-    params = ISAParams(domain="disc" if disc else "rectangle", diameter=12, width=12, length=9,
-                       n_first=n_fixed)
+    params = ISAParams(
+        domain="disc" if disc else "rectangle", diameter=12, width=12, length=9, n_first=n_fixed
+    )
     hx, hy, disc = domain_geometry(params)
     cs = cell_size(params)
     heads, gnx, gny = new_grid(hx, hy, cs)
     cap = n_fixed + n_new
     x, y, r = np.empty(cap), np.empty(cap), np.empty(cap)
     nxt = np.empty(cap, dtype=np.int64)
-    n, _ = kernels.place_seeds(x, y, r, 0, heads, nxt, rng.random((5000, 2)), n_fixed, 0.01,
-                               0.02, hx, hy, cs, gnx, gny, disc, 0.0)
+    n, _ = kernels.place_seeds(
+        x,
+        y,
+        r,
+        0,
+        heads,
+        nxt,
+        rng.random((5000, 2)),
+        n_fixed,
+        0.01,
+        0.02,
+        hx,
+        hy,
+        cs,
+        gnx,
+        gny,
+        disc,
+        0.0,
+    )
     if grow_fixed:
-        kernels.grow_exact(x, y, r, 0, n, heads, nxt, hx, hy, cs, gnx, gny, disc, 70.0, 0.0,
-                           n * math.pi * 1e-4, np.inf)
+        kernels.grow_exact(
+            x,
+            y,
+            r,
+            0,
+            n,
+            heads,
+            nxt,
+            hx,
+            hy,
+            cs,
+            gnx,
+            gny,
+            disc,
+            70.0,
+            0.0,
+            n * math.pi * 1e-4,
+            np.inf,
+        )
     lo = n
-    n, _ = kernels.place_seeds(x, y, r, n, heads, nxt, rng.random((5000, 2)), n_new, 0.01, 0.02,
-                               hx, hy, cs, gnx, gny, disc, float(r[:lo].max()))
+    n, _ = kernels.place_seeds(
+        x,
+        y,
+        r,
+        n,
+        heads,
+        nxt,
+        rng.random((5000, 2)),
+        n_new,
+        0.01,
+        0.02,
+        hx,
+        hy,
+        cs,
+        gnx,
+        gny,
+        disc,
+        float(r[:lo].max()),
+    )
     return params, (x, y, r, lo, n, heads, nxt, hx, hy, cs, gnx, gny, disc)
 
 
@@ -114,11 +182,29 @@ def _generation_setup(rng, n_fixed, n_new, disc, grow_fixed=True):
 def test_exact_kernel_matches_brute_force_events(seed, disc):
     rng = np.random.default_rng(seed)
     _, (x, y, r, lo, n, heads, nxt, hx, hy, cs, gnx, gny, disc) = _generation_setup(
-        rng, 25, 30, disc)
+        rng, 25, 30, disc
+    )
     fixed = (x[:lo].copy(), y[:lo].copy(), r[:lo].copy())
     want = reference.grow_exact(*fixed, x[lo:n], y[lo:n], 0.01, hx, hy, disc, 70.0)
-    kernels.grow_exact(x, y, r, lo, n, heads, nxt, hx, hy, cs, gnx, gny, disc, 70.0,
-                       float(fixed[2].max()), 0.0 + n * 0, np.inf)
+    kernels.grow_exact(
+        x,
+        y,
+        r,
+        lo,
+        n,
+        heads,
+        nxt,
+        hx,
+        hy,
+        cs,
+        gnx,
+        gny,
+        disc,
+        70.0,
+        float(fixed[2].max()),
+        0.0 + n * 0,
+        np.inf,
+    )
     np.testing.assert_allclose(r[lo:n], want, rtol=0, atol=1e-12)
 
 
@@ -126,11 +212,30 @@ def test_exact_kernel_matches_brute_force_events(seed, disc):
 def test_stepwise_kernel_matches_literal_sweeps(seed):
     rng = np.random.default_rng(seed)
     _, (x, y, r, lo, n, heads, nxt, hx, hy, cs, gnx, gny, disc) = _generation_setup(
-        rng, 20, 25, True)
+        rng, 20, 25, True
+    )
     fixed = (x[:lo].copy(), y[:lo].copy(), r[:lo].copy())
     want = reference.grow_stepwise(*fixed, x[lo:n], y[lo:n], 0.01, 0.01, hx, hy, disc, 70.0)
-    kernels.grow_stepwise(x, y, r, lo, n, heads, nxt, hx, hy, cs, gnx, gny, disc, 70.0,
-                          float(fixed[2].max()), 0.01, 0.0, np.inf)
+    kernels.grow_stepwise(
+        x,
+        y,
+        r,
+        lo,
+        n,
+        heads,
+        nxt,
+        hx,
+        hy,
+        cs,
+        gnx,
+        gny,
+        disc,
+        70.0,
+        float(fixed[2].max()),
+        0.01,
+        0.0,
+        np.inf,
+    )
     np.testing.assert_array_equal(r[lo:n], want)
 
 
@@ -142,8 +247,10 @@ def test_r_max_caps_growth():
 
 
 def _mean_quantiles(params, seeds):
-    qs = [np.quantile(pack_plane_arrays(params, np.random.default_rng(s)).r, [0.1, 0.5, 0.9])
-          for s in seeds]
+    qs = [
+        np.quantile(pack_plane_arrays(params, np.random.default_rng(s)).r, [0.1, 0.5, 0.9])
+        for s in seeds
+    ]
     return np.mean(qs, axis=0)
 
 
@@ -198,8 +305,9 @@ def test_pack_plane_dataset_and_reproducibility():
 
 def test_no_room_stops_with_warning():
     """A target below what seeds can reach terminates, warns and records the PVR."""
-    params = ISAParams(diameter=10, r0=0.4, dr=0.4, target_pvr=0.01, n_first=5,
-                       schedule=((0.0, 50),))
+    params = ISAParams(
+        diameter=10, r0=0.4, dr=0.4, target_pvr=0.01, n_first=5, schedule=((0.0, 50),)
+    )
     with pytest.warns(PackingWarning, match="packing stopped at planar void ratio"):
         ds = pack_plane(params, seed=0)
     assert ds.attrs["reached_target"] == 0

@@ -32,7 +32,8 @@ def test_ci_runs_the_readme_test_command():
 
 
 MODULES = sorted(
-    m.name for m in pkgutil.walk_packages(isa_data.__path__, "isa_data.")
+    m.name
+    for m in pkgutil.walk_packages(isa_data.__path__, "isa_data.")
     if not m.name.startswith("isa_data.cli") and m.name != "isa_data.__main__"
 )
 

@@ -29,8 +29,11 @@ def test_matches_brute_force_exactly(seed):
 
 @settings(max_examples=40, deadline=None)
 @given(
-    cx=st.floats(-1, 1), cy=st.floats(-1, 1), cz=st.floats(-1, 1),
-    r=st.floats(0.01, 2.5), h=st.sampled_from([0.1, 0.25, 0.4]),
+    cx=st.floats(-1, 1),
+    cy=st.floats(-1, 1),
+    cz=st.floats(-1, 1),
+    r=st.floats(0.01, 2.5),
+    h=st.sampled_from([0.1, 0.25, 0.4]),
 )
 def test_single_sphere_counts_its_lattice_points(cx, cy, cz, r, h):
     ax = np.arange(-15, 16) * h

@@ -17,7 +17,7 @@ from .render import render_core
 from .select import PHASES, coarsen, crop, keep_voids, phase_field, void_labels
 from .surface import (
     TriangleMesh,
-    decimate,
+    reduced_surface_from_field,
     surface_from_field,
     surface_mesh,
     taubin_smooth,
@@ -32,13 +32,13 @@ __all__ = [
     "TriangleMesh",
     "coarsen",
     "crop",
-    "decimate",
     "export_mesh",
     "keep_voids",
     "phase_codes",
     "phase_field",
     "prepare",
     "read_vti",
+    "reduced_surface_from_field",
     "render_core",
     "surface_from_field",
     "surface_mesh",

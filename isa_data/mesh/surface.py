@@ -17,6 +17,11 @@ the area ``2[(a-1)(b-1) + (b-1)(c-1) + (c-1)(a-1)] + 2*sqrt(2)*(a+b+c-3) + sqrt(
 (tested). For a digitised sphere of radius R grid steps the volume is within about
 1 % of 4/3 pi R^3 and the area some 3 to 9 % above 4 pi R^2 (the staircase);
 Taubin smoothing brings the area within a few per cent.
+
+Decimation (:func:`reduced_surface_from_field`) re-extracts the surface from the
+phase resampled on a coarser grid, so that it too is closed by construction; quadric
+edge collapse (tried with the fast-simplification package) left non-manifold edges
+on real samples wherever two void channels nearly touch.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 import xarray as xr
+from scipy import ndimage
 from skimage.measure import marching_cubes
 
 from ..io import atomic_path
@@ -39,7 +45,7 @@ from .select import phase_field
 __all__ = [
     "SURFACE_FORMATS",
     "TriangleMesh",
-    "decimate",
+    "reduced_surface_from_field",
     "surface_from_field",
     "surface_mesh",
     "taubin_smooth",
@@ -112,6 +118,17 @@ class TriangleMesh:
         return bool(np.all(key_sorted[pos] == rev))
 
 
+def _bounds(field: np.ndarray) -> tuple[list[int], list[int]]:
+    """Index bounding box [lo, hi) of the true points of a non-empty 3-d field."""
+    lo, hi = [], []
+    for axis in range(3):
+        other = tuple(a for a in range(3) if a != axis)
+        nz = np.flatnonzero(field.any(axis=other))
+        lo.append(int(nz[0]))
+        hi.append(int(nz[-1]) + 1)
+    return lo, hi
+
+
 def surface_from_field(
     field: np.ndarray,
     *,
@@ -145,12 +162,7 @@ def surface_from_field(
     if not field.any():
         raise ValueError("the phase has no grid point, so it has no surface; check phase and crop.")
     # Work on the bounding box of the phase only: far less to scan on sparse phases.
-    lo, hi = [], []
-    for axis in range(3):
-        other = tuple(a for a in range(3) if a != axis)
-        nz = np.flatnonzero(field.any(axis=other))
-        lo.append(int(nz[0]))
-        hi.append(int(nz[-1]) + 1)
+    lo, hi = _bounds(field)
     sub = field[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
     padded = np.zeros(tuple(s + 2 for s in sub.shape), dtype=np.float32)
     padded[1:-1, 1:-1, 1:-1] = sub
@@ -214,46 +226,81 @@ def taubin_smooth(
     return TriangleMesh(v, f)
 
 
-def decimate(mesh: TriangleMesh, keep: float) -> TriangleMesh:
-    """Reduce the number of triangles to about ``keep`` times the present one.
+def reduced_surface_from_field(
+    field: np.ndarray,
+    keep: float,
+    *,
+    spacing_zyx: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    origin_zyx: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> TriangleMesh:
+    """Closed surface with about ``keep`` times the triangles of :func:`surface_from_field`.
 
-    Quadric edge collapse (the ``fast-simplification`` package). The result is checked:
-    if a collapse opened the surface, ValueError says so (use coarsening instead).
+    Decimation by resampling: the phase indicator is low-pass filtered (Gaussian,
+    sigma = k/2 grid steps) and resampled on a grid k = 1/sqrt(keep) times coarser
+    (trilinear), and an iso-surface of that continuous field is extracted, at the level
+    (0.3 to 0.7) that keeps the phase's volume. The
+    triangle count falls as 1/k^2; the surface is closed and consistently oriented by
+    construction, which quadric edge collapse does not guarantee (on real samples the
+    fast-simplification package left edges shared by 4 and 6 triangles where channels
+    touch). Features thinner than about k grid steps may vanish, as with any decimation.
 
-    Parameters
-    ----------
-    mesh : TriangleMesh
-        A closed surface.
-    keep : float
-        Fraction of triangles to keep, 0 < keep <= 1.
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c = np.arange(30) - 14.5
+    >>> z, y, x = np.meshgrid(c, c, c, indexing="ij")
+    >>> ball = x**2 + y**2 + z**2 <= 144
+    >>> full, half = surface_from_field(ball), reduced_surface_from_field(ball, 0.5)
+    >>> half.is_closed(), 0.35 < half.n_faces / full.n_faces < 0.65
+    (True, True)
     """
     if not 0 < keep <= 1:
         raise ValueError(
             f"decimate fraction must be in (0, 1] (fraction of triangles kept); got {keep}."
         )
+    field = np.asarray(field, dtype=bool)
     if keep == 1:
-        return mesh
-    try:
-        import fast_simplification
-    except ImportError:  # pragma: no cover - it is a dependency
+        return surface_from_field(field, spacing_zyx=spacing_zyx, origin_zyx=origin_zyx)
+    if not field.any():
+        raise ValueError("the phase has no grid point, so it has no surface; check phase and crop.")
+    k = 1.0 / np.sqrt(keep)
+    sigma = 0.5 * k
+    lo, hi = _bounds(field)
+    pad = int(np.ceil(3 * sigma)) + 1  # zeros all round survive the filter: closure
+    sub = np.zeros(tuple(h - lo_ + 2 * pad for lo_, h in zip(lo, hi, strict=True)), np.float32)
+    sub[pad:-pad, pad:-pad, pad:-pad] = field[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+    smooth = ndimage.gaussian_filter(sub, sigma, mode="constant", truncate=3.0)
+    shape = [max(2, int(round((n - 1) / k)) + 1) for n in smooth.shape]
+    # zoom(m / n) gives exactly m points; with grid_mode=False it puts coarse point j at
+    # fine index j * (n - 1) / (m - 1), the end points on the end points.
+    zooms = [m / n for m, n in zip(shape, smooth.shape, strict=True)]
+    coarse = ndimage.zoom(smooth, zooms, order=1, grid_mode=False, mode="nearest")
+    assert list(coarse.shape) == shape
+    factors = [(m - 1) / (n - 1) for m, n in zip(shape, smooth.shape, strict=True)]
+    coarse = np.pad(coarse, 1)  # exact zeros on the border
+    # Iso level that keeps the phase's volume: as many coarse points above it as the
+    # phase has points, in coarse cells (blur and trilinear resampling shrink convex
+    # grains at a fixed 0.5, by 2 to 4 % in volume at keep = 0.5 to 0.25).
+    n_target = int(round(field.sum() * np.prod(factors)))
+    flat = coarse.ravel()
+    if 0 < n_target < flat.size:
+        level = float(np.partition(flat, flat.size - n_target)[flat.size - n_target])
+    else:
+        level = 0.5
+    level = min(max(level, 0.3), 0.7)
+    if coarse.max() <= level:
         raise ValueError(
-            "decimation needs the fast-simplification package: pip install fast-simplification"
-        ) from None
-    points, faces = fast_simplification.simplify(
-        mesh.vertices.astype(np.float32), mesh.faces.astype(np.int32), target_reduction=1.0 - keep
-    )
-    faces = np.asarray(faces, dtype=np.int64)
-    # Drop vertices no face uses any more, so writers give a clean file.
-    used = np.zeros(len(points), bool)
-    used[faces.ravel()] = True
-    remap = np.cumsum(used) - 1
-    out = TriangleMesh(np.asarray(points, dtype=np.float64)[used], remap[faces])
-    if not out.is_closed():
-        raise ValueError(
-            f"decimating to {keep:g} of the triangles opened the surface; keep more "
-            "triangles or coarsen the grid (--coarsen) instead."
+            f"decimating to {keep:g} of the triangles removes the whole phase (its features are "
+            "thinner than the coarser grid); keep more triangles."
         )
-    return out
+    verts, faces, _, _ = marching_cubes(
+        coarse, level=level, method="lewiner", allow_degenerate=False
+    )
+    # coarse padded index -> fine grid index -> mm, then (z, y, x) -> (x, y, z).
+    fine = (verts.astype(np.float64) - 1.0) / np.asarray(factors) - pad + np.asarray(lo)
+    mm = np.asarray(origin_zyx, float) + fine * np.asarray(spacing_zyx, float)
+    # Same orientation rule as surface_from_field (reflection makes it outward).
+    return TriangleMesh(np.ascontiguousarray(mm[:, ::-1]), faces)
 
 
 def surface_mesh(
@@ -275,7 +322,9 @@ def surface_mesh(
     smooth : int
         Taubin smoothing iterations (0: the raw marching-cubes surface).
     decimate_to : float, optional
-        Fraction of triangles to keep after smoothing (quadric edge collapse).
+        Keep about this fraction of the triangles, by extracting the surface from the
+        phase resampled on a coarser grid (:func:`reduced_surface_from_field`); closed by
+        construction. Smoothing comes after.
 
     Returns
     -------
@@ -294,11 +343,12 @@ def surface_mesh(
     """
     field = phase_field(ds, phase)
     origin = tuple(float(ds[n].values[0]) for n in ("z", "y", "x"))
-    mesh = surface_from_field(field, spacing_zyx=spacing(ds), origin_zyx=origin)  # type: ignore[arg-type]
-    mesh = taubin_smooth(mesh, smooth)
-    if decimate_to is not None:
-        mesh = decimate(mesh, float(decimate_to))
-    return mesh
+    grid = {"spacing_zyx": spacing(ds), "origin_zyx": origin}
+    if decimate_to is None or decimate_to == 1:
+        mesh = surface_from_field(field, **grid)  # type: ignore[arg-type]
+    else:
+        mesh = reduced_surface_from_field(field, float(decimate_to), **grid)  # type: ignore[arg-type]
+    return taubin_smooth(mesh, smooth)
 
 
 def _write_stl(mesh: TriangleMesh, fh) -> None:
