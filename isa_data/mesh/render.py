@@ -214,9 +214,9 @@ def core_image(
     px_mm, height = frame[0], frame[3]
     image = np.ones((height, int(width), 3))
 
-    def surface(field: np.ndarray) -> TriangleMesh:
+    def surface(field: np.ndarray, iterations: int = int(smooth)) -> TriangleMesh:
         mesh = surface_from_field(field, spacing_zyx=(sz, sy, sx), origin_zyx=origin)
-        return taubin_smooth(mesh, int(smooth))
+        return taubin_smooth(mesh, iterations)
 
     if phase == "matter":
         zbuf, n = _raster(surface(phase_field(ds, "matter")), cam, frame, int(width))
@@ -234,9 +234,9 @@ def core_image(
         void = phase_field(chosen, "void")
         if not void.any():
             raise ValueError("the sample has no void to render.")
-        ghost_z, ghost_n = _raster(
-            surface(np.asarray(ds["mask"].values, bool)), cam, frame, int(width)
-        )
+        # The ghost is smoothed harder: its staircase would read as stripes through it.
+        mask = np.asarray(ds["mask"].values, bool)
+        ghost_z, ghost_n = _raster(surface(mask, max(int(smooth), 20)), cam, frame, int(width))
         ghost = np.isfinite(ghost_z)
         zbuf, n = _raster(surface(void), cam, frame, int(width))
         covered = np.isfinite(zbuf)
