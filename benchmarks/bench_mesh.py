@@ -105,28 +105,39 @@ def main() -> None:
     surface_mesh(ds.isel(z=slice(0, 8)), "void")
     voxel_mesh(ds.isel(z=slice(0, 8)), "void")
 
-    print("\n== surface (marching cubes, closed), target <= 3 s ==")
+    print("\n== surface (marching cubes, closed), target <= 3 s for the mesh ==")
     for phase in ("void", "matter"):
         t_mesh, mesh = best(lambda phase=phase: surface_mesh(ds, phase), args.repeat)
         t_stl, _ = best(lambda mesh=mesh: write_surface(mesh, tmp / "s.stl"), 1)
         t_ply, _ = best(lambda mesh=mesh: write_surface(mesh, tmp / "s.ply"), 1)
         closed = mesh.is_closed()
         print(
-            f"{phase:6s}: mesh {t_mesh:.2f} s ({mesh.n_faces:,} triangles, closed={closed}); "
+            f"{phase:6s}: mesh {t_mesh:.2f} s -> target {'met' if t_mesh <= 3 else 'NOT met'} "
+            f"({mesh.n_faces:,} triangles, closed={closed}); "
             f"STL write {t_stl:.2f} s, {mib(tmp / 's.stl'):.1f} MiB; "
-            f"PLY write {t_ply:.2f} s, {mib(tmp / 's.ply'):.1f} MiB; "
-            f"mesh + STL {t_mesh + t_stl:.2f} s -> target {'met' if t_mesh <= 3 else 'NOT met'}"
+            f"PLY write {t_ply:.2f} s, {mib(tmp / 's.ply'):.1f} MiB"
         )
-        if phase == "void":
-            void_total = t_mesh + t_stl
     t_smooth, _ = best(lambda: surface_mesh(ds, "void", smooth=5), 1)
     print(f"void with 5 Taubin iterations: {t_smooth:.2f} s")
+    t_dec, dec = best(lambda: surface_mesh(ds, "void", decimate_to=0.25), 1)
+    print(
+        f"void decimated to 0.25: {t_dec:.2f} s, {dec.n_faces:,} triangles, "
+        f"closed={dec.is_closed()}"
+    )
     if not args.skip_plain:
-        t_plain, plain = best(lambda: plain_surface(ds, tmp / "plain.stl"), args.repeat)
+        # Interleaved, best of each, so that load from other processes hits both alike.
+        ours, plain_t = [], []
+        for _ in range(args.repeat):
+            t = time.perf_counter()
+            write_surface(surface_mesh(ds, "void"), tmp / "s.stl")
+            ours.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            plain = plain_surface(ds, tmp / "plain.stl")
+            plain_t.append(time.perf_counter() - t)
         print(
-            f"plain skimage (level 0.5, float64) + meshio STL: {t_plain:.2f} s, "
-            f"{mib(tmp / 'plain.stl'):.1f} MiB, closed={plain.is_closed()}; "
-            f"ratio plain / isa_data (mesh + STL) = {t_plain / void_total:.2f}"
+            f"void mesh + STL: isa_data {min(ours):.2f} s; plain skimage (level 0.5) + meshio "
+            f"STL {min(plain_t):.2f} s, {mib(tmp / 'plain.stl'):.1f} MiB, "
+            f"closed={plain.is_closed()}; ratio plain / isa_data = {min(plain_t) / min(ours):.2f}"
         )
 
     print("\n== voxel volume mesh of the void phase, target <= 5 s ==")
