@@ -288,6 +288,10 @@ def reduced_surface_from_field(
     else:
         level = 0.5
     level = min(max(level, 0.3), 0.7)
+    # Never exactly a data value: a vertex on a grid node makes degenerate triangles,
+    # and dropping them would open the surface.
+    while np.any(coarse == np.float32(level)):
+        level = float(np.nextafter(np.float32(level), np.float32(0))) - 1e-7
     if coarse.max() <= level:
         raise ValueError(
             f"decimating to {keep:g} of the triangles removes the whole phase (its features are "
