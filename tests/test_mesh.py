@@ -143,18 +143,56 @@ def test_decimated_random_fields_stay_closed(seed, fraction, keep):
     seed=st.integers(0, 2**32 - 1),
     fraction=st.floats(0.1, 0.9),
     shape=st.tuples(st.integers(1, 7), st.integers(1, 7), st.integers(1, 7)),
+    engine=st.sampled_from(["isa_data", "skimage"]),
 )
-def test_random_fields_give_closed_outward_surfaces(seed, fraction, shape):
+def test_random_fields_give_closed_outward_surfaces(seed, fraction, shape, engine):
     field = np.random.default_rng(seed).random(shape) < fraction
     if not field.any():
         field[0, 0, 0] = True
-    m = surface_from_field(field, spacing_zyx=(0.4, 0.5, 0.3))
+    m = surface_from_field(field, spacing_zyx=(0.4, 0.5, 0.3), engine=engine)
     t = as_trimesh(m)
     assert m.is_closed()
     assert t.is_watertight and t.is_winding_consistent
     assert m.volume > 0 and m.volume == pytest.approx(t.volume, rel=1e-9)
-    # Each 6-connected component is one closed piece at least (diagonal contacts separate).
-    assert len(t.split(only_watertight=False)) >= void_labels(field)[1]
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), fraction=st.floats(0.1, 0.9))
+def test_surface_topology_is_that_of_6_connected_phase(seed, fraction):
+    # Diagonal contacts separate the phase (as the 6-connected void labelling does); the
+    # complement joins across face diagonals only (18-connected), so the closed pieces are one
+    # per phase component plus one per enclosed cavity of the complement.
+    import cc3d
+
+    field = np.random.default_rng(seed).random((6, 7, 8)) < fraction
+    if not field.any():
+        field[2, 2, 2] = True
+    m = surface_from_field(field)
+    pieces = len(as_trimesh(m).split(only_watertight=False))
+    n_phase = cc3d.connected_components(field, connectivity=6).max()
+    n_rest = cc3d.connected_components(~np.pad(field, 1), connectivity=18).max()
+    assert pieces == n_phase + n_rest - 1
+
+
+def test_engines_share_vertices_and_agree_on_volume_and_area():
+    from scipy import ndimage
+
+    rng = np.random.default_rng(5)
+    field = ndimage.gaussian_filter(rng.random((24, 24, 24)), 1.5) > 0.5  # blobs and tunnels
+    ours = surface_from_field(field, spacing_zyx=(0.4, 0.5, 0.5))
+    ref = surface_from_field(field, spacing_zyx=(0.4, 0.5, 0.5), engine="skimage")
+    np.testing.assert_array_equal(
+        np.unique(ours.vertices.round(9), axis=0), np.unique(ref.vertices.round(9), axis=0)
+    )
+    # They differ only in how a few non-planar polygons are split into triangles.
+    assert ours.volume == pytest.approx(ref.volume, rel=0.01)
+    assert ours.area == pytest.approx(ref.area, rel=0.01)
+    one = surface_from_field(field, threads=1)
+    three = surface_from_field(field, threads=3)
+    np.testing.assert_array_equal(one.faces, three.faces)
+    np.testing.assert_array_equal(one.vertices, three.vertices)
+    with pytest.raises(ValueError, match="engine"):
+        surface_from_field(field, engine="vtk")
 
 
 def test_surface_scales_with_spacing_and_moves_with_origin():

@@ -78,3 +78,99 @@ def stl_floats(v, f):  # pragma: no cover - compiled
             out[i, 6 + k] = v[b, k]
             out[i, 9 + k] = v[c, k]
     return out
+
+
+# ---- marching cubes for 0/1 fields (table in _mc_table.py), slab by slab on threads
+
+
+@njit(nogil=True, cache=True)
+def mc_count_vertices(p, k0, k1):  # pragma: no cover - compiled
+    """Lattice edges with differing ends, from points in z layers [k0, k1)."""
+    nz, ny, nx = p.shape
+    n = 0
+    for k in range(k0, k1):
+        for j in range(ny):
+            for i in range(nx):
+                v = p[k, j, i]
+                if i + 1 < nx and p[k, j, i + 1] != v:
+                    n += 1
+                if j + 1 < ny and p[k, j + 1, i] != v:
+                    n += 1
+                if k + 1 < nz and p[k + 1, j, i] != v:
+                    n += 1
+    return n
+
+
+@njit(nogil=True, cache=True)
+def mc_number_vertices(p, k0, k1, start, vid, verts, lo, step, origin):  # pragma: no cover
+    """Number the crossing edges of layers [k0, k1) from ``start``; write midpoints in mm.
+
+    ``lo``, ``step``, ``origin`` are (z, y, x); the padded index minus one plus ``lo``
+    is the grid index. Vertices are written (x, y, z).
+    """
+    nz, ny, nx = p.shape
+    n = start
+    for k in range(k0, k1):
+        for j in range(ny):
+            for i in range(nx):
+                v = p[k, j, i]
+                for axis in range(3):
+                    if axis == 0:
+                        ok = i + 1 < nx and p[k, j, i + 1] != v
+                    elif axis == 1:
+                        ok = j + 1 < ny and p[k, j + 1, i] != v
+                    else:
+                        ok = k + 1 < nz and p[k + 1, j, i] != v
+                    if ok:
+                        vid[k, j, i, axis] = n
+                        verts[n, 0] = origin[2] + (i - 1 + lo[2] + 0.5 * (axis == 0)) * step[2]
+                        verts[n, 1] = origin[1] + (j - 1 + lo[1] + 0.5 * (axis == 1)) * step[1]
+                        verts[n, 2] = origin[0] + (k - 1 + lo[0] + 0.5 * (axis == 2)) * step[0]
+                        n += 1
+    return n
+
+
+@njit(nogil=True, cache=True)
+def _case(p, k, j, i):  # pragma: no cover - compiled
+    c = 0
+    for corner in range(8):
+        if p[k + (corner >> 2 & 1), j + (corner >> 1 & 1), i + (corner & 1)]:
+            c |= 1 << corner
+    return c
+
+
+@njit(nogil=True, cache=True)
+def mc_count_triangles(p, k0, k1, count):  # pragma: no cover - compiled
+    """Triangles of the cubes whose low z layer is in [k0, k1)."""
+    _, ny, nx = p.shape
+    n = 0
+    for k in range(k0, k1):
+        for j in range(ny - 1):
+            for i in range(nx - 1):
+                n += count[_case(p, k, j, i)]
+    return n
+
+
+@njit(nogil=True, cache=True)
+def mc_fill_triangles(  # pragma: no cover - compiled
+    p, k0, k1, start, vid, table, count, edge_corner, edge_axis, faces
+):
+    """Write the triangles of cubes in layers [k0, k1) from row ``start`` of ``faces``."""
+    _, ny, nx = p.shape
+    n = start
+    for k in range(k0, k1):
+        for j in range(ny - 1):
+            for i in range(nx - 1):
+                c = _case(p, k, j, i)
+                for t in range(count[c]):
+                    for s in range(3):
+                        e = table[c, t, s]
+                        corner = edge_corner[e]
+                        faces[n, s] = vid[
+                            k + (corner >> 2 & 1),
+                            j + (corner >> 1 & 1),
+                            i + (corner & 1),
+                            edge_axis[e],
+                        ]
+                    n += 1
+    return n

@@ -1,14 +1,23 @@
 """Watertight triangulated surfaces of a phase: marching cubes in mm, smoothing, decimation.
 
 How closure is guaranteed: the phase field is padded with one layer of "not phase",
-so the surface never runs into the edge of the grid and every component closes.
-Marching cubes on a 0/1 field meets a tie on every ambiguous face (the bilinear
-saddle value is exactly 0.5); the iso level is therefore set just above 0.5, which
-resolves every tie the same way in both cubes sharing the face (the phase is
-separated across diagonals, matching the 6-connected labelling of voids), and the
-vertices, which then sit 1 % off the edge midpoints, are snapped back onto them.
-The result is a closed, consistently oriented 2-manifold (outward normals), checked
-by :meth:`TriangleMesh.is_closed`.
+so the surface never runs into the edge of the grid and every component closes. On a
+0/1 field every vertex is the midpoint of a lattice edge whose ends differ, and every
+ambiguous cube face (phase on one diagonal) is a tie; it is resolved the same way in
+both cubes sharing the face: phase points that touch only diagonally are separated,
+as in the 6-connected labelling of voids (the complement is then 18-connected). The
+result is a closed, consistently oriented 2-manifold with outward normals, checked by
+:meth:`TriangleMesh.is_closed`; its closed pieces are one per 6-connected phase
+component plus one per enclosed 18-connected cavity (tested).
+
+Two engines give that surface. The default is this package's binary marching cubes:
+a triangle table generated from the tie rule (:mod:`isa_data.mesh._mc_table`), numba
+kernels that number the crossing edges and write the triangles slab by slab on
+threads, about 8 times faster than scikit-image on the default sample. The other is
+``skimage.measure.marching_cubes`` (Lewiner) run at a level just above 0.5, which
+breaks the ties the same way, with vertices snapped back onto the edge midpoints.
+Both have the same vertices; they may split a non-planar polygon into triangles
+differently (volume and area agree within 1 %).
 
 Geometry of the raw (unsmoothed) surface: its faces lie half a grid step outside the
 outermost phase points, with 45-degree chamfers along edges. For an a x b x c box of
@@ -28,6 +37,7 @@ from __future__ import annotations
 
 import os
 import struct
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -129,11 +139,60 @@ def _bounds(field: np.ndarray) -> tuple[list[int], list[int]]:
     return lo, hi
 
 
+def _binary_marching_cubes(
+    padded: np.ndarray,
+    lo: list[int],
+    spacing_zyx: tuple[float, float, float],
+    origin_zyx: tuple[float, float, float],
+    threads: int,
+) -> TriangleMesh:
+    """Marching cubes of a padded 0/1 uint8 field with the generated table, on threads."""
+    from .._threads import slabs
+    from . import _mc_table as T
+
+    nz = padded.shape[0]
+    lo_a = np.asarray(lo, np.float64)
+    step = np.asarray(spacing_zyx, np.float64)
+    origin = np.asarray(origin_zyx, np.float64)
+    parts = slabs(nz, max(1, threads) * 4 if threads > 1 else 1)
+    cube_parts = slabs(nz - 1, max(1, threads) * 4 if threads > 1 else 1)
+
+    def run(fn, items):
+        if threads == 1 or len(items) == 1:
+            return [fn(*it) for it in items]
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            return list(pool.map(lambda it: fn(*it), items))
+
+    counts = run(lambda a, b: _k.mc_count_vertices(padded, a, b), parts)
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    n_vert = int(starts[-1])
+    if n_vert >= 2**31:
+        raise ValueError("the surface has over 2**31 vertices; crop or coarsen the sample.")
+    vid = np.empty((*padded.shape, 3), dtype=np.int32)  # only crossing edges are read
+    verts = np.empty((n_vert, 3), dtype=np.float64)
+    run(
+        lambda a, b, s: _k.mc_number_vertices(padded, a, b, s, vid, verts, lo_a, step, origin),
+        [(a, b, starts[i]) for i, (a, b) in enumerate(parts)],
+    )
+    tcounts = run(lambda a, b: _k.mc_count_triangles(padded, a, b, T.COUNT), cube_parts)
+    tstarts = np.concatenate([[0], np.cumsum(tcounts)]).astype(np.int64)
+    faces = np.empty((int(tstarts[-1]), 3), dtype=np.int32)
+    run(
+        lambda a, b, s: _k.mc_fill_triangles(
+            padded, a, b, s, vid, T.TRIANGLES, T.COUNT, T.EDGE_CORNER, T.EDGE_AXIS, faces
+        ),
+        [(a, b, tstarts[i]) for i, (a, b) in enumerate(cube_parts)],
+    )
+    return TriangleMesh(verts, faces)
+
+
 def surface_from_field(
     field: np.ndarray,
     *,
     spacing_zyx: tuple[float, float, float] = (1.0, 1.0, 1.0),
     origin_zyx: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    engine: str = "isa_data",
+    threads: int | None = None,
 ) -> TriangleMesh:
     """Closed marching-cubes surface of a boolean field on a regular grid.
 
@@ -143,6 +202,14 @@ def surface_from_field(
         True on the phase.
     spacing_zyx, origin_zyx : tuple of float
         Grid step and position of point (0, 0, 0), in mm, in (z, y, x) order.
+    engine : {"isa_data", "skimage"}
+        ``"isa_data"``: this package's binary marching cubes (generated table, numba,
+        threads over z slabs). ``"skimage"``: ``skimage.measure.marching_cubes``
+        (Lewiner) at a level just above 0.5, vertices snapped to edge midpoints. Both
+        give closed, outward surfaces with the same vertices and the same tie rule;
+        they may triangulate a polygon differently.
+    threads : int, optional
+        Threads for the ``"isa_data"`` engine (default: all CPUs).
 
     Returns
     -------
@@ -164,6 +231,16 @@ def surface_from_field(
     # Work on the bounding box of the phase only: far less to scan on sparse phases.
     lo, hi = _bounds(field)
     sub = field[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+    if engine == "isa_data":
+        from .._threads import resolve_threads
+
+        padded8 = np.zeros(tuple(s + 2 for s in sub.shape), dtype=np.uint8)
+        padded8[1:-1, 1:-1, 1:-1] = sub
+        return _binary_marching_cubes(
+            padded8, lo, spacing_zyx, origin_zyx, resolve_threads(threads)
+        )
+    if engine != "skimage":
+        raise ValueError(f"engine = {engine!r} is not known; choose 'isa_data' or 'skimage'.")
     padded = np.zeros(tuple(s + 2 for s in sub.shape), dtype=np.float32)
     padded[1:-1, 1:-1, 1:-1] = sub
     verts, faces, _, _ = marching_cubes(
