@@ -1,8 +1,9 @@
 """Benchmark of isa_data.mesh on the default sample (ISAParams(), seed 1; 149 x 249 x 249).
 
 Targets (issue 6): surface mesh of the default sample <= 3 s; .vtu of the void phase
-<= 5 s. Prints times (best of ``--repeat`` runs after a warm-up that loads numba's
-cache), file sizes, and the ratio against the plain alternative a user would write:
+<= 5 s. Also times the skimage engine of surface_from_field (same closed surface).
+Prints times (best of ``--repeat`` runs after a warm-up that loads numba's cache),
+file sizes, and the ratio against the plain alternative a user would write:
 
 * surface: ``skimage.measure.marching_cubes`` on the padded float field at level 0.5
   with default options, scaled to mm, written with ``meshio`` (binary STL). Its
@@ -29,6 +30,7 @@ import isa_data
 from isa_data.mesh import (
     TriangleMesh,
     phase_field,
+    surface_from_field,
     surface_mesh,
     voxel_mesh,
     write_surface,
@@ -117,6 +119,15 @@ def main() -> None:
             f"STL write {t_stl:.2f} s, {mib(tmp / 's.stl'):.1f} MiB; "
             f"PLY write {t_ply:.2f} s, {mib(tmp / 's.ply'):.1f} MiB"
         )
+    field = phase_field(ds, "void")
+    grid = {"spacing_zyx": spacing(ds)}
+    t_one, _ = best(lambda: surface_from_field(field, threads=1, **grid), args.repeat)
+    t_sk, sk = best(lambda: surface_from_field(field, engine="skimage", **grid), args.repeat)
+    print(
+        f"void surface_from_field: isa_data engine 1 thread {t_one:.2f} s; skimage engine "
+        f"(Lewiner, level 0.51, snapped) {t_sk:.2f} s, {sk.n_faces:,} triangles; "
+        f"ratio skimage / isa_data (1 thread) = {t_sk / t_one:.2f}"
+    )
     t_smooth, _ = best(lambda: surface_mesh(ds, "void", smooth=5), 1)
     print(f"void with 5 Taubin iterations: {t_smooth:.2f} s")
     t_dec, dec = best(lambda: surface_mesh(ds, "void", decimate_to=0.25), 1)
