@@ -195,6 +195,27 @@ def test_engines_share_vertices_and_agree_on_volume_and_area():
         surface_from_field(field, engine="vtk")
 
 
+def test_taubin_matches_a_sparse_matrix_reference():
+    import scipy.sparse as sp
+
+    m = surface_from_field(np.random.default_rng(0).random((8, 9, 10)) < 0.4)
+    n, f = len(m.vertices), m.faces
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
+    adj = sp.csr_matrix((np.ones(i.size), (i, j)), shape=(n, n))
+    adj.data[:] = 1.0  # distinct neighbours, whatever the duplicates summed to
+    walk = sp.diags(1.0 / np.asarray(adj.sum(axis=1)).ravel()) @ adj
+    v = m.vertices.copy()
+    for _ in range(7):
+        v += 0.5 * (walk @ v - v)
+        v += -0.53 * (walk @ v - v)
+    s = taubin_smooth(m, 7)
+    np.testing.assert_allclose(s.vertices, v, atol=1e-12)
+    assert s.is_closed()
+    with pytest.raises(ValueError, match="iterations"):
+        taubin_smooth(m, -1)
+
+
 def test_surface_scales_with_spacing_and_moves_with_origin():
     field = np.random.default_rng(3).random((5, 6, 7)) < 0.5
     unit = surface_from_field(field)

@@ -174,3 +174,57 @@ def mc_fill_triangles(  # pragma: no cover - compiled
                         ]
                     n += 1
     return n
+
+
+# ---- Taubin smoothing on the vertex neighbourhood graph
+
+
+@njit(nogil=True, cache=True)
+def neighbours(faces, n):  # pragma: no cover - compiled
+    """CSR lists of each vertex's distinct neighbours (any triangle mesh)."""
+    deg = np.zeros(n + 1, np.int64)
+    for t in range(faces.shape[0]):
+        for s in range(3):
+            deg[faces[t, s] + 1] += 2
+    start = np.cumsum(deg)
+    fill = start[:-1].copy()
+    nb = np.empty(start[-1], np.int64)
+    for t in range(faces.shape[0]):
+        for s in range(3):
+            a, b, c = faces[t, s], faces[t, (s + 1) % 3], faces[t, (s + 2) % 3]
+            nb[fill[a]] = b
+            nb[fill[a] + 1] = c
+            fill[a] += 2
+    # Each neighbour is listed once per triangle it shares with the vertex: keep one.
+    out_ptr = np.zeros(n + 1, np.int64)
+    w = 0
+    for v in range(n):
+        lo = w  # kept entries of v start here; w <= start[v], so writes trail reads
+        for r in range(start[v], start[v + 1]):
+            x = nb[r]
+            dup = False
+            for q in range(lo, w):
+                if nb[q] == x:
+                    dup = True
+                    break
+            if not dup:
+                nb[w] = x
+                w += 1
+        out_ptr[v + 1] = w
+    return out_ptr, nb[:w]
+
+
+@njit(nogil=True, cache=True)
+def umbrella_step(v, ptr, nb, factor, out):  # pragma: no cover - compiled
+    """out = v + factor * (mean of neighbours - v)."""
+    for i in range(v.shape[0]):
+        d = ptr[i + 1] - ptr[i]
+        if d == 0:
+            for k in range(3):
+                out[i, k] = v[i, k]
+            continue
+        for k in range(3):
+            s = 0.0
+            for r in range(ptr[i], ptr[i + 1]):
+                s += v[nb[r], k]
+            out[i, k] = v[i, k] + factor * (s / d - v[i, k])

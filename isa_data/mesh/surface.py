@@ -42,7 +42,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 import xarray as xr
 from scipy import ndimage
 from skimage.measure import marching_cubes
@@ -285,21 +284,13 @@ def taubin_smooth(
         raise ValueError(f"smoothing iterations must be an integer >= 0; got {iterations!r}.")
     if iterations == 0:
         return mesh
-    n = mesh.vertices.shape[0]
-    f = mesh.faces
-    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
-    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
-    # One CSR build; duplicates (each edge is seen from both of its faces) are summed,
-    # then every stored neighbour gets weight 1 / degree: the umbrella operator.
-    adj = sp.csr_matrix((np.ones(i.size), (i, j)), shape=(n, n))
-    adj.sum_duplicates()
-    deg = np.diff(adj.indptr)
-    adj.data = np.repeat(1.0 / np.maximum(deg, 1), deg)
-    walk = adj
-    v = mesh.vertices.copy()
+    ptr, nb = _k.neighbours(np.asarray(mesh.faces, np.int64), mesh.vertices.shape[0])
+    v = np.ascontiguousarray(mesh.vertices, dtype=np.float64).copy()
+    tmp = np.empty_like(v)
     for _ in range(int(iterations)):
-        v += lamb * (walk @ v - v)
-        v += mu * (walk @ v - v)
+        _k.umbrella_step(v, ptr, nb, lamb, tmp)
+        _k.umbrella_step(tmp, ptr, nb, mu, v)
+    f = mesh.faces
     return TriangleMesh(v, f)
 
 
