@@ -14,6 +14,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0+unknown"
 
+from .analysis import analyse
 from .generate import generate
 from .io import SampleFileError, open_sample, save
 from .packing import PackingWarning, pack_plane
@@ -24,6 +25,7 @@ __all__ = [
     "PackingWarning",
     "SampleFileError",
     "__version__",
+    "analyse",
     "generate",
     "open_sample",
     "pack_plane",
