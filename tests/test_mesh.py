@@ -195,6 +195,29 @@ def test_engines_share_vertices_and_agree_on_volume_and_area():
         surface_from_field(field, engine="vtk")
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_void_surface_against_the_analysis_surface_and_voxel_volume(seed):
+    # Blobby voids (12 to 33 % of the window, away from the edge) on a 0.4 x 0.5 x 0.5 mm
+    # grid. Documented tolerances: the raw marching-cubes area is 0 to 20 % above the
+    # Crofton estimate of isa_data.analysis (the staircase); after 10 Taubin iterations
+    # it is within 7 %; the enclosed volume is within 3 % of the voxel volume.
+    from scipy import ndimage
+
+    from isa_data.analysis.surface import surface_area
+
+    rng = np.random.default_rng(seed)
+    void = np.zeros((40, 40, 40), bool)
+    void[3:-3, 3:-3, 3:-3] = ndimage.gaussian_filter(rng.random((34, 34, 34)), 2.5) > 0.5
+    ds = sample(void)
+    crofton = surface_area(void, np.ones_like(void), (0.4, 0.5, 0.5)).area
+    raw = surface_mesh(ds, "void")
+    smooth = surface_mesh(ds, "void", smooth=10)
+    assert 1.0 <= raw.area / crofton <= 1.2
+    assert smooth.area == pytest.approx(crofton, rel=0.07)
+    assert raw.volume == pytest.approx(void.sum() * 0.1, rel=0.03)
+    assert smooth.volume == pytest.approx(void.sum() * 0.1, rel=0.03)
+
+
 def test_taubin_matches_a_sparse_matrix_reference():
     import scipy.sparse as sp
 
