@@ -31,8 +31,11 @@ def test_matches_brute_force_exactly(seed):
 @example(cx=0.0, cy=0.0, cz=1.0, r=1.0, h=0.1)  # r^2 - dz^2 - dy^2 rounds below zero
 @example(cx=0.0, cy=0.0, cz=2.0972384888415122e-104, r=1.0, h=0.1)  # z - cz rounds to -r
 @given(
-    cx=st.floats(-1, 1), cy=st.floats(-1, 1), cz=st.floats(-1, 1),
-    r=st.floats(0.01, 2.5), h=st.sampled_from([0.1, 0.25, 0.4]),
+    cx=st.floats(-1, 1),
+    cy=st.floats(-1, 1),
+    cz=st.floats(-1, 1),
+    r=st.floats(0.01, 2.5),
+    h=st.sampled_from([0.1, 0.25, 0.4]),
 )
 def test_single_sphere_counts_its_lattice_points(cx, cy, cz, r, h):
     ax = np.arange(-15, 16) * h
