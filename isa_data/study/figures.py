@@ -641,10 +641,18 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
             render = _render_core()
             assert render is not None
             av = float(m["void"].values[m["mask"].values].mean())
-            render(m, path, phase="void", title=f"{study.name}: void channels of member "
-                   f"{','.join(map(str, index))} ({100 * av:.1f} % air voids)")
-            written.append(path)
-            continue
+            # The wall inset (voids near the side left out) must leave a core to show.
+            width = float(m["x"].max() - m["x"].min())
+            try:
+                render(m, path, phase="void", inset=min(4.0, 0.1 * width),
+                       title=f"{study.name}: void channels of member "
+                       f"{','.join(map(str, index))} ({100 * av:.1f} % air voids)")
+            except ValueError as exc:  # e.g. a sample too small to render
+                log(f"{name}: render_core failed ({exc}); writing the voxel view instead")
+                fig = fig_void_channels(ds, agg, study)
+            else:
+                written.append(path)
+                continue
         if fig is None:
             log(f"not written: {name}: {reason}")
             continue
