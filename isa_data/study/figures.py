@@ -585,10 +585,17 @@ def _write_table(rows: list[dict[str, Any]], stem: Path, title: str) -> list[Pat
 
 
 # ---------------------------------------------------------------------- all of it
-def iter_figures(study: Study) -> Iterator[tuple[str, Figure | None, str | None]]:
-    """(name, figure, None) for each figure made, (name, None, reason) for each not made."""
-    ds = open_study(study)
-    agg = aggregate(ds).compute()
+def iter_figures(
+    study: Study, ds: xr.Dataset | None = None, agg: xr.Dataset | None = None
+) -> Iterator[tuple[str, Figure | None, str | None]]:
+    """(name, figure, None) for each figure made, (name, None, reason) for each not made.
+
+    ``ds`` and ``agg`` (the opened study and its aggregate) are computed here if not given.
+    """
+    if ds is None:
+        ds = open_study(study)
+    if agg is None:
+        agg = aggregate(ds).compute()
     ds = ds.compute()
     render = _render_core()
     for name, fn in FIGURES.items():
@@ -628,9 +635,9 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
     out.mkdir(parents=True, exist_ok=True)
     log = log or (lambda msg: print(msg, file=sys.stderr))
     written: list[Path] = []
-    ds = open_study(study)
-    agg = aggregate(ds).compute()
-    for name, fig, reason in iter_figures(study):
+    ds = open_study(study).compute()
+    agg = aggregate(ds)
+    for name, fig, reason in iter_figures(study, ds, agg):
         path = out / f"{name}.png"
         if reason == "render_core":
             index = _densest_porous_member(agg, study)
@@ -660,7 +667,6 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
             fig.savefig(tmp, dpi=150, format="png", bbox_inches="tight")
         plt.close(fig)
         written.append(path)
-    ds = ds.compute()
     titles = {"table_cn_mean": "Mean void coordination number <C_n> per level",
               "table_delta": "Directional connections delta per level; relative differences "
                              "(x vs y, z vs mean of x and y) in %",
