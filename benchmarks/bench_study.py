@@ -95,6 +95,11 @@ def main() -> int:
             print(f"{n} worker(s) ({args.scheduler}): wall {wall:7.1f} s | "
                   f"generation+analysis {pipeline:7.1f} s summed | "
                   f"efficiency {100 * eff:5.1f} % | outside gen+analysis {100 * overhead:5.1f} %")
+            per_level: dict[tuple[int, ...], list[float]] = {}
+            for r in report.results:
+                per_level.setdefault(r.index[:-1], []).append(r.compute_seconds)
+            print("    mean generation+analysis per member by level: " + ", ".join(
+                f"{_level(base, k)} {sum(v) / len(v):.1f} s" for k, v in sorted(per_level.items())))
             if realizations != full.realizations:
                 print(f"    extrapolated to the full study ({full.size} members): "
                       f"{wall * full.realizations / realizations:7.1f} s "
@@ -121,6 +126,10 @@ def main() -> int:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return 0
+
+
+def _level(study, point) -> str:
+    return ",".join(f"{n}={study.sweep[n][i]:g}" for n, i in zip(study.sweep, point, strict=True))
 
 
 def _grid(study) -> str:

@@ -2,10 +2,11 @@
 
 :func:`open_study` combines every member file into one Dataset with a dimension per
 swept quantity (``air_voids`` is swept on ``air_voids_target``, since the measured
-``air_voids`` is a data variable) and ``realization``, lazily: each member is opened with
-dask. Each member file is read once for its analysed quantities (small; the voxel
-field is never read) and closed at once, so that no file stays open behind the
-Dataset (see :func:`_read_shared` for why).
+``air_voids`` is a data variable) and ``realization``, backed by dask arrays so that
+what is computed from it is computed lazily. Each member file is read once, for its
+analysed quantities only (kilobytes; the voxel field, the bulk of the file, is never
+read), and closed at once, so that no file stays open behind the Dataset (see
+:func:`_read_shared` for why).
 
 What is kept: the analysed quantities (scalars such as ``cn_mean``, profiles on ``z`` or
 ``radius``, histograms on ``cn``, ``void_lambda`` on ``void_label``). What is dropped: the voxel
