@@ -550,6 +550,10 @@ def run_study(
             params, calibrations = member_params(
                 study, todo, member_fn=member_fn, map_fn=calib_map, log=log
             )
+            # Longest first (a low target PVR packs many more circles; a larger grid
+            # samples more points), so that no worker idles at the end behind a slow
+            # member. Order does not change any result: members are independent.
+            todo.sort(key=lambda m: (params[m.index].target_pvr, -params[m.index].n_voxels))
             tasks = [member_task(study, m, params[m.index], member_fn=member_fn) for m in todo]
             bar = _Progress(len(tasks), progress)
             results = execute(run_member_task, [(t,) for t in tasks], bar.update) if tasks else []
