@@ -14,6 +14,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0+unknown"
 
+from .ct import read_ct
 from .io import SampleFileError, open_sample, save
 from .params import ISAParams
 
@@ -22,5 +23,6 @@ __all__ = [
     "SampleFileError",
     "__version__",
     "open_sample",
+    "read_ct",
     "save",
 ]

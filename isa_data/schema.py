@@ -120,7 +120,13 @@ def voxel_dataset(
     for name, c in (("z", z), ("y", y), ("x", x)):
         if len(c) > 1 and not np.all(np.diff(c) > 0):
             raise ValueError(f"coordinate {name} must be strictly increasing.")
-    if np.any(void & ~mask):
+    # Force void false outside the mask, testing slab by slab: a whole-field
+    # `void & ~mask` would cost two temporary copies of the field, which large CT
+    # imports cannot afford. The caller's array is never modified.
+    step = max(1, 2**24 // max(1, int(np.prod(void.shape[1:]))))
+    if any(
+        np.any(void[k : k + step] & ~mask[k : k + step]) for k in range(0, void.shape[0], step)
+    ):
         void = void & mask
     ds = xr.Dataset(
         {

@@ -1,0 +1,329 @@
+"""Segment grey values into void: binary stacks, a global Otsu threshold, or a given one.
+
+Rules (documented for users in :func:`isa_data.ct.read_ct`):
+
+- ``void_value=v``: the stack must be binary (at most two distinct values) and ``v``
+  one of them; voxels equal to ``v`` are void.
+- Nothing given: the stack is taken as binary only where that is unambiguous: exactly
+  two values and they are {0, 255} or {0, 65535}, the two conventions of exported
+  segmented images; the void is then the value on ``void_side`` (dark: 0). Stacks of
+  {0, 1} or bool are *not* guessed, because two conventions clash there (image
+  convention: dark 0 is pore; PoreSpy convention: True/1 is pore), so the user is asked.
+- ``threshold="otsu"``: Otsu's threshold t of the histogram of the whole stack (or of
+  the given region of interest); exact integer histograms for 8- and 16-bit data, 1024
+  bins between min and max otherwise.
+- ``threshold=t``: a given grey value.
+- With a threshold, ``void_side="dark"`` makes void the voxels with value <= t;
+  ``"bright"`` the voxels with value > t (Otsu's "foreground" convention).
+
+Both passes over the data work slab by slab in threads, so a lazy stack never has to
+be in memory at once; the histogram and the comparison run in nogil kernels.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+__all__ = ["Segmentation", "ValueStats", "apply_segmentation", "plan_segmentation", "value_stats"]
+
+_FLOAT_BINS = 1024
+#: Binary conventions detected without being told: sorted pairs of values.
+_DETECTED_BINARY = ((0, 255), (0, 65535))
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """How grey values became void, as recorded in the Dataset's attributes."""
+
+    method: str  # "binary", "binary (detected)", "otsu" or "threshold"
+    void_side: str
+    threshold: float | None = None
+    void_value: Any = None
+
+    def attrs(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"segmentation": self.method}
+        if self.threshold is not None:
+            out["segmentation_threshold"] = float(self.threshold)
+            out["void_side"] = self.void_side
+            rule = "<=" if self.void_side == "dark" else ">"
+            out["segmentation_rule"] = f"void where grey value {rule} {self.threshold:g}"
+        if self.void_value is not None:
+            v = self.void_value
+            out["void_value"] = int(v) if isinstance(v, bool | np.bool_) else float(v)
+            out["segmentation_rule"] = f"void where grey value == {out['void_value']:g}"
+        return out
+
+
+@dataclass
+class ValueStats:
+    """What one pass over the grey values learned."""
+
+    dtype: np.dtype
+    values: np.ndarray | None  # distinct values if there are at most two, else None
+    counts: np.ndarray  # histogram counts
+    centres: np.ndarray  # histogram bin centres
+    upper_edges: np.ndarray  # value at or below which a bin's voxels lie
+    vmin: float
+    vmax: float
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@njit(nogil=True, cache=True)
+def _hist_int(a, region, offset, out):  # pragma: no cover - compiled
+    nz, ny, nx = a.shape
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                if region[j, i]:
+                    out[np.int64(a[k, j, i]) + offset] += 1
+
+
+@njit(nogil=True, cache=True)
+def _minmax_distinct(a, region, out_minmax, distinct):  # pragma: no cover - compiled
+    """Min, max, NaN flag and up to three distinct values; returns the number found (<= 3)."""
+    nz, ny, nx = a.shape
+    nd = 0
+    lo = np.inf
+    hi = -np.inf
+    nan = 0
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                if not region[j, i]:
+                    continue
+                v = np.float64(a[k, j, i])
+                if v != v:
+                    nan = 1
+                    continue
+                lo = min(lo, v)
+                hi = max(hi, v)
+                if nd < 3:
+                    seen = False
+                    for m in range(nd):
+                        if distinct[m] == v:
+                            seen = True
+                    if not seen:
+                        distinct[nd] = v
+                        nd += 1
+    out_minmax[0] = lo
+    out_minmax[1] = hi
+    out_minmax[2] = nan
+    return nd
+
+
+@njit(nogil=True, cache=True)
+def _hist_float(a, region, lo, width, out):  # pragma: no cover - compiled
+    nz, ny, nx = a.shape
+    nb = out.shape[0]
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                if region[j, i]:
+                    b = int((np.float64(a[k, j, i]) - lo) / width)
+                    out[min(max(b, 0), nb - 1)] += 1
+
+
+# --------------------------------------------------------------------------- slabs
+
+
+def slab_length(data: Any) -> int:
+    """Slices per slab: about 32 MiB of grey values, at least one slice."""
+    from .readers import SLAB_BYTES
+
+    per = int(np.prod(data.shape[1:])) * np.dtype(data.dtype).itemsize
+    return int(max(1, SLAB_BYTES // max(per, 1)))
+
+
+def _slabs(nz: int, step: int) -> Iterator[tuple[int, int]]:
+    for z0 in range(0, nz, step):
+        yield z0, min(z0 + step, nz)
+
+
+def read_slab(data: Any, z0: int, z1: int) -> np.ndarray:
+    """Grey values of slices z0:z1 as numpy (computing a dask slab in this thread)."""
+    part = data[z0:z1]
+    if hasattr(part, "compute"):
+        part = part.compute(scheduler="synchronous")
+    part = np.asarray(part)
+    if part.dtype == np.bool_:
+        part = part.view(np.uint8)
+    return part
+
+
+def _workers() -> int:
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+def _map_slabs(data: Any, fn: Callable[[int, int, np.ndarray], Any]) -> list[Any]:
+    step = slab_length(data)
+    jobs = list(_slabs(data.shape[0], step))
+
+    def run(job: tuple[int, int]) -> Any:
+        z0, z1 = job
+        return fn(z0, z1, read_slab(data, z0, z1))
+
+    if len(jobs) == 1 or _workers() == 1:
+        return [run(j) for j in jobs]
+    with ThreadPoolExecutor(_workers()) as pool:
+        return list(pool.map(run, jobs))
+
+
+# --------------------------------------------------------------------------- passes
+
+
+def value_stats(data: Any, region: np.ndarray) -> ValueStats:
+    """One pass (two for non-8/16-bit data) over the values inside a 2-d ``region``."""
+    dtype = np.dtype(data.dtype)
+    region = np.ascontiguousarray(region, dtype=np.bool_)
+    if dtype == np.bool_ or (dtype.kind in "iu" and dtype.itemsize <= 2):
+        if dtype == np.bool_:
+            lo, n = 0, 2
+        else:
+            info = np.iinfo(dtype)
+            lo, n = int(info.min), int(info.max) - int(info.min) + 1
+
+        def hist(_z0: int, _z1: int, slab: np.ndarray) -> np.ndarray:
+            out = np.zeros(n, dtype=np.int64)
+            _hist_int(np.ascontiguousarray(slab), region, -lo, out)
+            return out
+
+        counts = np.sum(_map_slabs(data, hist), axis=0)
+        nonzero = np.flatnonzero(counts)
+        if nonzero.size == 0:
+            raise ValueError("the region of interest holds no voxel; check roi and trim.")
+        first, last = int(nonzero[0]), int(nonzero[-1])
+        counts = counts[first:last + 1]
+        centres = np.arange(first, last + 1, dtype=np.float64) + lo
+        values = centres[counts > 0] if np.count_nonzero(counts) <= 2 else None
+        return ValueStats(dtype, values, counts, centres, centres, centres[0], centres[-1])
+
+    def scan(_z0: int, _z1: int, slab: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        mm = np.zeros(3)
+        distinct = np.zeros(3)
+        nd = _minmax_distinct(np.ascontiguousarray(slab), region, mm, distinct)
+        return mm, distinct[:nd], nd
+
+    parts = _map_slabs(data, scan)
+    if any(p[0][2] for p in parts):
+        raise ValueError(
+            "the stack holds NaN values; replace them (e.g. by the air grey value) first."
+        )
+    vmin = min(float(p[0][0]) for p in parts)
+    vmax = max(float(p[0][1]) for p in parts)
+    if not math.isfinite(vmin):
+        raise ValueError("the region of interest holds no voxel; check roi and trim.")
+    distinct = np.unique(np.concatenate([p[1] for p in parts]))
+    values = distinct if distinct.size <= 2 else None
+    width = (vmax - vmin) / _FLOAT_BINS if vmax > vmin else 1.0
+
+    def fhist(_z0: int, _z1: int, slab: np.ndarray) -> np.ndarray:
+        out = np.zeros(_FLOAT_BINS, dtype=np.int64)
+        _hist_float(np.ascontiguousarray(slab), region, vmin, width, out)
+        return out
+
+    counts = np.sum(_map_slabs(data, fhist), axis=0)
+    edges = vmin + width * np.arange(_FLOAT_BINS + 1)
+    edges[-1] = vmax
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    return ValueStats(dtype, values, counts, centres, edges[1:], vmin, vmax)
+
+
+def _otsu(stats: ValueStats) -> float:
+    from skimage.filters import threshold_otsu
+
+    keep = stats.counts > 0
+    if np.count_nonzero(keep) < 2:
+        raise ValueError(
+            f"the stack has one grey value only ({stats.vmin:g}) inside the region of "
+            "interest, so no threshold can separate void from matter."
+        )
+    centre = float(threshold_otsu(hist=(stats.counts[keep], stats.centres[keep])))
+    idx = int(np.flatnonzero(stats.centres == centre)[0])
+    # Otsu puts a bin's voxels at or below its centre on the dark side; for binned float
+    # data, the bin's upper edge keeps all of that bin's voxels on the same side.
+    return float(stats.upper_edges[idx])
+
+
+def plan_segmentation(
+    data: Any,
+    region: np.ndarray,
+    *,
+    void_value: Any = None,
+    threshold: Any = None,
+    void_side: str = "dark",
+) -> Segmentation:
+    """Decide how to segment (reading the data once if needed) without segmenting yet."""
+    if void_side not in ("dark", "bright"):
+        raise ValueError(f"void_side = {void_side!r} is not allowed; use 'dark' or 'bright'.")
+    if void_value is not None and threshold is not None:
+        raise ValueError(
+            "give either void_value (binary stacks) or threshold (grey stacks), not both."
+        )
+    if threshold is not None and not (isinstance(threshold, str) and threshold == "otsu"):
+        try:
+            t = float(threshold)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"threshold = {threshold!r} is not allowed; use 'otsu' or a grey value."
+            ) from None
+        if not math.isfinite(t):
+            raise ValueError(f"threshold = {threshold!r} must be a finite grey value.")
+        return Segmentation("threshold", void_side, threshold=t)
+    stats = value_stats(data, region)
+    if threshold == "otsu":
+        return Segmentation("otsu", void_side, threshold=_otsu(stats))
+    shown = "many" if stats.values is None else ", ".join(f"{v:g}" for v in stats.values)
+    if void_value is not None:
+        if stats.values is None:
+            raise ValueError(
+                f"void_value = {void_value!r} says the stack is binary, but it holds more than "
+                f"two grey values ({stats.vmin:g} to {stats.vmax:g}); segment it with "
+                "threshold='otsu' or a grey value instead."
+            )
+        if float(void_value) not in {float(v) for v in stats.values}:
+            raise ValueError(
+                f"void_value = {void_value!r} occurs nowhere in the stack (its values: "
+                f"{shown}); pass one of them."
+            )
+        return Segmentation("binary", void_side, void_value=void_value)
+    if stats.values is not None and stats.values.size == 2:
+        pair = (float(stats.values[0]), float(stats.values[1]))
+        if pair in _DETECTED_BINARY and stats.dtype.kind in "iu":
+            v = pair[0] if void_side == "dark" else pair[1]
+            return Segmentation("binary (detected)", void_side, void_value=int(v))
+    raise ValueError(
+        f"cannot tell how to segment this stack (grey values: {shown}, {stats.vmin:g} to "
+        f"{stats.vmax:g}): pass void_value=... for a binary stack (which value is void), or "
+        "threshold='otsu' or a grey value for a grey stack (CLI: --void-value / --threshold). "
+        "Binary stacks are recognised alone only for the values {0, 255} and {0, 65535}."
+    )
+
+
+def apply_segmentation(data: Any, seg: Segmentation, region: np.ndarray) -> np.ndarray:
+    """The void field (bool numpy array of ``data``'s shape), false outside ``region``."""
+    void = np.empty(data.shape, dtype=np.bool_)
+    region = np.asarray(region, dtype=np.bool_)
+
+    def fill(z0: int, z1: int, slab: np.ndarray) -> None:
+        out = void[z0:z1]
+        if seg.void_value is not None:
+            v = seg.void_value
+            np.equal(slab, int(v) if isinstance(v, bool | np.bool_) else v, out=out)
+        elif seg.void_side == "dark":
+            np.less_equal(slab, seg.threshold, out=out)
+        else:
+            np.greater(slab, seg.threshold, out=out)
+        out &= region
+
+    _map_slabs(data, fill)
+    return void
