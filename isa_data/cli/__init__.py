@@ -14,7 +14,7 @@ from .. import __version__
 from ..io import SampleFileError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-_COMMANDS: tuple[str, ...] = ()
+_COMMANDS: tuple[str, ...] = ("ct",)
 
 
 class UsageError(ValueError):

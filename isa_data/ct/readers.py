@@ -53,8 +53,8 @@ _UNIT_MM = {
     "inch": 25.4,
     "in": 25.4,
     "um": 1e-3,
-    "µm": 1e-3,  # noqa: RUF001 - micro sign, as ImageJ writes it
-    "μm": 1e-3,  # noqa: RUF001 - Greek mu
+    "µm": 1e-3,  # micro sign, as ImageJ writes it
+    "μm": 1e-3,  # Greek mu
     "micron": 1e-3,
     "microns": 1e-3,
     "micrometer": 1e-3,
