@@ -188,14 +188,15 @@ def read_ct(
     seg = plan_segmentation(sub, region, void_value=given_void, threshold=threshold,
                             void_side=void_side)
     void = apply_segmentation(sub, seg, region)
-    del sub
+    if seg.threshold is not None:
+        attrs["segmentation_region"] = "whole field" if spec in ("auto", "whole") else "roi"
 
     prior = None
     if stack.prior_mask is not None:
         prior = stack.prior_mask[z_lo:z_hi, y0:y1, x0:x1]
         void &= prior
 
-    auto_trim = (0, 0)
+    auto_trim = pre_trim = (0, 0)
     if spec == "auto":
         disc, core, info = roi_mod.detect_core(void, dy, dx, margin=int(roi_margin))
         attrs.update(info)
@@ -203,12 +204,32 @@ def read_ct(
             if not core.any():
                 raise ValueError("the detected core is empty after the margin; lower roi_margin.")
             cy0, cy1, cx0, cx1 = roi_mod.bounding_box(core)
-            void = np.ascontiguousarray(void[:, cy0:cy1, cx0:cx1])
             region = core[cy0:cy1, cx0:cx1]
             if prior is not None:
                 prior = prior[:, cy0:cy1, cx0:cx1]
             y0, y1, x0, x1 = cy0, cy1, cx0, cx1
-            _mask_in_place(void, region)
+            if seg.method == "otsu":
+                # The air around a core is a third grey mode that drags a whole-field Otsu
+                # threshold towards the dark side; the sample's own histogram is the right
+                # one, so threshold again inside the detected core.
+                # Air slices above or below the core go first, for the same reason.
+                lead, trail = roi_mod.end_slices_without_matter(void[:, cy0:cy1, cx0:cx1], region)
+                del void
+                if lead + trail < sub.shape[0]:
+                    sub = sub[lead:sub.shape[0] - trail]
+                    if prior is not None:
+                        prior = prior[lead:prior.shape[0] - trail]
+                    z_lo, z_hi = z_lo + lead, z_hi - trail
+                    pre_trim = (trail, lead)
+                sub = sub[:, cy0:cy1, cx0:cx1]
+                seg = plan_segmentation(sub, region, threshold="otsu", void_side=void_side)
+                void = apply_segmentation(sub, seg, region)
+                if prior is not None:
+                    void &= prior
+                attrs["segmentation_region"] = "detected core (second Otsu pass)"
+            else:
+                void = np.ascontiguousarray(void[:, cy0:cy1, cx0:cx1])
+                _mask_in_place(void, region)
             if disc is not None:
                 centre = disc.centre
                 attrs.update(roi_centre_mm=np.array(disc.centre), roi_radius_mm=disc.radius)
@@ -227,8 +248,9 @@ def read_ct(
             if prior is not None:
                 prior = prior[lead:prior.shape[0] - trail]
             z_lo, z_hi = z_lo + lead, z_hi - trail
-            auto_trim = (trail, lead)
+        auto_trim = (pre_trim[0] + trail, pre_trim[1] + lead)
 
+    del sub
     mask = np.empty(void.shape, dtype=bool)
     mask[...] = region  # broadcast copy of the 2-d ROI, no temporaries
     if prior is not None:
