@@ -91,6 +91,7 @@ def voxel_dataset(
     y: np.ndarray,
     x: np.ndarray,
     attrs: Mapping[str, Any] | None = None,
+    trusted: bool = False,
 ) -> xr.Dataset:
     """Build the core of a sample Dataset: ``void`` and ``mask`` on z, y, x in mm.
 
@@ -103,6 +104,9 @@ def voxel_dataset(
         Coordinates in mm, strictly increasing.
     attrs : mapping, optional
         Global attributes (provenance); the schema version and conventions are added.
+    trusted : bool
+        Skip the checks that read the whole field (for producers that guarantee
+        ``void`` is false outside ``mask``; saves two field-sized temporaries).
     """
     void = np.asarray(void)
     mask = np.asarray(mask)
@@ -120,13 +124,7 @@ def voxel_dataset(
     for name, c in (("z", z), ("y", y), ("x", x)):
         if len(c) > 1 and not np.all(np.diff(c) > 0):
             raise ValueError(f"coordinate {name} must be strictly increasing.")
-    # Force void false outside the mask, testing slab by slab: a whole-field
-    # `void & ~mask` would cost two temporary copies of the field, which large CT
-    # imports cannot afford. The caller's array is never modified.
-    step = max(1, 2**24 // max(1, int(np.prod(void.shape[1:]))))
-    if any(
-        np.any(void[k : k + step] & ~mask[k : k + step]) for k in range(0, void.shape[0], step)
-    ):
+    if not trusted and np.any(void & ~mask):
         void = void & mask
     ds = xr.Dataset(
         {

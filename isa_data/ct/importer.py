@@ -305,7 +305,9 @@ def read_ct(
     x = roi_mod.field_positions(nx, dx)[x0:x1] - centre[0]
     attrs["ct_void_voxels"] = n_void
     attrs["ct_sample_voxels"] = n_mask
-    return voxel_dataset(void, mask, z=z, y=y, x=x, attrs=attrs)
+    # void was built inside the mask (segmented & region & prior), so the whole-field
+    # check of voxel_dataset, and its two field-sized temporaries, are not needed.
+    return voxel_dataset(void, mask, z=z, y=y, x=x, attrs=attrs, trusted=True)
 
 
 def _mask_in_place(void: np.ndarray, region: np.ndarray) -> None:
