@@ -474,3 +474,48 @@ def test_cli_writes_a_sample(tmp_path, grey, truth, capsys):
     assert agreement(ds.void, truth) >= 0.99
     digest = hashlib.sha256(src.read_bytes()).hexdigest()
     assert json.loads(ds.attrs["source_sha256"]) == [digest]
+
+
+# --------------------------------------------------------------------------- generated sample
+
+
+@pytest.fixture(scope="module")
+def generated():
+    """A small generated ISA core (8 mm, eps 0.05 mm) and its CT-like grey image with air."""
+    from isa_data import ISAParams, generate
+
+    g = generate(ISAParams(diameter=8.0, height=2.0, eps=0.05), seed=3, threads=1)
+    void, mask = g.void.values, g.mask.values
+    return greyscale(void, seed=4, air=~mask), void, mask
+
+
+def write_stack(kind: str, grey: np.ndarray, folder: Path) -> tuple[Path, dict]:
+    """Write a grey stack as a multi-page TIFF, a PNG slice folder or raw; read_ct kwargs."""
+    if kind == "tiff":
+        path = folder / "scan.tif"
+        tifffile.imwrite(path, grey)
+        return path, {}
+    if kind == "slices":
+        path = folder / "slices"
+        path.mkdir()
+        for k, plane in enumerate(grey):
+            Image.fromarray(plane).save(path / f"im{k}.png")
+        return path, {}
+    path = folder / "scan.raw"
+    path.write_bytes(grey.tobytes())
+    return path, {"shape": grey.shape, "dtype": "uint8"}
+
+
+@pytest.mark.parametrize("kind", ["tiff", "slices", "raw"])
+def test_generated_sample_segments_back(tmp_path, generated, kind):
+    grey, void, mask = generated
+    path, kwargs = write_stack(kind, grey, tmp_path)
+    ds = read_ct(path, voxel_size=0.05, threshold="otsu", **kwargs)
+    assert ds.attrs["roi"] == "auto disc"
+    oz, oy, ox = ds.attrs["roi_offset_voxels"]
+    got = ds.mask.values
+    sl = np.s_[oz:oz + got.shape[0], oy:oy + got.shape[1], ox:ox + got.shape[2]]
+    assert not np.any(got & ~mask[sl]), "air outside the generated core counted as sample"
+    assert got.sum() > 0.9 * mask[sl].sum()
+    assert agreement(ds.void.values[got], void[sl][got]) >= 0.99
+    np.testing.assert_allclose(ds.attrs["roi_centre_mm"], [4.0, 4.0], atol=0.05)
