@@ -50,8 +50,8 @@ def peak_mb() -> float:
 
 def make_stack(path: Path, n: int, seed: int = 0) -> dict:
     """A grey uint8 stack of n^3: random sphere voids (about 15 %), blurred and noised."""
-    from scipy import ndimage
     import tifffile
+    from scipy import ndimage
 
     rng = np.random.default_rng(seed)
     void = np.zeros((n, n, n), dtype=bool)
