@@ -519,3 +519,28 @@ def test_generated_sample_segments_back(tmp_path, generated, kind):
     assert got.sum() > 0.9 * mask[sl].sum()
     assert agreement(ds.void.values[got], void[sl][got]) >= 0.99
     np.testing.assert_allclose(ds.attrs["roi_centre_mm"], [4.0, 4.0], atol=0.05)
+
+
+def test_generated_sample_file_reads_back_unchanged(tmp_path):
+    from isa_data import ISAParams, generate
+
+    g = generate(ISAParams(diameter=6.0, height=1.0, eps=0.1), seed=2, threads=1)
+    path = save(g, tmp_path / "virtual.nc")
+    ds = read_ct(path)
+    np.testing.assert_array_equal(ds.mask.values, g.mask.values)
+    np.testing.assert_array_equal(ds.void.values, g.void.values)
+    np.testing.assert_allclose(ds.x.values, g.x.values)
+    assert ds.attrs["segmentation"] == "binary" and ds.attrs["void_value"] == 1
+
+
+@pytest.mark.parametrize(("dtype", "high"), [(np.uint8, 255), (np.uint16, 65535)])
+def test_binary_detection_and_void_side(tmp_path, truth, dtype, high):
+    arr = np.where(truth, 0, high).astype(dtype)
+    path = tmp_path / "b.tif"
+    tifffile.imwrite(path, arr)
+    dark = read_ct(path, voxel_size=0.1)
+    np.testing.assert_array_equal(dark.void.values, truth)
+    assert dark.attrs["segmentation"] == "binary (detected)" and dark.attrs["void_value"] == 0
+    bright = read_ct(path, voxel_size=0.1, void_side="bright", roi="whole")
+    np.testing.assert_array_equal(bright.void.values, ~truth)
+    assert bright.attrs["void_value"] == high

@@ -132,7 +132,7 @@ def read_ct(
     --------
     >>> import numpy as np, tempfile, pathlib, tifffile
     >>> from isa_data import read_ct
-    >>> grey = np.full((4, 32, 32), 200, np.uint8); grey[:, 10:14, 10:14] = 20
+    >>> grey = np.full((8, 32, 32), 200, np.uint8); grey[:, 10:14, 10:14] = 20
     >>> f = pathlib.Path(tempfile.mkdtemp()) / "scan.tif"; tifffile.imwrite(f, grey)
     >>> ds = read_ct(f, voxel_size=0.1, threshold="otsu", roi="whole")
     >>> float(ds.void.sum() / ds.mask.sum())
