@@ -161,6 +161,7 @@ def test_voxel_size_from_tiff_tags(tmp_path, grey, truth, kwargs, expected, orig
     np.testing.assert_allclose(user.attrs["voxel_size_file_mm"], expected, rtol=1e-6)
 
 
+@pytest.mark.filterwarnings("ignore:the TIFF says:UserWarning")
 @settings(max_examples=15, deadline=None)
 @given(
     ppu=st.floats(0.5, 5000.0),
@@ -174,6 +175,14 @@ def test_resolution_tags_invert_to_mm(tmp_path_factory, ppu, unit):
     ds = read_ct(path, roi="whole", checksum=False)
     # tifffile stores the resolution as a rational; allow its rounding.
     np.testing.assert_allclose(ds.attrs["voxel_size_mm"][2], unit[1] / ppu, rtol=1e-5)
+
+
+def test_screen_default_dpi_warns(tmp_path, grey):
+    path = tmp_path / "dpi.tif"
+    tifffile.imwrite(path, grey, resolution=(72, 72), resolutionunit="INCH")
+    with pytest.warns(UserWarning, match="72 pixels per inch"):
+        ds = read_ct(path, threshold="otsu", roi="whole")
+    np.testing.assert_allclose(ds.attrs["voxel_size_mm"], 25.4 / 72)
 
 
 def test_no_voxel_size_is_a_clear_error(tmp_path, grey):
@@ -228,6 +237,12 @@ def test_slice_folder_in_natural_order(tmp_path, grey, truth, suffix):
     assert len(json.loads(ds.attrs["source_sha256"])) == grey.shape[0]
     by_glob = read_ct(str(folder / f"slice_*{suffix}"), voxel_size=0.1, threshold="otsu")
     np.testing.assert_array_equal(by_glob.void.values, ds.void.values)
+    # As a shell expands slices/*.tif: lexical order, put right by the natural sort.
+    listed = sorted(str(f) for f in folder.iterdir())
+    out = tmp_path / "listed.nc"
+    assert main(["ct", "import", *listed, "--voxel-size", "0.1", "--threshold", "otsu",
+                 "-o", str(out)]) == 0
+    np.testing.assert_array_equal(open_sample(out).void.values, ds.void.values)
 
 
 def test_natural_key():
@@ -429,7 +444,7 @@ def _api_kwargs(args: list[str]) -> tuple[str, dict]:
 
     ns = build_parser().parse_args(["ct", "import", *args, "-o", "unused.nc"])
     vs = ns.voxel_size
-    return ns.path, dict(
+    return ns.path[0], dict(
         voxel_size=None if vs is None else vs[0], threshold=ns.threshold, roi=ns.roi,
         trim=tuple(ns.trim), shape=ns.shape, dtype=ns.dtype,
     )

@@ -44,7 +44,8 @@ def register(subparsers: Any) -> None:
             "or NetCDF), segment it into void and write it in the virtual sample's schema."
         ),
     )
-    p.add_argument("path", help="stack file, slice folder or quoted glob pattern")
+    p.add_argument("path", nargs="+",
+                   help="stack file, slice folder, quoted glob pattern or slice files")
     p.add_argument("-o", "--output", required=True, help="output NetCDF file (e.g. scan.nc)")
     p.add_argument("--voxel-size", type=float, nargs="+", metavar="MM",
                    help="voxel size in mm: one value (cubic) or three (dz dy dx); "
@@ -86,7 +87,7 @@ def _import(args: argparse.Namespace) -> int:
     if voxel is not None and len(voxel) not in (1, 3):
         raise ValueError(f"--voxel-size takes one or three values in mm; got {len(voxel)}.")
     ds = read_ct(
-        args.path,
+        args.path[0] if len(args.path) == 1 else args.path,
         None if voxel is None else (voxel[0] if len(voxel) == 1 else tuple(voxel)),
         void_value=args.void_value,
         threshold=args.threshold,

@@ -62,7 +62,7 @@ def _trim(trim: Any) -> tuple[int, int]:
 
 
 def read_ct(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     voxel_size: float | Sequence[float] | None = None,
     *,
     void_value: Any = None,
@@ -83,8 +83,8 @@ def read_ct(
 
     Parameters
     ----------
-    path : path-like
-        Multi-page TIFF, folder or glob of single-slice TIFF/PNG files (natural order),
+    path : path-like or list of path-like
+        Multi-page TIFF, folder, glob or list of single-slice TIFF/PNG files (natural order),
         raw volume (with ``shape``, ``dtype``, ``byte_order``, ``offset``), ``.npy`` or
         NetCDF (isa-data sample, or plain file with one 3-d variable: ``variable``).
         Page 0 is the bottom of the stack (smallest z).
@@ -275,8 +275,8 @@ def read_ct(
     sources = [str(p.resolve()) for p in stack.sources]
     attrs.update(
         isa_kind="ct",
-        title=f"CT import of {os.fspath(path)}",
-        source=os.fspath(path),
+        title=f"CT import of {_describe(path)}",
+        source=_describe(path),
         source_format=stack.fmt,
         source_files=json.dumps(sources),
         source_shape=np.array([nz, ny, nx], dtype=np.int64),
@@ -308,6 +308,12 @@ def read_ct(
     # void was built inside the mask (segmented & region & prior), so the whole-field
     # check of voxel_dataset, and its two field-sized temporaries, are not needed.
     return voxel_dataset(void, mask, z=z, y=y, x=x, attrs=attrs, trusted=True)
+
+
+def _describe(path: Any) -> str:
+    if isinstance(path, list | tuple):
+        return os.fspath(path[0]) if len(path) == 1 else f"{len(path)} slice files"
+    return os.fspath(path)
 
 
 def _mask_in_place(void: np.ndarray, region: np.ndarray) -> None:

@@ -274,7 +274,18 @@ def _lazy_pages(path: Path, shape: tuple[int, ...], dtype: np.dtype) -> Any:
 # --------------------------------------------------------------------------- slices
 
 
-def _slice_files(path: str | os.PathLike[str]) -> list[Path]:
+def _slice_files(path: Any) -> list[Path]:
+    if isinstance(path, list | tuple):
+        files = [Path(f) for f in path]
+        for f in files:
+            _readable_file(f)
+        bad = [f for f in files if f.suffix.lower() not in _SLICE_SUFFIXES]
+        if bad:
+            raise ValueError(
+                f"{bad[0].name!r} is not a .tif, .tiff or .png slice; a list of files must be "
+                "single-slice images."
+            )
+        return sorted(files, key=natural_key)
     text = os.fspath(path)
     p = Path(text)
     if p.is_dir():
@@ -356,7 +367,7 @@ def _read_slice(path: Path) -> np.ndarray:
         raise ValueError(f"{path} cannot be read: {exc}") from None
 
 
-def _read_slices(path: str | os.PathLike[str], lazy: bool | str) -> Stack:
+def _read_slices(path: Any, lazy: bool | str) -> Stack:
     files = _slice_files(path)
     shape0, dtype0 = _slice_header(files[0])
     for f in files[1:]:
@@ -550,7 +561,7 @@ def _read_netcdf(path: Path, variable: str | None, lazy: bool | str) -> Stack:
 
 
 def load_stack(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     *,
     shape: Sequence[int] | None = None,
     dtype: Any = None,
@@ -563,9 +574,9 @@ def load_stack(
 
     Parameters
     ----------
-    path : path-like
+    path : path-like or list of path-like
         A multi-page TIFF (``.tif``/``.tiff``), a folder of single-slice TIFF or PNG
-        files or a glob pattern matching them (natural sort: ``s2`` before ``s10``), a
+        files, a glob pattern or a list of them (natural sort: ``s2`` before ``s10``), a
         raw binary volume (any other suffix; needs ``shape`` and ``dtype``), a ``.npy``
         array, or a NetCDF file (``.nc``; an isa-data sample or a plain file with one
         3-d variable, chosen by ``variable``).
@@ -578,6 +589,13 @@ def load_stack(
         Read as a dask array chunked by z slabs; "auto" does so above
         :data:`LAZY_BYTES`.
     """
+    if isinstance(path, list | tuple):
+        if len(path) == 1:
+            path = path[0]
+        elif not path:
+            raise ValueError("no CT file given.")
+        else:
+            return _read_slices(list(path), lazy)
     text = os.fspath(path)
     p = Path(text)
     if p.is_dir() or (glob.has_magic(text) and not p.exists()):
