@@ -559,3 +559,17 @@ def test_binary_detection_and_void_side(tmp_path, truth, dtype, high):
     bright = read_ct(path, voxel_size=0.1, void_side="bright", roi="whole")
     np.testing.assert_array_equal(bright.void.values, ~truth)
     assert bright.attrs["void_value"] == high
+
+
+@pytest.mark.parametrize("t", [-3.5, 0, 0.5, 117.2, 254.9, 255, 300])
+@pytest.mark.parametrize("side", ["dark", "bright"])
+def test_integer_fast_threshold_is_exact(t, side):
+    from isa_data.ct.segment import Segmentation, apply_segmentation
+
+    rng = np.random.default_rng(1)
+    a = rng.integers(0, 256, (3, 8, 9), dtype=np.uint8)
+    region = np.ones((8, 9), bool)
+    region[0] = False
+    got = apply_segmentation(a, Segmentation("threshold", side, threshold=t), region)
+    expected = (a.astype(float) <= t) if side == "dark" else (a.astype(float) > t)
+    np.testing.assert_array_equal(got, expected & region)

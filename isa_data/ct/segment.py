@@ -309,6 +309,24 @@ def plan_segmentation(
     )
 
 
+def _native_threshold(dtype: np.dtype, t: float) -> Any:
+    """The threshold in the data's own type, so that comparing needs no float cast.
+
+    For integers, value <= t is value <= floor(t) (and value > t is value > floor(t)),
+    exactly; comparing uint8 with uint8 is about 20 times faster than with a float.
+    Returns True/False when every value lies at or below / above t.
+    """
+    if dtype.kind not in "iu":
+        return t
+    info = np.iinfo(dtype)
+    f = math.floor(t)
+    if f < info.min:
+        return False
+    if f >= info.max:
+        return True
+    return dtype.type(f)
+
+
 def apply_segmentation(data: Any, seg: Segmentation, region: np.ndarray) -> np.ndarray:
     """The void field (bool numpy array of ``data``'s shape), false outside ``region``."""
     void = np.empty(data.shape, dtype=np.bool_)
@@ -319,10 +337,14 @@ def apply_segmentation(data: Any, seg: Segmentation, region: np.ndarray) -> np.n
         if seg.void_value is not None:
             v = seg.void_value
             np.equal(slab, int(v) if isinstance(v, bool | np.bool_) else v, out=out)
-        elif seg.void_side == "dark":
-            np.less_equal(slab, seg.threshold, out=out)
         else:
-            np.greater(slab, seg.threshold, out=out)
+            t = _native_threshold(slab.dtype, float(seg.threshold))
+            if isinstance(t, bool):  # threshold outside the dtype's range
+                out[...] = t if seg.void_side == "dark" else not t
+            elif seg.void_side == "dark":
+                np.less_equal(slab, t, out=out)
+            else:
+                np.greater(slab, t, out=out)
         out &= region
 
     _map_slabs(data, fill)
