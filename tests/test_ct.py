@@ -573,3 +573,18 @@ def test_integer_fast_threshold_is_exact(t, side):
     got = apply_segmentation(a, Segmentation("threshold", side, threshold=t), region)
     expected = (a.astype(float) <= t) if side == "dark" else (a.astype(float) > t)
     np.testing.assert_array_equal(got, expected & region)
+
+
+def test_basic_measures_match_the_generator_schema(tmp_path, core):
+    grey, _, _ = core
+    path = tmp_path / "core.tif"
+    tifffile.imwrite(path, grey)
+    ds = read_ct(path, voxel_size=0.1, threshold="otsu")
+    void, mask = ds.void.values, ds.mask.values
+    assert float(ds.air_voids) == void.sum() / mask.sum()
+    np.testing.assert_allclose(ds.air_voids_profile.values,
+                               void.sum(axis=(1, 2)) / mask.sum(axis=(1, 2)))
+    assert ds.air_voids_profile.attrs["units"] == "1"
+    back = open_sample(save(ds, tmp_path / "core.nc"))
+    xr.testing.assert_identical(back[["void", "mask", "air_voids", "air_voids_profile"]],
+                                ds[["void", "mask", "air_voids", "air_voids_profile"]])

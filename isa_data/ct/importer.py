@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..schema import voxel_dataset
+from .. import __version__
+from ..schema import annotate, voxel_dataset
 from . import roi as roi_mod
 from .readers import Stack, load_stack, sha256_file
 from .segment import apply_segmentation, plan_segmentation
@@ -251,9 +252,13 @@ def read_ct(
         auto_trim = (pre_trim[0] + trail, pre_trim[1] + lead)
 
     del sub
-    mask = np.empty(void.shape, dtype=bool)
-    mask[...] = region  # broadcast copy of the 2-d ROI, no temporaries
-    if prior is not None:
+    if prior is None:
+        # A prism: every slice has the same ROI, so the mask is a read-only broadcast
+        # view of it (as the generator does) and costs no field-sized memory.
+        mask = np.broadcast_to(region, void.shape)
+    else:
+        mask = np.empty(void.shape, dtype=bool)
+        mask[...] = region
         mask &= prior
     n_mask = int(np.count_nonzero(mask))
     if n_mask == 0:
@@ -305,9 +310,23 @@ def read_ct(
     x = roi_mod.field_positions(nx, dx)[x0:x1] - centre[0]
     attrs["ct_void_voxels"] = n_void
     attrs["ct_sample_voxels"] = n_mask
+    attrs["isa_data_version"] = __version__
+    attrs["history"] = f"isa-data {__version__}: isa_data.read_ct"
     # void was built inside the mask (segmented & region & prior), so the whole-field
     # check of voxel_dataset, and its two field-sized temporaries, are not needed.
-    return voxel_dataset(void, mask, z=z, y=y, x=x, attrs=attrs, trusted=True)
+    ds = voxel_dataset(void, mask, z=z, y=y, x=x, attrs=attrs, trusted=True)
+    # The same basic measures the generator records, so that a scan and a virtual
+    # sample carry the same variables.
+    per_slice_void = np.array([np.count_nonzero(void[k]) for k in range(void.shape[0])])
+    if prior is None:
+        per_slice_mask = np.full(void.shape[0], np.count_nonzero(region), dtype=np.int64)
+    else:
+        per_slice_mask = np.array([np.count_nonzero(mask[k]) for k in range(mask.shape[0])])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        profile = np.where(per_slice_mask > 0, per_slice_void / per_slice_mask, np.nan)
+    ds["air_voids"] = ((), n_void / n_mask)
+    ds["air_voids_profile"] = ("z", profile)
+    return annotate(ds)
 
 
 def _describe(path: Any) -> str:

@@ -517,7 +517,7 @@ def _read_netcdf(path: Path, variable: str | None, lazy: bool | str) -> Stack:
         from ..io import open_sample
 
         ds.close()
-        sample = open_sample(path, chunks={"z": 64})
+        sample = open_sample(path, chunks={})  # lazily, in the stored chunks
         void = sample["void"]
         voxel = _coord_spacing(sample, ("z", "y", "x"))
         use_lazy = _want_lazy(lazy, void.size)
