@@ -280,6 +280,9 @@ def test_plain_netcdf_variable_choice(tmp_path, grey, truth):
         read_ct(path, threshold="otsu")
     ds = read_ct(path, threshold="otsu", variable="grey")
     assert agreement(ds.void, truth) >= 0.99
+    lazy = read_ct(path, threshold="otsu", variable="grey", lazy=True)
+    assert lazy.attrs["lazy"] == 1
+    np.testing.assert_array_equal(lazy.void.values, ds.void.values)
     np.testing.assert_allclose(ds.attrs["voxel_size_mm"], [0.02, 0.01, 0.01])
 
 
@@ -588,3 +591,48 @@ def test_basic_measures_match_the_generator_schema(tmp_path, core):
     back = open_sample(save(ds, tmp_path / "core.nc"))
     xr.testing.assert_identical(back[["void", "mask", "air_voids", "air_voids_profile"]],
                                 ds[["void", "mask", "air_voids", "air_voids_profile"]])
+
+
+def test_slice_folder_voxel_size_from_the_first_slice(tmp_path, grey):
+    folder = tmp_path / "tagged"
+    folder.mkdir()
+    for k, plane in enumerate(grey[:6]):
+        tifffile.imwrite(folder / f"z{k}.tif", plane, resolution=(50.0, 50.0),
+                         resolutionunit="CENTIMETER")
+    ds = read_ct(folder, threshold="otsu", roi="whole")
+    np.testing.assert_allclose(ds.attrs["voxel_size_mm"], [0.2, 0.2, 0.2])
+    assert ds.attrs["voxel_size_origin"] == "tiff resolution tags of the first slice"
+    assert "z spacing taken equal to x" in ds.attrs["import_notes"]
+
+
+def test_cli_bad_voxel_size_count(tmp_path, grey, capsys):
+    src = tmp_path / "scan.tif"
+    tifffile.imwrite(src, grey)
+    out = tmp_path / "scan.nc"
+    assert main(["ct", "import", str(src), "--voxel-size", "0.1", "0.2", "-o", str(out)]) == 2
+    assert "one or three values" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (dict(lazy="sometimes"), "lazy"),
+        (dict(void_side="grey"), "void_side"),
+        (dict(threshold="median"), "threshold"),
+        (dict(threshold=100, void_value=0), "not both"),
+        (dict(roi="circle"), "roi"),
+        (dict(roi="disc:1,2"), "3 numbers"),
+        (dict(trim=(-1, 0)), "negative"),
+        (dict(voxel_size=-0.1), "voxel_size"),
+        (dict(voxel_size=(0.1, 0.1)), "voxel_size"),
+    ],
+)
+def test_bad_options_are_named(tmp_path, grey, kwargs, message):
+    path = tmp_path / "scan.npy"
+    np.save(path, grey)
+    kwargs = {"voxel_size": 0.1, "threshold": "otsu", **kwargs}
+    if "void_value" in kwargs and kwargs.get("threshold") == "otsu":
+        del kwargs["threshold"]
+    with pytest.raises(ValueError, match=message):
+        read_ct(path, **kwargs)
