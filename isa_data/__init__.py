@@ -14,7 +14,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0+unknown"
 
-from .ct import read_ct
+from .ct import compare, read_ct
 from .generate import generate
 from .io import SampleFileError, open_sample, save
 from .packing import PackingWarning, pack_plane
@@ -25,6 +25,7 @@ __all__ = [
     "PackingWarning",
     "SampleFileError",
     "__version__",
+    "compare",
     "generate",
     "open_sample",
     "pack_plane",

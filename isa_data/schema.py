@@ -55,6 +55,16 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "air_voids_profile": ("1", "air void content of each sampling plane"),
     # --- analysis (isa_data.analysis) adds its names below
     # --- CT import (isa_data.ct) adds its names below
+    # The import itself adds no variable beyond the core fields; its comparison table
+    # (isa_data.ct.compare) has one row per sample:
+    "sample": ("1", "name of the compared sample (the reference first)"),
+    "sample_kind": ("1", "kind of the compared sample (ct, virtual, ...)"),
+    "spacing_axis": ("1", "grid axis of the spacing"),
+    "grid_spacing": ("mm", "grid spacing of the sample along the axis"),
+    "ks_void_volume_statistic": ("1", "KS statistic of void volumes against the reference"),
+    "ks_void_volume_pvalue": ("1", "KS p-value of void volumes against the reference"),
+    "ks_void_lambda_statistic": ("1", "KS statistic of relative void sizes against the reference"),
+    "ks_void_lambda_pvalue": ("1", "KS p-value of relative void sizes against the reference"),
 }
 
 

@@ -14,7 +14,7 @@ from .. import __version__
 from ..io import SampleFileError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-_COMMANDS: tuple[str, ...] = ("generate", "ct")
+_COMMANDS: tuple[str, ...] = ("generate", "ct", "compare")
 
 
 class UsageError(ValueError):
