@@ -141,3 +141,38 @@ def test_ketton_goes_through_analyse_and_compare(tmp_path):
     assert cmp.attrs["equal_resolution"] == 0
     assert 0 < cmp["ks_void_volume_statistic"].values[1] <= 1
     assert "matter distances are not comparable" in comparison_table(cmp)
+
+
+def test_match_air_voids_calibrates_to_a_reachable_target():
+    from isa_data import ISAParams, generate
+    from isa_data.ct.calibrate import match_air_voids
+
+    params = ISAParams(diameter=8.0, height=2.0, eps=0.1)
+    target = float(generate(params.replace(target_pvr=0.45), seed=7, threads=1).air_voids)
+    found, record = match_air_voids(target, params, seed=0, tol=0.003, threads=1)
+    assert record["converged"]
+    assert abs(record["achieved_air_voids"] - target) <= 0.003
+    assert found.target_pvr == record["target_pvr"] and found.eps == params.eps
+    with pytest.raises(ValueError, match="outside the range"):
+        match_air_voids(0.95, params, threads=1)
+
+
+def test_cli_match_air_voids(tmp_path, capsys):
+    from isa_data import ISAParams, generate
+
+    params = ISAParams(diameter=8.0, height=2.0, eps=0.1, target_pvr=0.45)
+    scan = save(generate(params, seed=7, threads=1), tmp_path / "scan.nc")
+    pfile = tmp_path / "params.json"
+    pfile.write_text(params.replace(target_pvr=0.3).to_json())
+    out = tmp_path / "table.nc"
+    assert main(["compare", str(scan), "--match-air-voids", "--ensemble", "3",
+                 "--params", str(pfile), "-o", str(out)]) == 0
+    assert "calibrated target_pvr" in capsys.readouterr().out
+    cmp = open_sample(out)
+    assert list(cmp["sample"].values) == ["scan", "matched 1", "matched 2", "matched 3"]
+    record = json.loads(cmp.attrs["calibration"])
+    assert record["converged"]
+    # Fresh seeds scatter around the calibrated value (sd about 0.018 at this size):
+    # the mean of three lies within three standard errors plus the tolerance.
+    assert abs(cmp.attrs["ensemble_mean_air_voids"] - cmp["air_voids"].values[0]) < 0.04
+    assert main(["compare", str(scan), "-o", str(tmp_path / "none.nc")]) == 2

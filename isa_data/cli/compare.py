@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 from typing import Any
 
 __all__ = ["register"]
@@ -16,31 +18,76 @@ def register(subparsers: Any) -> None:
         description=(
             "Analyse (if needed) a scan and samples, print them side by side with "
             "two-sample KS distances of their void sizes, optionally save the table "
-            "and overlay figures."
+            "and overlay figures. With --match-air-voids, a virtual ensemble is first "
+            "calibrated to the scan's air void content and compared instead."
         ),
     )
     p.add_argument("scan", help="reference sample file (e.g. from isa-data ct import)")
-    p.add_argument("samples", nargs="+", help="sample files to compare with it")
-    p.add_argument("--names", nargs="+", help="one name per file, scan first")
+    p.add_argument("samples", nargs="*", help="sample files to compare with it")
+    p.add_argument("--names", nargs="+", help="one name per compared file, scan first")
     p.add_argument("-o", "--output", help="save the comparison table as NetCDF")
     p.add_argument("--figures", metavar="DIR", help="write overlay figures (PNG) to DIR")
+    p.add_argument("--match-air-voids", action="store_true",
+                   help="generate an ensemble calibrated to the scan's air voids and "
+                        "compare with it")
+    p.add_argument("--ensemble", type=int, default=5,
+                   help="samples in the matched ensemble (default 5)")
+    p.add_argument("--params", metavar="FILE",
+                   help="ISAParams file (TOML or JSON) of the ensemble; default: the "
+                        "parameters of the first virtual sample given")
+    p.add_argument("--seed", type=int, default=100,
+                   help="first seed of the ensemble (default 100; calibration uses 0-2)")
     p.set_defaults(func=_run)
+
+
+def _base_params(args: argparse.Namespace, samples: list[Any]) -> Any:
+    from ..params import ISAParams
+    from . import UsageError
+
+    if args.params:
+        return ISAParams.from_file(args.params)
+    for s in samples:
+        if "isa_params" in s.attrs:
+            return ISAParams.from_json(s.attrs["isa_params"])
+    raise UsageError(
+        "--match-air-voids needs the ensemble's parameters: pass --params FILE or a "
+        "virtual sample file whose parameters to use."
+    )
 
 
 def _run(args: argparse.Namespace) -> int:
     from ..ct.compare import compare, comparison_table
     from ..io import open_sample, save
+    from . import UsageError
 
     scan = open_sample(args.scan)
     samples = [open_sample(p) for p in args.samples]
     names = args.names
-    if names is None:
-        from pathlib import Path
+    calibration = None
+    if args.match_air_voids:
+        import numpy as np
 
+        from ..ct.calibrate import match_air_voids, virtual_ensemble
+
+        params = _base_params(args, samples)
+        target = float(np.count_nonzero(scan["void"].values)
+                       / np.count_nonzero(scan["mask"].values))
+        params, calibration = match_air_voids(target, params, seed=0)
+        print(f"calibrated target_pvr {calibration['target_pvr']:.4f}: air voids "
+              f"{calibration['achieved_air_voids']:.4f} for the scan's {target:.4f} "
+              f"({len(calibration['trials'])} trials of {calibration['pilots']} pilot samples)")
+        samples = virtual_ensemble(params, args.ensemble, seed=args.seed)
+        if names is None:
+            names = [Path(args.scan).stem, *(f"matched {k + 1}" for k in range(len(samples)))]
+    elif not samples:
+        raise UsageError("give sample files to compare with, or --match-air-voids.")
+    if names is None:
         names = [Path(p).stem for p in (args.scan, *args.samples)]
         if len(set(names)) != len(names):
             names = [str(p) for p in (args.scan, *args.samples)]
     cmp = compare(scan, samples, names=names, figures=args.figures)
+    if calibration is not None:
+        cmp.attrs["calibration"] = json.dumps(calibration)
     print(comparison_table(cmp))
     if args.output:
         save(cmp, args.output)

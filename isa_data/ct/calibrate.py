@@ -4,10 +4,11 @@ The generator's control is the planar void ratio ``target_pvr`` of each packing 
 the air void content of the stacked 3-d sample rises with it but is not equal to it
 (planes overlap by ``mu``). :func:`match_air_voids` finds the ``target_pvr`` whose
 sample has the wanted air void content by a bracketed secant search (Illinois
-variant of regula falsi), every trial with the *same* seed: common random numbers
+variant of regula falsi), every trial with the *same* seeds: common random numbers
 make the trials differ only through ``target_pvr``, so the search sees a nearly
-monotone curve instead of sample-to-sample noise. The ensemble is then generated
-with fresh seeds, and its spread is the method's own.
+monotone curve instead of sample-to-sample noise; each trial averages a few pilot
+samples so that the curve is the ensemble's rather than one seed's. The ensemble
+is then generated with fresh seeds, and its spread is the method's own.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ def match_air_voids(
     params: ISAParams,
     *,
     seed: int = 0,
+    pilots: int = 3,
     tol: float = 0.002,
     max_iter: int = 12,
     bounds: tuple[float, float] = (0.15, 0.85),
@@ -55,7 +57,10 @@ def match_air_voids(
     params : ISAParams
         Everything else of the virtual samples (domain, eps, mu, ...).
     seed : int
-        Seed of every trial sample.
+        First seed of the trial samples; every trial uses the same seeds.
+    pilots : int
+        Samples per trial (seeds ``seed`` to ``seed + pilots - 1``), averaged: one
+        seed's curve can sit a standard deviation away from the ensemble's.
     tol : float
         Accepted absolute difference of air void content (default 0.002 = 0.2 %).
     max_iter : int
@@ -82,10 +87,15 @@ def match_air_voids(
     trials: list[tuple[float, float]] = []
     short = [0]
 
+    if pilots < 1:
+        raise ValueError(f"pilots = {pilots} must be at least 1.")
+
     def f(pvr: float) -> float:
-        av, n_short = _air_voids(params.replace(target_pvr=pvr), seed, threads)
+        runs = [_air_voids(params.replace(target_pvr=pvr), seed + k, threads)
+                for k in range(pilots)]
+        av = sum(r[0] for r in runs) / pilots
         trials.append((pvr, av))
-        short[0] += n_short
+        short[0] += sum(r[1] for r in runs)
         return av - target
 
     f_lo, f_hi = f(lo), f(hi)
@@ -124,6 +134,7 @@ def match_air_voids(
         "converged": bool(abs(best[1] - target) <= tol),
         "tolerance": float(tol),
         "seed": int(seed),
+        "pilots": int(pilots),
         "planes_short_of_target": int(short[0]),
     }
     return params.replace(target_pvr=best[0]), record
