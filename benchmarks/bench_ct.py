@@ -109,7 +109,7 @@ def child(task: str, path: str) -> dict:
             isa_data.analyse(ds)
             res["t_analyse_s"] = time.perf_counter() - t1
             res["t_total_s"] = time.perf_counter() - t0
-            res["peak_rss_mb"] = peak_mb()
+            res["peak_total_rss_mb"] = peak_mb()
             isa_data.save(ds, Path(path).with_suffix(".nc"))
         # Checked last, so that the truth's memory is not counted in the peaks above.
         truth = np.load(Path(path).with_suffix(".truth.npy"), mmap_mode="r")
@@ -182,8 +182,13 @@ def main() -> None:
         ratio = imp["t_total_s"] / ana["t_analyse_s"]
         print(f"import + segment + analyse: {imp['t_total_s']:.2f} s; analyse alone: "
               f"{ana['t_analyse_s']:.2f} s; ratio {ratio:.2f} (target <= 2)")
-        print(f"  peak RSS with analyse {imp['peak_rss_mb']:.0f} MiB: (peak - baseline) / stack "
-              f"= {(imp['peak_rss_mb'] - imp['baseline_rss_mb']) / stack_mb:.2f} x (target <= 3)")
+        print(f"  peak RSS with analyse {imp['peak_total_rss_mb']:.0f} MiB: peak / stack = "
+              f"{imp['peak_total_rss_mb'] / stack_mb:.2f} x, (peak - baseline) / stack = "
+              f"{(imp['peak_total_rss_mb'] - imp['baseline_rss_mb']) / stack_mb:.2f} x "
+              f"(target <= 3); analyse alone from an opened file: peak "
+              f"{ana['peak_rss_mb']:.0f} MiB over {ana['baseline_rss_mb']:.0f} MiB with the "
+              f"sample loaded, (peak - loaded) / stack = "
+              f"{(ana['peak_rss_mb'] - ana['baseline_rss_mb']) / stack_mb:.2f} x")
 
 
 if __name__ == "__main__":
