@@ -251,7 +251,9 @@ def comparison_figures(
         z = d["z"].values
         h = (z - z[0]) / max(z[-1] - z[0], 1e-12)
         ax1.plot(d["air_voids_profile"].values, h, label=n, **st)
-        ax2.plot(d["radius"].values, d["radial_air_voids_mean"].values, label=n, **st)
+        # Markers too: a small scan may have a single annulus, which a line would hide.
+        ax2.plot(d["radius"].values, d["radial_air_voids_mean"].values, marker="o", ms=3,
+                 label=n, **st)
     ax1.set(xlabel="air void content", ylabel="relative height z / H",
             title="vertical profile")
     ax2.set(xlabel="distance from the axis (mm)", ylabel="air void content",
