@@ -180,8 +180,13 @@ def main() -> None:
             return
         ana = run_child("analyse", path)
         ratio = imp["t_total_s"] / ana["t_analyse_s"]
-        print(f"import + segment + analyse: {imp['t_total_s']:.2f} s; analyse alone: "
-              f"{ana['t_analyse_s']:.2f} s; ratio {ratio:.2f} (target <= 2)")
+        same = imp["t_total_s"] / imp["t_analyse_s"]
+        print(f"import + segment + analyse: {imp['t_total_s']:.2f} s (of which analyse "
+              f"{imp['t_analyse_s']:.2f} s); analyse alone in its own process: "
+              f"{ana['t_analyse_s']:.2f} s")
+        print(f"  ratio (import + segment + analyse) / (analyse alone) = {ratio:.2f}; same "
+              f"process, total / its analyse = {same:.2f} (target <= 2; the machine is "
+              "shared, so the analysis time itself varies between runs)")
         print(f"  peak RSS with analyse {imp['peak_total_rss_mb']:.0f} MiB: peak / stack = "
               f"{imp['peak_total_rss_mb'] / stack_mb:.2f} x, (peak - baseline) / stack = "
               f"{(imp['peak_total_rss_mb'] - imp['baseline_rss_mb']) / stack_mb:.2f} x "
