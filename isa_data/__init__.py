@@ -14,6 +14,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0+unknown"
 
+from .analysis import analyse
 from .ct import compare, read_ct
 from .generate import generate
 from .io import SampleFileError, open_sample, save
@@ -25,6 +26,7 @@ __all__ = [
     "PackingWarning",
     "SampleFileError",
     "__version__",
+    "analyse",
     "compare",
     "generate",
     "open_sample",
