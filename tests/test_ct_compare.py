@@ -8,11 +8,6 @@ import numpy as np
 import pytest
 from scipy import stats
 
-pytest.importorskip(
-    "isa_data.analysis",
-    reason="isa_data.analyse is not in this tree yet (issue 5 item 5 needs the analysis)",
-)
-
 from isa_data import open_sample, save
 from isa_data.cli import main
 from isa_data.ct.compare import compare, comparison_table
