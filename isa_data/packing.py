@@ -20,7 +20,7 @@ import xarray as xr
 from . import _packing_kernels as _k
 from .params import ISAParams
 
-__all__ = ["PackingWarning", "PlaneArrays", "pack_plane", "pack_plane_arrays"]
+__all__ = ["PackingWarning", "PlaneArrays", "PlaneState", "pack_plane", "pack_plane_arrays"]
 
 #: Candidate centres tried per wanted seed before a generation gives up.
 _TRIES_PER_SEED = 2000
@@ -58,11 +58,55 @@ def cell_size(params: ISAParams) -> float:
     return max(math.sqrt(params.area / (12.0 * params.first_seeds)), 2.0 * (params.r0 + params.dr))
 
 
-def new_grid(hx: float, hy: float, cs: float) -> tuple[np.ndarray, int, int]:
-    """Empty cell heads of a grid of cell size ``cs`` over [-hx, hx] x [-hy, hy]."""
-    gnx = max(1, math.ceil(2.0 * hx / cs))
-    gny = max(1, math.ceil(2.0 * hy / cs))
-    return np.full(gnx * gny, -1, dtype=np.int64), gnx, gny
+class PlaneState:
+    """The circles of one plane being packed, with their spatial index.
+
+    A thin owner of the arrays the numba kernels work on: it grows them as seeds
+    arrive, places seeds and grows a generation. Circles are appended in order, so a
+    generation is the index range [lo, n).
+    """
+
+    def __init__(self, params: ISAParams, capacity: int = 1024) -> None:
+        self.params = params
+        self.hx, self.hy, self.disc = domain_geometry(params)
+        self.cs = cell_size(params)
+        self.gnx = max(1, math.ceil(2.0 * self.hx / self.cs))
+        self.gny = max(1, math.ceil(2.0 * self.hy / self.cs))
+        self.heads = np.full(self.gnx * self.gny, -1, dtype=np.int64)
+        self.x, self.y, self.r = (np.empty(capacity) for _ in range(3))
+        self.nxt = np.empty(capacity, dtype=np.int64)
+        self.n = 0
+        self.r_max = 0.0  # largest radius of every finished generation
+
+    def _reserve(self, extra: int) -> None:
+        if self.n + extra > self.x.size:
+            cap = max(2 * self.x.size, self.n + extra)
+            self.x, self.y, self.r, self.nxt = (
+                np.resize(a, cap) for a in (self.x, self.y, self.r, self.nxt))
+
+    def place_seeds(self, cand: np.ndarray, want: int) -> int:
+        """Accept up to ``want`` of the candidates (uniforms in [0, 1)^2); return how
+        many candidates were used."""
+        p = self.params
+        self._reserve(want)
+        self.n, used = _k.place_seeds(
+            self.x, self.y, self.r, self.n, self.heads, self.nxt, cand, want, p.r0,
+            p.r0 + p.dr, self.hx, self.hy, self.cs, self.gnx, self.gny, self.disc, self.r_max)
+        return used
+
+    def grow(self, lo: int, area: float, area_stop: float) -> tuple[float, bool]:
+        """Grow the generation [lo, n) by the parameters' rule; (matter area, reached)."""
+        p = self.params
+        grid = (self.heads, self.nxt, self.hx, self.hy, self.cs, self.gnx, self.gny, self.disc)
+        if p.growth == "exact":
+            area, reached = _k.grow_exact(self.x, self.y, self.r, lo, self.n, *grid, p.r_max,
+                                          self.r_max, area, area_stop)
+        else:
+            area, reached = _k.grow_stepwise(self.x, self.y, self.r, lo, self.n, *grid,
+                                             p.r_max, self.r_max, p.dr, area, area_stop)
+        if self.n > lo:
+            self.r_max = max(self.r_max, float(self.r[lo:self.n].max()))
+        return area, reached
 
 
 def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArrays:
@@ -75,75 +119,53 @@ def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArray
     rng : numpy.random.Generator
         Source of every random number the plane uses.
     """
-    hx, hy, disc = domain_geometry(params)
     area_domain = params.area
     area_stop = (1.0 - params.target_pvr) * area_domain
-    cs = cell_size(params)
-    heads, gnx, gny = new_grid(hx, hy, cs)
-    cap = max(1024, 16 * params.first_seeds)
-    x = np.empty(cap)
-    y = np.empty(cap)
-    r = np.empty(cap)
-    nxt = np.empty(cap, dtype=np.int64)
-    gen = np.empty(cap, dtype=np.int32)
-    margin = params.r0 + params.dr
-    n = 0
+    plane = PlaneState(params, max(1024, 16 * params.first_seeds))
+    generations: list[int] = []  # first index of each generation
     area = 0.0
-    rmax_all = 0.0
-    generation = 0
     reached = False
     while True:
         pvr = 1.0 - area / area_domain
         if pvr <= params.target_pvr:
             reached = True
             break
-        want = params.first_seeds if generation == 0 else params.seeds_for(pvr)
+        want = params.first_seeds if not generations else params.seeds_for(pvr)
         # Seeds start with area pi r0^2: never let them alone cross the target.
-        room = math.floor((area_stop - area) / (math.pi * params.r0**2))
-        want = min(want, room)
+        want = min(want, math.floor((area_stop - area) / (math.pi * params.r0**2)))
         if want <= 0:  # within one seed's area of the target: as close as it gets
             reached = True
             break
-        if n + want > cap:
-            cap = max(2 * cap, n + want)
-            x, y, r, nxt, gen = (np.resize(a, cap) for a in (x, y, r, nxt, gen))
-        start = n
+        start = plane.n
         tries = 0
         max_tries = _TRIES_PER_SEED * want
-        while n - start < want and tries < max_tries:
-            missing = want - (n - start)
+        while plane.n - start < want and tries < max_tries:
+            missing = want - (plane.n - start)
             batch = int(min(max(4 * missing / max(pvr, 0.02), 256), max_tries - tries))
-            cand = rng.random((batch, 2))
-            n, used = _k.place_seeds(x, y, r, n, heads, nxt, cand, missing, params.r0, margin,
-                                     hx, hy, cs, gnx, gny, disc, rmax_all)
-            tries += used
-        if n == start:
+            tries += plane.place_seeds(rng.random((batch, 2)), missing)
+        if plane.n == start:
             warnings.warn(
                 f"packing stopped at planar void ratio {pvr:.4f} before the target "
                 f"{params.target_pvr}: no seed found room in {tries} tries "
-                f"(generation {generation}).",
+                f"(generation {len(generations)}).",
                 PackingWarning,
                 stacklevel=3,
             )
             break
-        area += (n - start) * math.pi * params.r0**2
-        if params.growth == "exact":
-            area, reached = _k.grow_exact(x, y, r, start, n, heads, nxt, hx, hy, cs, gnx, gny,
-                                          disc, params.r_max, rmax_all, area, area_stop)
-        else:
-            area, reached = _k.grow_stepwise(x, y, r, start, n, heads, nxt, hx, hy, cs, gnx,
-                                             gny, disc, params.r_max, rmax_all, params.dr,
-                                             area, area_stop)
-        gen[start:n] = generation
-        generation += 1
-        rmax_all = max(rmax_all, float(r[start:n].max()))
+        generations.append(start)
+        area += (plane.n - start) * math.pi * params.r0**2
+        area, reached = plane.grow(start, area, area_stop)
         if reached:
             break
-    r_out = r[:n].copy()
+    n = plane.n
+    gen = np.zeros(n, dtype=np.int32)
+    for g, start in enumerate(generations):
+        gen[start:] = g
+    r_out = plane.r[:n].copy()
     # Sum the area again from the radii: the running sum only steered the stop.
     pvr = 1.0 - float(np.sum(math.pi * r_out**2)) / area_domain
-    return PlaneArrays(x[:n].copy(), y[:n].copy(), r_out, gen[:n].copy(), pvr, generation,
-                       reached)
+    return PlaneArrays(plane.x[:n].copy(), plane.y[:n].copy(), r_out, gen, pvr,
+                       len(generations), reached)
 
 
 def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.Dataset:

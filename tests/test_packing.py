@@ -12,8 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from isa_data import ISAParams, PackingWarning, pack_plane
-from isa_data import _packing_kernels as kernels
-from isa_data.packing import cell_size, domain_geometry, new_grid, pack_plane_arrays
+from isa_data.packing import PlaneState, domain_geometry, pack_plane_arrays
 
 AUTHOR = ISAParams(
     domain="rectangle", width=100, length=100, n_first=500, r0=0.01, dr=0.01, target_pvr=0.30
@@ -104,139 +103,40 @@ def test_any_plane_is_a_valid_packing(domain, size, aspect, n_first, target, r_m
         assert target - 1e-9 <= p.pvr <= target + math.pi * params.r0**2 / params.area
 
 
-def _generation_setup(rng, n_fixed, n_new, disc, grow_fixed=True):
-    """A domain with some fixed circles and new seeds placed by the real seeding kernel."""
-    params = ISAParams(
-        domain="disc" if disc else "rectangle", diameter=12, width=12, length=9, n_first=n_fixed
-    )
-    hx, hy, disc = domain_geometry(params)
-    cs = cell_size(params)
-    heads, gnx, gny = new_grid(hx, hy, cs)
-    cap = n_fixed + n_new
-    x, y, r = np.empty(cap), np.empty(cap), np.empty(cap)
-    nxt = np.empty(cap, dtype=np.int64)
-    n, _ = kernels.place_seeds(
-        x,
-        y,
-        r,
-        0,
-        heads,
-        nxt,
-        rng.random((5000, 2)),
-        n_fixed,
-        0.01,
-        0.02,
-        hx,
-        hy,
-        cs,
-        gnx,
-        gny,
-        disc,
-        0.0,
-    )
-    if grow_fixed:
-        kernels.grow_exact(
-            x,
-            y,
-            r,
-            0,
-            n,
-            heads,
-            nxt,
-            hx,
-            hy,
-            cs,
-            gnx,
-            gny,
-            disc,
-            70.0,
-            0.0,
-            n * math.pi * 1e-4,
-            np.inf,
-        )
-    lo = n
-    n, _ = kernels.place_seeds(
-        x,
-        y,
-        r,
-        n,
-        heads,
-        nxt,
-        rng.random((5000, 2)),
-        n_new,
-        0.01,
-        0.02,
-        hx,
-        hy,
-        cs,
-        gnx,
-        gny,
-        disc,
-        float(r[:lo].max()),
-    )
-    return params, (x, y, r, lo, n, heads, nxt, hx, hy, cs, gnx, gny, disc)
+def _generation_setup(rng, n_fixed, n_new, disc):
+    """A plane with a grown first generation and new seeds placed by the real kernel.
+
+    Returns the plane, the fixed circles (copies) and the index of the first new seed.
+    """
+    params = ISAParams(domain="disc" if disc else "rectangle", diameter=12, width=12,
+                       length=9, n_first=n_fixed)
+    plane = PlaneState(params)
+    plane.place_seeds(rng.random((5000, 2)), n_fixed)
+    plane.grow(0, plane.n * math.pi * 1e-4, np.inf)
+    lo = plane.n
+    plane.place_seeds(rng.random((5000, 2)), n_new)
+    fixed = (plane.x[:lo].copy(), plane.y[:lo].copy(), plane.r[:lo].copy())
+    return plane, fixed, lo
 
 
 @pytest.mark.parametrize("disc", [True, False])
 @pytest.mark.parametrize("seed", range(4))
 def test_exact_kernel_matches_brute_force_events(seed, disc):
-    rng = np.random.default_rng(seed)
-    _, (x, y, r, lo, n, heads, nxt, hx, hy, cs, gnx, gny, disc) = _generation_setup(
-        rng, 25, 30, disc
-    )
-    fixed = (x[:lo].copy(), y[:lo].copy(), r[:lo].copy())
-    want = reference.grow_exact(*fixed, x[lo:n], y[lo:n], 0.01, hx, hy, disc, 70.0)
-    kernels.grow_exact(
-        x,
-        y,
-        r,
-        lo,
-        n,
-        heads,
-        nxt,
-        hx,
-        hy,
-        cs,
-        gnx,
-        gny,
-        disc,
-        70.0,
-        float(fixed[2].max()),
-        0.0 + n * 0,
-        np.inf,
-    )
-    np.testing.assert_allclose(r[lo:n], want, rtol=0, atol=1e-12)
+    plane, fixed, lo = _generation_setup(np.random.default_rng(seed), 25, 30, disc)
+    want = reference.grow_exact(*fixed, plane.x[lo:plane.n], plane.y[lo:plane.n], 0.01,
+                                plane.hx, plane.hy, plane.disc, 70.0)
+    plane.grow(lo, 0.0, np.inf)
+    np.testing.assert_allclose(plane.r[lo:plane.n], want, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(3))
 def test_stepwise_kernel_matches_literal_sweeps(seed):
-    rng = np.random.default_rng(seed)
-    _, (x, y, r, lo, n, heads, nxt, hx, hy, cs, gnx, gny, disc) = _generation_setup(
-        rng, 20, 25, True
-    )
-    fixed = (x[:lo].copy(), y[:lo].copy(), r[:lo].copy())
-    want = reference.grow_stepwise(*fixed, x[lo:n], y[lo:n], 0.01, 0.01, hx, hy, disc, 70.0)
-    kernels.grow_stepwise(
-        x,
-        y,
-        r,
-        lo,
-        n,
-        heads,
-        nxt,
-        hx,
-        hy,
-        cs,
-        gnx,
-        gny,
-        disc,
-        70.0,
-        float(fixed[2].max()),
-        0.01,
-        0.0,
-        np.inf,
-    )
-    np.testing.assert_array_equal(r[lo:n], want)
+    plane, fixed, lo = _generation_setup(np.random.default_rng(seed), 20, 25, True)
+    want = reference.grow_stepwise(*fixed, plane.x[lo:plane.n], plane.y[lo:plane.n], 0.01,
+                                   0.01, plane.hx, plane.hy, plane.disc, 70.0)
+    plane.params = plane.params.replace(growth="stepwise")
+    plane.grow(lo, 0.0, np.inf)
+    np.testing.assert_array_equal(plane.r[lo:plane.n], want)
 
 
 def test_r_max_caps_growth():
