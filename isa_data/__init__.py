@@ -15,6 +15,7 @@ except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0+unknown"
 
 from .analysis import analyse
+from .ct import compare, read_ct
 from .generate import generate
 from .io import SampleFileError, open_sample, save
 from .packing import PackingWarning, pack_plane
@@ -29,11 +30,13 @@ __all__ = [
     "aggregate",
     "analyse",
     "calibrate",
+    "compare",
     "generate",
     "load_study",
     "open_sample",
     "open_study",
     "pack_plane",
+    "read_ct",
     "run_study",
     "save",
 ]
