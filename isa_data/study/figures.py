@@ -178,7 +178,7 @@ def _two_levels(agg: xr.Dataset, study: Study) -> list[Level]:
     if "air_voids_mean" not in agg or len(lv) <= 2:
         return lv[:2]
     av = np.array([float(agg["air_voids_mean"].sel(level.select)) for level in lv])
-    if np.nanmin(av) <= 0.11 and np.nanmax(av) >= 0.23:
+    if np.nanmin(av) <= 0.14 and np.nanmax(av) >= 0.23:
         picks = [int(np.nanargmin(np.abs(av - t))) for t in (0.09, 0.25)]
     else:
         picks = [int(np.nanargmin(av)), int(np.nanargmax(av))]
