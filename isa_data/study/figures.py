@@ -236,10 +236,12 @@ def fig_radial_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
 
 
 def _densest_porous_member(agg: xr.Dataset, study: Study) -> tuple[int, ...]:
+    """Realization 0 of the level nearest 20 % air voids (the papers' 21 % sample shows
+    channels that still read as channels; at 45 % the void is one block)."""
     lv = levels(study)
     if "air_voids_mean" in agg:
-        av = [float(agg["air_voids_mean"].sel(level.select)) for level in lv]
-        return (*lv[int(np.nanargmax(av))].point, 0)
+        av = np.array([float(agg["air_voids_mean"].sel(level.select)) for level in lv])
+        return (*lv[int(np.nanargmin(np.abs(av - 0.20)))].point, 0)
     return (*lv[-1].point, 0)
 
 
@@ -247,7 +249,7 @@ def fig_void_channels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     """Fig 7 (fallback view): the face-connected voids of a central block, as voxels.
 
     Used when :func:`isa_data.mesh.render_core` is not available. The block (at most 24
-    grid points each way) is cut from realization 0 of the most porous level; each
+    grid points each way) is cut from realization 0 of the level nearest 20 % voids; each
     of its eight largest 6-connected voids has its own colour, smaller ones are grey.
     Beside it, the void fraction through the block along y shows where channels run.
     """
