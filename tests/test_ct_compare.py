@@ -138,20 +138,6 @@ def test_ketton_goes_through_analyse_and_compare(tmp_path):
     assert "matter distances are not comparable" in comparison_table(cmp)
 
 
-def test_match_air_voids_calibrates_to_a_reachable_target():
-    from isa_data import ISAParams, generate
-    from isa_data.ct.calibrate import match_air_voids
-
-    params = ISAParams(diameter=8.0, height=2.0, eps=0.1)
-    target = float(generate(params.replace(target_pvr=0.45), seed=7, threads=1).air_voids)
-    found, record = match_air_voids(target, params, seed=0, tol=0.003, threads=1)
-    assert record["converged"]
-    assert abs(record["achieved_air_voids"] - target) <= 0.003
-    assert found.target_pvr == record["target_pvr"] and found.eps == params.eps
-    with pytest.raises(ValueError, match="outside the range"):
-        match_air_voids(0.95, params, threads=1)
-
-
 def test_cli_match_air_voids(tmp_path, capsys):
     from isa_data import ISAParams, generate
 

@@ -36,7 +36,8 @@ def register(subparsers: Any) -> None:
                    help="ISAParams file (TOML or JSON) of the ensemble; default: the "
                         "parameters of the first virtual sample given")
     p.add_argument("--seed", type=int, default=100,
-                   help="first seed of the ensemble (default 100; calibration uses 0-2)")
+                   help="first seed of the ensemble (default 100; calibration probes "
+                        "use streams of their own)")
     p.set_defaults(func=_run)
 
 
@@ -67,16 +68,22 @@ def _run(args: argparse.Namespace) -> int:
     if args.match_air_voids:
         import numpy as np
 
-        from ..ct.calibrate import match_air_voids, virtual_ensemble
+        from ..generate import generate
+        from ..study.calibrate import calibrate
 
         params = _base_params(args, samples)
         target = float(np.count_nonzero(scan["void"].values)
                        / np.count_nonzero(scan["mask"].values))
-        params, calibration = match_air_voids(target, params, seed=0)
-        print(f"calibrated target_pvr {calibration['target_pvr']:.4f}: air voids "
-              f"{calibration['achieved_air_voids']:.4f} for the scan's {target:.4f} "
-              f"({len(calibration['trials'])} trials of {calibration['pilots']} pilot samples)")
-        samples = virtual_ensemble(params, args.ensemble, seed=args.seed)
+        cal = calibrate(target, params, realizations=3, tolerance=0.005, seed=0)
+        params = params.replace(target_pvr=cal.target_for(target))
+        calibration = cal.to_dict()
+        print(f"calibrated target_pvr {params.target_pvr:.4f}: air voids "
+              f"{cal.achieved[0]:.4f} for the scan's {target:.4f} "
+              f"({len(cal.curve_pvr)} target_pvr values probed with {cal.realizations} "
+              "samples each)")
+        if args.ensemble < 1:
+            raise UsageError(f"--ensemble {args.ensemble}: give at least one sample.")
+        samples = [generate(params, seed=args.seed + k) for k in range(args.ensemble)]
         if names is None:
             names = [Path(args.scan).stem, *(f"matched {k + 1}" for k in range(len(samples)))]
     elif not samples:
