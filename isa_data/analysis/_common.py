@@ -29,7 +29,11 @@ def check_field(
 ) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
     """Validate a void field, its mask and spacing; return them as kernels want them.
 
-    Returns ``void`` and ``mask`` as uint8 views (no copy) and the spacing as floats.
+    Returns ``void`` and ``mask`` as uint8 views and the spacing as floats. A mask that
+    is constant along z as a broadcast view (stride 0 along z, as the generator and
+    the CT importer make it) comes back as its one plane, shape ``(1, ny, nx)``: the
+    kernels read plane ``z * zs`` with ``zs = 0`` for such a prism (see
+    :func:`mask_plane_step`), so the mask is never materialised to the field's size.
     """
     void = np.asarray(void)
     mask = np.asarray(mask)
@@ -50,9 +54,23 @@ def check_field(
         raise ValueError(
             f"spacing must be three positive grid steps (dz, dy, dx) in mm; got {spacing!r}."
         )
-    void = np.ascontiguousarray(void).view(np.uint8)
-    mask = np.ascontiguousarray(mask).view(np.uint8)
-    return void, mask, (sp[0], sp[1], sp[2])
+    same = void is mask
+    m = _mask_planes(mask)
+    v = m if same and m.shape[0] != void.shape[0] else np.ascontiguousarray(void).view(np.uint8)
+    return v, m, (sp[0], sp[1], sp[2])
+
+
+def _mask_planes(mask: np.ndarray) -> np.ndarray:
+    """The mask as a contiguous uint8 array: its one plane if it is a z-broadcast view."""
+    if mask.shape[0] > 1 and mask.strides[0] == 0:
+        return np.ascontiguousarray(mask[:1]).view(np.uint8)
+    return np.ascontiguousarray(mask).view(np.uint8)
+
+
+@njit(nogil=True, cache=True, inline="always")
+def mask_plane_step(mask):  # pragma: no cover - compiled
+    """In kernels: 1 if ``mask`` has all planes, 0 if it is one plane for all z."""
+    return 0 if mask.shape[0] == 1 else 1
 
 
 def n_threads(threads: int | None) -> int:
@@ -85,16 +103,21 @@ def over_slabs(fn: Callable[[int, int], T], nz: int, threads: int | None) -> lis
 
 @njit(nogil=True, cache=True)
 def _void_outside_mask(void, mask):  # pragma: no cover - compiled
-    flat_v = void.ravel()
-    flat_m = mask.ravel()
-    for i in range(flat_v.size):
-        if flat_v[i] and not flat_m[i]:
-            return True
+    nz, ny, nx = void.shape
+    zs = mask_plane_step(mask)
+    for z in range(nz):
+        for y in range(ny):
+            for x in range(nx):
+                if void[z, y, x] and not mask[z * zs, y, x]:
+                    return True
     return False
 
 
 def void_in_mask(void: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """``void & mask`` as bool, copying only if some void point lies outside the mask."""
-    if _void_outside_mask(void.view(np.uint8), mask.view(np.uint8)):
+    """``void & mask`` as bool, copying only if some void point lies outside the mask.
+
+    ``void`` and ``mask`` as returned by :func:`check_field` (the mask may be one plane).
+    """
+    if _void_outside_mask(void, mask):
         return void.view(bool) & mask.view(bool)
     return void.view(bool)

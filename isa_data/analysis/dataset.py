@@ -132,7 +132,8 @@ def analyse(
     schema.require_voxel_field(ds)
     spacing = schema.spacing(ds)
     void = np.ascontiguousarray(ds["void"].values)
-    mask = np.ascontiguousarray(ds["mask"].values)
+    # Not made contiguous: a z-broadcast mask (generator, CT import) stays one plane.
+    mask = np.asarray(ds["mask"].values)
     if void.dtype != bool or mask.dtype != bool:
         raise ValueError(
             f"'void' and 'mask' must be boolean; got {void.dtype} and {mask.dtype}. "

@@ -5,8 +5,10 @@ physical (mm) on the anisotropic grid and exact: the separable squared-distance
 transform of Felzenszwalb & Huttenlocher (Theory of Computing 8, 2012), one 1-d pass per
 axis (x by two sweeps, then the lower envelope of parabolas along y and along z). The
 last pass along z feeds the statistics directly, so the distance field itself is
-never stored: one float32 field of squared distances is the only large temporary.
-Planes are processed by threads over z slabs (passes x, y), then over y slabs (z).
+never stored. The field is done in bands of columns along x (8 of them): the float32
+squared distances of one band (about half a byte a grid point) are the only large
+temporary. In each band, planes are processed by threads over z slabs (passes x, y),
+then over y slabs (z).
 
 Only void points inside the mask are targets; points outside the mask or the field
 are never void, so a matter point near the sample boundary measures to the nearest
@@ -22,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ._common import check_field, over_slabs
+from ._common import check_field, mask_plane_step, over_slabs
 
 __all__ = ["MatterDistance", "matter_distance"]
 
@@ -72,70 +74,92 @@ def _envelope(f, n, s, v, zb, out):  # pragma: no cover - compiled
 #: Columns gathered together in the y and z passes: one 64-byte cache line of float32
 #: per grid row instead of one per point, which matters once a plane outgrows the cache.
 _BLOCK = 16
+#: The field is done in this many bands of columns along x (each a multiple of _BLOCK
+#: wide): the squared distances of one band (nz x ny x band width float32, about
+#: 4 / _X_BANDS bytes a grid point) are the only large temporary, not a whole field.
+_X_BANDS = 8
 
 
 @njit(nogil=True, cache=True)
-def _planes_xy(void, mask, z0, z1, dy, dx, sq):  # pragma: no cover - compiled
+def _planes_xy(void, mask, z0, z1, xa, xb, dy, dx, sq):  # pragma: no cover - compiled
+    # Squared in-plane distances of columns xa..xb of planes z0..z1 into sq[z, y, x - xa].
     _, ny, nx = void.shape
+    zs = mask_plane_step(mask)
+    w = xb - xa
+    row = np.empty(w, np.float32)
     fb = np.empty((_BLOCK, ny), np.float64)
     ob = np.empty((_BLOCK, ny), np.float64)
     v = np.empty(ny, np.int64)
     zb = np.empty(ny + 1, np.float64)
     for z in range(z0, z1):
-        # along x: distance (in points) to the nearest void of the row, two sweeps
+        zm = z * zs
+        # along x: distance (in points) to the nearest void of the row, two sweeps,
+        # each started from the nearest void outside the band
         for y in range(ny):
-            row = sq[z, y]
             last = -1
-            for x in range(nx):
-                if void[z, y, x] and mask[z, y, x]:
+            for x in range(xa - 1, -1, -1):
+                if void[z, y, x] and mask[zm, y, x]:
                     last = x
-                row[x] = np.inf if last < 0 else (x - last)
+                    break
+            for x in range(xa, xb):
+                if void[z, y, x] and mask[zm, y, x]:
+                    last = x
+                row[x - xa] = np.inf if last < 0 else (x - last)
             last = -1
-            for x in range(nx - 1, -1, -1):
-                if void[z, y, x] and mask[z, y, x]:
+            for x in range(xb, nx):
+                if void[z, y, x] and mask[zm, y, x]:
                     last = x
-                if last >= 0 and last - x < row[x]:
-                    row[x] = last - x
-            for x in range(nx):
-                if row[x] != np.inf:
-                    row[x] = (row[x] * dx) ** 2
-        # along y: lower envelope per column, columns gathered in blocks
-        for x0 in range(0, nx, _BLOCK):
-            w = min(_BLOCK, nx - x0)
-            for y in range(ny):
-                for k in range(w):
-                    fb[k, y] = sq[z, y, x0 + k]
+                    break
+            for x in range(xb - 1, xa - 1, -1):
+                if void[z, y, x] and mask[zm, y, x]:
+                    last = x
+                if last >= 0 and last - x < row[x - xa]:
+                    row[x - xa] = last - x
+            out = sq[z, y]
             for k in range(w):
+                out[k] = row[k]
+                if row[k] != np.inf:
+                    out[k] = (row[k] * dx) ** 2
+        # along y: lower envelope per column, columns gathered in blocks
+        for x0 in range(0, w, _BLOCK):
+            bw = min(_BLOCK, w - x0)
+            for y in range(ny):
+                for k in range(bw):
+                    fb[k, y] = sq[z, y, x0 + k]
+            for k in range(bw):
                 _envelope(fb[k], ny, dy, v, zb, ob[k])
             for y in range(ny):
-                for k in range(w):
+                for k in range(bw):
                     sq[z, y, x0 + k] = ob[k, y]
 
 
 @njit(nogil=True, cache=True)
-def _columns_z(sq, void, mask, y0, y1, dz, inv_bw, hist, acc):  # pragma: no cover - compiled
-    nz, _, nx = sq.shape
+def _columns_z(sq, void, mask, xa, xb, y0, y1, dz, inv_bw, hist, acc, row_sum):  # pragma: no cover
+    # Along z for columns xa..xb (sq[z, y, x - xa]) of rows y0..y1: statistics only.
+    nz = sq.shape[0]
+    zs = mask_plane_step(mask)
+    w = xb - xa
     fb = np.empty((_BLOCK, nz), np.float64)
     ob = np.empty((_BLOCK, nz), np.float64)
     v = np.empty(nz, np.int64)
     zb = np.empty(nz + 1, np.float64)
     nb = hist.shape[0]
-    total = 0.0
     top = 0.0
     n = 0
     for y in range(y0, y1):
-        for x0 in range(0, nx, _BLOCK):
-            w = min(_BLOCK, nx - x0)
+        total = 0.0
+        for x0 in range(0, w, _BLOCK):
+            bw = min(_BLOCK, w - x0)
             for z in range(nz):
-                for k in range(w):
+                for k in range(bw):
                     fb[k, z] = sq[z, y, x0 + k]
-            for k in range(w):
+            for k in range(bw):
                 _envelope(fb[k], nz, dz, v, zb, ob[k])
             for z in range(nz):
-                for k in range(w):
-                    x = x0 + k
+                for k in range(bw):
+                    x = xa + x0 + k
                     d2 = ob[k, z]
-                    if mask[z, y, x] == 0 or void[z, y, x] or d2 == np.inf:
+                    if mask[z * zs, y, x] == 0 or void[z, y, x] or d2 == np.inf:
                         continue  # not matter, or no void anywhere to measure to
                     d = np.sqrt(d2)
                     total += d
@@ -146,9 +170,16 @@ def _columns_z(sq, void, mask, y0, y1, dz, inv_bw, hist, acc):  # pragma: no cov
                     if b >= nb:
                         b = nb - 1
                     hist[b] += 1
-    acc[0] = total
-    acc[1] = top
-    acc[2] = n
+        row_sum[y] = total
+    acc[0] = top
+    acc[1] = n
+
+
+def _bands(nx: int) -> list[tuple[int, int]]:
+    """Column bands along x, each a multiple of _BLOCK wide (the last may be narrower)."""
+    blocks = -(-nx // _BLOCK)
+    per = -(-blocks // _X_BANDS) * _BLOCK
+    return [(a, min(a + per, nx)) for a in range(0, nx, per)]
 
 
 class MatterDistance(NamedTuple):
@@ -215,22 +246,34 @@ def matter_distance(
     if v.size == 0:
         return empty
     dz, dy, dx = sp
-    sq = np.empty((nz, ny, nx), np.float32)
-    over_slabs(lambda z0, z1: _planes_xy(v, m, z0, z1, dy, dx, sq), nz, threads)
     diag = float(np.sqrt(sum((k * s) ** 2 for k, s in zip(v.shape, sp, strict=True))))
     nb = int(diag / bin_width) + 2
+    bands = _bands(nx)
+    buf = np.empty(nz * ny * (bands[0][1] - bands[0][0]), np.float32)
+    counts = np.zeros(nb, np.int64)
+    row_sums = np.zeros((len(bands), ny))
+    top, n = 0.0, 0
+    for i, (xa, xb) in enumerate(bands):
+        band = buf[: nz * ny * (xb - xa)].reshape(nz, ny, xb - xa)  # contiguous
 
-    def run(y0: int, y1: int) -> tuple[np.ndarray, np.ndarray]:
-        hist = np.zeros(nb, np.int64)
-        acc = np.zeros(3)
-        _columns_z(sq, v, m, y0, y1, dz, 1.0 / bin_width, hist, acc)
-        return hist, acc
+        def xy(z0: int, z1: int, xa: int = xa, xb: int = xb, band: np.ndarray = band) -> None:
+            _planes_xy(v, m, z0, z1, xa, xb, dy, dx, band)
 
-    parts = over_slabs(run, ny, threads)
-    counts = np.sum([p[0] for p in parts], axis=0)
-    total = sum(p[1][0] for p in parts)
-    top = max(p[1][1] for p in parts)
-    n = sum(p[1][2] for p in parts)
+        def run(
+            y0: int, y1: int, xa: int = xa, xb: int = xb, band: np.ndarray = band, i: int = i
+        ) -> tuple[np.ndarray, np.ndarray]:
+            hist = np.zeros(nb, np.int64)
+            acc = np.zeros(2)
+            _columns_z(band, v, m, xa, xb, y0, y1, dz, 1.0 / bin_width, hist, acc, row_sums[i])
+            return hist, acc
+
+        over_slabs(xy, nz, threads)
+        for hist, acc in over_slabs(run, ny, threads):
+            counts += hist
+            top = max(top, float(acc[0]))
+            n += int(acc[1])
+    # Row sums added in a fixed (pairwise) order: the mean does not depend on threads.
+    total = float(row_sums.sum())
     if n == 0 or not np.isfinite(top):  # no matter point, or no void to measure to
         return empty
     last = int(np.flatnonzero(counts)[-1]) + 1

@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ._common import check_field, over_slabs
+from ._common import check_field, mask_plane_step, over_slabs
 
 __all__ = [
     "FAR_DIRECTIONS",
@@ -115,8 +115,9 @@ class LatticeCounts(NamedTuple):
 
 
 @njit(nogil=True, cache=True, inline="always")
-def _row_pairs(vf, mf, bp, bq, cp, cpb, cq, cqb, sbuf, nx, dx, cf):  # pragma: no cover
-    # Pairs (point bp + x, point bq + x + dx) of two rows of the flat field. Unsigned
+def _row_pairs(vf, mf, bp, bq, mbp, mbq, cp, cpb, cq, cqb, sbuf, nx, dx, cf):  # pragma: no cover
+    # Pairs (point bp + x, point bq + x + dx) of two rows of the flat field (mask rows
+    # at mbp, mbq: the same as bp, bq unless the mask is one plane for all z). Unsigned
     # indices from a common counter, branch-free bodies and no aliasing let LLVM
     # vectorise the loops; the counters (of planes cp, cq) are updated in separate loops.
     xa = 1 if dx < 0 else 0
@@ -124,11 +125,13 @@ def _row_pairs(vf, mf, bp, bq, cp, cpb, cq, cqb, sbuf, nx, dx, cf):  # pragma: n
     n = np.uint64(xb - xa)
     ip = np.uint64(bp + xa)
     iq = np.uint64(bq + xa + dx)
+    jp = np.uint64(mbp + xa)
+    jq = np.uint64(mbq + xa + dx)
     d = 0
     s_tot = 0
     for x in range(n):
-        mp = mf[ip + x]
-        mq = mf[iq + x]
+        mp = mf[jp + x]
+        mq = mf[jq + x]
         a = vf[ip + x] & mp
         b = vf[iq + x] & mq
         d += np.int64(mp & mq & (a ^ b))
@@ -136,12 +139,12 @@ def _row_pairs(vf, mf, bp, bq, cp, cpb, cq, cqb, sbuf, nx, dx, cf):  # pragma: n
         s_tot += np.int64(s)
         sbuf[x] = s
     if cf and s_tot:
-        jp = np.uint64(cpb + xa)
-        jq = np.uint64(cqb + xa + dx)
+        kp = np.uint64(cpb + xa)
+        kq = np.uint64(cqb + xa + dx)
         for x in range(n):
-            cp[jp + x] += sbuf[x]
+            cp[kp + x] += sbuf[x]
         for x in range(n):
-            cq[jq + x] += sbuf[x]
+            cq[kq + x] += sbuf[x]
     return d, s_tot
 
 
@@ -165,10 +168,11 @@ def _popcount(x):  # pragma: no cover - compiled
 def _pack_planes(void, mask, z0, z1, pv, pm):  # pragma: no cover - compiled
     # Bit rows: pv = void & mask, pm = mask, 64 points of a row per word.
     _, ny, nx = void.shape
+    zs = mask_plane_step(mask)
     for z in range(z0, z1):
         for y in range(ny):
             vr = void[z, y]
-            mr = mask[z, y]
+            mr = mask[z * zs, y]
             for w in range(pv.shape[2]):
                 a = np.uint64(0)
                 b = np.uint64(0)
@@ -228,6 +232,7 @@ def _lattice_slab(
     nz, ny, nx = void.shape
     nf = forward.shape[0]
     plane = ny * nx
+    mplane = plane * mask_plane_step(mask)  # 0: one mask plane for all z
     vf = void.ravel()
     mf = mask.ravel()
     cur = np.zeros(plane, np.uint8)
@@ -246,6 +251,7 @@ def _lattice_slab(
                 if yy < 0 or yy >= ny:
                     continue
                 _row_pairs(vf, mf, z * plane + y * nx, (z + 1) * plane + yy * nx,
+                           z * mplane + y * nx, (z + 1) * mplane + yy * nx,
                            scratch, y * nx, cur, yy * nx, sbuf, nx, forward[i, 2], conn[i])
     for z in range(z0, z1):
         for y in range(ny):
@@ -256,14 +262,16 @@ def _lattice_slab(
                     continue
                 cq = cur if zz == z else nxt
                 d, s = _row_pairs(vf, mf, z * plane + y * nx, zz * plane + yy * nx,
+                                  z * mplane + y * nx, zz * mplane + yy * nx,
                                   cur, y * nx, cq, yy * nx, sbuf, nx, forward[i, 2], conn[i])
                 diffs[i] += d
                 pairs[i] += s
         nv = 0
         nm = 0
         base = z * plane
+        mbase = z * mplane
         for k in range(plane):
-            m = mf[base + k]
+            m = mf[mbase + k]
             nm += m
             if vf[base + k] & m:
                 nv += 1

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ._common import check_field, over_slabs
+from ._common import check_field, mask_plane_step, over_slabs
 from .lattice import LatticeCounts
 
 __all__ = [
@@ -29,12 +29,13 @@ __all__ = [
 @njit(nogil=True, cache=True)
 def _plane_counts(void, mask, z0, z1, vz, mz, column):  # pragma: no cover - compiled
     _, ny, nx = void.shape
+    zs = mask_plane_step(mask)
     for z in range(z0, z1):
         nv = 0
         nm = 0
         for y in range(ny):
             vr = void[z, y]
-            mr = mask[z, y]
+            mr = mask[z * zs, y]
             cr = column[y]
             for x in range(nx):
                 m = mr[x]
@@ -48,11 +49,12 @@ def _plane_counts(void, mask, z0, z1, vz, mz, column):  # pragma: no cover - com
 @njit(nogil=True, cache=True)
 def _radial_counts(void, mask, bins, z0, z1, vcount, mcount):  # pragma: no cover - compiled
     _, ny, nx = void.shape
+    zs = mask_plane_step(mask)
     for z in range(z0, z1):
         for y in range(ny):
             for x in range(nx):
                 b = bins[y, x]
-                if b < 0 or mask[z, y, x] == 0:
+                if b < 0 or mask[z * zs, y, x] == 0:
                     continue
                 mcount[z, b] += 1
                 if void[z, y, x]:

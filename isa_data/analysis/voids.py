@@ -24,7 +24,7 @@ import cc3d
 import numpy as np
 from numba import njit
 
-from ._common import check_field, over_slabs, void_in_mask
+from ._common import check_field, mask_plane_step, over_slabs, void_in_mask
 
 __all__ = ["Voids", "label_voids", "void_table", "voids"]
 
@@ -42,8 +42,8 @@ def label_voids(void: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
     >>> label_voids(void, np.ones_like(void))[1]   # corner contact does not connect
     2
     """
-    check_field(void, mask)
-    v = void_in_mask(np.asarray(void), np.asarray(mask))
+    v8, m8, _ = check_field(void, mask)
+    v = void_in_mask(v8, m8)
     labels, n = cc3d.connected_components(
         np.ascontiguousarray(v), connectivity=6, return_N=True, out_dtype=np.uint32
     )
@@ -53,12 +53,14 @@ def label_voids(void: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
 @njit(nogil=True, cache=True)
 def _void_slab(labels, mask, z0, z1, perc, count, lo, hi, side, perc_z, mask_z):  # pragma: no cover
     _, ny, nx = labels.shape
+    zs = mask_plane_step(mask)
     for z in range(z0, z1):
+        zm = z * zs
         pz = 0
         mz = 0
         for y in range(ny):
             for x in range(nx):
-                mz += mask[z, y, x]
+                mz += mask[zm, y, x]
                 lab = labels[z, y, x]
                 if lab == 0:
                     continue
@@ -83,10 +85,10 @@ def _void_slab(labels, mask, z0, z1, perc, count, lo, hi, side, perc_z, mask_z):
                         or y == ny - 1
                         or x == 0
                         or x == nx - 1
-                        or mask[z, y - 1, x] == 0
-                        or mask[z, y + 1, x] == 0
-                        or mask[z, y, x - 1] == 0
-                        or mask[z, y, x + 1] == 0
+                        or mask[zm, y - 1, x] == 0
+                        or mask[zm, y + 1, x] == 0
+                        or mask[zm, y, x - 1] == 0
+                        or mask[zm, y, x + 1] == 0
                     ):
                         side[lab] = 1
         perc_z[z] = pz
@@ -168,15 +170,18 @@ def void_table(
     """
     _, m, (dz, dy, dx) = check_field(mask, mask, spacing)
     labels = np.ascontiguousarray(labels)
-    if labels.shape != m.shape or labels.dtype.kind != "u":
+    if labels.shape != np.shape(mask) or labels.dtype.kind != "u":
         raise ValueError(
-            f"labels must be an unsigned integer field of the mask's shape {m.shape}; "
+            f"labels must be an unsigned integer field of the mask's shape {np.shape(mask)}; "
             f"got {labels.dtype} {labels.shape}."
         )
     if int(min_voxels) < 1:
         raise ValueError(f"min_voxels = {min_voxels} must be at least 1 (1 keeps all voids).")
-    nz = m.shape[0]
-    planes = np.flatnonzero(m.reshape(nz, -1).any(axis=1)) if nz else np.array([], int)
+    nz = labels.shape[0]
+    has_sample = m.reshape(m.shape[0], -1).any(axis=1)
+    if m.shape[0] != nz:  # one mask plane for all z
+        has_sample = np.repeat(has_sample, nz)
+    planes = np.flatnonzero(has_sample) if nz else np.array([], int)
     perc = np.zeros(n + 1, np.uint8)
     if planes.size:
         top = np.unique(labels[planes[-1]])
