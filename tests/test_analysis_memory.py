@@ -17,9 +17,11 @@ import xarray as xr
 import isa_data
 from isa_data.analysis import (
     distance,
+    label_voids,
     lattice_counts,
     matter_distance,
     radial_air_voids,
+    void_table,
     voids,
 )
 from isa_data.schema import voxel_dataset
@@ -77,3 +79,48 @@ def test_matter_distance_does_not_depend_on_the_bands(monkeypatch, bands):
     np.testing.assert_array_equal(got.counts, ref.counts)
     assert got.max == ref.max
     assert got.mean == pytest.approx(ref.mean, rel=1e-13)
+
+
+def whole_field_voids(void, mask, sp, min_voxels=1):
+    labels, n = label_voids(void, mask)
+    return void_table(labels, n, mask, sp, min_voxels=min_voxels, threads=1)
+
+
+def assert_same_voids(a, b):
+    for name, x, y in zip(a._fields, a, b, strict=True):
+        np.testing.assert_array_equal(x, y, err_msg=name)
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("slab", [1, 2, 3, 7])
+def test_voids_by_slabs_equal_the_whole_field_labelling(seed, slab):
+    rng = np.random.default_rng(seed)
+    shape = (int(rng.integers(2, 16)), int(rng.integers(2, 14)), int(rng.integers(2, 14)))
+    porosity = (0.2, 0.3, 0.45)[seed % 3]  # below, near and above 6-connected percolation
+    void = rng.random(shape) < porosity
+    if seed % 2:
+        mask = np.broadcast_to(rng.random(shape[1:]) < 0.9, shape)
+    else:
+        mask = rng.random(shape) < 0.9  # void outside the mask is ignored, not labelled
+        mask[0] = False  # the bottom of the sample is plane 1
+    sp = (0.5, 0.3, 0.2)
+    ref = whole_field_voids(void, mask, sp)
+    got = voids(void, mask, sp, threads=2, _slab=slab)
+    assert_same_voids(got, ref)
+    assert_same_voids(voids(void, mask, sp, min_voxels=3, _slab=slab),
+                      whole_field_voids(void, mask, sp, min_voxels=3))
+
+
+def test_a_void_that_winds_through_slabs_is_one_void_with_its_first_label():
+    # A U: two columns joined at the top; and a comb whose teeth meet in the lowest plane.
+    void = np.zeros((9, 6, 9), bool)
+    void[1:, 1, 1] = void[1:, 1, 4] = True
+    void[8, 1, 1:5] = True
+    void[0, 4, :] = True
+    void[:, 4, 0:9:2] = True
+    void[3, 2, 7] = True  # a lone pore whose first point comes between the two
+    mask = np.ones_like(void)
+    ref = whole_field_voids(void, mask, (1, 1, 1))
+    assert ref.count == 3 and ref.percolates
+    for slab in (1, 2, 4):
+        assert_same_voids(voids(void, mask, (1, 1, 1), _slab=slab), ref)

@@ -18,7 +18,7 @@ from .distance import matter_distance
 from .lattice import lattice_counts
 from .porosity import air_voids, air_voids_profile, radial_air_voids
 from .surface import surface_from_counts
-from .voids import label_voids, void_table
+from .voids import voids
 from .weibull import fit_weibull
 
 __all__ = ["ANALYSIS_VARIABLES", "analyse"]
@@ -141,9 +141,8 @@ def analyse(
         )
 
     counts = lattice_counts(void, mask, connectivity=connectivity, threads=threads)
-    labels, n = label_voids(void, mask)
-    table = void_table(labels, n, mask, spacing, min_voxels=min_void_voxels, threads=threads)
-    del labels  # free the label field (4 bytes a point) before the distance transform
+    # Labelled slab by slab: no label field of the whole sample is ever held.
+    table = voids(void, mask, spacing, min_voxels=min_void_voxels, threads=threads)
     radial = radial_air_voids(void, mask, spacing, bin_width=radial_bin_mm, threads=threads)
     dist = matter_distance(void, mask, spacing, bin_width=distance_bin_mm, threads=threads)
 

@@ -18,13 +18,14 @@ in the ISA papers. Decisions, for any field (virtual or CT):
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import cc3d
 import numpy as np
 from numba import njit
 
-from ._common import check_field, mask_plane_step, over_slabs, void_in_mask
+from ._common import check_field, mask_plane_step, n_threads, over_slabs, void_in_mask
 
 __all__ = ["Voids", "label_voids", "void_table", "voids"]
 
@@ -208,6 +209,26 @@ def void_table(
     hi = np.max([p[2] for p in parts], axis=0)
     side = np.max([p[3] for p in parts], axis=0).astype(bool)
 
+    return _table(count, lo, hi, side, top, bottom, perc_z, mask_z, int(n), bool(perc.any()),
+                  (dz, dy, dx), int(min_voxels))
+
+
+def _table(
+    count: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    side: np.ndarray,
+    top: np.ndarray,
+    bottom: np.ndarray,
+    perc_z: np.ndarray,
+    mask_z: np.ndarray,
+    n: int,
+    percolates: bool,
+    spacing: tuple[float, float, float],
+    min_voxels: int,
+) -> Voids:
+    """The :class:`Voids` of per-label sums (index = label, 0 = not void)."""
+    dz, dy, dx = spacing
     keep = np.flatnonzero(count >= int(min_voxels))
     keep = keep[keep > 0]
     voxels = count[keep]
@@ -228,11 +249,118 @@ def void_table(
         touches_side=side[keep],
         count=int(keep.size),
         total_count=int(n),
-        percolates=bool(perc.any()),
+        percolates=percolates,
         effective_air_voids=float(perc_points / total) if total else float("nan"),
         effective_profile=profile,
         min_voxels=int(min_voxels),
     )
+
+
+@njit(nogil=True, cache=True)
+def _piece_slab(labels, mask, z0, count, lo, hi, side, mask_z, bidx, bcount):  # pragma: no cover
+    # As _void_slab, for the labels of one slab (planes z0...; local labels): sums per
+    # local label, and points per plane of the labels listed in bidx (index >= 0).
+    nzs, ny, nx = labels.shape
+    zs = mask_plane_step(mask)
+    for zl in range(nzs):
+        z = z0 + zl
+        zm = z * zs
+        mz = 0
+        for y in range(ny):
+            for x in range(nx):
+                mz += mask[zm, y, x]
+                lab = labels[zl, y, x]
+                if lab == 0:
+                    continue
+                count[lab] += 1
+                if z < lo[lab, 0]:
+                    lo[lab, 0] = z
+                if z > hi[lab, 0]:
+                    hi[lab, 0] = z
+                if y < lo[lab, 1]:
+                    lo[lab, 1] = y
+                if y > hi[lab, 1]:
+                    hi[lab, 1] = y
+                if x < lo[lab, 2]:
+                    lo[lab, 2] = x
+                if x > hi[lab, 2]:
+                    hi[lab, 2] = x
+                b = bidx[lab]
+                if b >= 0:
+                    bcount[b, zl] += 1
+                if side[lab] == 0:
+                    if (
+                        y == 0
+                        or y == ny - 1
+                        or x == 0
+                        or x == nx - 1
+                        or mask[zm, y - 1, x] == 0
+                        or mask[zm, y + 1, x] == 0
+                        or mask[zm, y, x - 1] == 0
+                        or mask[zm, y, x + 1] == 0
+                    ):
+                        side[lab] = 1
+        mask_z[z] = mz
+
+
+@njit(nogil=True, cache=True)
+def _find(parent, i):  # pragma: no cover - compiled
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit(nogil=True, cache=True)
+def _join_planes(a, b, off_a, off_b, parent):  # pragma: no cover - compiled
+    # Face neighbours across a slab boundary: plane a (last of a slab), b (first of the
+    # next). The smaller global id becomes the root, so a root is its void's first piece.
+    fa = a.ravel()
+    fb = b.ravel()
+    for i in range(fa.size):
+        if fa[i] == 0 or fb[i] == 0:
+            continue
+        ra = _find(parent, off_a + np.int64(fa[i]))
+        rb = _find(parent, off_b + np.int64(fb[i]))
+        if ra < rb:
+            parent[rb] = ra
+        elif rb < ra:
+            parent[ra] = rb
+
+
+@njit(nogil=True, cache=True)
+def _roots(parent):  # pragma: no cover - compiled
+    out = np.empty_like(parent)
+    for g in range(parent.size):
+        out[g] = _find(parent, g)
+    return out
+
+
+@njit(nogil=True, cache=True)
+def _merge_pieces(final, count, lo, hi, side, gcount, glo, ghi, gside):  # pragma: no cover
+    for g in range(1, final.size):
+        f = final[g]
+        gcount[f] += count[g]
+        for k in range(3):
+            if lo[g, k] < glo[f, k]:
+                glo[f, k] = lo[g, k]
+            if hi[g, k] > ghi[f, k]:
+                ghi[f, k] = hi[g, k]
+        if side[g] > gside[f]:
+            gside[f] = side[g]
+
+
+#: Voids are labelled in slabs of z planes: about this many slabs per worker thread
+#: (the label field of a slab, 4 bytes a point, is the largest temporary) ...
+_SLABS_PER_THREAD = 8
+#: ... but not slabs of fewer points than this (the fixed cost of a slab).
+_MIN_SLAB_POINTS = 1 << 21
+
+
+def _slab_planes(nz: int, plane: int, workers: int) -> int:
+    by_count = -(-nz // (_SLABS_PER_THREAD * workers))
+    by_size = -(-_MIN_SLAB_POINTS // max(plane, 1))
+    return max(1, min(nz, max(by_count, by_size)))
 
 
 def voids(
@@ -242,8 +370,16 @@ def voids(
     *,
     min_voxels: int = 1,
     threads: int | None = None,
+    _slab: int | None = None,
 ) -> Voids:
     """Label the 6-connected voids and measure them (see :func:`void_table`).
+
+    The same result as ``void_table(*label_voids(void, mask), mask, ...)``, labels
+    included, without a label field of the whole sample: the voids are labelled in
+    slabs of z planes (in threads), the pieces of a void in neighbouring slabs are
+    joined through their face contacts across the slab boundary, and the voids are
+    numbered in raster order of their first point, as :func:`label_voids` does (that
+    is cc3d's order; the first piece of a void holds its first point).
 
     Examples
     --------
@@ -256,5 +392,100 @@ def voids(
     >>> v.count, v.voxels.tolist(), v.percolates, v.touches_side.tolist()
     (2, [5, 4], True, [False, False])
     """
-    labels, n = label_voids(void, mask)
-    return void_table(labels, n, mask, spacing, min_voxels=min_voxels, threads=threads)
+    v8, m8, sp = check_field(void, mask, spacing)
+    if int(min_voxels) < 1:
+        raise ValueError(f"min_voxels = {min_voxels} must be at least 1 (1 keeps all voids).")
+    nz, ny, nx = v8.shape
+    if v8.size == 0:
+        labels, n = label_voids(void, mask)
+        return void_table(labels, n, mask, sp, min_voxels=min_voxels, threads=threads)
+    has_sample = m8.reshape(m8.shape[0], -1).any(axis=1)
+    if m8.shape[0] != nz:  # one mask plane for all z
+        has_sample = np.repeat(has_sample, nz)
+    planes = np.flatnonzero(has_sample)
+    ends = (int(planes[0]), int(planes[-1])) if planes.size else (-1, -1)
+    workers = n_threads(threads)
+    step = _slab or _slab_planes(nz, ny * nx, workers)
+    bounds = [(z0, min(z0 + step, nz)) for z0 in range(0, nz, step)]
+    mask_z = np.zeros(nz, np.int64)
+    big = np.iinfo(np.int64).max
+
+    def piece(z0: int, z1: int) -> dict:
+        ms = m8 if m8.shape[0] != nz else m8[z0:z1]
+        vs = void_in_mask(v8[z0:z1], ms)
+        lab, k = cc3d.connected_components(
+            vs, connectivity=6, return_N=True, out_dtype=np.uint32
+        )
+        del vs
+        k = int(k)
+        out: dict = {"k": k, "first": lab[0].copy(), "last": lab[-1].copy()}
+        boundary = [out["first"], out["last"]]
+        for key, z in zip(("bottom", "top"), ends, strict=True):
+            if z0 <= z < z1:
+                u = np.unique(lab[z - z0])
+                out[key] = u[u > 0]
+                boundary.append(out[key])
+        blabels = np.unique(np.concatenate([b.ravel() for b in boundary]))
+        blabels = blabels[blabels > 0]
+        bidx = np.full(k + 1, -1, np.int64)
+        bidx[blabels] = np.arange(blabels.size)
+        bcount = np.zeros((blabels.size, z1 - z0), np.int64)
+        count = np.zeros(k + 1, np.int64)
+        lo = np.full((k + 1, 3), big, np.int64)
+        hi = np.full((k + 1, 3), -1, np.int64)
+        side = np.zeros(k + 1, np.uint8)
+        _piece_slab(lab, m8, z0, count, lo, hi, side, mask_z, bidx, bcount)
+        out.update(count=count, lo=lo, hi=hi, side=side, blabels=blabels, bcount=bcount)
+        return out
+
+    if len(bounds) == 1 or workers == 1:
+        parts = [piece(*b) for b in bounds]
+    else:
+        with ThreadPoolExecutor(max_workers=min(workers, len(bounds))) as pool:
+            parts = list(pool.map(lambda b: piece(*b), bounds))
+
+    # Global ids: slab by slab, local labels in order (0 stays "not void").
+    offsets = np.cumsum([0] + [p["k"] for p in parts])
+    total = int(offsets[-1])
+    parent = np.arange(total + 1, dtype=np.int64)
+    for i in range(len(parts) - 1):
+        _join_planes(parts[i]["last"], parts[i + 1]["first"], offsets[i], offsets[i + 1], parent)
+    root = _roots(parent)
+    is_root = root == np.arange(total + 1)
+    is_root[0] = False
+    rank = np.cumsum(is_root)  # voids numbered by their first piece = first point
+    final = rank[root]
+    final[0] = 0
+    n = int(rank[-1])
+
+    def stacked(key: str) -> np.ndarray:
+        return np.concatenate([p[key][1:] for p in parts])
+
+    gcount = np.zeros(n + 1, np.int64)
+    glo = np.full((n + 1, 3), big, np.int64)
+    ghi = np.full((n + 1, 3), -1, np.int64)
+    gside = np.zeros(n + 1, np.uint8)
+    lead = np.zeros((1, 3), np.int64)
+    _merge_pieces(
+        final,
+        np.concatenate([[0], stacked("count")]),
+        np.concatenate([lead, stacked("lo")]),
+        np.concatenate([lead, stacked("hi")]),
+        np.concatenate([[0], stacked("side")]).astype(np.uint8),
+        gcount, glo, ghi, gside,
+    )
+
+    def ends_of(key: str) -> np.ndarray:
+        got = [final[offsets[i] + p[key]] for i, p in enumerate(parts) if key in p]
+        return np.unique(np.concatenate(got)) if got else np.array([], np.int64)
+
+    top, bottom = ends_of("top"), ends_of("bottom")
+    perc = np.zeros(n + 1, bool)
+    perc[np.intersect1d(top, bottom)] = True
+    perc_z = np.zeros(nz, np.int64)
+    for i, ((z0, z1), p) in enumerate(zip(bounds, parts, strict=True)):
+        sel = perc[final[offsets[i] + p["blabels"]]]
+        if sel.any():
+            perc_z[z0:z1] += p["bcount"][sel].sum(axis=0)
+    return _table(gcount, glo, ghi, gside.astype(bool), top, bottom, perc_z, mask_z, n,
+                  bool(perc.any()), sp, int(min_voxels))
