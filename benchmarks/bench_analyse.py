@@ -106,11 +106,8 @@ def ours(void, mask, sp, repeat):
     rows.append(("air voids, profile, C_n, delta, surface (one pass)", t))
     t, _ = timed(lambda: A.radial_air_voids(void, mask, sp), repeat)
     rows.append(("radial profile", t))
-    t, (labels, n) = timed(lambda: A.label_voids(void, mask), repeat)
-    rows.append(("6-connected labels (cc3d)", t))
-    t, tab = timed(lambda: A.void_table(labels, n, mask, sp), repeat)
-    rows.append(("void table, contacts, percolation", t))
-    labels = None  # free the label field before the distance transform
+    t, tab = timed(lambda: A.voids(void, mask, sp), repeat)
+    rows.append(("voids: cc3d labels by slabs, table, percolation", t))
     t, _ = timed(lambda: A.fit_weibull(tab.lam), repeat)
     rows.append(("Weibull MLE + KS", t))
     t, _ = timed(lambda: A.matter_distance(void, mask, sp), repeat)
@@ -209,7 +206,7 @@ def main() -> None:
         source = f"isa_data.generate(ISAParams(eps={args.eps}), seed={args.seed})"
     t_make = time.perf_counter() - t0
     void = np.ascontiguousarray(ds["void"].values)
-    mask = np.ascontiguousarray(ds["mask"].values)
+    mask = ds["mask"].values  # as analyse gets it (a broadcast view for generated samples)
     sp = grid_spacing(ds)
     nz, ny, nx = void.shape
     print(f"sample: {source}, {nz} x {ny} x {nx} = {void.size:.3g} points, "
@@ -240,7 +237,7 @@ def main() -> None:
     print(f"  {'sum of measures':<52s} {sum(t for _, t in rows):8.3f} s")
 
     if not args.no_baseline:
-        base = baseline(void, mask, sp)
+        base = baseline(void, np.ascontiguousarray(mask), sp)
         print("\nusual tools, same measures, same field:")
         for name, t in base:
             print(f"  {name:<52s} {t:8.3f} s")

@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -25,6 +27,9 @@ from isa_data.analysis import (
     voids,
 )
 from isa_data.schema import voxel_dataset
+
+# The module, not the function isa_data.analysis.voids of the same name.
+voids_module = importlib.import_module("isa_data.analysis.voids")
 
 
 def random_field(seed: int, shape=(11, 17, 23), porosity=0.3):
@@ -93,7 +98,7 @@ def assert_same_voids(a, b):
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("slab", [1, 2, 3, 7])
-def test_voids_by_slabs_equal_the_whole_field_labelling(seed, slab):
+def test_voids_by_slabs_equal_the_whole_field_labelling(monkeypatch, seed, slab):
     rng = np.random.default_rng(seed)
     shape = (int(rng.integers(2, 16)), int(rng.integers(2, 14)), int(rng.integers(2, 14)))
     porosity = (0.2, 0.3, 0.45)[seed % 3]  # below, near and above 6-connected percolation
@@ -105,13 +110,14 @@ def test_voids_by_slabs_equal_the_whole_field_labelling(seed, slab):
         mask[0] = False  # the bottom of the sample is plane 1
     sp = (0.5, 0.3, 0.2)
     ref = whole_field_voids(void, mask, sp)
-    got = voids(void, mask, sp, threads=2, _slab=slab)
+    monkeypatch.setattr(voids_module, "_slab_planes", lambda *_: slab)
+    got = voids(void, mask, sp, threads=2)
     assert_same_voids(got, ref)
-    assert_same_voids(voids(void, mask, sp, min_voxels=3, _slab=slab),
+    assert_same_voids(voids(void, mask, sp, min_voxels=3),
                       whole_field_voids(void, mask, sp, min_voxels=3))
 
 
-def test_a_void_that_winds_through_slabs_is_one_void_with_its_first_label():
+def test_a_void_that_winds_through_slabs_is_one_void_with_its_first_label(monkeypatch):
     # A U: two columns joined at the top; and a comb whose teeth meet in the lowest plane.
     void = np.zeros((9, 6, 9), bool)
     void[1:, 1, 1] = void[1:, 1, 4] = True
@@ -123,4 +129,5 @@ def test_a_void_that_winds_through_slabs_is_one_void_with_its_first_label():
     ref = whole_field_voids(void, mask, (1, 1, 1))
     assert ref.count == 3 and ref.percolates
     for slab in (1, 2, 4):
-        assert_same_voids(voids(void, mask, (1, 1, 1), _slab=slab), ref)
+        monkeypatch.setattr(voids_module, "_slab_planes", lambda *_, k=slab: k)
+        assert_same_voids(voids(void, mask, (1, 1, 1)), ref)

@@ -32,30 +32,36 @@ _INF = np.float32(np.inf)
 
 
 @njit(nogil=True, cache=True)
-def _envelope(f, n, s, v, zb, out):  # pragma: no cover - compiled
+def _envelope(f, n, s, v, zb, g, xv, out):  # pragma: no cover - compiled
     # out[q] = min_p f[p] + ((q - p) s)^2 over the n samples of f (inf = no site).
+    # For each parabola p on the stack, its position xv = p s and g = f[p] + (p s)^2
+    # are kept next to it (scratch g, xv), not recomputed from a load of f[p] at each
+    # comparison; the arithmetic is unchanged, so is every result to the bit.
     k = -1
     for q in range(n):
         fq = f[q]
         if fq == np.inf:
             continue
+        xq = q * s
+        gq = fq + xq * xq
         if k < 0:
             k = 0
             v[0] = q
+            xv[0] = xq
+            g[0] = gq
             zb[0] = -np.inf
             zb[1] = np.inf
             continue
-        xq = q * s
         while True:
-            p = v[k]
-            xp = p * s
-            cut = ((fq + xq * xq) - (f[p] + xp * xp)) / (2.0 * (xq - xp))
+            cut = (gq - g[k]) / (2.0 * (xq - xv[k]))
             if cut <= zb[k]:
                 k -= 1
             else:
                 break
         k += 1
         v[k] = q
+        xv[k] = xq
+        g[k] = gq
         zb[k] = cut
         zb[k + 1] = np.inf
     if k < 0:
@@ -67,7 +73,7 @@ def _envelope(f, n, s, v, zb, out):  # pragma: no cover - compiled
         xq = q * s
         while zb[j + 1] < xq:
             j += 1
-        d = xq - v[j] * s
+        d = xq - xv[j]
         out[q] = d * d + f[v[j]]
 
 
@@ -91,6 +97,8 @@ def _planes_xy(void, mask, z0, z1, xa, xb, dy, dx, sq):  # pragma: no cover - co
     ob = np.empty((_BLOCK, ny), np.float64)
     v = np.empty(ny, np.int64)
     zb = np.empty(ny + 1, np.float64)
+    g = np.empty(ny, np.float64)
+    xv = np.empty(ny, np.float64)
     for z in range(z0, z1):
         zm = z * zs
         # along x: distance (in points) to the nearest void of the row, two sweeps,
@@ -127,7 +135,7 @@ def _planes_xy(void, mask, z0, z1, xa, xb, dy, dx, sq):  # pragma: no cover - co
                 for k in range(bw):
                     fb[k, y] = sq[z, y, x0 + k]
             for k in range(bw):
-                _envelope(fb[k], ny, dy, v, zb, ob[k])
+                _envelope(fb[k], ny, dy, v, zb, g, xv, ob[k])
             for y in range(ny):
                 for k in range(bw):
                     sq[z, y, x0 + k] = ob[k, y]
@@ -143,6 +151,8 @@ def _columns_z(sq, void, mask, xa, xb, y0, y1, dz, inv_bw, hist, acc, row_sum): 
     ob = np.empty((_BLOCK, nz), np.float64)
     v = np.empty(nz, np.int64)
     zb = np.empty(nz + 1, np.float64)
+    g = np.empty(nz, np.float64)
+    xv = np.empty(nz, np.float64)
     nb = hist.shape[0]
     top = 0.0
     n = 0
@@ -154,7 +164,7 @@ def _columns_z(sq, void, mask, xa, xb, y0, y1, dz, inv_bw, hist, acc, row_sum): 
                 for k in range(bw):
                     fb[k, z] = sq[z, y, x0 + k]
             for k in range(bw):
-                _envelope(fb[k], nz, dz, v, zb, ob[k])
+                _envelope(fb[k], nz, dz, v, zb, g, xv, ob[k])
             for z in range(nz):
                 for k in range(bw):
                     x = xa + x0 + k

@@ -370,7 +370,6 @@ def voids(
     *,
     min_voxels: int = 1,
     threads: int | None = None,
-    _slab: int | None = None,
 ) -> Voids:
     """Label the 6-connected voids and measure them (see :func:`void_table`).
 
@@ -405,7 +404,7 @@ def voids(
     planes = np.flatnonzero(has_sample)
     ends = (int(planes[0]), int(planes[-1])) if planes.size else (-1, -1)
     workers = n_threads(threads)
-    step = _slab or _slab_planes(nz, ny * nx, workers)
+    step = _slab_planes(nz, ny * nx, workers)
     bounds = [(z0, min(z0 + step, nz)) for z0 in range(0, nz, step)]
     mask_z = np.zeros(nz, np.int64)
     big = np.iinfo(np.int64).max
