@@ -17,6 +17,7 @@ in the ISA papers. Decisions, for any field (virtual or CT):
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
@@ -312,16 +313,13 @@ def _find(parent, i):  # pragma: no cover - compiled
 
 
 @njit(nogil=True, cache=True)
-def _join_planes(a, b, off_a, off_b, parent):  # pragma: no cover - compiled
-    # Face neighbours across a slab boundary: plane a (last of a slab), b (first of the
-    # next). The smaller global id becomes the root, so a root is its void's first piece.
-    fa = a.ravel()
-    fb = b.ravel()
-    for i in range(fa.size):
-        if fa[i] == 0 or fb[i] == 0:
-            continue
-        ra = _find(parent, off_a + np.int64(fa[i]))
-        rb = _find(parent, off_b + np.int64(fb[i]))
+def _join(a, b, off_a, off_b, parent):  # pragma: no cover - compiled
+    # Face contacts across a slab boundary: local label a[i] of the slab below touches
+    # b[i] of the slab above. The smaller global id becomes the root, so a root is its
+    # void's first piece.
+    for i in range(a.size):
+        ra = _find(parent, off_a + np.int64(a[i]))
+        rb = _find(parent, off_b + np.int64(b[i]))
         if ra < rb:
             parent[rb] = ra
         elif rb < ra:
@@ -352,7 +350,7 @@ def _merge_pieces(final, count, lo, hi, side, gcount, glo, ghi, gside):  # pragm
 
 #: Voids are labelled in slabs of z planes: about this many slabs per worker thread
 #: (the label field of a slab, 4 bytes a point, is the largest temporary) ...
-_SLABS_PER_THREAD = 8
+_SLABS_PER_THREAD = 16
 #: ... but not slabs of fewer points than this (the fixed cost of a slab).
 _MIN_SLAB_POINTS = 1 << 21
 
@@ -409,7 +407,28 @@ def voids(
     mask_z = np.zeros(nz, np.int64)
     big = np.iinfo(np.int64).max
 
-    def piece(z0: int, z1: int) -> dict:
+    # Face contacts across each slab boundary, as pairs (label below, label above) of
+    # slab-local labels, made as soon as both slabs are done; a slab's end planes are
+    # dropped once both of its boundaries are made (not kept for every slab).
+    ends_of_slabs: dict[int, list[np.ndarray]] = {}
+    contacts: dict[int, np.ndarray] = {}
+    lock = threading.Lock()
+
+    def keep_contacts(i: int, first: np.ndarray, last: np.ndarray) -> None:
+        with lock:
+            ends_of_slabs[i] = [first, last]
+            for j in (i - 1, i):
+                if j in ends_of_slabs and j + 1 in ends_of_slabs and j not in contacts:
+                    a, b = ends_of_slabs[j][1], ends_of_slabs[j + 1][0]
+                    both = (a != 0) & (b != 0)
+                    contacts[j] = np.stack([a[both], b[both]])
+            for j in (i - 1, i, i + 1):
+                below = j == 0 or j - 1 in contacts
+                above = j == len(bounds) - 1 or j in contacts
+                if j in ends_of_slabs and below and above:
+                    del ends_of_slabs[j]
+
+    def piece(i: int, z0: int, z1: int) -> dict:
         ms = m8 if m8.shape[0] != nz else m8[z0:z1]
         vs = void_in_mask(v8[z0:z1], ms)
         lab, k = cc3d.connected_components(
@@ -417,8 +436,8 @@ def voids(
         )
         del vs
         k = int(k)
-        out: dict = {"k": k, "first": lab[0].copy(), "last": lab[-1].copy()}
-        boundary = [out["first"], out["last"]]
+        out: dict = {"k": k}
+        boundary = [lab[0], lab[-1]]
         for key, z in zip(("bottom", "top"), ends, strict=True):
             if z0 <= z < z1:
                 u = np.unique(lab[z - z0])
@@ -435,20 +454,22 @@ def voids(
         side = np.zeros(k + 1, np.uint8)
         _piece_slab(lab, m8, z0, count, lo, hi, side, mask_z, bidx, bcount)
         out.update(count=count, lo=lo, hi=hi, side=side, blabels=blabels, bcount=bcount)
+        keep_contacts(i, lab[0].copy(), lab[-1].copy())
         return out
 
+    jobs = [(i, *b) for i, b in enumerate(bounds)]
     if len(bounds) == 1 or workers == 1:
-        parts = [piece(*b) for b in bounds]
+        parts = [piece(*job) for job in jobs]
     else:
         with ThreadPoolExecutor(max_workers=min(workers, len(bounds))) as pool:
-            parts = list(pool.map(lambda b: piece(*b), bounds))
+            parts = list(pool.map(lambda job: piece(*job), jobs))
 
     # Global ids: slab by slab, local labels in order (0 stays "not void").
     offsets = np.cumsum([0] + [p["k"] for p in parts])
     total = int(offsets[-1])
     parent = np.arange(total + 1, dtype=np.int64)
     for i in range(len(parts) - 1):
-        _join_planes(parts[i]["last"], parts[i + 1]["first"], offsets[i], offsets[i + 1], parent)
+        _join(contacts[i][0], contacts[i][1], offsets[i], offsets[i + 1], parent)
     root = _roots(parent)
     is_root = root == np.arange(total + 1)
     is_root[0] = False
