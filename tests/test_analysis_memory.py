@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import importlib
+import itertools
 
 import numpy as np
 import pytest
@@ -78,8 +79,14 @@ def test_matter_distance_does_not_depend_on_the_bands(monkeypatch, bands):
     mask = rng.random(void.shape) < 0.97
     sp = (0.3, 0.5, 0.2)
     ref = matter_distance(void, mask, sp, threads=3)
+    assert len(distance._bands(*void.shape)) == 1  # a small field: one band
+    monkeypatch.setattr(distance, "_BAND_BYTES", 1)
     monkeypatch.setattr(distance, "_X_BANDS", bands)
-    assert len(distance._bands(void.shape[2])) == min(bands, -(-150 // distance._BLOCK))
+    edges = distance._bands(*void.shape)
+    assert (len(edges) > 1) == (bands > 1)
+    assert edges[0][0] == 0 and edges[-1][1] == 150
+    assert all(a[1] == b[0] and (a[1] - a[0]) % distance._BLOCK == 0
+               for a, b in itertools.pairwise(edges))
     got = matter_distance(void, mask, sp, threads=1)
     np.testing.assert_array_equal(got.counts, ref.counts)
     assert got.max == ref.max

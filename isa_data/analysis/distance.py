@@ -5,9 +5,9 @@ physical (mm) on the anisotropic grid and exact: the separable squared-distance
 transform of Felzenszwalb & Huttenlocher (Theory of Computing 8, 2012), one 1-d pass per
 axis (x by two sweeps, then the lower envelope of parabolas along y and along z). The
 last pass along z feeds the statistics directly, so the distance field itself is
-never stored. The field is done in bands of columns along x (8 of them): the float32
-squared distances of one band (about half a byte a grid point) are the only large
-temporary. In each band, planes are processed by threads over z slabs (passes x, y),
+never stored. A large field is done in bands of columns along x (up to 8): the float32
+squared distances of one band (at most 64 MiB or half a byte a grid point) are the
+only large temporary. In each band, planes are processed by threads over z slabs (passes x, y),
 then over y slabs (z).
 
 Only void points inside the mask are targets; points outside the mask or the field
@@ -80,10 +80,13 @@ def _envelope(f, n, s, v, zb, g, xv, out):  # pragma: no cover - compiled
 #: Columns gathered together in the y and z passes: one 64-byte cache line of float32
 #: per grid row instead of one per point, which matters once a plane outgrows the cache.
 _BLOCK = 16
-#: The field is done in this many bands of columns along x (each a multiple of _BLOCK
-#: wide): the squared distances of one band (nz x ny x band width float32, about
-#: 4 / _X_BANDS bytes a grid point) are the only large temporary, not a whole field.
+#: The field is done in up to this many bands of columns along x (each a multiple of
+#: _BLOCK wide): the squared distances of one band (nz x ny x band width float32, about
+#: 4 / _X_BANDS bytes a grid point) are the only large temporary, not a whole field ...
 _X_BANDS = 8
+#: ... but only as many bands as it takes to bring that temporary under this size (or
+#: under half a byte a point): small fields are done in one band, which is quicker.
+_BAND_BYTES = 64 * 2**20
 
 
 @njit(nogil=True, cache=True)
@@ -185,10 +188,12 @@ def _columns_z(sq, void, mask, xa, xb, y0, y1, dz, inv_bw, hist, acc, row_sum): 
     acc[1] = n
 
 
-def _bands(nx: int) -> list[tuple[int, int]]:
+def _bands(nz: int, ny: int, nx: int) -> list[tuple[int, int]]:
     """Column bands along x, each a multiple of _BLOCK wide (the last may be narrower)."""
+    points = nz * ny * nx
+    wanted = -(-4 * points // max(_BAND_BYTES, points // 2))
     blocks = -(-nx // _BLOCK)
-    per = -(-blocks // _X_BANDS) * _BLOCK
+    per = -(-blocks // max(1, min(_X_BANDS, wanted))) * _BLOCK
     return [(a, min(a + per, nx)) for a in range(0, nx, per)]
 
 
@@ -258,7 +263,7 @@ def matter_distance(
     dz, dy, dx = sp
     diag = float(np.sqrt(sum((k * s) ** 2 for k, s in zip(v.shape, sp, strict=True))))
     nb = int(diag / bin_width) + 2
-    bands = _bands(nx)
+    bands = _bands(nz, ny, nx)
     buf = np.empty(nz * ny * (bands[0][1] - bands[0][0]), np.float32)
     counts = np.zeros(nb, np.int64)
     row_sums = np.zeros((len(bands), ny))

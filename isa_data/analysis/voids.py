@@ -437,14 +437,19 @@ def voids(
         del vs
         k = int(k)
         out: dict = {"k": k}
-        boundary = [lab[0], lab[-1]]
+        # Labels present in a plane: flags, not np.unique (a sort of every plane).
+        present = np.zeros(k + 1, bool)
+        present[lab[0].ravel()] = True
+        present[lab[-1].ravel()] = True
         for key, z in zip(("bottom", "top"), ends, strict=True):
             if z0 <= z < z1:
-                u = np.unique(lab[z - z0])
-                out[key] = u[u > 0]
-                boundary.append(out[key])
-        blabels = np.unique(np.concatenate([b.ravel() for b in boundary]))
-        blabels = blabels[blabels > 0]
+                here = np.zeros(k + 1, bool)
+                here[lab[z - z0].ravel()] = True
+                here[0] = False
+                out[key] = np.flatnonzero(here)
+                present |= here
+        present[0] = False
+        blabels = np.flatnonzero(present)
         bidx = np.full(k + 1, -1, np.int64)
         bidx[blabels] = np.arange(blabels.size)
         bcount = np.zeros((blabels.size, z1 - z0), np.int64)
