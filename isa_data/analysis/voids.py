@@ -13,6 +13,14 @@ in the ISA papers. Decisions, for any field (virtual or CT):
 * ``min_voxels`` drops voids smaller than that many points from the per-void table
   and from the Weibull fit (default 1: keep all, as the paper); percolation always
   uses every void.
+
+Memory: :func:`voids` (what :func:`isa_data.analyse` uses) never holds a label field of
+the whole sample. It labels slabs of z planes (cc3d; about 16 slabs per thread), sums
+each slab's pieces in a nogil kernel, and joins pieces that touch across a slab
+boundary by union-find. A void's pieces can only meet through slab boundary planes, so
+the points per plane of a percolating void are those of pieces that reach a boundary
+plane (or the top or bottom), which are the only ones counted per plane.
+:func:`label_voids` still returns the whole label field for those who want it.
 """
 
 from __future__ import annotations
@@ -35,7 +43,8 @@ def label_voids(void: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
     """Label the 6-connected voids inside the mask.
 
     Returns the label field (uint32, 0 = not void, voids 1..n in raster order of their
-    first point) and n.
+    first point) and n. The field costs 4 bytes a point; :func:`voids` measures the
+    voids without it.
 
     Examples
     --------
@@ -376,7 +385,8 @@ def voids(
     slabs of z planes (in threads), the pieces of a void in neighbouring slabs are
     joined through their face contacts across the slab boundary, and the voids are
     numbered in raster order of their first point, as :func:`label_voids` does (that
-    is cc3d's order; the first piece of a void holds its first point).
+    is cc3d's order; the first piece of a void holds its first point). cc3d keeps the
+    GIL, so the threads overlap one slab's labelling with other slabs' sums.
 
     Examples
     --------
