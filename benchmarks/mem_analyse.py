@@ -8,6 +8,10 @@ resident set before the stage, per grid point (the void field itself is 1 byte a
 point). Issue 5 asks for import + segment + analyse within 3 bytes a point of an
 8-bit stack, so the analysis may add at most about 2.
 
+The whole analysis runs first, so its figure is clean; a later stage can read low
+where it reuses memory the allocator kept from an earlier one (freed memory below
+glibc's mmap threshold stays resident).
+
 Run from the project root::
 
     PYTHONPATH=$PWD python benchmarks/mem_analyse.py --size 512
