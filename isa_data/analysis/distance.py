@@ -5,8 +5,10 @@ physical (mm) on the anisotropic grid and exact: the separable squared-distance
 transform of Felzenszwalb & Huttenlocher (Theory of Computing 8, 2012), one 1-d pass per
 axis (x by two sweeps, then the lower envelope of parabolas along y and along z). The
 last pass along z feeds the statistics directly, so the distance field itself is
-never stored: one float32 field of squared distances is the only large temporary.
-Planes are processed by threads over z slabs (passes x, y), then over y slabs (z).
+never stored. A large field is done in bands of columns along x (up to 8): the float32
+squared distances of one band (at most 64 MiB or half a byte a grid point) are the
+only large temporary. In each band, planes are processed by threads over z slabs (passes x, y),
+then over y slabs (z).
 
 Only void points inside the mask are targets; points outside the mask or the field
 are never void, so a matter point near the sample boundary measures to the nearest
@@ -22,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ._common import check_field, over_slabs
+from ._common import check_field, mask_plane_step, over_slabs
 
 __all__ = ["MatterDistance", "matter_distance"]
 
@@ -30,30 +32,36 @@ _INF = np.float32(np.inf)
 
 
 @njit(nogil=True, cache=True)
-def _envelope(f, n, s, v, zb, out):  # pragma: no cover - compiled
+def _envelope(f, n, s, v, zb, g, xv, out):  # pragma: no cover - compiled
     # out[q] = min_p f[p] + ((q - p) s)^2 over the n samples of f (inf = no site).
+    # For each parabola p on the stack, its position xv = p s and g = f[p] + (p s)^2
+    # are kept next to it (scratch g, xv), not recomputed from a load of f[p] at each
+    # comparison; the arithmetic is unchanged, so is every result to the bit.
     k = -1
     for q in range(n):
         fq = f[q]
         if fq == np.inf:
             continue
+        xq = q * s
+        gq = fq + xq * xq
         if k < 0:
             k = 0
             v[0] = q
+            xv[0] = xq
+            g[0] = gq
             zb[0] = -np.inf
             zb[1] = np.inf
             continue
-        xq = q * s
         while True:
-            p = v[k]
-            xp = p * s
-            cut = ((fq + xq * xq) - (f[p] + xp * xp)) / (2.0 * (xq - xp))
+            cut = (gq - g[k]) / (2.0 * (xq - xv[k]))
             if cut <= zb[k]:
                 k -= 1
             else:
                 break
         k += 1
         v[k] = q
+        xv[k] = xq
+        g[k] = gq
         zb[k] = cut
         zb[k + 1] = np.inf
     if k < 0:
@@ -65,77 +73,106 @@ def _envelope(f, n, s, v, zb, out):  # pragma: no cover - compiled
         xq = q * s
         while zb[j + 1] < xq:
             j += 1
-        d = xq - v[j] * s
+        d = xq - xv[j]
         out[q] = d * d + f[v[j]]
 
 
 #: Columns gathered together in the y and z passes: one 64-byte cache line of float32
 #: per grid row instead of one per point, which matters once a plane outgrows the cache.
 _BLOCK = 16
+#: The field is done in up to this many bands of columns along x (each a multiple of
+#: _BLOCK wide): the squared distances of one band (nz x ny x band width float32, about
+#: 4 / _X_BANDS bytes a grid point) are the only large temporary, not a whole field ...
+_X_BANDS = 8
+#: ... but only as many bands as it takes to bring that temporary under this size (or
+#: under half a byte a point): small fields are done in one band, which is quicker.
+_BAND_BYTES = 64 * 2**20
 
 
 @njit(nogil=True, cache=True)
-def _planes_xy(void, mask, z0, z1, dy, dx, sq):  # pragma: no cover - compiled
+def _planes_xy(void, mask, z0, z1, xa, xb, dy, dx, sq):  # pragma: no cover - compiled
+    # Squared in-plane distances of columns xa..xb of planes z0..z1 into sq[z, y, x - xa].
     _, ny, nx = void.shape
+    zs = mask_plane_step(mask)
+    w = xb - xa
+    row = np.empty(w, np.float32)
     fb = np.empty((_BLOCK, ny), np.float64)
     ob = np.empty((_BLOCK, ny), np.float64)
     v = np.empty(ny, np.int64)
     zb = np.empty(ny + 1, np.float64)
+    g = np.empty(ny, np.float64)
+    xv = np.empty(ny, np.float64)
     for z in range(z0, z1):
-        # along x: distance (in points) to the nearest void of the row, two sweeps
+        zm = z * zs
+        # along x: distance (in points) to the nearest void of the row, two sweeps,
+        # each started from the nearest void outside the band
         for y in range(ny):
-            row = sq[z, y]
             last = -1
-            for x in range(nx):
-                if void[z, y, x] and mask[z, y, x]:
+            for x in range(xa - 1, -1, -1):
+                if void[z, y, x] and mask[zm, y, x]:
                     last = x
-                row[x] = np.inf if last < 0 else (x - last)
+                    break
+            for x in range(xa, xb):
+                if void[z, y, x] and mask[zm, y, x]:
+                    last = x
+                row[x - xa] = np.inf if last < 0 else (x - last)
             last = -1
-            for x in range(nx - 1, -1, -1):
-                if void[z, y, x] and mask[z, y, x]:
+            for x in range(xb, nx):
+                if void[z, y, x] and mask[zm, y, x]:
                     last = x
-                if last >= 0 and last - x < row[x]:
-                    row[x] = last - x
-            for x in range(nx):
-                if row[x] != np.inf:
-                    row[x] = (row[x] * dx) ** 2
-        # along y: lower envelope per column, columns gathered in blocks
-        for x0 in range(0, nx, _BLOCK):
-            w = min(_BLOCK, nx - x0)
-            for y in range(ny):
-                for k in range(w):
-                    fb[k, y] = sq[z, y, x0 + k]
+                    break
+            for x in range(xb - 1, xa - 1, -1):
+                if void[z, y, x] and mask[zm, y, x]:
+                    last = x
+                if last >= 0 and last - x < row[x - xa]:
+                    row[x - xa] = last - x
+            out = sq[z, y]
             for k in range(w):
-                _envelope(fb[k], ny, dy, v, zb, ob[k])
+                out[k] = row[k]
+                if row[k] != np.inf:
+                    out[k] = (row[k] * dx) ** 2
+        # along y: lower envelope per column, columns gathered in blocks
+        for x0 in range(0, w, _BLOCK):
+            bw = min(_BLOCK, w - x0)
             for y in range(ny):
-                for k in range(w):
+                for k in range(bw):
+                    fb[k, y] = sq[z, y, x0 + k]
+            for k in range(bw):
+                _envelope(fb[k], ny, dy, v, zb, g, xv, ob[k])
+            for y in range(ny):
+                for k in range(bw):
                     sq[z, y, x0 + k] = ob[k, y]
 
 
 @njit(nogil=True, cache=True)
-def _columns_z(sq, void, mask, y0, y1, dz, inv_bw, hist, acc):  # pragma: no cover - compiled
-    nz, _, nx = sq.shape
+def _columns_z(sq, void, mask, xa, xb, y0, y1, dz, inv_bw, hist, acc, row_sum):  # pragma: no cover
+    # Along z for columns xa..xb (sq[z, y, x - xa]) of rows y0..y1: statistics only.
+    nz = sq.shape[0]
+    zs = mask_plane_step(mask)
+    w = xb - xa
     fb = np.empty((_BLOCK, nz), np.float64)
     ob = np.empty((_BLOCK, nz), np.float64)
     v = np.empty(nz, np.int64)
     zb = np.empty(nz + 1, np.float64)
+    g = np.empty(nz, np.float64)
+    xv = np.empty(nz, np.float64)
     nb = hist.shape[0]
-    total = 0.0
     top = 0.0
     n = 0
     for y in range(y0, y1):
-        for x0 in range(0, nx, _BLOCK):
-            w = min(_BLOCK, nx - x0)
+        total = 0.0
+        for x0 in range(0, w, _BLOCK):
+            bw = min(_BLOCK, w - x0)
             for z in range(nz):
-                for k in range(w):
+                for k in range(bw):
                     fb[k, z] = sq[z, y, x0 + k]
-            for k in range(w):
-                _envelope(fb[k], nz, dz, v, zb, ob[k])
+            for k in range(bw):
+                _envelope(fb[k], nz, dz, v, zb, g, xv, ob[k])
             for z in range(nz):
-                for k in range(w):
-                    x = x0 + k
+                for k in range(bw):
+                    x = xa + x0 + k
                     d2 = ob[k, z]
-                    if mask[z, y, x] == 0 or void[z, y, x] or d2 == np.inf:
+                    if mask[z * zs, y, x] == 0 or void[z, y, x] or d2 == np.inf:
                         continue  # not matter, or no void anywhere to measure to
                     d = np.sqrt(d2)
                     total += d
@@ -146,9 +183,18 @@ def _columns_z(sq, void, mask, y0, y1, dz, inv_bw, hist, acc):  # pragma: no cov
                     if b >= nb:
                         b = nb - 1
                     hist[b] += 1
-    acc[0] = total
-    acc[1] = top
-    acc[2] = n
+        row_sum[y] = total
+    acc[0] = top
+    acc[1] = n
+
+
+def _bands(nz: int, ny: int, nx: int) -> list[tuple[int, int]]:
+    """Column bands along x, each a multiple of _BLOCK wide (the last may be narrower)."""
+    points = nz * ny * nx
+    wanted = -(-4 * points // max(_BAND_BYTES, points // 2))
+    blocks = -(-nx // _BLOCK)
+    per = -(-blocks // max(1, min(_X_BANDS, wanted))) * _BLOCK
+    return [(a, min(a + per, nx)) for a in range(0, nx, per)]
 
 
 class MatterDistance(NamedTuple):
@@ -215,22 +261,34 @@ def matter_distance(
     if v.size == 0:
         return empty
     dz, dy, dx = sp
-    sq = np.empty((nz, ny, nx), np.float32)
-    over_slabs(lambda z0, z1: _planes_xy(v, m, z0, z1, dy, dx, sq), nz, threads)
     diag = float(np.sqrt(sum((k * s) ** 2 for k, s in zip(v.shape, sp, strict=True))))
     nb = int(diag / bin_width) + 2
+    bands = _bands(nz, ny, nx)
+    buf = np.empty(nz * ny * (bands[0][1] - bands[0][0]), np.float32)
+    counts = np.zeros(nb, np.int64)
+    row_sums = np.zeros((len(bands), ny))
+    top, n = 0.0, 0
+    for i, (xa, xb) in enumerate(bands):
+        band = buf[: nz * ny * (xb - xa)].reshape(nz, ny, xb - xa)  # contiguous
 
-    def run(y0: int, y1: int) -> tuple[np.ndarray, np.ndarray]:
-        hist = np.zeros(nb, np.int64)
-        acc = np.zeros(3)
-        _columns_z(sq, v, m, y0, y1, dz, 1.0 / bin_width, hist, acc)
-        return hist, acc
+        def xy(z0: int, z1: int, xa: int = xa, xb: int = xb, band: np.ndarray = band) -> None:
+            _planes_xy(v, m, z0, z1, xa, xb, dy, dx, band)
 
-    parts = over_slabs(run, ny, threads)
-    counts = np.sum([p[0] for p in parts], axis=0)
-    total = sum(p[1][0] for p in parts)
-    top = max(p[1][1] for p in parts)
-    n = sum(p[1][2] for p in parts)
+        def run(
+            y0: int, y1: int, xa: int = xa, xb: int = xb, band: np.ndarray = band, i: int = i
+        ) -> tuple[np.ndarray, np.ndarray]:
+            hist = np.zeros(nb, np.int64)
+            acc = np.zeros(2)
+            _columns_z(band, v, m, xa, xb, y0, y1, dz, 1.0 / bin_width, hist, acc, row_sums[i])
+            return hist, acc
+
+        over_slabs(xy, nz, threads)
+        for hist, acc in over_slabs(run, ny, threads):
+            counts += hist
+            top = max(top, float(acc[0]))
+            n += int(acc[1])
+    # Row sums added in a fixed (pairwise) order: the mean does not depend on threads.
+    total = float(row_sums.sum())
     if n == 0 or not np.isfinite(top):  # no matter point, or no void to measure to
         return empty
     last = int(np.flatnonzero(counts)[-1]) + 1
