@@ -5,6 +5,9 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+T = TypeVar("T")
 
 
 def default_threads() -> int:
@@ -31,16 +34,25 @@ def slabs(n: int, parts: int) -> list[tuple[int, int]]:
     return [(edges[i], edges[i + 1]) for i in range(parts) if edges[i + 1] > edges[i]]
 
 
+def map_slabs(
+    func: Callable[[int, int], T], n: int, threads: int, parts: int | None = None
+) -> list[T]:
+    """``[func(lo, hi) for each slab]`` of range(n), computed on ``threads`` threads.
+
+    The slabs are ``slabs(n, parts)`` (default: one per thread) and the results come
+    back in slab order, so a caller that combines them in order gets the same answer
+    for any thread count whenever ``parts`` does not depend on it.
+    """
+    pieces = slabs(n, threads if parts is None else parts)
+    if threads == 1 or len(pieces) == 1:
+        return [func(lo, hi) for lo, hi in pieces]
+    with ThreadPoolExecutor(max_workers=min(threads, len(pieces))) as pool:
+        return list(pool.map(lambda piece: func(*piece), pieces))
+
+
 def run_slabs(func: Callable[[int, int], None], n: int, threads: int, per_thread: int = 4) -> None:
     """Call ``func(lo, hi)`` over slabs of range(n) on ``threads`` threads.
 
     More slabs than threads (``per_thread`` each) balance uneven work.
     """
-    pieces = slabs(n, threads * per_thread if threads > 1 else 1)
-    if threads == 1 or len(pieces) == 1:
-        for lo, hi in pieces:
-            func(lo, hi)
-        return
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        for fut in [pool.submit(func, lo, hi) for lo, hi in pieces]:
-            fut.result()
+    map_slabs(func, n, threads, threads * per_thread if threads > 1 else 1)

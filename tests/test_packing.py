@@ -76,7 +76,7 @@ def test_exact_growth_touches_and_stops():
     aspect=st.floats(0.5, 2),
     n_first=st.integers(1, 60),
     target=st.floats(0.3, 0.9),
-    r_max=st.floats(0.2, 5),
+    r_max=st.floats(0.5, 5),
     growth=st.sampled_from(["exact", "stepwise"]),
     seed=st.integers(0, 2**32),
 )

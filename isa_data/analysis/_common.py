@@ -12,14 +12,14 @@ threads, each running one kernel call on a contiguous slab of z planes (never nu
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
-from itertools import pairwise
 from typing import TypeVar
 
 import numpy as np
 from numba import njit
+
+from .._threads import map_slabs
+from .._threads import resolve_threads as n_threads
 
 T = TypeVar("T")
 
@@ -73,32 +73,9 @@ def mask_plane_step(mask):  # pragma: no cover - compiled
     return 0 if mask.shape[0] == 1 else 1
 
 
-def n_threads(threads: int | None) -> int:
-    """Number of worker threads: ``threads`` if given, else the usable CPU count."""
-    if threads is None:
-        try:
-            return max(1, len(os.sched_getaffinity(0)))
-        except AttributeError:  # pragma: no cover - not Linux
-            return max(1, os.cpu_count() or 1)
-    if threads < 1:
-        raise ValueError(f"threads = {threads} must be at least 1.")
-    return int(threads)
-
-
-def slabs(nz: int, threads: int) -> list[tuple[int, int]]:
-    """Split z planes 0..nz into at most ``threads`` contiguous, near-equal slabs."""
-    k = max(1, min(threads, nz))
-    edges = np.linspace(0, nz, k + 1).round().astype(int)
-    return [(int(a), int(b)) for a, b in pairwise(edges) if b > a]
-
-
 def over_slabs(fn: Callable[[int, int], T], nz: int, threads: int | None) -> list[T]:
-    """Run ``fn(z0, z1)`` on every slab, in threads when more than one; results in order."""
-    parts = slabs(nz, n_threads(threads))
-    if len(parts) == 1:
-        return [fn(*parts[0])]
-    with ThreadPoolExecutor(max_workers=len(parts)) as pool:
-        return list(pool.map(lambda p: fn(*p), parts))
+    """Run ``fn(z0, z1)`` on one slab per thread; results in slab order."""
+    return map_slabs(fn, nz, n_threads(threads))
 
 
 @njit(nogil=True, cache=True)
