@@ -61,6 +61,17 @@ def label_voids(void: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
     return labels, int(n)
 
 
+@njit(nogil=True, cache=True, inline="always")
+def _count_point(count, lo, hi, lab, z, y, x):  # pragma: no cover - compiled
+    """Add point (z, y, x) to label ``lab``'s size and bounding box."""
+    count[lab] += 1
+    for axis, c in enumerate((z, y, x)):
+        if c < lo[lab, axis]:
+            lo[lab, axis] = c
+        if c > hi[lab, axis]:
+            hi[lab, axis] = c
+
+
 @njit(nogil=True, cache=True)
 def _void_slab(labels, mask, z0, z1, perc, count, lo, hi, side, perc_z, mask_z):  # pragma: no cover
     _, ny, nx = labels.shape
@@ -75,19 +86,7 @@ def _void_slab(labels, mask, z0, z1, perc, count, lo, hi, side, perc_z, mask_z):
                 lab = labels[z, y, x]
                 if lab == 0:
                     continue
-                count[lab] += 1
-                if z < lo[lab, 0]:
-                    lo[lab, 0] = z
-                if z > hi[lab, 0]:
-                    hi[lab, 0] = z
-                if y < lo[lab, 1]:
-                    lo[lab, 1] = y
-                if y > hi[lab, 1]:
-                    hi[lab, 1] = y
-                if x < lo[lab, 2]:
-                    lo[lab, 2] = x
-                if x > hi[lab, 2]:
-                    hi[lab, 2] = x
+                _count_point(count, lo, hi, lab, z, y, x)
                 if perc[lab]:
                     pz += 1
                 if side[lab] == 0:
@@ -282,19 +281,7 @@ def _piece_slab(labels, mask, z0, count, lo, hi, side, mask_z, bidx, bcount):  #
                 lab = labels[zl, y, x]
                 if lab == 0:
                     continue
-                count[lab] += 1
-                if z < lo[lab, 0]:
-                    lo[lab, 0] = z
-                if z > hi[lab, 0]:
-                    hi[lab, 0] = z
-                if y < lo[lab, 1]:
-                    lo[lab, 1] = y
-                if y > hi[lab, 1]:
-                    hi[lab, 1] = y
-                if x < lo[lab, 2]:
-                    lo[lab, 2] = x
-                if x > hi[lab, 2]:
-                    hi[lab, 2] = x
+                _count_point(count, lo, hi, lab, z, y, x)
                 b = bidx[lab]
                 if b >= 0:
                     bcount[b, zl] += 1

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import xarray as xr
 
+from ._files import file_format
 from .image import write_vti
 from .select import PHASES, coarsen, crop, keep_voids, parse_keep
 from .surface import SURFACE_FORMATS, surface_mesh, write_surface
@@ -77,9 +78,7 @@ def export_mesh(
         The path written.
     """
     path = Path(path)
-    fmt = (format or path.suffix.lstrip(".")).lower()
-    if fmt not in FORMATS:
-        raise ValueError(f"format {fmt!r} is not known; choose one of {', '.join(FORMATS)}.")
+    fmt = file_format(path, format, FORMATS, "format")
     if format is not None and path.suffix and path.suffix.lstrip(".").lower() != fmt:
         raise ValueError(
             f"output {path.name!r} does not end in .{fmt}; name it *.{fmt} or drop --format."

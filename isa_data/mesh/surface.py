@@ -49,6 +49,7 @@ from skimage.measure import marching_cubes
 from ..io import atomic_path
 from ..schema import spacing
 from . import _kernels as _k
+from ._files import file_format
 from .select import phase_field
 
 __all__ = [
@@ -477,11 +478,7 @@ def write_surface(
         The path written.
     """
     path = Path(path)
-    fmt = (format or path.suffix.lstrip(".")).lower()
-    if fmt not in _WRITERS:
-        raise ValueError(
-            f"surface format {fmt!r} is not known; choose one of {', '.join(SURFACE_FORMATS)}."
-        )
+    fmt = file_format(path, format, SURFACE_FORMATS, "surface format")
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         _WRITERS[fmt](mesh, fh)
     return path

@@ -21,6 +21,7 @@ import xarray as xr
 from ..io import atomic_path
 from ..schema import spacing
 from . import _vtkxml
+from ._files import file_format
 from .select import phase_field, void_labels
 
 __all__ = ["PHASE_CODES", "VOLUME_FORMATS", "voxel_mesh", "write_volume"]
@@ -195,11 +196,7 @@ def write_volume(
         The path written.
     """
     path = Path(path)
-    fmt = (format or path.suffix.lstrip(".")).lower()
-    if fmt not in VOLUME_FORMATS:
-        raise ValueError(
-            f"volume format {fmt!r} is not known; choose one of {', '.join(VOLUME_FORMATS)}."
-        )
+    fmt = file_format(path, format, VOLUME_FORMATS, "volume format")
     if engine not in ("isa_data", "meshio"):
         raise ValueError(f"engine = {engine!r} is not known; choose 'isa_data' or 'meshio'.")
     with atomic_path(path) as tmp:
