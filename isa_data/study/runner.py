@@ -60,6 +60,9 @@ __all__ = [
 MemberFn = Callable[[ISAParams, np.random.SeedSequence, int | None], xr.Dataset]
 
 _LOCAL_SCHEDULERS = ("threads", "processes", "synchronous")
+#: zlib level of member files: level 4 spent about 0.9 s a member on the default grid
+#: (a third of the member's compute) for files only about 25 % smaller than level 1.
+MEMBER_COMPLEVEL = 1
 
 
 # ---------------------------------------------------------------------- the member pipeline
@@ -149,7 +152,7 @@ def run_member_task(task: MemberTask) -> MemberResult:
         ds = _trim(ds, keep_particles=task.keep_particles, keep_voxels=task.keep_voxels)
         ds.attrs.update(task.attrs)
         ds.attrs.update(seed_attrs(seed))
-        save(ds, task.path)
+        save(ds, task.path, complevel=MEMBER_COMPLEVEL)
     except Exception as exc:  # one member's failure must not stop the others
         message = f"{type(exc).__name__}: {exc}"
         record = {
