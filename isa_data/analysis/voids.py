@@ -72,6 +72,22 @@ def _count_point(count, lo, hi, lab, z, y, x):  # pragma: no cover - compiled
             hi[lab, axis] = c
 
 
+@njit(nogil=True, cache=True, inline="always")
+def _on_side(mask, zm, y, x):  # pragma: no cover - compiled
+    """Whether (y, x) lies on the field's edge or next to a point outside the mask."""
+    _, ny, nx = mask.shape
+    return (
+        y == 0
+        or y == ny - 1
+        or x == 0
+        or x == nx - 1
+        or mask[zm, y - 1, x] == 0
+        or mask[zm, y + 1, x] == 0
+        or mask[zm, y, x - 1] == 0
+        or mask[zm, y, x + 1] == 0
+    )
+
+
 @njit(nogil=True, cache=True)
 def _void_slab(labels, mask, z0, z1, perc, count, lo, hi, side, perc_z, mask_z):  # pragma: no cover
     _, ny, nx = labels.shape
@@ -89,18 +105,8 @@ def _void_slab(labels, mask, z0, z1, perc, count, lo, hi, side, perc_z, mask_z):
                 _count_point(count, lo, hi, lab, z, y, x)
                 if perc[lab]:
                     pz += 1
-                if side[lab] == 0:
-                    if (
-                        y == 0
-                        or y == ny - 1
-                        or x == 0
-                        or x == nx - 1
-                        or mask[zm, y - 1, x] == 0
-                        or mask[zm, y + 1, x] == 0
-                        or mask[zm, y, x - 1] == 0
-                        or mask[zm, y, x + 1] == 0
-                    ):
-                        side[lab] = 1
+                if side[lab] == 0 and _on_side(mask, zm, y, x):
+                    side[lab] = 1
         perc_z[z] = pz
         mask_z[z] = mz
 
@@ -285,18 +291,8 @@ def _piece_slab(labels, mask, z0, count, lo, hi, side, mask_z, bidx, bcount):  #
                 b = bidx[lab]
                 if b >= 0:
                     bcount[b, zl] += 1
-                if side[lab] == 0:
-                    if (
-                        y == 0
-                        or y == ny - 1
-                        or x == 0
-                        or x == nx - 1
-                        or mask[zm, y - 1, x] == 0
-                        or mask[zm, y + 1, x] == 0
-                        or mask[zm, y, x - 1] == 0
-                        or mask[zm, y, x + 1] == 0
-                    ):
-                        side[lab] = 1
+                if side[lab] == 0 and _on_side(mask, zm, y, x):
+                    side[lab] = 1
         mask_z[z] = mz
 
 
