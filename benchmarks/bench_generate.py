@@ -7,10 +7,12 @@ Prints
   (b) a whole default sample (disc D = 100 mm, height 60 mm, mu 0.8, target 0.3, eps 0.4 mm):
       packing, sampling, total, voxels per second, peak RSS; sampling against a NumPy
       bounding-box rasteriser;
-  (c) the same sample at eps = 0.1 mm (about 6 x 10^8 voxels): time and peak RSS.
+  (c) the same sample at eps = 0.1 mm (about 6 x 10^8 voxels): time and peak RSS;
+  (d) one default plane (disc D = 100 mm) at target PVR 0.3, 0.2 and 0.12 with the
+      adaptive two-grid index against one fixed grid (the index before it), same run.
 Each part runs in its own process so that peak RSS belongs to that part alone.
 
-    python benchmarks/bench_generate.py [--parts abc] [--baseline-budget 120]
+    python benchmarks/bench_generate.py [--parts abcd] [--baseline-budget 120]
 """
 
 from __future__ import annotations
@@ -121,6 +123,27 @@ def part_c() -> dict:
             "air_voids": float(ds.air_voids), "peak_rss_mb": peak_rss_mb()}
 
 
+def part_d() -> dict:
+    from isa_data import ISAParams, packing
+
+    adaptive = (packing._LARGE_RADIUS, packing._REGRID)
+    single = (float("inf"), 0.0)  # every circle in one grid that never changes
+    out = {}
+    for pvr, repeat in ((0.3, 7), (0.2, 5), (0.12, 3)):
+        p = ISAParams(target_pvr=pvr)
+        row = {}
+        for name, (radius, regrid) in (("adaptive", adaptive), ("single", single)):
+            packing._LARGE_RADIUS, packing._REGRID = radius, regrid
+            packing.pack_plane_arrays(p, np.random.default_rng(0))
+            seeds = iter(range(1, 100))
+            row[name] = best_of(lambda s=seeds, p=p: packing.pack_plane_arrays(
+                p, np.random.default_rng(next(s))), repeat)[1]
+        n = packing.pack_plane_arrays(p, np.random.default_rng(1)).r.size
+        out[str(pvr)] = {**row, "circles": n}
+    packing._LARGE_RADIUS, packing._REGRID = adaptive
+    return out
+
+
 def run_part(name: str, budget: float) -> dict:
     cmd = [sys.executable, __file__, "--child", name, "--baseline-budget", str(budget)]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
@@ -131,13 +154,14 @@ def run_part(name: str, budget: float) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--parts", default="abc")
+    ap.add_argument("--parts", default="abcd")
     ap.add_argument("--baseline-budget", type=float, default=300.0,
                     help="seconds the NumPy port of the packing may run (default 300)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        fn = {"a": lambda: part_a(args.baseline_budget), "b": part_b, "c": part_c}[args.child]
+        fn = {"a": lambda: part_a(args.baseline_budget), "b": part_b, "c": part_c,
+              "d": part_d}[args.child]
         print(json.dumps(fn()))
         return
     print(f"isa-data generator benchmark on {os.cpu_count()} CPUs")
@@ -167,6 +191,13 @@ def main() -> None:
         print(f"(c) same sample at eps 0.1 mm: {c['voxels']:,} voxels in {c['total_s']:.1f} s "
               f"({c['voxels_per_s'] / 1e6:.0f} M voxels/s), peak RSS {c['peak_rss_mb']:.0f} MB"
               f"   target {TARGETS['c']}")
+    if "d" in args.parts:
+        d = run_part("d", args.baseline_budget)
+        print("(d) one plane, disc D 100 mm, median: adaptive two-grid index vs one fixed grid")
+        for pvr, row in d.items():
+            print(f"    target PVR {pvr:>4}: {row['circles']:6,} circles  adaptive "
+                  f"{row['adaptive'] * 1e3:7.1f} ms  single grid {row['single'] * 1e3:7.1f} ms"
+                  f"  ratio {row['single'] / row['adaptive']:.2f} x")
 
 
 if __name__ == "__main__":

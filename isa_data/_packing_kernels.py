@@ -2,10 +2,15 @@
 
 Geometry: the domain is centred on the origin, bounding box [-hx, hx] x [-hy, hy];
 ``disc`` selects a disc of radius hx, else the rectangle. Particles live in flat
-arrays X, Y, R; a uniform grid of cell size ``cs`` registers each particle by its
-centre (linked lists ``heads``/``nxt``). Queries search square rings of cells
-outwards and stop once no unvisited particle can beat the best value found:
-after ring k, every unvisited centre is farther than k * cs from the query point.
+arrays X, Y, R. Two uniform grids register each particle by its centre (linked
+lists ``heads``/``nxt``, one ``nxt`` for both, since a particle is in exactly one):
+a fine grid for the many small circles and a coarse one for the few large ones.
+Queries search square rings of cells outwards and stop once no unvisited particle
+can beat the best value found: after ring k, every unvisited centre is farther than
+k * cs from the query point, so its gap is at least k * cs - (largest radius in that
+grid). One grid for all would make every query reach out to the largest radius in
+the plane (about 4 mm) through dense small circles; two grids keep the fine search
+within the small circles' reach. A grid is passed as the tuple (heads, cs, gnx, gny).
 """
 
 from __future__ import annotations
@@ -36,7 +41,8 @@ def _cell_of(px, py, hx, hy, cs, gnx, gny):
 
 
 @njit(**_JIT)
-def _grid_insert(heads, nxt, i, px, py, hx, hy, cs, gnx, gny):
+def _grid_insert(grid, nxt, i, px, py, hx, hy):
+    heads, cs, gnx, gny = grid
     ix, iy = _cell_of(px, py, hx, hy, cs, gnx, gny)
     c = iy * gnx + ix
     nxt[i] = heads[c]
@@ -44,13 +50,29 @@ def _grid_insert(heads, nxt, i, px, py, hx, hy, cs, gnx, gny):
 
 
 @njit(**_JIT)
-def _min_gap(px, py, X, Y, R, use_r, heads, nxt, lo, hi, exclude, hx, hy, cs, gnx, gny,
-             rmax, best, stop_below):
-    """min over particles lo <= j < hi, j != exclude of d(p, c_j) - R_j (or d if not use_r).
+def _grid_remove(grid, nxt, i, px, py, hx, hy):
+    heads, cs, gnx, gny = grid
+    ix, iy = _cell_of(px, py, hx, hy, cs, gnx, gny)
+    c = iy * gnx + ix
+    if heads[c] == i:
+        heads[c] = nxt[i]
+        return
+    p = heads[c]
+    while nxt[p] != i:
+        p = nxt[p]
+    nxt[p] = nxt[i]
+
+
+@njit(**_JIT)
+def _grid_min_gap(px, py, X, Y, R, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax, best,
+                  stop_below):
+    """min over the grid's particles lo <= j < hi, j != exclude of d(p, c_j) - R_j (or
+    d if not use_r); ``rmax`` bounds the radii in the grid.
 
     Starts from ``best`` (values above it are not wanted) and returns as soon as the
     minimum drops below ``stop_below`` (an overlap test needs no exact minimum).
     """
+    heads, cs, gnx, gny = grid
     ix, iy = _cell_of(px, py, hx, hy, cs, gnx, gny)
     k = 0
     while True:
@@ -84,8 +106,59 @@ def _min_gap(px, py, X, Y, R, use_r, heads, nxt, lo, hi, exclude, hx, hy, cs, gn
 
 
 @njit(**_JIT)
-def place_seeds(X, Y, R, n, heads, nxt, cand, n_want, r0, margin, hx, hy, cs, gnx, gny,
-                disc, rmax_all):
+def _min_gap(px, py, X, Y, R, small, large, nxt, lo, hi, hx, hy, rmax_small, rmax_large,
+             best, stop_below):
+    """min over particles lo <= j < hi of d(p, c_j) - R_j, both grids (see _grid_min_gap).
+
+    ``rmax_large`` is 0 while the coarse grid is empty. The few large circles cover
+    most of the matter, so they go first: most overlap tests end there.
+    """
+    if rmax_large > 0.0:
+        best = _grid_min_gap(px, py, X, Y, R, True, large, nxt, lo, hi, -1, hx, hy,
+                             rmax_large, best, stop_below)
+        if best < stop_below:
+            return best
+    return _grid_min_gap(px, py, X, Y, R, True, small, nxt, lo, hi, -1, hx, hy, rmax_small,
+                         best, stop_below)
+
+
+@njit(**_JIT)
+def regrid(X, Y, R, n, threshold, small, large, nxt, hx, hy):
+    """Register particles 0 <= i < n anew: those larger than ``threshold`` in the
+    coarse grid, the others in the fine one (both grids' heads must be empty).
+    Returns the largest radius in each grid (0 for an empty grid)."""
+    rmax_small = 0.0
+    rmax_large = 0.0
+    for i in range(n):
+        if R[i] > threshold:
+            _grid_insert(large, nxt, i, X[i], Y[i], hx, hy)
+            rmax_large = max(rmax_large, R[i])
+        else:
+            _grid_insert(small, nxt, i, X[i], Y[i], hx, hy)
+            rmax_small = max(rmax_small, R[i])
+    return rmax_small, rmax_large
+
+
+@njit(**_JIT)
+def promote(X, Y, R, lo, hi, threshold, small, large, nxt, hx, hy):
+    """Move the circles of generation [lo, hi) larger than ``threshold`` from the fine
+    grid to the coarse one (a generation's radii are final once it has grown).
+    Returns the largest radius in each grid among those of [lo, hi)."""
+    rmax_small = 0.0
+    rmax_large = 0.0
+    for i in range(lo, hi):
+        if R[i] > threshold:
+            _grid_remove(small, nxt, i, X[i], Y[i], hx, hy)
+            _grid_insert(large, nxt, i, X[i], Y[i], hx, hy)
+            rmax_large = max(rmax_large, R[i])
+        else:
+            rmax_small = max(rmax_small, R[i])
+    return rmax_small, rmax_large
+
+
+@njit(**_JIT)
+def place_seeds(X, Y, R, n, small, large, nxt, cand, n_want, r0, margin, hx, hy, disc,
+                rmax_small, rmax_large):
     """Accept candidate centres (uniform in [0, 1)^2, mapped to the bounding box) that
     leave room for a circle of radius ``margin`` inside the domain and free of every
     particle; each accepted one becomes a particle of radius r0.
@@ -94,7 +167,7 @@ def place_seeds(X, Y, R, n, heads, nxt, cand, n_want, r0, margin, hx, hy, cs, gn
     """
     placed = 0
     used = 0
-    rmax = max(rmax_all, r0)
+    rmax_small = max(rmax_small, r0)
     for c in range(cand.shape[0]):
         if placed == n_want:
             break
@@ -104,25 +177,27 @@ def place_seeds(X, Y, R, n, heads, nxt, cand, n_want, r0, margin, hx, hy, cs, gn
         if _boundary_gap(px, py, hx, hy, disc) < margin:
             continue
         if n > 0:
-            g = _min_gap(px, py, X, Y, R, True, heads, nxt, 0, n, -1, hx, hy, cs, gnx, gny,
-                         rmax, np.inf, margin)
+            g = _min_gap(px, py, X, Y, R, small, large, nxt, 0, n, hx, hy, rmax_small,
+                         rmax_large, np.inf, margin)
             if g < margin:
                 continue
         X[n] = px
         Y[n] = py
         R[n] = r0
-        _grid_insert(heads, nxt, n, px, py, hx, hy, cs, gnx, gny)
+        _grid_insert(small, nxt, n, px, py, hx, hy)
         n += 1
         placed += 1
     return n, used
 
 
 @njit(**_JIT)
-def _limits(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max, rmax_fixed, slack):
+def _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small, rmax_large,
+            slack):
     """Static limits of a generation and its candidate neighbour lists.
 
     s[i]: largest radius particle lo + i may reach given r_max, the domain edge and
-    every particle of earlier generations (those no longer grow). A particle also
+    every particle of earlier generations (those no longer grow; the generation
+    itself is all in the fine grid, at radius r0). A particle also
     never exceeds the distance to its nearest generation mate, so two mates i, j can
     only ever touch if d_ij < s'_i + s'_j (+ slack) with s' = min(s, nearest mate).
     Returns s, CSR offsets, neighbour indices (absolute) and their distances.
@@ -134,13 +209,14 @@ def _limits(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max, rmax
         i = lo + a
         v = min(r_max, _boundary_gap(X[i], Y[i], hx, hy, disc))
         if lo > 0:
-            v = min(v, _min_gap(X[i], Y[i], X, Y, R, True, heads, nxt, 0, lo, -1, hx, hy, cs,
-                                gnx, gny, rmax_fixed, v, -np.inf))
+            v = min(v, _min_gap(X[i], Y[i], X, Y, R, small, large, nxt, 0, lo, hx, hy,
+                                rmax_small, rmax_large, v, -np.inf))
         s[a] = v
-        nn = _min_gap(X[i], Y[i], X, Y, R, False, heads, nxt, lo, hi, i, hx, hy, cs, gnx, gny,
-                      0.0, v, -np.inf)
+        nn = _grid_min_gap(X[i], Y[i], X, Y, R, False, small, nxt, lo, hi, i, hx, hy, 0.0, v,
+                           -np.inf)
         sp[a] = min(v, nn)
     sp_max = sp.max() if n_g > 0 else 0.0
+    heads, cs, gnx, gny = small
     offsets = np.zeros(n_g + 1, dtype=np.int64)
     cap = 16 * n_g + 16
     nb = np.empty(cap, dtype=np.int64)
@@ -230,7 +306,7 @@ def _next_contact(a, lo, s, offsets, nb, nd, growing, R):
 
 
 @njit(**_JIT)
-def grow_exact(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max, rmax_fixed,
+def grow_exact(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small, rmax_large,
                area, area_stop):
     """Grow generation [lo, hi) in the continuous limit dr -> 0.
 
@@ -242,8 +318,8 @@ def grow_exact(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max, r
     """
     n_g = hi - lo
     r0 = R[lo]
-    s, offsets, nb, nd = _limits(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc,
-                                 r_max, rmax_fixed, 0.0)
+    s, offsets, nb, nd = _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max,
+                                 rmax_small, rmax_large, 0.0)
     growing = np.ones(n_g, dtype=np.bool_)
     e = np.empty(n_g)
     cap = n_g + offsets[n_g] + 1
@@ -283,8 +359,8 @@ def grow_exact(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max, r
 
 
 @njit(**_JIT)
-def grow_stepwise(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max, rmax_fixed,
-                  dr, area, area_stop):
+def grow_stepwise(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small,
+                  rmax_large, dr, area, area_stop):
     """Grow generation [lo, hi) with the paper's sequential sweeps of fixed step dr.
 
     In each sweep the growing particles are visited in order; a particle takes the
@@ -294,8 +370,8 @@ def grow_stepwise(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc, r_max
     Returns (matter area, reached the target).
     """
     n_g = hi - lo
-    s, offsets, nb, nd = _limits(X, Y, R, lo, hi, heads, nxt, hx, hy, cs, gnx, gny, disc,
-                                 r_max, rmax_fixed, dr)
+    s, offsets, nb, nd = _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max,
+                                 rmax_small, rmax_large, dr)
     growing = np.ones(n_g, dtype=np.bool_)
     n_grow = n_g
     while n_grow > 0:

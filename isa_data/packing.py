@@ -54,8 +54,26 @@ def domain_geometry(params: ISAParams) -> tuple[float, float, bool]:
 
 
 def cell_size(params: ISAParams) -> float:
-    """Grid cell of the packing's spatial index: about the spacing of the final circles."""
+    """About the spacing of the first generation's grown circles, mm; the scale of the
+    packing's spatial index."""
     return max(math.sqrt(params.area / (12.0 * params.first_seeds)), 2.0 * (params.r0 + params.dr))
+
+
+#: The spatial index adapts to the circles as generations add them: the fine grid's
+#: cells hold about _OCCUPANCY small circles, circles larger than _LARGE_RADIUS fine
+#: cells live in a coarse grid of _LARGE_CELL x cell_size, and the fine grid is
+#: rebuilt when its ideal cell has shrunk below _REGRID x its current cell. Measured
+#: with benchmarks/bench_generate.py from target PVR 0.45 down to 0.1.
+_OCCUPANCY = 1.0
+_LARGE_RADIUS = 1.0
+_LARGE_CELL = 4.0
+_REGRID = 0.7
+
+
+def _grid(hx: float, hy: float, cs: float) -> tuple[np.ndarray, float, int, int]:
+    gnx = max(1, math.ceil(2.0 * hx / cs))
+    gny = max(1, math.ceil(2.0 * hy / cs))
+    return np.full(gnx * gny, -1, dtype=np.int64), cs, gnx, gny
 
 
 class PlaneState:
@@ -63,20 +81,53 @@ class PlaneState:
 
     A thin owner of the arrays the numba kernels work on: it grows them as seeds
     arrive, places seeds and grows a generation. Circles are appended in order, so a
-    generation is the index range [lo, n).
+    generation is the index range [lo, n). New seeds go into a fine grid; after its
+    generation has grown, a circle larger than ``threshold`` moves to a coarse grid,
+    and the fine grid gets finer as the plane fills (see
+    :mod:`isa_data._packing_kernels`). The index decides speed only, never a result.
     """
 
     def __init__(self, params: ISAParams, capacity: int = 1024) -> None:
         self.params = params
         self.hx, self.hy, self.disc = domain_geometry(params)
-        self.cs = cell_size(params)
-        self.gnx = max(1, math.ceil(2.0 * self.hx / self.cs))
-        self.gny = max(1, math.ceil(2.0 * self.hy / self.cs))
-        self.heads = np.full(self.gnx * self.gny, -1, dtype=np.int64)
+        self.base = cell_size(params)
+        self.min_cell = 2.0 * (params.r0 + params.dr)
+        self.large = _grid(self.hx, self.hy, _LARGE_CELL * self.base)
+        self._set_small_cell(self.base)
         self.x, self.y, self.r = (np.empty(capacity) for _ in range(3))
         self.nxt = np.empty(capacity, dtype=np.int64)
         self.n = 0
-        self.r_max = 0.0  # largest radius of every finished generation
+        self.n_large = 0
+        self.rmax_small = 0.0  # largest radius in the fine grid's finished generations
+        self.rmax_large = 0.0  # largest radius in the coarse grid (0: empty)
+
+    def _set_small_cell(self, cs: float) -> None:
+        self.small = _grid(self.hx, self.hy, cs)
+        self.threshold = max(_LARGE_RADIUS * cs, self.params.r0 + self.params.dr)
+
+    def _adapt_index(self, lo: int) -> None:
+        """File the grown generation [lo, n): promote its large circles, or rebuild
+        both grids when the small circles have become dense."""
+        n_small = self.n - self.n_large  # before this generation's promotions
+        ideal = max(math.sqrt(_OCCUPANCY * self.params.area / max(n_small, 1)), self.min_cell)
+        if ideal < _REGRID * self.small[1]:
+            self._set_small_cell(ideal)
+            self.large[0].fill(-1)
+            self.rmax_small, self.rmax_large = _k.regrid(
+                self.x, self.y, self.r, self.n, self.threshold, self.small, self.large,
+                self.nxt, self.hx, self.hy)
+            self.n_large = int(np.count_nonzero(self.r[:self.n] > self.threshold))
+            return
+        rs, rl = _k.promote(self.x, self.y, self.r, lo, self.n, self.threshold, self.small,
+                            self.large, self.nxt, self.hx, self.hy)
+        self.rmax_small = max(self.rmax_small, rs)
+        self.rmax_large = max(self.rmax_large, rl)
+        self.n_large += int(np.count_nonzero(self.r[lo:self.n] > self.threshold))
+
+    @property
+    def r_max(self) -> float:
+        """Largest radius of every finished generation, mm."""
+        return max(self.rmax_small, self.rmax_large)
 
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:
@@ -90,22 +141,20 @@ class PlaneState:
         p = self.params
         self._reserve(want)
         self.n, used = _k.place_seeds(
-            self.x, self.y, self.r, self.n, self.heads, self.nxt, cand, want, p.r0,
-            p.r0 + p.dr, self.hx, self.hy, self.cs, self.gnx, self.gny, self.disc, self.r_max)
+            self.x, self.y, self.r, self.n, self.small, self.large, self.nxt, cand, want, p.r0,
+            p.r0 + p.dr, self.hx, self.hy, self.disc, self.rmax_small, self.rmax_large)
         return used
 
     def grow(self, lo: int, area: float, area_stop: float) -> tuple[float, bool]:
         """Grow the generation [lo, n) by the parameters' rule; (matter area, reached)."""
         p = self.params
-        grid = (self.heads, self.nxt, self.hx, self.hy, self.cs, self.gnx, self.gny, self.disc)
+        common = (self.x, self.y, self.r, lo, self.n, self.small, self.large, self.nxt,
+                  self.hx, self.hy, self.disc, p.r_max, self.rmax_small, self.rmax_large)
         if p.growth == "exact":
-            area, reached = _k.grow_exact(self.x, self.y, self.r, lo, self.n, *grid, p.r_max,
-                                          self.r_max, area, area_stop)
+            area, reached = _k.grow_exact(*common, area, area_stop)
         else:
-            area, reached = _k.grow_stepwise(self.x, self.y, self.r, lo, self.n, *grid,
-                                             p.r_max, self.r_max, p.dr, area, area_stop)
-        if self.n > lo:
-            self.r_max = max(self.r_max, float(self.r[lo:self.n].max()))
+            area, reached = _k.grow_stepwise(*common, p.dr, area, area_stop)
+        self._adapt_index(lo)
         return area, reached
 
 

@@ -212,3 +212,35 @@ def test_no_room_stops_with_warning():
         ds = pack_plane(params, seed=0)
     assert ds.attrs["reached_target"] == 0
     assert ds.attrs["pvr"] > 0.01
+
+
+@pytest.mark.parametrize("growth", ["exact", "stepwise"])
+@pytest.mark.parametrize("domain", ["disc", "rectangle"])
+def test_adaptive_index_never_changes_a_plane(monkeypatch, growth, domain):
+    """The two-grid index with regridding is a speed-up only: the same plane, bit for
+    bit, as one fixed grid holding every circle."""
+    from isa_data import packing
+
+    params = ISAParams(domain=domain, diameter=30, width=30, length=20, target_pvr=0.12,
+                       growth=growth)
+    seen = []
+    adapt = packing.PlaneState._adapt_index
+
+    def spy(self, lo):
+        adapt(self, lo)
+        seen.append((self.small[1], self.n_large))
+
+    monkeypatch.setattr(packing.PlaneState, "_adapt_index", spy)
+    fast = pack_plane_arrays(params, np.random.default_rng(5))
+    # the run exercised both regridding and the coarse grid
+    assert min(cs for cs, _ in seen) < 0.5 * packing.cell_size(params)
+    assert max(n for _, n in seen) > 0
+    monkeypatch.setattr(packing, "_LARGE_RADIUS", math.inf)  # nothing leaves the fine grid
+    monkeypatch.setattr(packing, "_REGRID", 0.0)  # which never changes
+    seen.clear()
+    single = pack_plane_arrays(params, np.random.default_rng(5))
+    assert {cs for cs, _ in seen} == {packing.cell_size(params)}
+    assert max(n for _, n in seen) == 0
+    for name in ("x", "y", "r", "generation"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(single, name))
+    assert fast.pvr == single.pvr
