@@ -220,11 +220,8 @@ def member_params(
             map_fn=map_fn,
         )
         if not cal.converged and log is not None:
-            log(
-                "warning: calibration did not reach the tolerance for every level; achieved "
-                + ", ".join(f"{a:.2%} for {r:.2%}" for a, r in zip(cal.achieved, cal.air_voids,
-                                                                  strict=True))
-            )
+            for text in cal.shortfalls():
+                log(f"warning: calibration not within tolerance for {text}")
         calibrations.append(cal)
         for m in group:
             out[m.index] = params.replace(target_pvr=cal.target_for(study.requested_air_voids(m)))
@@ -454,7 +451,10 @@ def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., An
             keys: dict[str, int] = {}
             tasks = []
             for i, a in enumerate(args):
-                key = f"isa-member-{i}-{os.getpid()}"
+                # Independent tasks run in descending key order on dask's local
+                # schedulers: number the keys down so that they run in the order given
+                # (longest first). tests/study/test_runner.py checks that they do.
+                key = f"isa-member-{len(args) - 1 - i:07d}-{os.getpid()}"
                 keys[key] = i
                 tasks.append(dask.delayed(fn, pure=False)(*a, dask_key_name=key))
 
@@ -466,7 +466,10 @@ def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., An
             with _OnFinish():
                 return list(
                     dask.compute(
-                        *tasks, scheduler=scheduler, num_workers=workers, optimize_graph=False
+                        *tasks, scheduler=scheduler, num_workers=workers, optimize_graph=False,
+                        # The process pool would otherwise hand out tasks six at a time:
+                        # a worker idles while another still has five members queued.
+                        chunksize=1,
                     )
                 )
 
@@ -477,7 +480,9 @@ def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., An
     client = address if isinstance(address, Client) else Client(address, set_as_default=False)
 
     def run_dist(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], on_result: Any) -> list:
-        futures = [client.submit(fn, *a, pure=False) for a in args]
+        # Higher priority runs first: keep the order given (longest first).
+        futures = [client.submit(fn, *a, pure=False, priority=len(args) - i)
+                   for i, a in enumerate(args)]
         position = {f.key: i for i, f in enumerate(futures)}
         out: list[Any] = [None] * len(futures)
         for fut in as_completed(futures, loop=client.loop):

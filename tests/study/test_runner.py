@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -12,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from standin import failing_member, standin_member
+from standin import failing_member, recording_member, standin_member
 from study_helpers import TINY_FIXED, assert_same_member, tiny_study_text, write_study
 
 from isa_data.cli import main
@@ -186,3 +187,27 @@ def test_same_samples_across_eps_are_one_stack_on_several_grids(tmp_path: Path) 
     np.testing.assert_array_equal(m["m-0_r01"]["particle_r"], m["m-1_r01"]["particle_r"])
     assert m["m-0_r01"].sizes["x"] != m["m-1_r01"].sizes["x"]  # two grids
     assert not np.array_equal(m["m-0_r00"]["particle_r"][:50], m["m-0_r01"]["particle_r"][:50])
+
+
+@pytest.mark.parametrize("scheduler", ["threads", "distributed"])
+def test_members_run_longest_first(tmp_path: Path, scheduler: str) -> None:
+    """Low target PVR packs more circles: those members start first, so that no worker
+    idles behind a slow member at the end."""
+    log = tmp_path / "started.txt"
+    recording = functools.partial(recording_member, str(log))
+
+    body = (f'[study]\nseed = 3\nrealizations = 3\noutput = "out"\n[fixed]\n{TINY_FIXED}'
+            "[sweep]\ntarget_pvr = [0.6, 0.3, 0.45, 0.5]\n")
+    study = load_study(write_study(tmp_path, body))
+    if scheduler == "threads":
+        report = run_study(study, workers=1, member_fn=recording, progress=False)
+    else:
+        from dask.distributed import LocalCluster
+
+        with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                          dashboard_address=None) as cluster:
+            report = run_study(study, scheduler=cluster.scheduler_address,
+                               member_fn=recording, progress=False)
+    started = [float(v) for v in log.read_text().split()]
+    assert not report.failed and len(started) == 12
+    assert started == sorted(started)
