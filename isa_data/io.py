@@ -26,6 +26,8 @@ __all__ = ["SampleFileError", "atomic_path", "open_sample", "save"]
 
 #: Target size of one compressed chunk before compression, bytes.
 _CHUNK_BYTES = 4 * 2**20
+#: Variables other than voxel fields smaller than this are stored uncompressed.
+_COMPRESS_BYTES = 16 * 2**10
 #: The netCDF-C and HDF5 libraries are not thread-safe: two threads writing files at
 #: once crash the process (seen with dask's threaded scheduler writing study members).
 #: Every write and every eager read in this module holds this process-wide lock.
@@ -81,10 +83,17 @@ def _netcdf_attrs(attrs: Mapping[str, Any], where: str) -> dict[str, Any]:
 def _encoding(ds: xr.Dataset, complevel: int) -> dict[str, dict[str, Any]]:
     enc: dict[str, dict[str, Any]] = {}
     for name, var in ds.variables.items():
-        e: dict[str, Any] = {"zlib": True, "complevel": complevel, "shuffle": True}
+        field = var.ndim == 3 and var.dims[0] == "z"
+        if not field and var.nbytes < _COMPRESS_BYTES:
+            # Profiles, histograms, tables: compressing them saves nothing worth the
+            # chunked layout HDF5 needs for it (about 2 ms a variable, 40 of them).
+            e: dict[str, Any] = {"contiguous": True} if var.ndim else {}
+        else:
+            # Byte-wide fields (void, mask) gain nothing from the shuffle filter.
+            e = {"zlib": True, "complevel": complevel, "shuffle": var.dtype.itemsize > 1}
         if var.dtype.kind in "fc":
             e["_FillValue"] = None
-        if var.ndim >= 1 and var.dims[0] == "z" and var.ndim == 3:
+        if field:
             nz, ny, nx = var.shape
             per_slice = max(ny * nx * var.dtype.itemsize, 1)
             e["chunksizes"] = (int(max(1, min(nz, _CHUNK_BYTES // per_slice))), ny, nx)

@@ -90,3 +90,15 @@ def test_save_refuses_foreign_datasets(sample, tmp_path):
     with pytest.raises(ValueError, match="complevel = 0"):
         save(sample, tmp_path / "x.nc", complevel=0)
     assert not (tmp_path / "x.nc").exists()
+
+
+def test_small_variables_are_stored_plainly(tmp_path, small_params):
+    from isa_data import analyse
+
+    ds = analyse(generate(small_params, seed=3))
+    path = save(ds, tmp_path / "a.nc")
+    with netCDF4.Dataset(path) as nc:
+        profile = nc.variables["air_voids_profile"]
+        assert profile.chunking() == "contiguous" and not profile.filters()["zlib"]
+        assert nc.variables["void"].filters()["zlib"]  # voxel fields always compressed
+    assert open_sample(path).identical(ds)
