@@ -31,8 +31,10 @@ __all__ = ["Calibration", "calibrate", "calibration_key", "measure_air_voids"]
 
 #: Probed PVRs are rounded to this many decimals: keys of probe streams and of the curve.
 _PVR_DECIMALS = 4
-#: Probed PVRs stay in this range: below about 0.15 a plane needs millions of circles
-#: (minutes per sample), above 0.95 the packing has hardly started.
+#: Probed PVRs stay in this range. Below 0.15 the air voids hardly move any more (one
+#: 100 mm core at mu 0.8, 30 mm high: 10.8 % at 0.15, 10.7 % at 0.12 and at 0.10), because
+#: the circles then added are too small to reach between the planes, while a plane
+#: packs ever more of them; above 0.95 the packing has hardly started.
 _PVR_RANGE = (0.15, 0.95)
 #: First guesses of target_pvr for an air void level, measured on 50 mm cores with
 #: mu = 0.8 (air voids, target_pvr). Only a starting point: the curve is then measured.
@@ -83,6 +85,29 @@ class Calibration:
         raise ValueError(
             f"air_voids = {air_voids} was not calibrated; calibrated levels: {self.air_voids}."
         )
+
+    def shortfalls(self) -> list[str]:
+        """One sentence for each level not within ``tolerance``, saying why."""
+        out = []
+        low, high = min(self.curve_air_voids), max(self.curve_air_voids)
+        for level, pvr, got in zip(self.air_voids, self.target_pvr, self.achieved,
+                                   strict=True):
+            if abs(got - level) <= self.tolerance:
+                continue
+            text = f"air voids {level:.1%}: the closest probe (target_pvr {pvr:.4f}) gave {got:.2%}"
+            if level < low and min(self.curve_pvr) <= _PVR_RANGE[0]:
+                text += (
+                    f"; {level:.1%} is below the lowest air void content these parameters "
+                    f"reach ({low:.2%}: below target_pvr {_PVR_RANGE[0]} only circles too "
+                    "small to reach between the planes are added). A larger mu (more "
+                    "overlap between planes) gives lower air voids."
+                )
+            elif level > high and max(self.curve_pvr) >= _PVR_RANGE[1]:
+                text += f"; {level:.1%} is above the highest these parameters reach ({high:.2%})."
+            else:
+                text += "; more calibration realizations or rounds may close the gap."
+            out.append(text)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -60,6 +60,22 @@ def test_unreachable_level_is_reported_not_converged() -> None:
     cal = calibrate(0.9, TINY, measure=lambda p, s: 0.3 * p.target_pvr, max_rounds=3)
     assert not cal.converged
     assert cal.target_pvr[0] == pytest.approx(0.95)  # the best it could do, at the range end
+    (text,) = cal.shortfalls()
+    assert "above the highest these parameters reach (28.50%)" in text
+
+
+def test_level_below_the_floor_says_why_and_what_to_change() -> None:
+    # The real generator's curve flattens at low PVR (circles too small to reach
+    # between planes): a floor at 10.7 % here.
+    floor = lambda p, s: max(0.107, 0.5 * p.target_pvr - 0.02)  # noqa: E731
+    cal = calibrate([0.09, 0.2], TINY, measure=floor, max_rounds=4)
+    assert not cal.converged
+    assert cal.achieved[0] == pytest.approx(0.107)
+    assert min(cal.curve_pvr) == pytest.approx(0.15)  # it looked down to the range's end
+    (text,) = cal.shortfalls()  # 20 % is reached; only 9 % falls short
+    assert text.startswith("air voids 9.0%")
+    assert "below the lowest air void content these parameters reach (10.70%" in text
+    assert "larger mu" in text
 
 
 def test_monotone_fit_pools_violators() -> None:
