@@ -54,7 +54,8 @@ def main() -> int:
     ap.add_argument("--workers", default="1,2", help="worker counts, e.g. 1,2")
     ap.add_argument("--scheduler", default="threads", help="threads (default) or processes")
     ap.add_argument("--cache", type=Path, default=None,
-                    help="calibration.json to start from (default: the study's own, if any)")
+                    help="calibration.json to start from (default: the study's own, if any);"
+                         " written there after calibrating if it does not exist yet")
     ap.add_argument("--skip-loop", action="store_true", help="do not time the plain loop")
     args = ap.parse_args()
     warnings.simplefilter("ignore", RuntimeWarning)
@@ -76,6 +77,8 @@ def main() -> int:
         params, _ = member_params(base)
         t_cal = time.perf_counter() - t0
         print(f"calibration (once per parameter set, cached): {t_cal:.1f} s")
+        if args.cache and not args.cache.is_file() and base.calibration_path.is_file():
+            shutil.copy(base.calibration_path, args.cache)
 
         walls: dict[int, float] = {}
         for n in [int(w) for w in args.workers.split(",")]:
@@ -95,6 +98,10 @@ def main() -> int:
             print(f"{n} worker(s) ({args.scheduler}): wall {wall:7.1f} s | "
                   f"generation+analysis {pipeline:7.1f} s summed | "
                   f"efficiency {100 * eff:5.1f} % | outside gen+analysis {100 * overhead:5.1f} %")
+            in_task = sum(r.total_seconds - r.compute_seconds for r in report.results)
+            print(f"    outside gen+analysis: {in_task:.1f} s in the tasks (trimming, writing "
+                  f"member files) + {n * wall - report.compute_seconds - in_task:.1f} "
+                  "worker-seconds elsewhere (start-up, scheduling, idle)")
             per_level: dict[tuple[int, ...], list[float]] = {}
             for r in report.results:
                 per_level.setdefault(r.index[:-1], []).append(r.compute_seconds)
