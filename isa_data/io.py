@@ -2,8 +2,10 @@
 
 What a variable *is* lives in :mod:`isa_data.schema`; this module only decides how it
 is stored: zlib compression, chunks of whole z slabs (so that reading one slice reads
-one chunk row), no fill values on exact data, and atomic replacement of the target
-file so that a killed process never leaves a half-written sample behind.
+one chunk row), no fill values on exact data, a mask that is the same in every slice
+(every virtual sample's, most CT ROIs) stored as one slice and expanded again on
+reading, and atomic replacement of the target file so that a killed process never
+leaves a half-written sample behind.
 """
 
 from __future__ import annotations
@@ -24,10 +26,15 @@ from .schema import SCHEMA_VERSION
 
 __all__ = ["SampleFileError", "atomic_path", "open_sample", "save"]
 
-#: Target size of one compressed chunk before compression, bytes.
-_CHUNK_BYTES = 4 * 2**20
+#: Target size of one chunk before compression, bytes. HDF5 caches 1 MiB of chunks
+#: per variable by default; chunks of 4 MiB wrote a default sample's fields in about
+#: 180 ms, chunks of 256 KiB in about 140 ms (tested with chunks of 4 to 149 slices).
+_CHUNK_BYTES = 256 * 2**10
 #: Variables other than voxel fields smaller than this are stored uncompressed.
 _COMPRESS_BYTES = 16 * 2**10
+#: Attribute marking a mask stored as one (y, x) slice because every z slice is equal.
+_MASK_SLICE = "isa_storage"
+_MASK_SLICE_TEXT = "the same in every z slice: one (y, x) slice stored"
 #: The netCDF-C and HDF5 libraries are not thread-safe: two threads writing files at
 #: once crash the process (seen with dask's threaded scheduler writing study members).
 #: Every write and every eager read in this module holds this process-wide lock.
@@ -132,6 +139,7 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
     out.attrs = _netcdf_attrs(ds.attrs, "the Dataset")
     for name in out.variables:
         out[name].attrs = _netcdf_attrs(ds[name].attrs, f"variable {name!r}")
+    _store_mask_as_slice(out)
     target = Path(path)
     with atomic_path(target) as tmp:
         with NETCDF_LOCK:
@@ -139,6 +147,31 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
                 tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(out, complevel)
             )
     return target
+
+
+def _store_mask_as_slice(ds: xr.Dataset) -> None:
+    """Replace an in-memory (z, y, x) mask equal in every slice by its first slice."""
+    mask = ds.variables.get("mask")
+    if mask is None or mask.dims != ("z", "y", "x") or mask.chunks is not None:
+        return
+    values = mask.values
+    if values.shape[0] < 2 or not (values == values[:1]).all():
+        return
+    ds["mask"] = xr.Variable(("y", "x"), values[0], {**mask.attrs, _MASK_SLICE: _MASK_SLICE_TEXT})
+
+
+def _expand_mask_slice(ds: xr.Dataset) -> xr.Dataset:
+    """Undo :func:`_store_mask_as_slice` on a Dataset just opened."""
+    mask = ds.variables.get("mask")
+    if mask is None or mask.attrs.get(_MASK_SLICE) != _MASK_SLICE_TEXT:
+        return ds
+    attrs = {k: v for k, v in mask.attrs.items() if k != _MASK_SLICE}
+    full = mask.set_dims({"z": ds.sizes["z"], "y": ds.sizes["y"], "x": ds.sizes["x"]})
+    if full.chunks is None:
+        full = full.copy(deep=True)  # writable and contiguous, like the array saved
+    full.attrs = attrs
+    full.encoding = {}
+    return ds.assign(mask=full)
 
 
 def open_sample(
@@ -196,4 +229,4 @@ def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
             ds.close()
             raise SampleFileError(f"{path} is damaged (truncated?): {exc}") from None
         ds.close()
-    return ds
+    return _expand_mask_slice(ds)

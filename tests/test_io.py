@@ -102,3 +102,22 @@ def test_small_variables_are_stored_plainly(tmp_path, small_params):
         assert profile.chunking() == "contiguous" and not profile.filters()["zlib"]
         assert nc.variables["void"].filters()["zlib"]  # voxel fields always compressed
     assert open_sample(path).identical(ds)
+
+
+def test_mask_equal_in_every_slice_is_stored_once(sample, tmp_path):
+    path = save(sample, tmp_path / "s.nc")
+    with netCDF4.Dataset(path) as nc:
+        assert nc.variables["mask"].dimensions == ("y", "x")
+    back = open_sample(path)
+    assert back.identical(sample) and back.mask.dims == ("z", "y", "x")
+    assert back.mask.values.flags.writeable
+    lazy = open_sample(path, chunks={})
+    assert lazy.mask.chunks is not None and bool((lazy.mask == sample.mask).all())
+    lazy.close()
+    # A mask that changes along z (a tilted core's ROI) is stored whole.
+    varying = sample.copy(deep=True)
+    varying["mask"][0, 0, 0] = not bool(varying["mask"][0, 0, 0])
+    path = save(varying, tmp_path / "v.nc")
+    with netCDF4.Dataset(path) as nc:
+        assert nc.variables["mask"].dimensions == ("z", "y", "x")
+    assert open_sample(path).identical(varying)

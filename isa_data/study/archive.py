@@ -82,7 +82,7 @@ def _drop_unshared(ds: xr.Dataset) -> xr.Dataset:
     drop = [
         n
         for n, v in ds.variables.items()
-        if set(v.dims) == {"z", "y", "x"}
+        if set(v.dims) == {"z", "y", "x"} or n in ("void", "mask")
         or str(n).startswith(("particle_", "plane_"))
         or any(d in ("particle", "plane") for d in v.dims)
         or (_VOID_DIM in v.dims and n not in _KEPT_VOID_TABLES and n != _VOID_DIM)
