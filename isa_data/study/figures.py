@@ -2,14 +2,17 @@
 
 Each ``fig_*`` function takes the opened study (:func:`open_study`), its aggregate
 (:func:`aggregate`, computed) and the :class:`Study`, and returns a matplotlib Figure,
-or raises :class:`MissingQuantity` if the members do not hold what it needs.
-:func:`write_figures` writes every figure as PNG and the tables as CSV and Markdown,
-and reports what it could not make and why.
+or raises :class:`MissingQuantity` if the members do not hold what it needs (reported)
+or :class:`NotApplicable` if it does not fit the study's design (a plot against the
+swept parameter needs exactly one; the same-samples table needs
+``same_samples_across``). :func:`write_figures` writes every figure as PNG and the
+tables as CSV and Markdown, and reports what it could not make and why.
 
 Figure numbers follow Chiarelli, Dawson & García (2015): slices with voids black
 (Fig 2), vertical profiles (Fig 4), normalised C_n histograms (Fig 5), radial profiles
 (Fig 6), void channels (Fig 7), Weibull probability plot and CDF (Figs 8, 9),
-specific surface both ways (Figs 11, 12) and matter distance (Fig 13). Every "level"
+specific surface both ways (Figs 11, 12) and matter distance (Fig 13); beyond the
+papers, air voids and anisotropy against the swept parameter. Every "level"
 is one point of the sweep (all realizations of it); bands and error bars are
 +- one standard deviation over realizations.
 """
@@ -36,7 +39,7 @@ from ..io import atomic_path
 from .archive import aggregate, open_member, open_study, resolve_study
 from .definition import AIR_VOIDS, Study, sweep_dim
 
-__all__ = ["MissingQuantity", "levels", "write_figures"]
+__all__ = ["MissingQuantity", "NotApplicable", "levels", "write_figures"]
 
 _MAX_LEVELS_SLICES = 5
 _UNITS = {"eps": "mm", "dz": "mm", "diameter": "mm", "height": "mm", "width": "mm",
@@ -45,6 +48,10 @@ _UNITS = {"eps": "mm", "dz": "mm", "diameter": "mm", "height": "mm", "width": "m
 
 class MissingQuantity(ValueError):
     """The members do not hold a quantity a figure or table needs."""
+
+
+class NotApplicable(ValueError):
+    """A figure or table that does not apply to the study's design (not written)."""
 
 
 @dataclass(frozen=True)
@@ -480,6 +487,52 @@ def fig_calibration(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     return fig
 
 
+def _single_sweep(study: Study) -> tuple[str, str, np.ndarray]:
+    """(swept name, its dimension in the opened study, its values) of a 1-D sweep."""
+    if len(study.sweep) != 1:
+        raise NotApplicable(
+            f"this figure plots against one swept parameter; the study sweeps "
+            f"{len(study.sweep)} ({', '.join(study.sweep) or 'none'})"
+        )
+    (name, values), = study.sweep.items()
+    return name, sweep_dim(name), np.asarray(values, dtype=float)
+
+
+def fig_sweep_anisotropy(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
+    """Air voids and the directional connections delta_x, delta_y, delta_z against the
+    swept parameter (mu: how the stacking overlap moves the anisotropy)."""
+    _need(agg, "air_voids_mean", "delta_mean")
+    name, dim, x = _single_sweep(study)
+    scale = 100.0 if name == AIR_VOIDS else 1.0
+    xlabel = ("requested air voids (%)" if name == AIR_VOIDS
+              else f"{name} ({_UNITS.get(name, 'dimensionless')})")
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    av_m = 100 * agg["air_voids_mean"].values
+    av_s = 100 * np.nan_to_num(agg["air_voids_std"].values)
+    axes[0].errorbar(scale * x, av_m, yerr=av_s, fmt="o-", capsize=3, color="C0",
+                     label="mean ± 1 s.d. over realizations")
+    axes[0].set_xlabel(xlabel)
+    axes[0].set_ylabel("air void content (%)")
+    axes[0].set_title("air voids", fontsize=9)
+    delta, spread = agg["delta_mean"], agg["delta_std"]
+    adim = next(d for d in delta.dims if d != dim)
+    for k, a in enumerate(delta[adim].values):
+        axes[1].errorbar(scale * x + (k - 1) * 0.004 * np.ptp(scale * x),
+                         delta.sel({adim: a}).values,
+                         yerr=np.nan_to_num(spread.sel({adim: a}).values), fmt="o-",
+                         capsize=3, color=f"C{k}", label=f"delta_{a}")
+    axes[1].set_xlabel(xlabel)
+    axes[1].set_ylabel("connections per void point along the axis")
+    axes[1].set_title("directional connections (equal: isotropic)", fontsize=9)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{study.name}: air voids and anisotropy against {name} "
+                 f"({int(agg['air_voids_count'].max())} realizations per point)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 FIGURES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], Figure]] = {
     "fig02_slices": fig_slices,
     "fig04_vertical_profile": fig_vertical_profile,
@@ -492,6 +545,7 @@ FIGURES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], Figure]] = {
     "fig12_surface_per_void_volume": fig_surface_per_void_volume,
     "fig13_matter_distance": fig_matter_distance,
     "calibration": fig_calibration,
+    "sweep_anisotropy": fig_sweep_anisotropy,
 }
 
 
@@ -558,10 +612,39 @@ def table_weibull(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[dict[st
     return rows
 
 
+def table_same_samples(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[dict[str, Any]]:
+    """Air voids of each realization at every point of a ``same_samples_across`` sweep
+    (one stack sampled on several grids, say), with its mean and spread across them:
+    the paper's grid independence (8.75 % mean, 0.52 % s.d. across eps)."""
+    _need(ds, "air_voids")
+    if not study.same_samples_across:
+        raise NotApplicable("the study shares no samples across a swept parameter "
+                              "(same_samples_across is empty)")
+    name, dim, x = _single_sweep(study)
+    av = ds["air_voids"].transpose("realization", dim).values
+    rows = []
+    for r, row_values in enumerate(av):
+        row: dict[str, Any] = {"realization": r}
+        row.update({f"air_voids_{name}_{v:g}": float(a) for v, a in zip(x, row_values,
+                                                                       strict=True)})
+        ok = row_values[np.isfinite(row_values)]
+        row["mean_across"] = float(ok.mean()) if ok.size else float("nan")
+        row["std_across"] = float(ok.std(ddof=1)) if ok.size > 1 else float("nan")
+        rows.append(row)
+    summary: dict[str, Any] = {"realization": "mean"}
+    summary.update({k: float(np.nanmean([r[k] for r in rows])) for k in rows[0]
+                    if k != "realization"})
+    spread = {"realization": "s.d. over realizations"}
+    spread.update({k: float(np.nanstd([r[k] for r in rows], ddof=1)) for k in rows[0]
+                   if k != "realization"})
+    return [*rows, summary, spread]
+
+
 TABLES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], list[dict[str, Any]]]] = {
     "table_cn_mean": table_cn,
     "table_delta": table_delta,
     "table_weibull": table_weibull,
+    "table_same_samples": table_same_samples,
 }
 
 
@@ -608,6 +691,8 @@ def iter_figures(
             yield name, fn(ds, agg, study), None
         except MissingQuantity as exc:
             yield name, None, str(exc)
+        except NotApplicable:
+            continue
 
 
 def _render_core() -> Callable[..., Any] | None:
@@ -673,12 +758,16 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
               "table_delta": "Directional connections delta per level; relative differences "
                              "(x vs y, z vs mean of x and y) in %",
               "table_weibull": "Weibull fit of relative void sizes per level, with the "
-                               "Kolmogorov-Smirnov p-value"}
+                               "Kolmogorov-Smirnov p-value",
+              "table_same_samples": "Air voids of each realization (one stack) at every "
+                                    "swept value, with mean and s.d. across them"}
     for name, fn in TABLES.items():
         try:
             rows = fn(ds, agg, study)
         except MissingQuantity as exc:
             log(f"not written: {name}: {exc}")
+            continue
+        except NotApplicable:
             continue
         written += _write_table(rows, out / name, titles[name])
     return written

@@ -6,6 +6,7 @@ import csv
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
 import pytest
 from standin import standin_member
 from study_helpers import write_study
@@ -84,3 +85,47 @@ def test_cli_figures(study, tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     s, _, _ = study
     assert main(["study", "figures", str(s.source), "-o", str(tmp_path / "f")]) == 0
     assert "fig04_vertical_profile.png" in capsys.readouterr().out
+
+
+def test_sweep_anisotropy_plots_the_aggregates(study) -> None:
+    s, ds, agg = study
+    fig = F.fig_sweep_anisotropy(ds, agg, s)
+    try:
+        av_ax, delta_ax = fig.axes
+        assert av_ax.get_xlabel() == "target_pvr (dimensionless)"
+        line = av_ax.lines[0]
+        np.testing.assert_allclose(line.get_xdata(), [0.2, 0.35, 0.5])
+        np.testing.assert_allclose(line.get_ydata(), 100 * agg["air_voids_mean"].values)
+        (z,) = [c for c in delta_ax.containers if c.get_label() == "delta_z"]
+        np.testing.assert_allclose(z.lines[0].get_ydata(),
+                                   agg["delta_mean"].sel(axis="z").values)
+    finally:
+        plt.close(fig)
+
+
+def test_same_samples_table_spreads_across_the_shared_sweep(tmp_path: Path) -> None:
+    text = ('[study]\nseed = 4\nrealizations = 3\noutput = "o"\nsame_samples_across = ["eps"]\n'
+            "[fixed]\ndiameter = 12.0\nheight = 4.0\ntarget_pvr = 0.4\n"
+            "[sweep]\neps = [0.4, 0.6]\n")
+    path = write_study(tmp_path, text)
+    run_study(path, member_fn=standin_member, progress=False)
+    s = load_study(path)
+    ds = open_study(s).compute()
+    rows = F.table_same_samples(ds, aggregate(ds).compute(), s)
+    assert [r["realization"] for r in rows] == [0, 1, 2, "mean", "s.d. over realizations"]
+    av = ds["air_voids"].transpose("realization", "eps").values
+    for r in range(3):
+        assert rows[r]["air_voids_eps_0.4"] == av[r, 0]
+        assert rows[r]["std_across"] == pytest.approx(np.std(av[r], ddof=1))
+    assert rows[3]["mean_across"] == pytest.approx(av.mean())
+    with pytest.raises(F.NotApplicable, match="same_samples_across is empty"):
+        F.table_same_samples(*study_of(tmp_path / "plain"))
+
+
+def study_of(folder: Path):
+    folder.mkdir()
+    path = write_study(folder, TEXT)
+    run_study(path, member_fn=standin_member, progress=False)
+    s = load_study(path)
+    ds = open_study(s).compute()
+    return ds, aggregate(ds).compute(), s

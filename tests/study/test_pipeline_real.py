@@ -41,5 +41,5 @@ def test_real_study_end_to_end(tmp_path: Path) -> None:
     messages: list[str] = []
     written = {p.stem for p in write_figures(s, tmp_path / "fig", log=messages.append)}
     assert set(FIGURES) <= written, messages
-    assert set(TABLES) <= written, messages
+    assert set(TABLES) - {"table_same_samples"} <= written, messages  # shares no samples
     assert not messages, messages
