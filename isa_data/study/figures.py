@@ -502,11 +502,12 @@ def fig_sweep_anisotropy(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figur
     """Air voids and the directional connections delta_x, delta_y, delta_z against the
     swept parameter (mu: how the stacking overlap moves the anisotropy)."""
     _need(agg, "air_voids_mean", "delta_mean")
+    _need(ds, "delta")
     name, dim, x = _single_sweep(study)
     scale = 100.0 if name == AIR_VOIDS else 1.0
     xlabel = ("requested air voids (%)" if name == AIR_VOIDS
               else f"{name} ({_UNITS.get(name, 'dimensionless')})")
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
     av_m = 100 * agg["air_voids_mean"].values
     av_s = 100 * np.nan_to_num(agg["air_voids_std"].values)
     axes[0].errorbar(scale * x, av_m, yerr=av_s, fmt="o-", capsize=3, color="C0",
@@ -524,6 +525,17 @@ def fig_sweep_anisotropy(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figur
     axes[1].set_xlabel(xlabel)
     axes[1].set_ylabel("connections per void point along the axis")
     axes[1].set_title("directional connections (equal: isotropic)", fontsize=9)
+    # Per member, then over realizations: the spread of the anisotropy itself.
+    member = ds["delta"]
+    xy = 0.5 * (member.sel({adim: "x"}) + member.sel({adim: "y"}))
+    rel = 100 * (member.sel({adim: "z"}) - xy) / xy
+    axes[2].errorbar(scale * x, rel.mean("realization").values,
+                     yerr=np.nan_to_num(rel.std("realization", ddof=1).values), fmt="o-",
+                     capsize=3, color="C2", label="mean ± 1 s.d. over realizations")
+    axes[2].axhline(0, color="0.5", lw=0.8)
+    axes[2].set_xlabel(xlabel)
+    axes[2].set_ylabel("(delta_z - delta_xy) / delta_xy (%)")
+    axes[2].set_title("anisotropy: z against the mean of x and y", fontsize=9)
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)

@@ -91,7 +91,7 @@ def test_sweep_anisotropy_plots_the_aggregates(study) -> None:
     s, ds, agg = study
     fig = F.fig_sweep_anisotropy(ds, agg, s)
     try:
-        av_ax, delta_ax = fig.axes
+        av_ax, delta_ax, rel_ax = fig.axes
         assert av_ax.get_xlabel() == "target_pvr (dimensionless)"
         line = av_ax.lines[0]
         np.testing.assert_allclose(line.get_xdata(), [0.2, 0.35, 0.5])
@@ -99,6 +99,10 @@ def test_sweep_anisotropy_plots_the_aggregates(study) -> None:
         (z,) = [c for c in delta_ax.containers if c.get_label() == "delta_z"]
         np.testing.assert_allclose(z.lines[0].get_ydata(),
                                    agg["delta_mean"].sel(axis="z").values)
+        d = ds["delta"]
+        xy = (d.sel(axis="x") + d.sel(axis="y")) / 2
+        want = (100 * (d.sel(axis="z") - xy) / xy).mean("realization")
+        np.testing.assert_allclose(rel_ax.containers[0].lines[0].get_ydata(), want.values)
     finally:
         plt.close(fig)
 
