@@ -39,6 +39,7 @@ sys.path.insert(0, str(ROOT))
 from isa_data.io import save  # noqa: E402
 from isa_data.study import load_study, run_study  # noqa: E402
 from isa_data.study.runner import (  # noqa: E402
+    MEMBER_COMPLEVEL,
     default_member_fn,
     member_params,
     member_task,
@@ -81,6 +82,7 @@ def main() -> int:
             shutil.copy(base.calibration_path, args.cache)
 
         walls: dict[int, float] = {}
+        overheads: dict[int, float] = {}
         for n in [int(w) for w in args.workers.split(",")]:
             study = dataclasses.replace(base, output=tmp / f"w{n}")
             study.output.mkdir(parents=True)
@@ -94,6 +96,7 @@ def main() -> int:
             walls[n] = wall
             pipeline = report.compute_seconds
             overhead = 1 - (pipeline / n) / wall
+            overheads[n] = overhead
             eff = walls[min(walls)] * min(walls) / (n * wall) if n != min(walls) else 1.0
             print(f"{n} worker(s) ({args.scheduler}): wall {wall:7.1f} s | "
                   f"generation+analysis {pipeline:7.1f} s summed | "
@@ -120,16 +123,23 @@ def main() -> int:
                 task = member_task(base, m, params[m.index])
                 ds = default_member_fn(params[m.index], member_seed(base.seed, m.index), 1)
                 save(ds.drop_vars([v for v in ds.variables if str(v).startswith(
-                    ("particle_", "plane_"))]), out / f"{task.name}.nc")
+                    ("particle_", "plane_"))]), out / f"{task.name}.nc",
+                    complevel=MEMBER_COMPLEVEL)  # as the study writes them
             loop = time.perf_counter() - t0
             print(f"plain loop (generate, analyse, save; no dask): {loop:7.1f} s | "
                   f"1-worker study run / loop = {walls.get(1, float('nan')) / loop:.3f}")
         if 2 in walls:
             full_2 = walls[2] * full.realizations / realizations
+            if 1 in walls:
+                eff = walls[1] / (2 * walls[2])
+                eff_text = f"{100 * eff:.1f} % ({'met' if eff >= 0.8 else 'NOT met'})"
+            else:
+                eff_text = "not measured (run with 1 worker too)"
+            over = overheads[2]
             print(f"targets: 2 workers <= 180 s for the full study: {full_2:.1f} s "
-                  f"({'met' if full_2 <= 180 else 'NOT met'}); efficiency >= 80 %: "
-                  f"{100 * walls[1] / (2 * walls[2]):.1f} % "
-                  f"({'met' if walls[1] / (2 * walls[2]) >= 0.8 else 'NOT met'})")
+                  f"({'met' if full_2 <= 180 else 'NOT met'}); efficiency >= 80 %: {eff_text}; "
+                  f"outside gen+analysis <= 10 %: {100 * over:.1f} % "
+                  f"({'met' if over <= 0.10 else 'NOT met'})")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return 0
