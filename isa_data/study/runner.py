@@ -496,6 +496,13 @@ def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., An
     return run_dist, cleanup
 
 
+def _cost_order(params: ISAParams) -> tuple[float, float, int]:
+    """Sort key, most expensive member first: a lower target PVR packs many more circles
+    per plane; a taller sample or a larger mu stacks more planes (spacing h_max (1 - mu));
+    a larger grid samples more points."""
+    return (params.target_pvr, -params.height / max(1.0 - params.mu, 1e-6), -params.n_voxels)
+
+
 def run_study(
     study: Study | str | Path,
     *,
@@ -558,10 +565,9 @@ def run_study(
             params, calibrations = member_params(
                 study, todo, member_fn=member_fn, map_fn=calib_map, log=log
             )
-            # Longest first (a low target PVR packs many more circles; a larger grid
-            # samples more points), so that no worker idles at the end behind a slow
-            # member. Order does not change any result: members are independent.
-            todo.sort(key=lambda m: (params[m.index].target_pvr, -params[m.index].n_voxels))
+            # Longest first, so that no worker idles at the end behind a slow member.
+            # Order does not change any result: members are independent.
+            todo.sort(key=lambda m: _cost_order(params[m.index]))
             tasks = [member_task(study, m, params[m.index], member_fn=member_fn) for m in todo]
             bar = _Progress(len(tasks), progress)
             results = execute(run_member_task, [(t,) for t in tasks], bar.update) if tasks else []

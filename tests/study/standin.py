@@ -60,8 +60,8 @@ def failing_member(params: ISAParams, seed: np.random.SeedSequence, threads=None
 
 def recording_member(log_path: str, params: ISAParams, seed: np.random.SeedSequence,
                      threads=None):
-    """The stand-in, appending each member's target_pvr to a file as it starts (a file,
+    """The stand-in, appending each member's target_pvr and mu to a file as it starts (a file,
     so that it works wherever the scheduler runs the function)."""
     with open(log_path, "a") as fh:
-        fh.write(f"{params.target_pvr!r}\n")
+        fh.write(f"{params.target_pvr!r} {params.mu!r}\n")
     return standin_member(params, seed, threads)

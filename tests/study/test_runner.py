@@ -196,8 +196,8 @@ def test_members_run_longest_first(tmp_path: Path, scheduler: str) -> None:
     log = tmp_path / "started.txt"
     recording = functools.partial(recording_member, str(log))
 
-    body = (f'[study]\nseed = 3\nrealizations = 3\noutput = "out"\n[fixed]\n{TINY_FIXED}'
-            "[sweep]\ntarget_pvr = [0.6, 0.3, 0.45, 0.5]\n")
+    body = (f'[study]\nseed = 3\nrealizations = 2\noutput = "out"\n[fixed]\n{TINY_FIXED}'
+            "[sweep]\ntarget_pvr = [0.6, 0.3, 0.45]\nmu = [0.5, 0.8]\n")
     study = load_study(write_study(tmp_path, body))
     if scheduler == "threads":
         report = run_study(study, workers=1, member_fn=recording, progress=False)
@@ -208,6 +208,7 @@ def test_members_run_longest_first(tmp_path: Path, scheduler: str) -> None:
                           dashboard_address=None) as cluster:
             report = run_study(study, scheduler=cluster.scheduler_address,
                                member_fn=recording, progress=False)
-    started = [float(v) for v in log.read_text().split()]
+    started = [tuple(float(v) for v in line.split()) for line in log.read_text().splitlines()]
     assert not report.failed and len(started) == 12
-    assert started == sorted(started)
+    # lowest PVR first; at one PVR, the larger mu (more planes) first
+    assert started == sorted(started, key=lambda pm: (pm[0], -pm[1]))
