@@ -413,29 +413,37 @@ def _clean_leftovers(study: Study) -> None:
 
 
 class _Progress:
-    """A one-line progress bar on stderr for members finishing in any order."""
+    """Progress on stderr for members finishing in any order: a bar redrawn in place on
+    a terminal; in a log file (no terminal) one line at every tenth of the run instead
+    of a carriage-return redraw per member."""
 
-    def __init__(self, total: int, enabled: bool, label: str = "members") -> None:
+    def __init__(self, total: int, enabled: bool, label: str = "members",
+                 stream: Any = None) -> None:
         self.total, self.enabled, self.label = total, enabled, label
+        self.stream = stream if stream is not None else sys.stderr
         self.done = self.failed = 0
         self.start = time.perf_counter()
+        isatty = getattr(self.stream, "isatty", None)
+        self.terminal = bool(isatty and isatty())
+        self._next_line = 0
 
     def update(self, result: MemberResult) -> None:
         self.done += 1
         self.failed += not result.ok
         if not self.enabled:
             return
-        width = 30
-        filled = int(width * self.done / max(self.total, 1))
         elapsed = time.perf_counter() - self.start
         fail = f", {self.failed} failed" if self.failed else ""
-        print(
-            f"\r[{'#' * filled}{' ' * (width - filled)}] {self.done}/{self.total} {self.label}"
-            f"{fail} | {elapsed:5.1f} s",
-            end="" if self.done < self.total else "\n",
-            file=sys.stderr,
-            flush=True,
-        )
+        counts = f"{self.done}/{self.total} {self.label}{fail} | {elapsed:5.1f} s"
+        if self.terminal:
+            width = 30
+            filled = int(width * self.done / max(self.total, 1))
+            end = "" if self.done < self.total else "\n"
+            print(f"\r[{'#' * filled}{' ' * (width - filled)}] {counts}", end=end,
+                  file=self.stream, flush=True)
+        elif self.done >= self._next_line or self.done == self.total:
+            print(counts, file=self.stream, flush=True)
+            self._next_line = self.done + max(1, self.total // 10)
 
 
 def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., Any], Any]:

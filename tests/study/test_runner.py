@@ -212,3 +212,29 @@ def test_members_run_longest_first(tmp_path: Path, scheduler: str) -> None:
     assert not report.failed and len(started) == 12
     # lowest PVR first; at one PVR, the larger mu (more planes) first
     assert started == sorted(started, key=lambda pm: (pm[0], -pm[1]))
+
+
+def test_progress_redraws_on_a_terminal_and_writes_lines_to_a_log() -> None:
+    import io
+
+    from isa_data.study.runner import MemberResult, _Progress
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    ok = MemberResult("m", (0,), None, 1.0, 1.0)
+    bad = MemberResult("m", (1,), "RuntimeError: x", 1.0, 1.0)
+    term, log = Terminal(), io.StringIO()
+    for stream in (term, log):
+        bar = _Progress(25, True, stream=stream)
+        for i in range(25):
+            bar.update(bad if i == 3 else ok)
+    assert term.getvalue().count("\r") == 25 and term.getvalue().endswith("\n")
+    assert "25/25 members, 1 failed" in term.getvalue()
+    lines = log.getvalue().splitlines()
+    assert "\r" not in log.getvalue()
+    assert [ln.split()[0] for ln in lines] == ["1/25", "3/25", "5/25", "7/25", "9/25",
+                                               "11/25", "13/25", "15/25", "17/25", "19/25",
+                                               "21/25", "23/25", "25/25"]
+    assert lines[-1].startswith("25/25 members, 1 failed")
