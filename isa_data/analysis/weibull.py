@@ -16,7 +16,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy import optimize, stats
 
 __all__ = ["WeibullFit", "fit_weibull"]
 
@@ -75,6 +74,10 @@ def fit_weibull(values: np.ndarray) -> WeibullFit:
         lo -= 2.0
     while g(hi) < 0 and hi < 50:
         hi += 2.0
+    # scipy.optimize and scipy.stats take most of a second to import: only on use, so
+    # that commands that never fit (study status, generate) start fast.
+    from scipy import optimize, stats
+
     beta = float(np.exp(optimize.brentq(g, lo, hi, xtol=1e-12, rtol=1e-12)))
     theta = float(scale * np.mean(y**beta) ** (1.0 / beta))
     ks = stats.kstest(x, "weibull_min", args=(beta, 0.0, theta))

@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 import xarray as xr
-from scipy import stats
 
 from .. import schema
 from ..io import atomic_path
@@ -77,6 +76,8 @@ def _ks(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     b = np.asarray(b, dtype=np.float64)
     if a.size == 0 or b.size == 0:
         return float("nan"), float("nan")
+    from scipy import stats  # slow to import: only on use
+
     res = stats.ks_2samp(a, b)
     return float(res.statistic), float(res.pvalue)
 
