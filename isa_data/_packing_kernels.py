@@ -177,8 +177,11 @@ def place_seeds(X, Y, R, n, small, large, nxt, cand, n_want, r0, margin, hx, hy,
         if _boundary_gap(px, py, hx, hy, disc) < margin:
             continue
         if n > 0:
+            # Only "is any gap below margin?" matters: starting from best = margin, the
+            # ring search stops after (margin + rmax) / cs rings instead of looking for
+            # the nearest circle, which in a sparse plane is far away.
             g = _min_gap(px, py, X, Y, R, small, large, nxt, 0, n, hx, hy, rmax_small,
-                         rmax_large, np.inf, margin)
+                         rmax_large, margin, margin)
             if g < margin:
                 continue
         X[n] = px
@@ -196,8 +199,7 @@ def _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small,
     """Static limits of a generation and its candidate neighbour lists.
 
     s[i]: largest radius particle lo + i may reach given r_max, the domain edge and
-    every particle of earlier generations (those no longer grow; the generation
-    itself is all in the fine grid, at radius r0). A particle also
+    every particle of earlier generations (those no longer grow). A particle also
     never exceeds the distance to its nearest generation mate, so two mates i, j can
     only ever touch if d_ij < s'_i + s'_j (+ slack) with s' = min(s, nearest mate).
     Returns s, CSR offsets, neighbour indices (absolute) and their distances.
@@ -205,6 +207,17 @@ def _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small,
     n_g = hi - lo
     s = np.empty(n_g)
     sp = np.empty(n_g)
+    # The generation's own grid: mates are a few hundred among thousands of fixed
+    # circles, so searching them in the fine grid would filter out mostly strangers.
+    # About one mate per cell; local indices 0 <= a < n_g.
+    Xg, Yg, Rg = X[lo:hi], Y[lo:hi], R[lo:hi]
+    mcs = max(2.0 * hx, 2.0 * hy) / max(1.0, math.sqrt(n_g))
+    mates = (np.full(max(1, math.ceil(2.0 * hx / mcs)) * max(1, math.ceil(2.0 * hy / mcs)), -1,
+                     dtype=np.int64),
+             mcs, max(1, math.ceil(2.0 * hx / mcs)), max(1, math.ceil(2.0 * hy / mcs)))
+    mnxt = np.empty(max(n_g, 1), dtype=np.int64)
+    for a in range(n_g):
+        _grid_insert(mates, mnxt, a, Xg[a], Yg[a], hx, hy)
     for a in range(n_g):
         i = lo + a
         v = min(r_max, _boundary_gap(X[i], Y[i], hx, hy, disc))
@@ -212,30 +225,29 @@ def _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small,
             v = min(v, _min_gap(X[i], Y[i], X, Y, R, small, large, nxt, 0, lo, hx, hy,
                                 rmax_small, rmax_large, v, -np.inf))
         s[a] = v
-        nn = _grid_min_gap(X[i], Y[i], X, Y, R, False, small, nxt, lo, hi, i, hx, hy, 0.0, v,
-                           -np.inf)
+        nn = _grid_min_gap(Xg[a], Yg[a], Xg, Yg, Rg, False, mates, mnxt, 0, n_g, a, hx, hy,
+                           0.0, v, -np.inf)
         sp[a] = min(v, nn)
     sp_max = sp.max() if n_g > 0 else 0.0
-    heads, cs, gnx, gny = small
+    heads, cs, gnx, gny = mates
     offsets = np.zeros(n_g + 1, dtype=np.int64)
     cap = 16 * n_g + 16
     nb = np.empty(cap, dtype=np.int64)
     nd = np.empty(cap)
     m = 0
     for a in range(n_g):
-        i = lo + a
         reach = sp[a] + sp_max + slack
-        ix, iy = _cell_of(X[i], Y[i], hx, hy, cs, gnx, gny)
+        ix, iy = _cell_of(Xg[a], Yg[a], hx, hy, cs, gnx, gny)
         kmax = int(reach / cs) + 1
         for cy in range(max(iy - kmax, 0), min(iy + kmax, gny - 1) + 1):
             for cx in range(max(ix - kmax, 0), min(ix + kmax, gnx - 1) + 1):
-                p = heads[cy * gnx + cx]
-                while p >= 0:
-                    if lo <= p < hi and p != i:
-                        dx = X[p] - X[i]
-                        dy = Y[p] - Y[i]
+                b = heads[cy * gnx + cx]
+                while b >= 0:
+                    if b != a:
+                        dx = Xg[b] - Xg[a]
+                        dy = Yg[b] - Yg[a]
                         d = math.sqrt(dx * dx + dy * dy)
-                        if d < sp[a] + sp[p - lo] + slack:
+                        if d < sp[a] + sp[b] + slack:
                             if m == cap:
                                 cap *= 2
                                 nb2 = np.empty(cap, dtype=np.int64)
@@ -244,10 +256,10 @@ def _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small,
                                 nd2[:m] = nd[:m]
                                 nb = nb2
                                 nd = nd2
-                            nb[m] = p
+                            nb[m] = lo + b
                             nd[m] = d
                             m += 1
-                    p = nxt[p]
+                    b = mnxt[b]
         offsets[a + 1] = m
     return s, offsets, nb[:m], nd[:m]
 
