@@ -26,9 +26,9 @@ from .schema import SCHEMA_VERSION
 
 __all__ = ["SampleFileError", "atomic_path", "open_sample", "save"]
 
-#: Target size of one chunk before compression, bytes. HDF5 caches 1 MiB of chunks
-#: per variable by default; chunks of 4 MiB wrote a default sample's fields in about
-#: 180 ms, chunks of 256 KiB in about 140 ms (tested with chunks of 4 to 149 slices).
+#: Target size of one chunk before compression, bytes: measured, chunks of 4 MiB wrote a
+#: default sample's void and mask in about 180 ms, chunks of 256 KiB in about 140 ms
+#: (tried from 4 to 149 slices a chunk).
 _CHUNK_BYTES = 256 * 2**10
 #: Variables other than voxel fields smaller than this are stored uncompressed.
 _COMPRESS_BYTES = 16 * 2**10
@@ -93,8 +93,9 @@ def _encoding(ds: xr.Dataset, complevel: int) -> dict[str, dict[str, Any]]:
         field = var.ndim == 3 and var.dims[0] == "z"
         if not field and var.nbytes < _COMPRESS_BYTES:
             # Profiles, histograms, tables: compressing them saves nothing worth the
-            # chunked layout HDF5 needs for it (about 2 ms a variable, 40 of them).
-            e: dict[str, Any] = {"contiguous": True} if var.ndim else {}
+            # chunked layout HDF5 needs for it (about 1 ms a variable, 40 of them). An
+            # empty variable (no voids) cannot be contiguous in netCDF-C.
+            e: dict[str, Any] = {"contiguous": True} if var.ndim and var.size else {}
         else:
             # Byte-wide fields (void, mask) gain nothing from the shuffle filter.
             e = {"zlib": True, "complevel": complevel, "shuffle": var.dtype.itemsize > 1}
@@ -155,7 +156,12 @@ def _store_mask_as_slice(ds: xr.Dataset) -> None:
     if mask is None or mask.dims != ("z", "y", "x") or mask.chunks is not None:
         return
     values = mask.values
-    if values.shape[0] < 2 or not (values == values[:1]).all():
+    if values.shape[0] < 2:
+        return
+    # The generator's mask is one slice broadcast along z (stride 0): equal by
+    # construction. Otherwise compare slice by slice, never building a full-size temporary.
+    if values.strides[0] != 0 and not all(np.array_equal(values[k], values[0])
+                                          for k in range(1, values.shape[0])):
         return
     ds["mask"] = xr.Variable(("y", "x"), values[0], {**mask.attrs, _MASK_SLICE: _MASK_SLICE_TEXT})
 
@@ -168,10 +174,14 @@ def _expand_mask_slice(ds: xr.Dataset) -> xr.Dataset:
     attrs = {k: v for k, v in mask.attrs.items() if k != _MASK_SLICE}
     full = mask.set_dims({"z": ds.sizes["z"], "y": ds.sizes["y"], "x": ds.sizes["x"]})
     if full.chunks is None:
-        full = full.copy(deep=True)  # writable and contiguous, like the array saved
+        full = full.copy(deep=True)  # writable, as an opened variable is
+    elif "void" in ds and ds["void"].chunks is not None:
+        full = full.chunk(dict(zip(ds["void"].dims, ds["void"].chunks, strict=True)))
     full.attrs = attrs
     full.encoding = {}
-    return ds.assign(mask=full)
+    out = ds.assign(mask=full)
+    out.set_close(ds.close)  # assign() drops the file's closer: keep close() working
+    return out
 
 
 def open_sample(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import netCDF4
 import numpy as np
 import pytest
@@ -121,3 +123,32 @@ def test_mask_equal_in_every_slice_is_stored_once(sample, tmp_path):
     with netCDF4.Dataset(path) as nc:
         assert nc.variables["mask"].dimensions == ("z", "y", "x")
     assert open_sample(path).identical(varying)
+
+
+def _open_fds_on(path) -> int:
+    import os
+
+    fd_dir = "/proc/self/fd"
+    return sum(os.path.realpath(os.path.join(fd_dir, f)) == str(path.resolve())
+               for f in os.listdir(fd_dir))
+
+
+@pytest.mark.filterwarnings("ignore:The specified chunks separate the stored chunks")
+def test_lazy_open_keeps_chunks_and_closes(sample, tmp_path):
+    path = save(sample, tmp_path / "s.nc")
+    lazy = open_sample(path, chunks={"z": 4})
+    assert lazy.mask.chunks == lazy.void.chunks  # the expanded mask follows the field
+    assert lazy.chunks["z"][0] == 4
+    assert bool((lazy.mask == sample.mask).all())
+    if os.path.isdir("/proc/self/fd"):
+        assert _open_fds_on(path) >= 1
+        lazy.close()
+        assert _open_fds_on(path) == 0
+    else:
+        lazy.close()
+
+
+def test_empty_variables_are_saved(sample, tmp_path):
+    ds = sample.assign(void_volume=(("void_label",), np.zeros(0), {"units": "mm3"}))
+    path = save(ds, tmp_path / "e.nc")
+    assert open_sample(path).identical(ds)
