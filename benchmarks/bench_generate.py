@@ -9,7 +9,8 @@ Prints
       bounding-box rasteriser;
   (c) the same sample at eps = 0.1 mm (about 6 x 10^8 voxels): time and peak RSS;
   (d) one default plane (disc D = 100 mm) at target PVR 0.3, 0.2 and 0.12 with the
-      adaptive two-grid index against one fixed grid (the index before it), same run.
+      adaptive two-grid index against one fixed grid holding every circle, same run
+      (both with the per-generation mate grid and the bounded overlap test).
 Each part runs in its own process so that peak RSS belongs to that part alone.
 
     python benchmarks/bench_generate.py [--parts abcd] [--baseline-budget 120]

@@ -41,6 +41,14 @@ def _cell_of(px, py, hx, hy, cs, gnx, gny):
 
 
 @njit(**_JIT)
+def empty_grid(hx, hy, cs):
+    """A grid of cell size ``cs`` over the bounding box, with no particle in it."""
+    gnx = max(1, math.ceil(2.0 * hx / cs))
+    gny = max(1, math.ceil(2.0 * hy / cs))
+    return np.full(gnx * gny, -1, dtype=np.int64), cs, gnx, gny
+
+
+@njit(**_JIT)
 def _grid_insert(grid, nxt, i, px, py, hx, hy):
     heads, cs, gnx, gny = grid
     ix, iy = _cell_of(px, py, hx, hy, cs, gnx, gny)
@@ -211,10 +219,7 @@ def _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small,
     # circles, so searching them in the fine grid would filter out mostly strangers.
     # About one mate per cell; local indices 0 <= a < n_g.
     Xg, Yg, Rg = X[lo:hi], Y[lo:hi], R[lo:hi]
-    mcs = max(2.0 * hx, 2.0 * hy) / max(1.0, math.sqrt(n_g))
-    mates = (np.full(max(1, math.ceil(2.0 * hx / mcs)) * max(1, math.ceil(2.0 * hy / mcs)), -1,
-                     dtype=np.int64),
-             mcs, max(1, math.ceil(2.0 * hx / mcs)), max(1, math.ceil(2.0 * hy / mcs)))
+    mates = empty_grid(hx, hy, math.sqrt(4.0 * hx * hy / max(n_g, 1)))
     mnxt = np.empty(max(n_g, 1), dtype=np.int64)
     for a in range(n_g):
         _grid_insert(mates, mnxt, a, Xg[a], Yg[a], hx, hy)

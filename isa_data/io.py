@@ -138,6 +138,8 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
         raise ValueError(f"complevel = {complevel} is out of range; allowed 1 to 9.")
     out = ds.copy(deep=False)
     out.attrs = _netcdf_attrs(ds.attrs, "the Dataset")
+    # The file is written in this version's layout, whatever the Dataset came from.
+    out.attrs["isa_schema_version"] = SCHEMA_VERSION
     for name in out.variables:
         out[name].attrs = _netcdf_attrs(ds[name].attrs, f"variable {name!r}")
     _store_mask_as_slice(out)

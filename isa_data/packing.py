@@ -70,12 +70,6 @@ _LARGE_CELL = 4.0
 _REGRID = 0.7
 
 
-def _grid(hx: float, hy: float, cs: float) -> tuple[np.ndarray, float, int, int]:
-    gnx = max(1, math.ceil(2.0 * hx / cs))
-    gny = max(1, math.ceil(2.0 * hy / cs))
-    return np.full(gnx * gny, -1, dtype=np.int64), cs, gnx, gny
-
-
 class PlaneState:
     """The circles of one plane being packed, with their spatial index.
 
@@ -92,7 +86,7 @@ class PlaneState:
         self.hx, self.hy, self.disc = domain_geometry(params)
         self.base = cell_size(params)
         self.min_cell = 2.0 * (params.r0 + params.dr)
-        self.large = _grid(self.hx, self.hy, _LARGE_CELL * self.base)
+        self.large = _k.empty_grid(self.hx, self.hy, _LARGE_CELL * self.base)
         self._set_small_cell(self.base)
         self.x, self.y, self.r = (np.empty(capacity) for _ in range(3))
         self.nxt = np.empty(capacity, dtype=np.int64)
@@ -102,7 +96,7 @@ class PlaneState:
         self.rmax_large = 0.0  # largest radius in the coarse grid (0: empty)
 
     def _set_small_cell(self, cs: float) -> None:
-        self.small = _grid(self.hx, self.hy, cs)
+        self.small = _k.empty_grid(self.hx, self.hy, cs)
         self.threshold = max(_LARGE_RADIUS * cs, self.params.r0 + self.params.dr)
 
     def _adapt_index(self, lo: int) -> None:

@@ -23,8 +23,9 @@ __all__ = [
 ]
 
 #: Version of the on-disk layout. Bump it when a name, dimension or meaning changes;
-#: readers refuse files with a newer version than theirs.
-SCHEMA_VERSION = 1
+#: readers refuse files with a newer version than theirs. 2: a mask equal in every z
+#: slice is stored as one (y, x) slice (see :mod:`isa_data.io`); version 1 files open.
+SCHEMA_VERSION = 2
 CONVENTIONS = "CF-1.10"
 
 #: name -> (units, long_name). Dimensions are those the producer gives.

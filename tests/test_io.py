@@ -74,9 +74,9 @@ def test_refuses_non_isa_truncated_newer_missing(sample, tmp_path):
     cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(SampleFileError, match="truncated"):
         open_sample(cut)
-    newer = sample.copy()
-    newer.attrs["isa_schema_version"] = 99
-    save(newer, tmp_path / "new.nc")
+    save(sample, tmp_path / "new.nc")
+    with netCDF4.Dataset(tmp_path / "new.nc", "a") as nc:  # as a future isa-data would
+        nc.setncattr("isa_schema_version", 99)
     with pytest.raises(SampleFileError, match="newer than"):
         open_sample(tmp_path / "new.nc")
     (tmp_path / "text.nc").write_text("hello")
@@ -152,3 +152,16 @@ def test_empty_variables_are_saved(sample, tmp_path):
     ds = sample.assign(void_volume=(("void_label",), np.zeros(0), {"units": "mm3"}))
     path = save(ds, tmp_path / "e.nc")
     assert open_sample(path).identical(ds)
+
+
+def test_version_1_files_still_open(sample, tmp_path):
+    """Before version 2 the mask was always stored whole."""
+    old = sample.copy()
+    old.attrs["isa_schema_version"] = 1
+    old.to_netcdf(tmp_path / "v1.nc", engine="netcdf4")
+    with netCDF4.Dataset(tmp_path / "v1.nc") as nc:
+        assert nc.variables["mask"].dimensions == ("z", "y", "x")
+    back = open_sample(tmp_path / "v1.nc")
+    assert back.identical(old)
+    save(back, tmp_path / "v2.nc")  # rewritten in this version's layout
+    assert open_sample(tmp_path / "v2.nc").attrs["isa_schema_version"] == 2

@@ -97,10 +97,11 @@ class Calibration:
             text = f"air voids {level:.1%}: the closest probe (target_pvr {pvr:.4f}) gave {got:.2%}"
             if level < low and min(self.curve_pvr) <= _PVR_RANGE[0]:
                 text += (
-                    f"; {level:.1%} is below the lowest air void content these parameters "
-                    f"reach ({low:.2%}: below target_pvr {_PVR_RANGE[0]} only circles too "
-                    "small to reach between the planes are added). A larger mu (more "
-                    "overlap between planes) gives lower air voids."
+                    f"; {level:.1%} is below the lowest air voids measured down to "
+                    f"target_pvr {_PVR_RANGE[0]}, the end of the probed range ({low:.2%}; "
+                    "lower PVRs add mostly circles too small to reach between the planes, "
+                    "so the air voids hardly fall further). A larger mu (more overlap "
+                    "between planes) gives lower air voids."
                 )
             elif level > high and max(self.curve_pvr) >= _PVR_RANGE[1]:
                 text += f"; {level:.1%} is above the highest these parameters reach ({high:.2%})."

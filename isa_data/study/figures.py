@@ -63,11 +63,15 @@ class Level:
     label: str
 
 
+def _text(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, int | float) else str(value)
+
+
 def _value_label(name: str, value: Any) -> str:
     if name == AIR_VOIDS:
         return f"{100 * value:g} % air voids"
     unit = _UNITS.get(name, "")
-    return f"{name} = {value:g}{' ' + unit if unit else ''}"
+    return f"{name} = {_text(value)}{' ' + unit if unit else ''}"
 
 
 def levels(study: Study) -> list[Level]:
@@ -487,7 +491,7 @@ def fig_calibration(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     return fig
 
 
-def _single_sweep(study: Study) -> tuple[str, str, np.ndarray]:
+def _single_sweep(study: Study) -> tuple[str, str, list[Any]]:
     """(swept name, its dimension in the opened study, its values) of a 1-D sweep."""
     if len(study.sweep) != 1:
         raise NotApplicable(
@@ -495,7 +499,8 @@ def _single_sweep(study: Study) -> tuple[str, str, np.ndarray]:
             f"{len(study.sweep)} ({', '.join(study.sweep) or 'none'})"
         )
     (name, values), = study.sweep.items()
-    return name, sweep_dim(name), np.asarray(values, dtype=float)
+    return name, sweep_dim(name), list(values)
+
 
 
 def fig_sweep_anisotropy(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
@@ -503,7 +508,12 @@ def fig_sweep_anisotropy(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figur
     swept parameter (mu: how the stacking overlap moves the anisotropy)."""
     _need(agg, "air_voids_mean", "delta_mean")
     _need(ds, "delta")
-    name, dim, x = _single_sweep(study)
+    name, dim, values = _single_sweep(study)
+    if not all(isinstance(v, int | float) for v in values):
+        raise NotApplicable(f"{name} is not numeric: nothing to plot against")
+    # In the order of the values, whatever the order of the sweep list.
+    ds, agg = ds.sortby(dim), agg.sortby(dim)
+    x = np.sort(np.asarray(values, dtype=float))
     scale = 100.0 if name == AIR_VOIDS else 1.0
     xlabel = ("requested air voids (%)" if name == AIR_VOIDS
               else f"{name} ({_UNITS.get(name, 'dimensionless')})")
@@ -637,8 +647,8 @@ def table_same_samples(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[di
     rows = []
     for r, row_values in enumerate(av):
         row: dict[str, Any] = {"realization": r}
-        row.update({f"air_voids_{name}_{v:g}": float(a) for v, a in zip(x, row_values,
-                                                                       strict=True)})
+        row.update({f"air_voids_{name}_{_text(v)}": float(a)
+                    for v, a in zip(x, row_values, strict=True)})
         ok = row_values[np.isfinite(row_values)]
         row["mean_across"] = float(ok.mean()) if ok.size else float("nan")
         row["std_across"] = float(ok.std(ddof=1)) if ok.size > 1 else float("nan")
@@ -720,7 +730,10 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
     """Write every figure (PNG, 150 dpi) and table (CSV + Markdown) of a study.
 
     Figures or tables whose quantities the members lack are not written; each is
-    reported through ``log`` (default: stderr) with the reason, never skipped silently.
+    reported through ``log`` (default: stderr) with the reason, never skipped silently;
+    those that do not fit the study's design (:class:`NotApplicable`: a plot against the
+    swept parameter for a 2-D or non-numeric sweep, the same-samples table without
+    ``same_samples_across``) are not made and not reported.
 
     Returns
     -------

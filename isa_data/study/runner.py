@@ -443,7 +443,7 @@ class _Progress:
                   file=self.stream, flush=True)
         elif self.done >= self._next_line or self.done == self.total:
             print(counts, file=self.stream, flush=True)
-            self._next_line = self.done + max(1, self.total // 10)
+            self._next_line = self.done + -(-self.total // 10)  # about ten lines a run
 
 
 def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., Any], Any]:

@@ -74,7 +74,8 @@ def test_level_below_the_floor_says_why_and_what_to_change() -> None:
     assert min(cal.curve_pvr) == pytest.approx(0.15)  # it looked down to the range's end
     (text,) = cal.shortfalls()  # 20 % is reached; only 9 % falls short
     assert text.startswith("air voids 9.0%")
-    assert "below the lowest air void content these parameters reach (10.70%" in text
+    assert "below the lowest air voids measured down to target_pvr 0.15" in text
+    assert "(10.70%;" in text
     assert "larger mu" in text
 
 

@@ -133,3 +133,28 @@ def study_of(folder: Path):
     s = load_study(path)
     ds = open_study(s).compute()
     return ds, aggregate(ds).compute(), s
+
+
+def test_sweep_anisotropy_sorts_the_values_and_skips_words(tmp_path: Path) -> None:
+    text = TEXT.replace("[0.2, 0.35, 0.5]", "[0.5, 0.2, 0.35]")
+    path = write_study(tmp_path, text)
+    run_study(path, member_fn=standin_member, progress=False)
+    s = load_study(path)
+    ds = open_study(s).compute()
+    agg = aggregate(ds).compute()
+    fig = F.fig_sweep_anisotropy(ds, agg, s)
+    line = fig.axes[0].containers[0].lines[0]
+    np.testing.assert_allclose(line.get_xdata(), [0.2, 0.35, 0.5])
+    np.testing.assert_allclose(line.get_ydata(),
+                               100 * agg["air_voids_mean"].sel(target_pvr=[0.2, 0.35, 0.5]))
+    plt.close(fig)
+    words = tmp_path / "words"
+    words.mkdir()
+    path = write_study(words, TEXT.replace("target_pvr = [0.2, 0.35, 0.5]",
+                                           'growth = ["exact", "stepwise"]'))
+    run_study(path, member_fn=standin_member, progress=False)
+    s = load_study(path)
+    ds = open_study(s).compute()
+    with pytest.raises(F.NotApplicable, match="not numeric"):
+        F.fig_sweep_anisotropy(ds, aggregate(ds).compute(), s)
+    assert F.write_figures(s, words / "fig", log=lambda m: None)  # the others are written

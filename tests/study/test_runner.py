@@ -234,7 +234,6 @@ def test_progress_redraws_on_a_terminal_and_writes_lines_to_a_log() -> None:
     assert "25/25 members, 1 failed" in term.getvalue()
     lines = log.getvalue().splitlines()
     assert "\r" not in log.getvalue()
-    assert [ln.split()[0] for ln in lines] == ["1/25", "3/25", "5/25", "7/25", "9/25",
-                                               "11/25", "13/25", "15/25", "17/25", "19/25",
-                                               "21/25", "23/25", "25/25"]
+    assert [ln.split()[0] for ln in lines] == ["1/25", "4/25", "7/25", "10/25", "13/25",
+                                               "16/25", "19/25", "22/25", "25/25"]
     assert lines[-1].startswith("25/25 members, 1 failed")
