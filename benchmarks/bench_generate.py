@@ -52,7 +52,7 @@ def part_a(budget: float) -> dict:
     from _baselines import pack_plane_numpy
 
     from isa_data import ISAParams
-    from isa_data.packing import pack_plane_arrays
+    from isa_data.generator.packing import pack_plane_arrays
 
     author = ISAParams(domain="rectangle", width=100, length=100, n_first=500)
     out = {}
@@ -78,9 +78,9 @@ def part_b() -> dict:
     from _baselines import sample_spheres_numpy
 
     from isa_data import ISAParams, generate
-    from isa_data.generate import stack_particles
-    from isa_data.sampling import grid_axes, sample_spheres
-    from isa_data.stacking import build_stack
+    from isa_data.generator.generate import stack_particles
+    from isa_data.generator.sampling import grid_axes, sample_spheres
+    from isa_data.generator.stacking import build_stack
 
     p = ISAParams()
     generate(ISAParams(diameter=20, height=5), seed=0)  # compile / load the cache

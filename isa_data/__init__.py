@@ -7,18 +7,11 @@ real CT stacks, all as labelled :class:`xarray.Dataset` objects saved to NetCDF4
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("isa-data")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.1.0+unknown"
-
+from ._version import __version__
 from .analysis import analyse
 from .ct import compare, read_ct
-from .generate import generate
+from .generator import PackingWarning, generate, pack_plane
 from .io import SampleFileError, open_sample, save
-from .packing import PackingWarning, pack_plane
 from .params import ISAParams
 from .study import aggregate, calibrate, load_study, open_study, run_study
 

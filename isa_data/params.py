@@ -27,6 +27,9 @@ AUTHOR_AREA = 10_000.0  # mm^2
 
 _DOMAINS = ("disc", "rectangle")
 _GROWTH = ("exact", "stepwise")
+_SHAPES = ("circle", "ellipse")
+_THIRD_AXES = ("minor", "major", "mean")
+_PACKINGS = ("stacked", "direct3d")
 #: Smallest number of grid points across the sample that still resolves anything.
 _MIN_POINTS_ACROSS = 8
 
@@ -79,6 +82,28 @@ class ISAParams:
         Horizontal grid spacing of the sampling, mm (default 0.4).
     dz : float, optional
         Vertical spacing of sampling planes, mm (default ``eps``).
+    shape : {"circle", "ellipse"}
+        Particle shape of the packing: circles (spheres in 3D, default) or ellipses
+        (ellipsoids in 3D).
+    aspect_ratio : float
+        Ratio of the major to the minor semi-axis of every ellipse, >= 1 (default 1).
+    aspect_ratio_max : float, optional
+        If given, each ellipse draws its aspect ratio uniformly in
+        [``aspect_ratio``, ``aspect_ratio_max``]; else every ellipse has ``aspect_ratio``.
+    orientation : float, optional
+        Preferred direction of the major axes, degrees from the x axis; default
+        ``None``: uniform in-plane orientation.
+    orientation_spread : float
+        Standard deviation of the direction about ``orientation``, degrees (default 0).
+    third_axis : {"minor", "major", "mean"}
+        Vertical semi-axis of the ellipsoid made from an ellipse: its minor
+        in-plane semi-axis (default), its major one, or their geometric mean.
+    packing : {"stacked", "direct3d"}
+        ``"stacked"``: the ISA method, 2D planes stacked with overlap ``mu`` (default).
+        ``"direct3d"``: touch-and-stop growth in the sample volume itself.
+    target_void_ratio : float, optional
+        Void ratio of the volume at which a ``direct3d`` packing stops, in (0, 1);
+        default ``target_pvr``.
 
     Examples
     --------
@@ -108,6 +133,14 @@ class ISAParams:
     mu: float = 0.8
     eps: float = 0.4
     dz: float | None = None
+    shape: Literal["circle", "ellipse"] = "circle"
+    aspect_ratio: float = 1.0
+    aspect_ratio_max: float | None = None
+    orientation: float | None = None
+    orientation_spread: float = 0.0
+    third_axis: Literal["minor", "major", "mean"] = "minor"
+    packing: Literal["stacked", "direct3d"] = "stacked"
+    target_void_ratio: float | None = None
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
@@ -120,9 +153,18 @@ class ISAParams:
             raise ValueError(
                 f"ISAParams: growth = {self.growth!r} is not known; use one of {_GROWTH}."
             )
-        for name in ("diameter", "height", "r0", "dr", "r_max", "target_pvr", "mu", "eps"):
+        for name, allowed in (("shape", _SHAPES), ("third_axis", _THIRD_AXES),
+                              ("packing", _PACKINGS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"ISAParams: {name} = {getattr(self, name)!r} is not known; "
+                    f"use one of {allowed}."
+                )
+        for name in ("diameter", "height", "r0", "dr", "r_max", "target_pvr", "mu", "eps",
+                     "aspect_ratio", "orientation_spread"):
             set_(self, name, _as_float(name, getattr(self, name)))
-        for name in ("width", "length", "dz"):
+        for name in ("width", "length", "dz", "aspect_ratio_max", "orientation",
+                     "target_void_ratio"):
             value = getattr(self, name)
             if value is not None:
                 set_(self, name, _as_float(name, value))
@@ -142,6 +184,26 @@ class ISAParams:
             raise ValueError(
                 f"ISAParams: target_pvr = {self.target_pvr} is out of range; "
                 "allowed 0 < target_pvr < 1."
+            )
+        if self.aspect_ratio < 1.0:
+            raise ValueError(
+                f"ISAParams: aspect_ratio = {self.aspect_ratio} is out of range; allowed "
+                "aspect_ratio >= 1 (major over minor semi-axis)."
+            )
+        if self.aspect_ratio_max is not None and self.aspect_ratio_max < self.aspect_ratio:
+            raise ValueError(
+                f"ISAParams: aspect_ratio_max = {self.aspect_ratio_max} is below aspect_ratio "
+                f"= {self.aspect_ratio}; allowed aspect_ratio <= aspect_ratio_max."
+            )
+        if self.orientation_spread < 0.0:
+            raise ValueError(
+                f"ISAParams: orientation_spread = {self.orientation_spread} is out of range; "
+                "allowed orientation_spread >= 0 (degrees)."
+            )
+        if self.target_void_ratio is not None and not 0.0 < self.target_void_ratio < 1.0:
+            raise ValueError(
+                f"ISAParams: target_void_ratio = {self.target_void_ratio} is out of range; "
+                "allowed 0 < target_void_ratio < 1."
             )
         if self.r0 > self.r_max:
             raise ValueError(

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from isa_data import ISAParams, PackingWarning, pack_plane
-from isa_data.packing import PlaneState, domain_geometry, pack_plane_arrays
+from isa_data.generator.packing import PlaneState, domain_geometry, pack_plane_arrays
 
 AUTHOR = ISAParams(
     domain="rectangle", width=100, length=100, n_first=500, r0=0.01, dr=0.01, target_pvr=0.30
@@ -219,7 +219,7 @@ def test_no_room_stops_with_warning():
 def test_adaptive_index_never_changes_a_plane(monkeypatch, growth, domain):
     """The two-grid index with regridding is a speed-up only: the same plane, bit for
     bit, as one fixed grid holding every circle."""
-    from isa_data import packing
+    from isa_data.generator import packing
 
     params = ISAParams(domain=domain, diameter=30, width=30, length=20, target_pvr=0.12,
                        growth=growth)

@@ -9,7 +9,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from isa_data import ISAParams
-from isa_data.sampling import grid_axes, sample_spheres, section_mask
+from isa_data.generator.sampling import grid_axes, sample_spheres, section_mask
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from isa_data import ISAParams
-from isa_data.packing import pack_plane_arrays
-from isa_data.stacking import as_seed_sequence, build_stack, plane_seed
+from isa_data.generator.packing import pack_plane_arrays
+from isa_data.generator.stacking import as_seed_sequence, build_stack, plane_seed
 
 
 @pytest.fixture(scope="module")

@@ -68,7 +68,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.match_air_voids:
         import numpy as np
 
-        from ..generate import generate
+        from ..generator.generate import generate
         from ..study.calibrate import calibrate
 
         params = _base_params(args, samples)

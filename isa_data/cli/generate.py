@@ -29,6 +29,15 @@ PARAM_OPTIONS: dict[str, tuple[Any, str]] = {
     "mu": (float, "overlap factor of stacked planes, 0 <= mu < 1 (default 0.8)"),
     "eps": (float, "horizontal grid spacing, mm (default 0.4)"),
     "dz": (float, "spacing of sampling planes, mm (default eps)"),
+    "shape": (str, "particle shape: circle (spheres, default) or ellipse (ellipsoids)"),
+    "aspect_ratio": (float, "major / minor semi-axis of each ellipse, >= 1 (default 1)"),
+    "aspect_ratio_max": (float, "draw each aspect ratio uniformly up to this (default: fixed)"),
+    "orientation": (float, "preferred direction of major axes, degrees from x (default uniform)"),
+    "orientation_spread": (float, "s.d. of the direction about --orientation, degrees (default 0)"),
+    "third_axis": (str, "vertical semi-axis of an ellipsoid: minor (default), major or mean"),
+    "packing": (str, "stacked (ISA planes, default) or direct3d (growth in the volume)"),
+    "target_void_ratio": (float, "void ratio at which a direct3d packing stops, 0-1 "
+                                 "(default target_pvr)"),
 }
 
 
@@ -80,7 +89,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..generate import generate
+    from ..generator.generate import generate
     from ..io import save
 
     params = params_from_args(args)

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from .. import __version__
+from .._version import __version__
 from ..schema import annotate, voxel_dataset
 from . import roi as roi_mod
 from .readers import Stack, load_stack, sha256_file

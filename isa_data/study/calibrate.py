@@ -137,7 +137,7 @@ def calibration_key(params: ISAParams, *, realizations: int, tolerance: float, s
 
 def measure_air_voids(params: ISAParams, seed: np.random.SeedSequence) -> float:
     """Air void content of one generated sample (the default probe)."""
-    from ..generate import generate
+    from ..generator.generate import generate
 
     ds = generate(params, seed, threads=1)
     return _air_voids_of(ds)

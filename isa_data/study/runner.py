@@ -71,7 +71,7 @@ def default_member_fn(
 ) -> xr.Dataset:
     """Generate one sample and analyse it: the product's member pipeline."""
     from ..analysis import analyse
-    from ..generate import generate
+    from ..generator.generate import generate
 
     return analyse(generate(params, seed, threads=threads), threads=threads)
 

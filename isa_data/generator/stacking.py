@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..params import ISAParams
 from .packing import PlaneArrays, pack_plane_arrays
-from .params import ISAParams
 
 __all__ = ["Stack", "as_seed_sequence", "build_stack", "plane_seed"]
 

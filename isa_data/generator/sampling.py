@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._threads import resolve_threads, run_slabs
+from ..params import ISAParams
 from . import _sampling_kernels as _k
-from ._threads import resolve_threads, run_slabs
-from .params import ISAParams
 
 __all__ = ["grid_axes", "sample_spheres", "section_mask"]
 

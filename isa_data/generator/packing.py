@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from ..params import ISAParams
 from . import _packing_kernels as _k
-from .params import ISAParams
 
 __all__ = ["PackingWarning", "PlaneArrays", "PlaneState", "pack_plane", "pack_plane_arrays"]
 
@@ -78,7 +78,7 @@ class PlaneState:
     generation is the index range [lo, n). New seeds go into a fine grid; after its
     generation has grown, a circle larger than ``threshold`` moves to a coarse grid,
     and the fine grid gets finer as the plane fills (see
-    :mod:`isa_data._packing_kernels`). The index decides speed only, never a result.
+    :mod:`isa_data.generator._packing_kernels`). The index decides speed only, never a result.
     """
 
     def __init__(self, params: ISAParams, capacity: int = 1024) -> None:

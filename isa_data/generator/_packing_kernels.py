@@ -1,4 +1,4 @@
-"""numba kernels of the 2D touch-and-stop packing (private; see :mod:`isa_data.packing`).
+"""numba kernels of the 2D touch-and-stop packing (private; see :mod:`isa_data.generator.packing`).
 
 Geometry: the domain is centred on the origin, bounding box [-hx, hx] x [-hy, hy];
 ``disc`` selects a disc of radius hx, else the rectangle. Particles live in flat

@@ -8,11 +8,11 @@ from collections.abc import Callable
 import numpy as np
 import xarray as xr
 
-from . import __version__
-from ._threads import resolve_threads
-from .params import ISAParams
+from .._threads import resolve_threads
+from .._version import __version__
+from ..params import ISAParams
+from ..schema import annotate, voxel_dataset
 from .sampling import grid_axes, sample_spheres, section_mask
-from .schema import annotate, voxel_dataset
 from .stacking import Stack, as_seed_sequence, build_stack
 
 __all__ = ["generate", "seed_attrs", "stack_particles"]
@@ -56,7 +56,7 @@ def generate(
     """Generate one ISA virtual sample.
 
     Packs planes (:func:`isa_data.pack_plane`), stacks them with overlap ``mu``
-    (:mod:`isa_data.stacking`) and samples the union of spheres on the grid of
+    (:mod:`isa_data.generator.stacking`) and samples the union of spheres on the grid of
     spacing ``eps`` (``dz`` between slices).
 
     Parameters
@@ -96,6 +96,11 @@ def generate(
     params = ISAParams() if params is None else params
     if not isinstance(params, ISAParams):
         raise ValueError(f"params must be an ISAParams, got {type(params).__name__}.")
+    if params.shape != "circle" or params.packing != "stacked":
+        raise ValueError(
+            f"ISAParams: shape = {params.shape!r}, packing = {params.packing!r} is not "
+            "generated yet; use shape = 'circle' and packing = 'stacked'."
+        )
     params.check_fits_memory()
     threads = resolve_threads(threads)
     stack = build_stack(params, seed, threads=threads, progress=progress)

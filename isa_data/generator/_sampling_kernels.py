@@ -1,6 +1,6 @@
 """numba kernel that samples a union of spheres on a regular grid (private).
 
-See :mod:`isa_data.sampling`. The kernel fills z slices [k_lo, k_hi) of a boolean
+See :mod:`isa_data.generator.sampling`. The kernel fills z slices [k_lo, k_hi) of a boolean
 field, so that threads can work on disjoint slabs of one array without locks.
 """
 
