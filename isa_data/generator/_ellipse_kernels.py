@@ -647,7 +647,8 @@ def _limits(X, Y, A, B, CO, SI, K, lo, hi, small, large, nxt, hx, hy, disc, r_ma
     mates can only ever touch if their supports along the line of centres at those
     scales (+ slack) reach each other. Returns s and the CSR lists: offsets, the mate
     (absolute index), centre offset (dx, dy) and distance, the unit-scale supports and
-    radial extents of both along the line of centres, and each entry's reverse entry.
+    radial extents of both along the line of centres, and each entry's reverse entry
+    (the mate's entry for the same pair).
     """
     n_g = hi - lo
     s_lim = np.empty(n_g)
@@ -657,89 +658,122 @@ def _limits(X, Y, A, B, CO, SI, K, lo, hi, small, large, nxt, hx, hy, disc, r_ma
     mnxt = np.empty(max(n_g, 1), dtype=np.int64)
     for a in range(n_g):
         _grid_insert(mates, mnxt, a, Xg[a], Yg[a], hx, hy)
-    kmax = 1.0
     cj = np.empty(_CANDIDATES, dtype=np.int64)
     clb = np.empty(_CANDIDATES)
     for a in range(n_g):
         i = lo + a
-        kmax = max(kmax, K[i])
         v = r_max / K[i]
         nn = _grid_min_gap(Xg[a], Yg[a], Xg, Yg, Xg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0,
                            v, -np.inf)
         v = min(v, nn)
         s_lim[a] = _static_limit(i, X, Y, A, B, CO, SI, K, small, large, nxt, lo, hx, hy, disc,
                                  amax_small, amax_large, v, cj, clb)
-    reach_max = 0.0
-    for a in range(n_g):
-        reach_max = max(reach_max, K[lo + a] * (s_lim[a] + slack))
+    # Pairs: a pair can touch only if d < R_a + R_b, R = K (s + slack); the member of
+    # larger reach finds it within 2 R of itself, so each particle searches only its
+    # own neighbourhood (one particle of large reach would otherwise widen every search).
     heads, cs, gnx, gny = mates
-    offsets = np.zeros(n_g + 1, dtype=np.int64)
-    cap = 16 * n_g + 16
-    nb = np.empty(cap, dtype=np.int64)
-    ndx = np.empty(cap)
-    ndy = np.empty(cap)
-    nd = np.empty(cap)
-    ha = np.empty(cap)
-    hb = np.empty(cap)
-    ra = np.empty(cap)
-    rb = np.empty(cap)
-    m = 0
+    cap = 8 * n_g + 16
+    pa = np.empty(cap, dtype=np.int64)
+    pb = np.empty(cap, dtype=np.int64)
+    npair = 0
     for a in range(n_g):
         i = lo + a
         sa = s_lim[a] + slack
-        reach = K[i] * sa + reach_max
+        ra_ = K[i] * sa
         ix, iy = _cell_of(Xg[a], Yg[a], hx, hy, cs, gnx, gny)
-        kcell = int(reach / cs) + 1
+        kcell = int(2.0 * ra_ / cs) + 1
         for cy in range(max(iy - kcell, 0), min(iy + kcell, gny - 1) + 1):
             for cx in range(max(ix - kcell, 0), min(ix + kcell, gnx - 1) + 1):
                 b = heads[cy * gnx + cx]
                 while b >= 0:
                     if b != a:
                         j = lo + b
-                        dx = Xg[b] - Xg[a]
-                        dy = Yg[b] - Yg[a]
-                        d = math.sqrt(dx * dx + dy * dy)
-                        sb = s_lim[b] + slack
-                        if d < K[i] * sa + K[j] * sb:
-                            ux = dx / d
-                            uy = dy / d
-                            p1, q1 = _frame(ux, uy, CO[i], SI[i])
-                            p2, q2 = _frame(ux, uy, CO[j], SI[j])
-                            h1 = _support(K[i], 1.0, p1, q1)
-                            h2 = _support(K[j], 1.0, p2, q2)
-                            if d < sa * h1 + sb * h2:
-                                if m == cap:
+                        rb_ = K[j] * (s_lim[b] + slack)
+                        if rb_ < ra_ or (rb_ == ra_ and b > a):
+                            dx = Xg[b] - Xg[a]
+                            dy = Yg[b] - Yg[a]
+                            if dx * dx + dy * dy < (ra_ + rb_) * (ra_ + rb_):
+                                if npair == cap:
                                     cap *= 2
-                                    nb = _grow_int(nb, m, cap)
-                                    ndx = _grow(ndx, m, cap)
-                                    ndy = _grow(ndy, m, cap)
-                                    nd = _grow(nd, m, cap)
-                                    ha = _grow(ha, m, cap)
-                                    hb = _grow(hb, m, cap)
-                                    ra = _grow(ra, m, cap)
-                                    rb = _grow(rb, m, cap)
-                                nb[m] = j
-                                ndx[m] = dx
-                                ndy[m] = dy
-                                nd[m] = d
-                                ha[m] = h1
-                                hb[m] = h2
-                                ra[m] = _radial(K[i], 1.0, p1, q1)
-                                rb[m] = _radial(K[j], 1.0, p2, q2)
-                                m += 1
+                                    pa = _grow_int(pa, npair, cap)
+                                    pb = _grow_int(pb, npair, cap)
+                                pa[npair] = a
+                                pb[npair] = b
+                                npair += 1
                     b = mnxt[b]
-        offsets[a + 1] = m
-    # Reverse entries: the lists are symmetric (the test is), so each is found once.
-    rev = np.full(m, -1, dtype=np.int64)
-    for a in range(n_g):
-        for q in range(offsets[a], offsets[a + 1]):
-            b = nb[q] - lo
-            for qq in range(offsets[b], offsets[b + 1]):
-                if nb[qq] == lo + a:
-                    rev[q] = qq
-                    break
-    return (s_lim, offsets, nb[:m], ndx[:m], ndy[:m], nd[:m], ha[:m], hb[:m], ra[:m], rb[:m],
-            rev)
+    # Keep the pairs whose supports along the line of centres can meet; CSR both ways.
+    keep = np.zeros(npair, dtype=np.bool_)
+    count = np.zeros(n_g + 1, dtype=np.int64)
+    for q in range(npair):
+        a = pa[q]
+        b = pb[q]
+        i = lo + a
+        j = lo + b
+        dx = Xg[b] - Xg[a]
+        dy = Yg[b] - Yg[a]
+        d = math.sqrt(dx * dx + dy * dy)
+        ux = dx / d
+        uy = dy / d
+        p1, q1 = _frame(ux, uy, CO[i], SI[i])
+        p2, q2 = _frame(ux, uy, CO[j], SI[j])
+        if d < (s_lim[a] + slack) * _support(K[i], 1.0, p1, q1) + (s_lim[b] + slack) * _support(
+                K[j], 1.0, p2, q2):
+            keep[q] = True
+            count[a + 1] += 1
+            count[b + 1] += 1
+    offsets = np.cumsum(count)
+    m = offsets[n_g]
+    fill = offsets[:n_g].copy()
+    nb = np.empty(m, dtype=np.int64)
+    ndx = np.empty(m)
+    ndy = np.empty(m)
+    nd = np.empty(m)
+    ha = np.empty(m)
+    hb = np.empty(m)
+    ra = np.empty(m)
+    rb = np.empty(m)
+    rev = np.empty(m, dtype=np.int64)
+    for q in range(npair):
+        if not keep[q]:
+            continue
+        a = pa[q]
+        b = pb[q]
+        i = lo + a
+        j = lo + b
+        dx = Xg[b] - Xg[a]
+        dy = Yg[b] - Yg[a]
+        d = math.sqrt(dx * dx + dy * dy)
+        ux = dx / d
+        uy = dy / d
+        p1, q1 = _frame(ux, uy, CO[i], SI[i])
+        p2, q2 = _frame(ux, uy, CO[j], SI[j])
+        h1 = _support(K[i], 1.0, p1, q1)
+        h2 = _support(K[j], 1.0, p2, q2)
+        r1 = _radial(K[i], 1.0, p1, q1)
+        r2 = _radial(K[j], 1.0, p2, q2)
+        e1 = fill[a]
+        e2 = fill[b]
+        fill[a] += 1
+        fill[b] += 1
+        nb[e1] = j
+        ndx[e1] = dx
+        ndy[e1] = dy
+        nd[e1] = d
+        ha[e1] = h1
+        hb[e1] = h2
+        ra[e1] = r1
+        rb[e1] = r2
+        rev[e1] = e2
+        nb[e2] = i
+        ndx[e2] = -dx
+        ndy[e2] = -dy
+        nd[e2] = d
+        ha[e2] = h2
+        hb[e2] = h1
+        ra[e2] = r2
+        rb[e2] = r1
+        rev[e2] = e1
+    return s_lim, offsets, nb, ndx, ndy, nd, ha, hb, ra, rb, rev
 
 
 @njit(**_JIT)
@@ -830,7 +864,7 @@ def grow_exact(X, Y, A, B, CO, SI, K, lo, hi, small, large, nxt, hx, hy, disc, r
     """
     n_g = hi - lo
     r0 = B[lo] if n_g > 0 else 0.0
-    (s_lim, offsets, nb, ndx, ndy, nd, ha, hb, ra, rb, rev) = _limits(
+    (s_lim, offsets, nb, ndx, ndy, nd, ha, hb, _, _, rev) = _limits(
         X, Y, A, B, CO, SI, K, lo, hi, small, large, nxt, hx, hy, disc, r_max, amax_small,
         amax_large, 0.0)
     m = offsets[n_g]
@@ -926,7 +960,7 @@ def grow_stepwise(X, Y, A, B, CO, SI, K, lo, hi, small, large, nxt, hx, hy, disc
     checked after every sweep. Returns (matter area, reached the target).
     """
     n_g = hi - lo
-    (s_lim, offsets, nb, ndx, ndy, nd, ha, hb, ra, rb, rev) = _limits(
+    (s_lim, offsets, nb, ndx, ndy, nd, ha, hb, ra, rb, _) = _limits(
         X, Y, A, B, CO, SI, K, lo, hi, small, large, nxt, hx, hy, disc, r_max, amax_small,
         amax_large, dr)
     growing = np.ones(n_g, dtype=np.bool_)
