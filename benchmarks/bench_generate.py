@@ -78,7 +78,6 @@ def part_b() -> dict:
     from _baselines import sample_spheres_numpy
 
     from isa_data import ISAParams, generate
-    from isa_data.generator.generate import stack_particles
     from isa_data.generator.sampling import grid_axes, sample_spheres
     from isa_data.generator.stacking import build_stack
 
@@ -88,19 +87,19 @@ def part_b() -> dict:
     t0 = time.perf_counter()
     stack = build_stack(p, 1, threads=threads)
     t1 = time.perf_counter()
-    parts = stack_particles(stack)
+    parts = stack.particles()
     z, y, x = grid_axes(p)
-    keep = (parts["z"] + parts["r"] >= 0) & (parts["z"] - parts["r"] <= p.height)
-    centres = np.column_stack([parts["x"][keep], parts["y"][keep], parts["z"][keep]])
+    keep = (parts.z + parts.r >= 0) & (parts.z - parts.r <= p.height)
+    centres = parts.select(keep).centres
     t2 = time.perf_counter()
-    field = sample_spheres(z, y, x, centres, parts["r"][keep], threads=threads)
+    field = sample_spheres(z, y, x, centres, parts.r[keep], threads=threads)
     t3 = time.perf_counter()
     t4 = time.perf_counter()
     ds = generate(p, seed=1, threads=threads)
     t5 = time.perf_counter()
     assert np.array_equal(~field & ds.mask.values, ds.void.values)
     t6 = time.perf_counter()
-    ref = sample_spheres_numpy(z, y, x, centres, parts["r"][keep])
+    ref = sample_spheres_numpy(z, y, x, centres, parts.r[keep])
     t7 = time.perf_counter()
     assert np.array_equal(ref, field), "NumPy baseline disagrees with the kernel"
     return {

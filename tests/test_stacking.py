@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
 from isa_data import ISAParams
-from isa_data.generator.packing import pack_plane_arrays
+from isa_data.generator import stacking
+from isa_data.generator.packing import PlaneArrays, pack_plane_arrays
 from isa_data.generator.stacking import as_seed_sequence, build_stack, plane_seed
 
 
@@ -67,3 +70,66 @@ def test_bad_seed_is_refused(params):
         build_stack(params, -1)
     with pytest.raises(ValueError, match="seed = 'a'"):
         build_stack(params, "a")  # type: ignore[arg-type]
+
+
+def test_particles_table_is_every_plane_in_order(params):
+    stack = build_stack(params, 3)
+    parts = stack.particles()
+    counts = [len(p) for p in stack.planes]
+    assert len(parts) == sum(counts)
+    assert parts.is_spherical
+    np.testing.assert_array_equal(parts.plane, np.repeat(np.arange(len(counts)), counts))
+    np.testing.assert_array_equal(parts.r, np.concatenate([p.r for p in stack.planes]))
+    np.testing.assert_array_equal(parts.x, np.concatenate([p.x for p in stack.planes]))
+    np.testing.assert_array_equal(parts.generation,
+                                  np.concatenate([p.generation for p in stack.planes]))
+    # z is measured from the window bottom, which lies r_max above the first plane.
+    np.testing.assert_array_equal(parts.z, np.repeat(stack.heights - stack.r_max, counts))
+    np.testing.assert_array_equal(stack.particles(bottom=0.0).z,
+                                  np.repeat(stack.heights, counts))
+
+
+def _ellipse_plane(params, rng):
+    """A stand-in 2D packer of ellipses: c differs from the in-plane axes."""
+    n = 5
+    a = rng.uniform(0.5, 1.0, n)
+    return PlaneArrays(x=rng.uniform(-2, 2, n), y=rng.uniform(-2, 2, n), a=a, b=a / 2,
+                       angle=rng.uniform(0, np.pi, n), c=rng.uniform(0.2, 0.4, n),
+                       generation=np.zeros(n, np.int32), pvr=0.5, n_generations=1,
+                       reached_target=True)
+
+
+def test_stacking_uses_the_largest_vertical_semi_axis(params, monkeypatch):
+    monkeypatch.setattr(stacking, "plane_packer", lambda p: _ellipse_plane)
+    stack = build_stack(params, 2)
+    c_max = np.array([p.c.max() for p in stack.planes])
+    np.testing.assert_allclose(np.diff(stack.heights), c_max[:-1] * (1 - params.mu))
+    assert stack.r_max == c_max.max()
+    assert stack.heights[-1] >= params.height + 2 * stack.r_max
+    parts = stack.particles()
+    assert not parts.is_spherical
+    np.testing.assert_array_equal(parts.c, np.concatenate([p.c for p in stack.planes]))
+    np.testing.assert_array_equal(parts.angle, np.concatenate([p.angle for p in stack.planes]))
+
+
+def test_plane_arrays_of_circles():
+    r = np.array([0.5, 1.5])
+    p = PlaneArrays.circles(np.zeros(2), np.zeros(2), r, np.zeros(2, np.int32), 0.3, 1, True)
+    assert p.is_circular and p.h_max == 1.5 and len(p) == 2
+    np.testing.assert_array_equal(p.r, r)
+    np.testing.assert_array_equal(p.angle, 0.0)
+    ell = _ellipse_plane(None, np.random.default_rng(0))
+    assert not ell.is_circular and ell.h_max == ell.c.max()
+    with pytest.raises(ValueError, match="holds ellipses"):
+        _ = ell.r
+
+
+def test_ellipse_shape_without_its_packer_is_refused_clearly():
+    params = ISAParams(shape="ellipse", aspect_ratio=2)
+    if importlib.util.find_spec("isa_data.generator.ellipses") is None:
+        with pytest.raises(ValueError, match="needs the ellipse packer"):
+            stacking.plane_packer(params)
+    else:
+        from isa_data.generator.ellipses import pack_ellipse_plane_arrays
+
+        assert stacking.plane_packer(params) is pack_ellipse_plane_arrays

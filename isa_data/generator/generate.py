@@ -13,25 +13,11 @@ from .._version import __version__
 from ..params import ISAParams
 from ..schema import annotate, voxel_dataset
 from .sampling import grid_axes, sample_spheres, section_mask
-from .stacking import Stack, as_seed_sequence, build_stack
+from .stacking import as_seed_sequence, build_stack
 
-__all__ = ["generate", "seed_attrs", "stack_particles"]
+__all__ = ["generate", "seed_attrs"]
 
 Progress = Callable[[str, int, int], None]
-
-
-def stack_particles(stack: Stack) -> dict[str, np.ndarray]:
-    """Every sphere of a stack as flat arrays; z measured from the window bottom (mm)."""
-    counts = [p.r.size for p in stack.planes]
-    z_planes = stack.heights - stack.window_bottom
-    return {
-        "x": np.concatenate([p.x for p in stack.planes]),
-        "y": np.concatenate([p.y for p in stack.planes]),
-        "z": np.repeat(z_planes, counts),
-        "r": np.concatenate([p.r for p in stack.planes]),
-        "plane": np.repeat(np.arange(len(counts), dtype=np.int32), counts),
-        "generation": np.concatenate([p.generation for p in stack.planes]),
-    }
 
 
 def seed_attrs(seed: int | np.random.SeedSequence) -> dict[str, str | int]:
@@ -104,14 +90,14 @@ def generate(
     params.check_fits_memory()
     threads = resolve_threads(threads)
     stack = build_stack(params, seed, threads=threads, progress=progress)
-    parts = stack_particles(stack)
+    parts = stack.particles()
 
     z, y, x = grid_axes(params)
-    inside = (parts["z"] + parts["r"] >= 0.0) & (parts["z"] - parts["r"] <= params.height)
-    centres = np.column_stack([parts["x"][inside], parts["y"][inside], parts["z"][inside]])
+    inside = (parts.z + parts.c >= 0.0) & (parts.z - parts.c <= params.height)
+    sub = parts.select(inside)
     if progress is not None:
         progress("sampling", 0, 1)
-    field = sample_spheres(z, y, x, centres, parts["r"][inside], threads=threads)
+    field = sample_spheres(z, y, x, sub.centres, sub.r, threads=threads)
     mask2d = section_mask(params, y, x)
     np.logical_not(field, out=field)  # matter -> void, in place: one field in memory
     field &= mask2d
@@ -133,7 +119,7 @@ def generate(
     per_slice = mask2d.sum()
     ds["air_voids"] = ((), float(field.sum()) / float(per_slice * z.size))
     ds["air_voids_profile"] = ("z", field.sum(axis=(1, 2)) / float(per_slice))
-    for name, values in parts.items():
+    for name, values in parts.to_variables().items():
         ds[f"particle_{name}"] = ("particle", values)
     planes = stack.planes
     ds["plane_height"] = ("plane", stack.heights - stack.window_bottom)

@@ -32,20 +32,78 @@ class PackingWarning(UserWarning):
 
 @dataclass(frozen=True, slots=True)
 class PlaneArrays:
-    """One packed plane as plain arrays (mm)."""
+    """One packed plane as plain arrays (mm, radians): what every 2D packer returns.
+
+    Each particle of the plane is an ellipse of semi-axes ``a`` >= ``b`` with its major
+    axis turned by ``angle`` (counter-clockwise from x), and ``c`` is the vertical
+    semi-axis of the ellipsoid it becomes in 3D. A circle has a = b = c = r, angle 0.
+
+    Parameters
+    ----------
+    x, y : numpy.ndarray
+        Centres, mm.
+    a, b : numpy.ndarray
+        In-plane semi-axes, mm (``a`` along ``angle``).
+    angle : numpy.ndarray
+        Direction of the ``a`` axis, radians.
+    c : numpy.ndarray
+        Vertical semi-axis of the 3D particle, mm.
+    generation : numpy.ndarray of int32
+        Generation of each particle (0 = first).
+    pvr : float
+        Planar void ratio reached.
+    n_generations : int
+        Generations seeded.
+    reached_target : bool
+        Whether the plane reached its target void ratio.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = PlaneArrays.circles(np.zeros(2), np.ones(2), np.array([1.0, 2.0]),
+    ...                         np.zeros(2, np.int32), 0.3, 1, True)
+    >>> p.h_max, p.r.tolist(), p.is_circular
+    (2.0, [1.0, 2.0], True)
+    """
 
     x: np.ndarray
     y: np.ndarray
-    r: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    angle: np.ndarray
+    c: np.ndarray
     generation: np.ndarray
     pvr: float
     n_generations: int
     reached_target: bool
 
+    @classmethod
+    def circles(cls, x: np.ndarray, y: np.ndarray, r: np.ndarray, generation: np.ndarray,
+                pvr: float, n_generations: int, reached_target: bool) -> PlaneArrays:
+        """A plane of circles of radii ``r`` (a = b = c = r, angle 0)."""
+        return cls(x, y, r, r, np.zeros(r.size), r, generation, pvr, n_generations,
+                   reached_target)
+
+    def __len__(self) -> int:
+        return int(self.x.size)
+
+    @property
+    def is_circular(self) -> bool:
+        """True when every particle is a circle that becomes a sphere (a = b = c)."""
+        return bool(np.array_equal(self.a, self.b) and np.array_equal(self.a, self.c))
+
+    @property
+    def r(self) -> np.ndarray:
+        """Radii of a plane of circles; ValueError if the plane holds ellipses."""
+        if not self.is_circular:
+            raise ValueError("PlaneArrays.r: the plane holds ellipses; use a, b and c.")
+        return self.a
+
     @property
     def h_max(self) -> float:
-        """Largest radius in the plane, mm."""
-        return float(self.r.max()) if self.r.size else 0.0
+        """Largest vertical semi-axis ``c`` of the plane, mm (the stacking step's h_max;
+        the largest radius for circles)."""
+        return float(self.c.max()) if self.c.size else 0.0
 
 
 def domain_geometry(params: ISAParams) -> tuple[float, float, bool]:
@@ -207,8 +265,8 @@ def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArray
     r_out = plane.r[:n].copy()
     # Sum the area again from the radii: the running sum only steered the stop.
     pvr = 1.0 - float(np.sum(math.pi * r_out**2)) / area_domain
-    return PlaneArrays(plane.x[:n].copy(), plane.y[:n].copy(), r_out, gen, pvr,
-                       len(generations), reached)
+    return PlaneArrays.circles(plane.x[:n].copy(), plane.y[:n].copy(), r_out, gen, pvr,
+                               len(generations), reached)
 
 
 def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.Dataset:

@@ -1,11 +1,14 @@
 """Step 2 of the ISA method: stack independently packed planes into a 3D particle set.
 
 See ``ISA-METHOD.md`` section 2. Plane i+1 lies at k_{i+1} = k_i + h_max_i (1 - mu),
-with h_max_i the largest radius of plane i, and every circle becomes a sphere of the
-same centre and radius.
+with h_max_i the largest vertical semi-axis of plane i (its largest radius for
+circles), and every circle becomes a sphere of the same centre and radius, every
+ellipse an ellipsoid of the same centre and in-plane axes and the plane's stated
+vertical semi-axis ``c``. The result is one :class:`~isa_data.generator.particles.Particles`
+table (:meth:`Stack.particles`).
 
 The sampled window. The first and last layers of a stack hold spheres floating
-below or above the solid. With R the largest radius of the whole stack, a point at
+below or above the solid. With R the largest vertical semi-axis of the whole stack, a point at
 height z can only be covered by spheres of planes within R of it; so the stack is
 complete at z once planes exist from z - R to z + R. isa-data stacks planes from
 k_0 = 0 until k_last >= height + 2 R and samples the window [R, R + height] of the
@@ -28,8 +31,9 @@ import numpy as np
 
 from ..params import ISAParams
 from .packing import PlaneArrays, pack_plane_arrays
+from .particles import Particles
 
-__all__ = ["Stack", "as_seed_sequence", "build_stack", "plane_seed"]
+__all__ = ["Stack", "as_seed_sequence", "build_stack", "plane_packer", "plane_seed"]
 
 Progress = Callable[[str, int, int], None]
 
@@ -52,9 +56,29 @@ def plane_seed(seq: np.random.SeedSequence, k: int) -> np.random.SeedSequence:
                                   pool_size=seq.pool_size)
 
 
+def plane_packer(params: ISAParams) -> Callable[[ISAParams, np.random.Generator], PlaneArrays]:
+    """The 2D packer of ``params.shape``: circles here, ellipses in
+    :mod:`isa_data.generator.ellipses` (imported only when asked for)."""
+    if params.shape == "circle":
+        return pack_plane_arrays
+    try:
+        from .ellipses import pack_ellipse_plane_arrays
+    except ImportError:
+        raise ValueError(
+            f"ISAParams: shape = {params.shape!r} needs the ellipse packer "
+            "(isa_data.generator.ellipses), which this version does not have; use "
+            "shape = 'circle'."
+        ) from None
+    return pack_ellipse_plane_arrays
+
+
 @dataclass(frozen=True, slots=True)
 class Stack:
-    """Packed planes and where they lie (heights from the bottom of the stack, mm)."""
+    """Packed planes and where they lie (heights from the bottom of the stack, mm).
+
+    ``r_max`` is the largest vertical semi-axis of every plane (the largest radius
+    for circles): the margin that makes the window [r_max, r_max + height] complete.
+    """
 
     planes: list[PlaneArrays]
     heights: np.ndarray
@@ -64,6 +88,32 @@ class Stack:
     def window_bottom(self) -> float:
         """Height of the bottom of the sampled window in stack coordinates, mm."""
         return self.r_max
+
+    def particles(self, bottom: float | None = None) -> Particles:
+        """Every particle of the stack as one table, z measured from ``bottom``.
+
+        Parameters
+        ----------
+        bottom : float, optional
+            Height in stack coordinates that becomes z = 0, mm; default
+            :attr:`window_bottom`.
+
+        Returns
+        -------
+        Particles
+            Planes in order, each plane's particles in packing order; ``plane`` is
+            the plane's index in the stack.
+        """
+        bottom = self.window_bottom if bottom is None else bottom
+        counts = [len(p) for p in self.planes]
+        def cat(name: str) -> np.ndarray:
+            return np.concatenate([getattr(p, name) for p in self.planes])
+        return Particles(
+            x=cat("x"), y=cat("y"), z=np.repeat(self.heights - bottom, counts),
+            a=cat("a"), b=cat("b"), c=cat("c"), angle=cat("angle"),
+            plane=np.repeat(np.arange(len(counts), dtype=np.int32), counts),
+            generation=cat("generation"),
+        )
 
 
 def _heights(planes: list[PlaneArrays], mu: float) -> np.ndarray:
@@ -100,9 +150,10 @@ def build_stack(
     """
     seq = as_seed_sequence(seed)
     planes: list[PlaneArrays] = []
+    packer = plane_packer(params)
 
     def pack(k: int) -> PlaneArrays:
-        return pack_plane_arrays(params, np.random.default_rng(plane_seed(seq, k)))
+        return packer(params, np.random.default_rng(plane_seed(seq, k)))
 
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
