@@ -81,3 +81,36 @@ def sample_spheres(z, y, x, centres, radii):
         dz = zz - cz
         out |= dx * dx + dy * dy + dz * dz <= r * r
     return out
+
+
+def sample_ellipsoids(z, y, x, parts):
+    """Matter indicator by testing every grid point against every ellipsoid of a table,
+    with the test of isa_data's kernel written out in numpy (same operations, same order)."""
+    zz, yy, xx = np.meshgrid(z, y, x, indexing="ij")
+    out = np.zeros(zz.shape, dtype=bool)
+    ct, st = np.cos(parts.angle), np.sin(parts.angle)
+    for p in range(len(parts)):
+        ia, ib, ic = 1.0 / parts.a[p], 1.0 / parts.b[p], 1.0 / parts.c[p]
+        dx = xx - parts.x[p]
+        dy = yy - parts.y[p]
+        dz = zz - parts.z[p]
+        u = dx * ct[p] + dy * st[p]
+        v = dy * ct[p] - dx * st[p]
+        out |= (u * ia) * (u * ia) + (v * ib) * (v * ib) + (dz * ic) * (dz * ic) <= 1.0
+    return out
+
+
+def ellipsoid_form(z, y, x, parts):
+    """The quadratic form d^T M d of every grid point for every ellipsoid, with
+    M = R diag(1/a^2, 1/b^2) R^T + e_z e_z^T / c^2: an independent formulation (matrix
+    product, no reciprocals); shape (n, len(z), len(y), len(x))."""
+    zz, yy, xx = np.meshgrid(z, y, x, indexing="ij")
+    pts = np.stack([xx, yy, zz], axis=-1)
+    out = []
+    for p in range(len(parts)):
+        t = parts.angle[p]
+        rot = np.array([[np.cos(t), -np.sin(t), 0.0], [np.sin(t), np.cos(t), 0.0], [0, 0, 1]])
+        m = rot @ np.diag([parts.a[p] ** -2, parts.b[p] ** -2, parts.c[p] ** -2]) @ rot.T
+        d = pts - np.array([parts.x[p], parts.y[p], parts.z[p]])
+        out.append(np.einsum("...i,ij,...j->...", d, m, d))
+    return np.array(out)

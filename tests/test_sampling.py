@@ -1,4 +1,4 @@
-"""Sampling of a union of spheres on the grid, against brute force and analytic cases."""
+"""Sampling of a union of particles on the grid, against brute force and analytic cases."""
 
 from __future__ import annotations
 
@@ -9,7 +9,13 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from isa_data import ISAParams
-from isa_data.generator.sampling import grid_axes, sample_spheres, section_mask
+from isa_data.generator.particles import Particles
+from isa_data.generator.sampling import (
+    grid_axes,
+    sample_particles,
+    sample_spheres,
+    section_mask,
+)
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -88,3 +94,98 @@ def test_bad_input():
     with pytest.raises(ValueError, match="threads = 0"):
         sample_spheres(ax, ax, ax, np.zeros((1, 3)), np.ones(1), threads=0)
     assert not sample_spheres(ax, ax, ax, np.zeros((0, 3)), np.ones(0)).any()
+
+
+# ---------------------------------------------------------------------- particle tables
+def _ellipsoids(rng, n, *, spheres=0):
+    a = rng.uniform(0.1, 1.5, n)
+    b = a / rng.uniform(1.0, 3.0, n)
+    c = rng.uniform(0.1, 1.2, n)
+    p = Particles(x=rng.uniform(-3, 3, n), y=rng.uniform(-3, 3, n), z=rng.uniform(-1, 5, n),
+                  a=a, b=b, c=c, angle=rng.uniform(-np.pi, np.pi, n),
+                  plane=np.zeros(n), generation=np.zeros(n))
+    if not spheres:
+        return p
+    r = rng.uniform(0.05, 1.5, spheres)
+    s = Particles.spheres(rng.uniform(-3, 3, spheres), rng.uniform(-3, 3, spheres),
+                          rng.uniform(-1, 5, spheres), r)
+    return Particles.concatenate([p, s])
+
+
+GRID = (np.arange(0.1, 4.0, 0.3), np.arange(-2.0, 2.0, 0.25), np.arange(-2.5, 2.5, 0.2))
+
+
+def test_a_table_of_spheres_samples_as_sample_spheres_bit_for_bit():
+    rng = np.random.default_rng(7)
+    n = 60
+    parts = Particles.spheres(rng.uniform(-3, 3, n), rng.uniform(-3, 3, n),
+                              rng.uniform(-1, 5, n), rng.uniform(0.05, 1.5, n))
+    want = sample_spheres(*GRID, parts.centres, parts.r)
+    np.testing.assert_array_equal(sample_particles(*GRID, parts, threads=2), want)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_ellipsoids_match_brute_force_exactly(seed):
+    parts = _ellipsoids(np.random.default_rng(seed), 30, spheres=10)
+    sph = (parts.a == parts.b) & (parts.a == parts.c)
+    assert sph.sum() == 10
+    want = reference.sample_ellipsoids(*GRID, parts.select(~sph))
+    want |= reference.sample_spheres(*GRID, parts.centres[sph], parts.a[sph])
+    for threads in (1, 3):
+        np.testing.assert_array_equal(sample_particles(*GRID, parts, threads=threads), want)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    cx=st.floats(-1, 1), cy=st.floats(-1, 1), cz=st.floats(-1, 1),
+    a=st.floats(0.05, 2.5), ratio=st.floats(1.0, 6.0), c=st.floats(0.05, 2.5),
+    angle=st.floats(-4.0, 4.0), h=st.sampled_from([0.1, 0.25, 0.4]),
+)
+def test_point_in_ellipsoid_against_brute_force(cx, cy, cz, a, ratio, c, angle, h):
+    b = a / ratio
+    if b == a == c:  # a sphere takes the sphere kernel, tested above
+        c = c * 1.5
+    parts = Particles(x=[cx], y=[cy], z=[cz], a=[a], b=[b], c=[c], angle=[angle],
+                      plane=[-1], generation=[-1])
+    ax = np.arange(-15, 16) * h
+    got = sample_particles(ax, ax, ax, parts)
+    # The same test in numpy: every point, no index bounds.
+    np.testing.assert_array_equal(got, reference.sample_ellipsoids(ax, ax, ax, parts))
+    # An independent formulation (the matrix of the quadratic form): agreement except
+    # on points within rounding of the surface.
+    q = reference.ellipsoid_form(ax, ax, ax, parts)[0]
+    assert got[q < 1.0 - 1e-9].all()
+    assert not got[q > 1.0 + 1e-9].any()
+
+
+@pytest.mark.parametrize(("a", "b", "c", "angle"), [(2.0, 1.0, 1.5, 0.0), (2.0, 0.7, 0.9, 0.6),
+                                                   (1.2, 1.2, 0.5, 2.0)])
+def test_ellipsoid_volume_converges(a, b, c, angle):
+    h = 0.04
+    ax = np.arange(-55, 56) * h
+    parts = Particles(x=[0.013], y=[-0.021], z=[0.007], a=[a], b=[b], c=[c], angle=[angle],
+                      plane=[-1], generation=[-1])
+    got = sample_particles(ax, ax, ax, parts, threads=2)
+    assert got.sum() * h**3 == pytest.approx(4 / 3 * np.pi * a * b * c, rel=3e-3)
+
+
+def test_ellipsoid_surface_points_are_matter_and_axes_are_oriented():
+    ax = np.arange(-4, 5) * 0.5
+    # a = 2 along 90 degrees (the y axis), b = 1 along -x, c = 1.5 along z.
+    parts = Particles(x=[0.0], y=[0.0], z=[0.0], a=[2.0], b=[1.0], c=[1.5],
+                      angle=[np.pi / 2], plane=[-1], generation=[-1])
+    m = sample_particles(ax, ax, ax, parts)
+    i0 = 4  # index of 0
+    assert m[i0, i0 + 4, i0] and m[i0, i0 - 4, i0]  # (0, +-2, 0): on the surface
+    assert m[i0, i0, i0 + 2] and not m[i0, i0, i0 + 3]  # x = 1 on it, 1.5 outside
+    assert m[i0 + 3, i0, i0] and not m[i0 + 4, i0, i0]  # z = 1.5 on it, 2 outside
+
+
+def test_bad_particle_semi_axes_are_refused():
+    ax = np.arange(3.0)
+    bad = Particles(x=[0.0], y=[0.0], z=[0.0], a=[1.0], b=[0.0], c=[1.0], angle=[0.0],
+                    plane=[-1], generation=[-1])
+    with pytest.raises(ValueError, match="semi-axis b"):
+        sample_particles(ax, ax, ax, bad)
+    empty = Particles.spheres(np.empty(0), np.empty(0), np.empty(0), np.empty(0))
+    assert not sample_particles(ax, ax, ax, empty).any()

@@ -1,19 +1,29 @@
-"""Step 3 of the ISA method: sample the union of spheres on a grid of spacing eps.
+"""Step 3 of the ISA method: sample the union of particles on a grid of spacing eps.
 
-See ``ISA-METHOD.md`` section 3. A grid point is matter when it lies in any sphere
-(closed ball: on the surface counts as matter), void otherwise; points outside the
+See ``ISA-METHOD.md`` section 3. A grid point is matter when it lies in any particle
+(closed: on the surface counts as matter), void otherwise; points outside the
 sample's cross-section are not part of the sample (``mask`` false, ``void`` false).
+
+:func:`sample_particles` takes the particle table of any packer. Its spheres go
+through the sphere kernel (the test dx^2 + dy^2 + dz^2 <= r^2, bit for bit the
+sampling of isa-data before ellipsoids), its other particles through the exact
+point-in-ellipsoid kernel.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .._threads import resolve_threads, run_slabs
-from ..params import ISAParams
 from . import _sampling_kernels as _k
 
-__all__ = ["grid_axes", "sample_spheres", "section_mask"]
+if TYPE_CHECKING:
+    from ..params import ISAParams
+    from .particles import Particles
+
+__all__ = ["grid_axes", "sample_particles", "sample_spheres", "section_mask"]
 
 
 def _centred_axis(length: float, spacing: float, n: int) -> np.ndarray:
@@ -93,4 +103,107 @@ def sample_spheres(
 
     if pr.size:
         run_slabs(work, zs.size, threads)
+    return out
+
+
+def _grid(z: np.ndarray, y: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, ...]:
+    return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (z, y, x))
+
+
+def _ellipsoid_arrays(parts: Particles) -> tuple[np.ndarray, ...]:
+    """The ellipsoid kernel's per-particle arrays, sorted by centre height.
+
+    cos and sin of the angles are taken here with numpy, so that a reference in
+    numpy computes the same numbers to the last bit.
+    """
+    order = np.argsort(parts.z, kind="stable")
+    a, b, c, angle = parts.a[order], parts.b[order], parts.c[order], parts.angle[order]
+    ct, st = np.cos(angle), np.sin(angle)
+    ia, ib, ic = 1.0 / a, 1.0 / b, 1.0 / c
+    # The cut of a slice at height dz is the ellipse qa dx^2 + 2 qb dx dy + qc dy^2 <= s2,
+    # s2 = 1 - (dz / c)^2; its half-height along y is sqrt(s2 (a^2 st^2 + b^2 ct^2)).
+    qa = (ct * ia) ** 2 + (st * ib) ** 2
+    qb = ct * st * (ia * ia - ib * ib)
+    qc = (st * ia) ** 2 + (ct * ib) ** 2
+    ey2 = (a * st) ** 2 + (b * ct) ** 2
+    return tuple(np.ascontiguousarray(v) for v in (
+        parts.z[order], parts.y[order], parts.x[order], ia, ib, ic, ct, st, qa, qb, qc, ey2))
+
+
+def sample_particles(
+    z: np.ndarray,
+    y: np.ndarray,
+    x: np.ndarray,
+    particles: Particles,
+    *,
+    threads: int | None = None,
+) -> np.ndarray:
+    """Matter indicator of the union of a particle table on the grid z x y x x.
+
+    Parameters
+    ----------
+    z, y, x : numpy.ndarray
+        Increasing, evenly spaced grid coordinates, mm.
+    particles : Particles
+        The particles: spheres (a = b = c) and ellipsoids of semi-axes a, b in the
+        plane, turned by ``angle`` about z, and c along z.
+    threads : int, optional
+        Threads working on z slabs (default: all CPUs). The result does not depend on it.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (len(z), len(y), len(x))
+        True where the point lies inside or on a particle. A point at offset
+        (dx, dy, dz) from a sphere's centre is inside when dx^2 + dy^2 + dz^2 <= r^2
+        (as :func:`sample_spheres`); from an ellipsoid's, when
+        (u / a)^2 + (v / b)^2 + (dz / c)^2 <= 1 with (u, v) the offset turned into the
+        ellipsoid's axes (computed with the reciprocals 1/a, 1/b, 1/c).
+
+    Raises
+    ------
+    ValueError
+        If a semi-axis is not a positive finite number.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from isa_data.generator.particles import Particles
+    >>> ax = np.linspace(-2, 2, 5)
+    >>> p = Particles(x=[0.0], y=[0.0], z=[0.0], a=[2.0], b=[1.0], c=[1.0], angle=[0.0],
+    ...               plane=[-1], generation=[-1])
+    >>> m = sample_particles(ax, ax, ax, p)
+    >>> int(m.sum()), bool(m[2, 2, 4]), bool(m[2, 4, 2])  # 5 points along x, 3 along y
+    (9, True, False)
+    """
+    threads = resolve_threads(threads)
+    for name in ("a", "b", "c"):
+        v = getattr(particles, name)
+        if v.size and not (np.all(np.isfinite(v)) and v.min() > 0.0):
+            raise ValueError(
+                f"sample_particles: semi-axis {name} has a value {v[~(v > 0)][:1]} that is "
+                "not a positive finite number; every semi-axis must be > 0 mm."
+            )
+    zs, ys, xs = _grid(z, y, x)
+    out = np.zeros((zs.size, ys.size, xs.size), dtype=bool)
+    sphere = (particles.a == particles.b) & (particles.a == particles.c)
+    spheres = particles if sphere.all() else particles.select(sphere)
+    others = None if sphere.all() else particles.select(~sphere)
+    if len(spheres):
+        order = np.argsort(spheres.z, kind="stable")
+        pz, py, px, pr = (np.ascontiguousarray(v[order]) for v in
+                          (spheres.z, spheres.y, spheres.x, spheres.a))
+        rmax = float(pr.max())
+
+        def work(lo: int, hi: int) -> None:
+            _k.rasterize_slab(out, lo, hi, zs, ys, xs, pz, py, px, pr, rmax)
+
+        run_slabs(work, zs.size, threads)
+    if others is not None and len(others):
+        arrays = _ellipsoid_arrays(others)
+        cmax = float(others.c.max())
+
+        def work_e(lo: int, hi: int) -> None:
+            _k.rasterize_ellipsoid_slab(out, lo, hi, zs, ys, xs, *arrays, cmax)
+
+        run_slabs(work_e, zs.size, threads)
     return out
