@@ -14,9 +14,17 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
-__all__ = ["AUTHOR_SCHEDULE", "ISAParams"]
+__all__ = [
+    "AUTHOR_SCHEDULE",
+    "DomainParams",
+    "ISAParams",
+    "PackingParams",
+    "ParamParts",
+    "SamplingParams",
+    "StackingParams",
+]
 
 #: The author's generation schedule for a 100 x 100 mm plane: (PVR lower bound, seeds).
 #: A new generation gets the seeds of the first row whose bound the current PVR exceeds.
@@ -30,6 +38,7 @@ _GROWTH = ("exact", "stepwise")
 _SHAPES = ("circle", "ellipse")
 _THIRD_AXES = ("minor", "major", "mean")
 _PACKINGS = ("stacked", "direct3d")
+_WINDOWS = ("complete", "stack")
 #: Smallest number of grid points across the sample that still resolves anything.
 _MIN_POINTS_ACROSS = 8
 
@@ -43,8 +52,86 @@ def _grid_count(length: float, spacing: float) -> int:
     return max(math.ceil(length / spacing - 1e-9) - 1, 0)
 
 
+# ---------------------------------------------------------------------- derived values
+# One definition of each derived value, shared by ISAParams and the views of it that
+# need the value (a view carries the same field names as ISAParams).
+class _Section:
+    """The cross-section of a sample: ``extent`` and ``area``."""
+
+    __slots__ = ()
+
+    @property
+    def extent(self) -> tuple[float, float]:
+        """Sides of the bounding box of the cross-section, (x, y) in mm."""
+        if self.domain == "disc":
+            return (self.diameter, self.diameter)
+        return (float(self.width), float(self.length))  # type: ignore[arg-type]
+
+    @property
+    def area(self) -> float:
+        """Area of the cross-section, mm^2."""
+        if self.domain == "disc":
+            return math.pi * self.diameter**2 / 4.0
+        return float(self.width) * float(self.length)  # type: ignore[arg-type]
+
+
+class _Seeds:
+    """The seed schedule of the packing."""
+
+    __slots__ = ()
+
+    @property
+    def first_seeds(self) -> int:
+        """Seeds of the first generation (``n_first`` or the author's density x area)."""
+        if self.n_first is not None:
+            return self.n_first
+        return max(1, round(AUTHOR_FIRST_DENSITY * self.area))
+
+    @property
+    def seed_schedule(self) -> tuple[tuple[float, int], ...]:
+        """Seeds of later generations (``schedule`` or the author's, scaled by area)."""
+        if self.schedule is not None:
+            return self.schedule
+        scale = self.area / AUTHOR_AREA
+        return tuple((bound, max(1, round(n * scale))) for bound, n in AUTHOR_SCHEDULE)
+
+    def seeds_for(self, pvr: float) -> int:
+        """Seeds of a new generation when the plane's void ratio is ``pvr``."""
+        for bound, n in self.seed_schedule:
+            if pvr > bound:
+                return n
+        return self.seed_schedule[-1][1]
+
+
+class _Grid:
+    """The sampling grid of the complete window."""
+
+    __slots__ = ()
+
+    @property
+    def dz_mm(self) -> float:
+        """Vertical spacing of the sampling planes, mm (``dz`` or ``eps``)."""
+        return self.eps if self.dz is None else self.dz
+
+    @property
+    def grid_shape(self) -> tuple[int, int, int]:
+        """Shape (nz, ny, nx) of the sampling grid: ``side / spacing - 1`` points each way."""
+        sx, sy = self.extent
+        return (
+            _grid_count(self.height, self.dz_mm),
+            _grid_count(sy, self.eps),
+            _grid_count(sx, self.eps),
+        )
+
+    @property
+    def n_voxels(self) -> int:
+        """Number of grid points of the sample's bounding box."""
+        nz, ny, nx = self.grid_shape
+        return nz * ny * nx
+
+
 @dataclass(frozen=True, slots=True)
-class ISAParams:
+class ISAParams(_Section, _Seeds, _Grid):
     """Parameters of one ISA virtual sample (lengths in mm).
 
     Parameters
@@ -104,6 +191,13 @@ class ISAParams:
     target_void_ratio : float, optional
         Void ratio of the volume at which a ``direct3d`` packing stops, in (0, 1);
         default ``target_pvr``.
+    window : {"complete", "stack"}
+        Sampled window of a stacked sample. ``"complete"`` (default): the window of
+        ``height`` where the stack is complete, [R, R + height] above the first plane
+        with R the largest vertical semi-axis. ``"stack"``: the whole stack from its
+        lowest particle bottom to its highest particle top, floating first and last
+        layers included, so that the vertical profile shows the ends (the paper's
+        bathtub); see :mod:`isa_data.generator.stacking`.
 
     Examples
     --------
@@ -141,6 +235,7 @@ class ISAParams:
     third_axis: Literal["minor", "major", "mean"] = "minor"
     packing: Literal["stacked", "direct3d"] = "stacked"
     target_void_ratio: float | None = None
+    window: Literal["complete", "stack"] = "complete"
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
@@ -154,7 +249,7 @@ class ISAParams:
                 f"ISAParams: growth = {self.growth!r} is not known; use one of {_GROWTH}."
             )
         for name, allowed in (("shape", _SHAPES), ("third_axis", _THIRD_AXES),
-                              ("packing", _PACKINGS)):
+                              ("packing", _PACKINGS), ("window", _WINDOWS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(
                     f"ISAParams: {name} = {getattr(self, name)!r} is not known; "
@@ -200,6 +295,11 @@ class ISAParams:
                 f"ISAParams: orientation_spread = {self.orientation_spread} is out of range; "
                 "allowed orientation_spread >= 0 (degrees)."
             )
+        if self.window == "stack" and self.packing != "stacked":
+            raise ValueError(
+                f"ISAParams: window = 'stack' keeps the ends of a stack of planes, but "
+                f"packing = {self.packing!r} has none; use window = 'complete'."
+            )
         if self.target_void_ratio is not None and not 0.0 < self.target_void_ratio < 1.0:
             raise ValueError(
                 f"ISAParams: target_void_ratio = {self.target_void_ratio} is out of range; "
@@ -234,62 +334,40 @@ class ISAParams:
             )
 
     # ------------------------------------------------------------------ derived values
+    # extent, area (_Section), first_seeds, seed_schedule, seeds_for (_Seeds), dz_mm,
+    # grid_shape, n_voxels (_Grid): shared with the views below.
     @property
-    def extent(self) -> tuple[float, float]:
-        """Sides of the bounding box of the cross-section, (x, y) in mm."""
-        if self.domain == "disc":
-            return (self.diameter, self.diameter)
-        return (float(self.width), float(self.length))  # type: ignore[arg-type]
+    def parts(self) -> ParamParts:
+        """The parameters split by the part of the generator that reads them.
+
+        Examples
+        --------
+        >>> p = ISAParams(diameter=50, mu=0.5)
+        >>> p.parts.stacking.mu, p.parts.packing.area == p.area
+        (0.5, True)
+        """
+        return ParamParts(self.domain_params, self.packing_params, self.stacking_params,
+                          self.sampling_params)
 
     @property
-    def area(self) -> float:
-        """Area of the cross-section, mm^2."""
-        if self.domain == "disc":
-            return math.pi * self.diameter**2 / 4.0
-        return float(self.width) * float(self.length)  # type: ignore[arg-type]
+    def domain_params(self) -> DomainParams:
+        """The sample's cross-section and window height."""
+        return _view(DomainParams, self)
 
     @property
-    def dz_mm(self) -> float:
-        """Vertical spacing of the sampling planes, mm (``dz`` or ``eps``)."""
-        return self.eps if self.dz is None else self.dz
+    def packing_params(self) -> PackingParams:
+        """What a packer reads: domain, seeds, growth, shapes and the target."""
+        return _view(PackingParams, self)
 
     @property
-    def first_seeds(self) -> int:
-        """Seeds of the first generation (``n_first`` or the author's density x area)."""
-        if self.n_first is not None:
-            return self.n_first
-        return max(1, round(AUTHOR_FIRST_DENSITY * self.area))
+    def stacking_params(self) -> StackingParams:
+        """What stacking planes reads: overlap, window height and window choice."""
+        return _view(StackingParams, self)
 
     @property
-    def seed_schedule(self) -> tuple[tuple[float, int], ...]:
-        """Seeds of later generations (``schedule`` or the author's, scaled by area)."""
-        if self.schedule is not None:
-            return self.schedule
-        scale = self.area / AUTHOR_AREA
-        return tuple((bound, max(1, round(n * scale))) for bound, n in AUTHOR_SCHEDULE)
-
-    def seeds_for(self, pvr: float) -> int:
-        """Seeds of a new generation when the plane's void ratio is ``pvr``."""
-        for bound, n in self.seed_schedule:
-            if pvr > bound:
-                return n
-        return self.seed_schedule[-1][1]
-
-    @property
-    def grid_shape(self) -> tuple[int, int, int]:
-        """Shape (nz, ny, nx) of the sampling grid: ``side / spacing - 1`` points each way."""
-        sx, sy = self.extent
-        return (
-            _grid_count(self.height, self.dz_mm),
-            _grid_count(sy, self.eps),
-            _grid_count(sx, self.eps),
-        )
-
-    @property
-    def n_voxels(self) -> int:
-        """Number of grid points of the sample's bounding box."""
-        nz, ny, nx = self.grid_shape
-        return nz * ny * nx
+    def sampling_params(self) -> SamplingParams:
+        """What the sampler reads: domain, grid spacings and window."""
+        return _view(SamplingParams, self)
 
     def estimated_bytes(self) -> int:
         """Memory a sample needs while it is generated (voxel field and particles), bytes."""
@@ -391,6 +469,87 @@ class ISAParams:
             except json.JSONDecodeError as exc:
                 raise ValueError(f"{path}: not valid JSON: {exc}") from None
         return cls.from_toml(text)
+
+
+# ---------------------------------------------------------------------- views by part
+# Frozen views of an ISAParams, one per part of the generator. Each carries the fields
+# of ISAParams that its part reads, under the same names, so a function written for a
+# view also takes a whole ISAParams. Views are made by ISAParams (validated there).
+@dataclass(frozen=True, slots=True)
+class DomainParams(_Section):
+    """The sample's cross-section and window height (mm); see :class:`ISAParams`."""
+
+    domain: str
+    diameter: float
+    width: float | None
+    length: float | None
+    height: float
+
+
+@dataclass(frozen=True, slots=True)
+class PackingParams(_Section, _Seeds):
+    """What a packer reads (mm); see :class:`ISAParams`.
+
+    The domain comes with it (a 2D packer fills the cross-section, a direct 3D packer
+    the volume of ``height``).
+    """
+
+    domain: str
+    diameter: float
+    width: float | None
+    length: float | None
+    height: float
+    n_first: int | None
+    schedule: tuple[tuple[float, int], ...] | None
+    r0: float
+    dr: float
+    r_max: float
+    growth: str
+    target_pvr: float
+    shape: str
+    aspect_ratio: float
+    aspect_ratio_max: float | None
+    orientation: float | None
+    orientation_spread: float
+    third_axis: str
+    packing: str
+    target_void_ratio: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class StackingParams:
+    """What stacking planes reads: overlap, window height (mm) and window choice."""
+
+    mu: float
+    height: float
+    window: str
+
+
+@dataclass(frozen=True, slots=True)
+class SamplingParams(_Section, _Grid):
+    """What the sampler reads: cross-section, height, grid spacings (mm) and window."""
+
+    domain: str
+    diameter: float
+    width: float | None
+    length: float | None
+    height: float
+    eps: float
+    dz: float | None
+    window: str
+
+
+class ParamParts(NamedTuple):
+    """An ISAParams split by part: ``domain, packing, stacking, sampling``."""
+
+    domain: DomainParams
+    packing: PackingParams
+    stacking: StackingParams
+    sampling: SamplingParams
+
+
+def _view(cls: type, params: ISAParams) -> Any:
+    return cls(**{f.name: getattr(params, f.name) for f in dataclasses.fields(cls)})
 
 
 # ---------------------------------------------------------------------- helpers

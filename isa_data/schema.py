@@ -42,6 +42,10 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "particle_y": ("mm", "particle centre y"),
     "particle_z": ("mm", "particle centre height above the bottom of the sampled window"),
     "particle_r": ("mm", "particle radius"),
+    "particle_a": ("mm", "particle major horizontal semi-axis"),
+    "particle_b": ("mm", "particle minor horizontal semi-axis"),
+    "particle_c": ("mm", "particle vertical semi-axis"),
+    "particle_angle": ("rad", "direction of the major semi-axis, counter-clockwise from x"),
     "particle_plane": ("1", "index of the packing plane the particle belongs to"),
     "particle_generation": ("1", "generation of the particle in its plane (0 = first)"),
     # --- packing planes (generator)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -117,3 +118,62 @@ def test_from_file(tmp_path):
         ISAParams.from_file(tmp_path / "bad.toml")
     with pytest.raises(ValueError, match="cannot read parameter file"):
         ISAParams.from_file(tmp_path / "missing.toml")
+
+
+# ---------------------------------------------------------------------- views by part
+def test_fields_keep_their_names_and_order():
+    """ISAParams stays the flat view: its fields as before, new ones appended."""
+    before = ("domain", "diameter", "width", "length", "height", "n_first", "schedule", "r0",
+              "dr", "r_max", "growth", "target_pvr", "mu", "eps", "dz", "shape",
+              "aspect_ratio", "aspect_ratio_max", "orientation", "orientation_spread",
+              "third_axis", "packing", "target_void_ratio")
+    assert ISAParams.field_names()[:len(before)] == before
+    assert "window" in ISAParams.field_names()
+
+
+@pytest.mark.parametrize("p", [
+    ISAParams(diameter=50, mu=0.5, dz=0.2, n_first=40, window="stack"),
+    ISAParams(domain="rectangle", width=30, length=20, eps=0.5, schedule=[[0.2, 5]],
+              shape="ellipse", aspect_ratio=2, orientation=30, packing="stacked"),
+])
+def test_views_carry_their_fields_and_derived_values(p):
+    import dataclasses
+
+    from isa_data.params import DomainParams, PackingParams, SamplingParams, StackingParams
+
+    parts = p.parts
+    assert (parts.domain, parts.packing, parts.stacking, parts.sampling) == (
+        p.domain_params, p.packing_params, p.stacking_params, p.sampling_params)
+    seen = set()
+    for view, cls in zip(parts, (DomainParams, PackingParams, StackingParams, SamplingParams),
+                         strict=True):
+        assert type(view) is cls
+        for f in dataclasses.fields(view):
+            assert getattr(view, f.name) == getattr(p, f.name)
+            seen.add(f.name)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            view.height = 1.0
+    assert seen == set(ISAParams.field_names())  # every parameter has a part that reads it
+    for view in (parts.domain, parts.packing, parts.sampling):
+        assert view.extent == p.extent and view.area == p.area
+    assert parts.packing.first_seeds == p.first_seeds
+    assert parts.packing.seed_schedule == p.seed_schedule
+    assert parts.packing.seeds_for(0.4) == p.seeds_for(0.4)
+    assert parts.sampling.grid_shape == p.grid_shape and parts.sampling.dz_mm == p.dz_mm
+
+
+def test_the_packing_view_packs_the_same_plane():
+    from isa_data.generator.packing import pack_plane_arrays
+
+    p = ISAParams(diameter=15, target_pvr=0.4)
+    a = pack_plane_arrays(p, np.random.default_rng(2))
+    b = pack_plane_arrays(p.packing_params, np.random.default_rng(2))
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.r, b.r)
+
+
+def test_window_in_files():
+    assert ISAParams.from_toml('window = "stack"\n').window == "stack"
+    assert ISAParams.from_toml("diameter = 50.0\n").window == "complete"  # old files
+    p = ISAParams(window="stack")
+    assert ISAParams.from_json(p.to_json()) == p == ISAParams.from_toml(p.to_toml())

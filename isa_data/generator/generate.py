@@ -1,9 +1,17 @@
-"""The whole ISA generation path: parameters and seed -> labelled sample Dataset."""
+"""The whole ISA generation path: parameters and seed -> labelled sample Dataset.
+
+Whatever packer made them (stacked planes or a direct 3D packing), the particles
+arrive as one :class:`~isa_data.generator.particles.Particles` table with z measured
+from the bottom of the sampled window; the sampler and the Dataset's ``particle_*``
+variables take that table.
+"""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
@@ -12,8 +20,9 @@ from .._threads import resolve_threads
 from .._version import __version__
 from ..params import ISAParams
 from ..schema import annotate, voxel_dataset
-from .sampling import grid_axes, sample_spheres, section_mask
-from .stacking import as_seed_sequence, build_stack
+from .particles import Particles
+from .sampling import grid_axes, sample_particles, section_mask, window_z
+from .stacking import Stack, as_seed_sequence, build_stack
 
 __all__ = ["generate", "seed_attrs"]
 
@@ -32,6 +41,55 @@ def seed_attrs(seed: int | np.random.SeedSequence) -> dict[str, str | int]:
     return out
 
 
+@dataclass(frozen=True, slots=True)
+class _Packed:
+    """The particles of a sample and the window they are sampled in.
+
+    ``particles`` has z from the window bottom; ``z`` is the grid's z axis in the same
+    coordinates; ``stack`` is None for a packing without planes.
+    """
+
+    particles: Particles
+    z: np.ndarray
+    window_text: str
+    stack: Stack | None = None
+    bottom: float = 0.0
+
+
+#: The complete window's attribute, unchanged since the first schema.
+_COMPLETE_TEXT = "[r_max, r_max + height] of the stack; z from its bottom"
+
+
+def _stacked(params: ISAParams, seed, threads: int, progress: Progress | None) -> _Packed:
+    stack = build_stack(params, seed, threads=threads, progress=progress)
+    lo, hi = stack.window(params.stacking_params)
+    if params.window == "complete":
+        return _Packed(stack.particles(bottom=lo), grid_axes(params.sampling_params)[0],
+                       _COMPLETE_TEXT, stack, lo)
+    z = window_z(params.sampling_params, shift=stack.r_max - lo, length=hi - lo)
+    text = (f"stack: [lowest particle bottom, highest particle top] = [{lo!r}, {hi!r}] mm "
+            "of the stack, floating first and last layers included; z from its bottom")
+    return _Packed(stack.particles(bottom=lo), z, text, stack, lo)
+
+
+def _direct3d(params: ISAParams, seed, threads: int, progress: Progress | None) -> _Packed:
+    if importlib.util.find_spec(f"{__package__}.direct3d") is None:
+        raise ValueError(
+            "ISAParams: packing = 'direct3d' needs the direct 3D packer "
+            "(isa_data.generator.direct3d), which this version does not have; use "
+            "packing = 'stacked'."
+        )
+    from .direct3d import pack_direct3d
+
+    parts = pack_direct3d(params, seed, threads=threads, progress=progress)
+    return _Packed(parts, grid_axes(params.sampling_params)[0],
+                   "[0, height] of the packed volume; z from its bottom")
+
+
+#: The packers generate() knows, by ``params.packing``.
+_PACKERS = {"stacked": _stacked, "direct3d": _direct3d}
+
+
 def generate(
     params: ISAParams | None = None,
     seed: int | np.random.SeedSequence = 0,
@@ -41,9 +99,11 @@ def generate(
 ) -> xr.Dataset:
     """Generate one ISA virtual sample.
 
-    Packs planes (:func:`isa_data.pack_plane`), stacks them with overlap ``mu``
-    (:mod:`isa_data.generator.stacking`) and samples the union of spheres on the grid of
-    spacing ``eps`` (``dz`` between slices).
+    Packs the particles (``packing = "stacked"``: planes packed by
+    :func:`isa_data.pack_plane` and stacked with overlap ``mu``, see
+    :mod:`isa_data.generator.stacking`; ``"direct3d"``: grown in the volume itself)
+    and samples their union on the grid of spacing ``eps`` (``dz`` between slices) in
+    the sampled window (``params.window``).
 
     Parameters
     ----------
@@ -61,14 +121,16 @@ def generate(
     -------
     xarray.Dataset
         ``void`` and ``mask`` (bool, dims z, y, x, coordinates in mm), the particle
-        table (dim ``particle``), per-plane records (dim ``plane``), ``air_voids`` and
-        ``air_voids_profile`` (dim z); global attrs with the parameters (JSON), the
-        seed, the package and schema versions.
+        table (dim ``particle``), per-plane records (dim ``plane``, stacked samples
+        only), ``air_voids`` and ``air_voids_profile`` (dim z); global attrs with the
+        parameters (JSON), the seed, the sampled window, the package and schema
+        versions.
 
     Raises
     ------
     ValueError
-        If the grid would not fit in the available memory, or the seed is invalid.
+        If the grid would not fit in the available memory, the seed is invalid, or
+        the shape or packing asked for has no packer in this version.
 
     Examples
     --------
@@ -82,23 +144,20 @@ def generate(
     params = ISAParams() if params is None else params
     if not isinstance(params, ISAParams):
         raise ValueError(f"params must be an ISAParams, got {type(params).__name__}.")
-    if params.shape != "circle" or params.packing != "stacked":
-        raise ValueError(
-            f"ISAParams: shape = {params.shape!r}, packing = {params.packing!r} is not "
-            "generated yet; use shape = 'circle' and packing = 'stacked'."
-        )
     params.check_fits_memory()
     threads = resolve_threads(threads)
-    stack = build_stack(params, seed, threads=threads, progress=progress)
-    parts = stack.particles()
-
-    z, y, x = grid_axes(params)
-    inside = (parts.z + parts.c >= 0.0) & (parts.z - parts.c <= params.height)
-    sub = parts.select(inside)
+    packed = _PACKERS[params.packing](params, seed, threads, progress)
+    z = packed.z
+    if params.window != "complete":
+        params.replace(height=float(z[-1] - z[0]) + params.dz_mm).check_fits_memory()
+    _, y, x = grid_axes(params.sampling_params)
+    parts = packed.particles
+    # Only particles that reach the window can cover a grid point.
+    inside = (parts.z + parts.c >= z[0]) & (parts.z - parts.c <= z[-1])
     if progress is not None:
         progress("sampling", 0, 1)
-    field = sample_spheres(z, y, x, sub.centres, sub.r, threads=threads)
-    mask2d = section_mask(params, y, x)
+    field = sample_particles(z, y, x, parts.select(inside), threads=threads)
+    mask2d = section_mask(params.sampling_params, y, x)
     np.logical_not(field, out=field)  # matter -> void, in place: one field in memory
     field &= mask2d
     mask = np.broadcast_to(mask2d, field.shape)
@@ -113,7 +172,7 @@ def generate(
         **seed_attrs(seed),
         "isa_data_version": __version__,
         "history": f"isa-data {__version__}: isa_data.generate",
-        "sampled_window": "[r_max, r_max + height] of the stack; z from its bottom",
+        "sampled_window": packed.window_text,
     }
     ds = voxel_dataset(field, mask, z=z, y=y, x=x, attrs=attrs, trusted=True)
     per_slice = mask2d.sum()
@@ -121,11 +180,19 @@ def generate(
     ds["air_voids_profile"] = ("z", field.sum(axis=(1, 2)) / float(per_slice))
     for name, values in parts.to_variables().items():
         ds[f"particle_{name}"] = ("particle", values)
+    if packed.stack is not None:
+        _plane_records(ds, packed.stack, packed.bottom)
+    return annotate(ds)
+
+
+def _plane_records(ds: xr.Dataset, stack: Stack, bottom: float) -> None:
+    """The ``plane_*`` variables of a stacked sample, in place."""
     planes = stack.planes
-    ds["plane_height"] = ("plane", stack.heights - stack.window_bottom)
+    ds["plane_height"] = ("plane", stack.heights - bottom)
     ds["plane_h_max"] = ("plane", np.array([p.h_max for p in planes]))
+    if not all(p.is_circular for p in planes):
+        ds["plane_h_max"].attrs["long_name"] = "largest vertical semi-axis in the plane"
     ds["plane_pvr"] = ("plane", np.array([p.pvr for p in planes]))
-    ds["plane_circle_count"] = ("plane", np.array([p.r.size for p in planes], dtype=np.int32))
+    ds["plane_circle_count"] = ("plane", np.array([len(p) for p in planes], dtype=np.int32))
     ds["plane_generations"] = ("plane", np.array([p.n_generations for p in planes], dtype=np.int32))
     ds["plane_reached_target"] = ("plane", np.array([p.reached_target for p in planes]))
-    return annotate(ds)

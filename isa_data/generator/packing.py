@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from ..params import ISAParams
+from ..params import ISAParams, PackingParams
 from . import _packing_kernels as _k
 
 __all__ = ["PackingWarning", "PlaneArrays", "PlaneState", "pack_plane", "pack_plane_arrays"]
@@ -106,12 +106,12 @@ class PlaneArrays:
         return float(self.c.max()) if self.c.size else 0.0
 
 
-def domain_geometry(params: ISAParams) -> tuple[float, float, bool]:
+def domain_geometry(params: PackingParams | ISAParams) -> tuple[float, float, bool]:
     sx, sy = params.extent
     return sx / 2.0, sy / 2.0, params.domain == "disc"
 
 
-def cell_size(params: ISAParams) -> float:
+def cell_size(params: PackingParams | ISAParams) -> float:
     """About the spacing of the first generation's grown circles, mm; the scale of the
     packing's spatial index."""
     return max(math.sqrt(params.area / (12.0 * params.first_seeds)), 2.0 * (params.r0 + params.dr))
@@ -139,7 +139,7 @@ class PlaneState:
     :mod:`isa_data.generator._packing_kernels`). The index decides speed only, never a result.
     """
 
-    def __init__(self, params: ISAParams, capacity: int = 1024) -> None:
+    def __init__(self, params: PackingParams | ISAParams, capacity: int = 1024) -> None:
         self.params = params
         self.hx, self.hy, self.disc = domain_geometry(params)
         self.base = cell_size(params)
@@ -210,13 +210,14 @@ class PlaneState:
         return area, reached
 
 
-def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArrays:
-    """Pack one plane; the arrays-only core of :func:`pack_plane`.
+def pack_plane_arrays(params: PackingParams | ISAParams, rng: np.random.Generator) -> PlaneArrays:
+    """Pack one plane of circles; the arrays-only core of :func:`pack_plane`.
 
     Parameters
     ----------
-    params : ISAParams
-        Domain, seeds, growth rule and target void ratio.
+    params : PackingParams or ISAParams
+        Domain, seeds, growth rule and target void ratio (``ISAParams.packing_params``;
+        a whole ISAParams reads the same fields).
     rng : numpy.random.Generator
         Source of every random number the plane uses.
     """
@@ -300,7 +301,7 @@ def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.
     True
     """
     rng = np.random.default_rng(seed)
-    p = pack_plane_arrays(params, rng)
+    p = pack_plane_arrays(params.packing_params, rng)
     attrs_mm = {"units": "mm"}
     return xr.Dataset(
         {

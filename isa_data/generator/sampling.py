@@ -12,6 +12,7 @@ point-in-ellipsoid kernel.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,10 +21,10 @@ from .._threads import resolve_threads, run_slabs
 from . import _sampling_kernels as _k
 
 if TYPE_CHECKING:
-    from ..params import ISAParams
+    from ..params import ISAParams, SamplingParams
     from .particles import Particles
 
-__all__ = ["grid_axes", "sample_particles", "sample_spheres", "section_mask"]
+__all__ = ["grid_axes", "sample_particles", "sample_spheres", "section_mask", "window_z"]
 
 
 def _centred_axis(length: float, spacing: float, n: int) -> np.ndarray:
@@ -31,11 +32,11 @@ def _centred_axis(length: float, spacing: float, n: int) -> np.ndarray:
     return (np.arange(n, dtype=np.float64) - (n - 1) / 2.0) * spacing
 
 
-def grid_axes(params: ISAParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Coordinates (z, y, x) in mm of the sampling grid.
+def grid_axes(params: SamplingParams | ISAParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coordinates (z, y, x) in mm of the sampling grid of the complete window.
 
     x and y are centred on the sample axis with ``side / eps - 1`` points; z runs over
-    the sampled window (0, height) with ``height / dz - 1`` points, centred in it.
+    the window (0, height) with ``height / dz - 1`` points, centred in it.
     """
     nz, ny, nx = params.grid_shape
     sx, sy = params.extent
@@ -43,7 +44,30 @@ def grid_axes(params: ISAParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return z, _centred_axis(sy, params.eps, ny), _centred_axis(sx, params.eps, nx)
 
 
-def section_mask(params: ISAParams, y: np.ndarray, x: np.ndarray) -> np.ndarray:
+def window_z(params: SamplingParams | ISAParams, shift: float, length: float) -> np.ndarray:
+    """z axis of a window of ``length`` mm on the complete window's lattice.
+
+    The lattice of :func:`grid_axes` (points ``height / 2 + (m - (nz - 1) / 2) dz``,
+    computed the same way for every integer m) moved up by ``shift`` mm and kept
+    where it lies in [0, length]: the z of a window that holds the complete one with
+    its bottom ``shift`` mm above its own.
+
+    Examples
+    --------
+    >>> from isa_data import ISAParams
+    >>> window_z(ISAParams(diameter=10, height=2, eps=0.5), shift=0.75, length=3.5).tolist()
+    [0.25, 0.75, 1.25, 1.75, 2.25, 2.75, 3.25]
+    """
+    nz = params.grid_shape[0]
+    dz = params.dz_mm
+    m_lo = math.floor((-shift - params.height / 2.0) / dz + (nz - 1) / 2.0) - 1
+    m_hi = math.ceil((length - shift - params.height / 2.0) / dz + (nz - 1) / 2.0) + 1
+    m = np.arange(m_lo, m_hi + 1, dtype=np.float64)
+    z = (params.height / 2.0 + (m - (nz - 1) / 2.0) * dz) + shift
+    return np.ascontiguousarray(z[(z >= 0.0) & (z <= length)])
+
+
+def section_mask(params: SamplingParams | ISAParams, y: np.ndarray, x: np.ndarray) -> np.ndarray:
     """2-d mask (y, x) of grid points inside the cross-section (closed disc or box)."""
     if params.domain == "disc":
         rad = params.diameter / 2.0

@@ -7,13 +7,31 @@ ellipse an ellipsoid of the same centre and in-plane axes and the plane's stated
 vertical semi-axis ``c``. The result is one :class:`~isa_data.generator.particles.Particles`
 table (:meth:`Stack.particles`).
 
-The sampled window. The first and last layers of a stack hold spheres floating
-below or above the solid. With R the largest vertical semi-axis of the whole stack, a point at
-height z can only be covered by spheres of planes within R of it; so the stack is
-complete at z once planes exist from z - R to z + R. isa-data stacks planes from
-k_0 = 0 until k_last >= height + 2 R and samples the window [R, R + height] of the
-stack, which is complete everywhere. Heights in the Dataset are measured from the
-bottom of that window.
+The sampled window. The first and last layers of a stack hold particles floating
+below or above the solid. With R the largest vertical semi-axis of the whole stack, a
+point at height z can only be covered by particles of planes within R of it; so the
+stack is complete at z once planes exist from z - R to z + R. isa-data stacks planes
+from k_0 = 0 until k_last >= height + 2 R, and samples (``window``):
+
+- ``"complete"`` (default): the window [R, R + height], complete everywhere, the
+  window for measurements;
+- ``"stack"``: the whole stack, from the lowest particle bottom to the highest
+  particle top (min of k_i - h_max_i to max of k_i + h_max_i), with the floating
+  layers at both ends, so that a vertical profile shows how the air voids rise
+  towards the ends (the paper's bathtub, its Fig. 4).
+
+Why the particles' extent and not the first and last planes: the floating layers
+the paper discards are the particles of the outer planes, and every particle of the
+stack lies whole inside this window, so it is the stack the method built before its
+ends are cut, and its profile shows the whole passage from no matter to the complete
+material. A window from the first to the last plane would cut the floating layers
+through their middle, at heights that mean nothing in the method (the outer planes'
+centres), and show only part of the rise.
+
+The same planes make both windows, and the stack window's grid extends the complete
+window's lattice of z, so its slices at the complete window's heights sample the
+same points. Heights in the Dataset are measured from the bottom of the sampled
+window (the lowest particle bottom for ``"stack"``).
 
 Random streams. Plane k is packed with the stream of
 ``SeedSequence(entropy, spawn_key=spawn_key + (k,))`` of the sample's seed sequence,
@@ -29,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import ISAParams
+from ..params import ISAParams, PackingParams, StackingParams
 from .packing import PlaneArrays, pack_plane_arrays
 from .particles import Particles
 
@@ -56,7 +74,9 @@ def plane_seed(seq: np.random.SeedSequence, k: int) -> np.random.SeedSequence:
                                   pool_size=seq.pool_size)
 
 
-def plane_packer(params: ISAParams) -> Callable[[ISAParams, np.random.Generator], PlaneArrays]:
+def plane_packer(
+    params: PackingParams | ISAParams,
+) -> Callable[[PackingParams, np.random.Generator], PlaneArrays]:
     """The 2D packer of ``params.shape``: circles here, ellipses in
     :mod:`isa_data.generator.ellipses` (imported only when asked for)."""
     if params.shape == "circle":
@@ -86,8 +106,19 @@ class Stack:
 
     @property
     def window_bottom(self) -> float:
-        """Height of the bottom of the sampled window in stack coordinates, mm."""
+        """Height of the bottom of the complete window in stack coordinates, mm."""
         return self.r_max
+
+    def window(self, params: StackingParams) -> tuple[float, float]:
+        """(bottom, top) of the sampled window in stack coordinates, mm.
+
+        ``[r_max, r_max + height]`` for ``window = "complete"``; for ``"stack"``, the
+        lowest particle bottom and the highest particle top.
+        """
+        if params.window == "stack":
+            c_max = np.array([p.h_max for p in self.planes])
+            return (float(np.min(self.heights - c_max)), float(np.max(self.heights + c_max)))
+        return self.r_max, self.r_max + params.height
 
     def particles(self, bottom: float | None = None) -> Particles:
         """Every particle of the stack as one table, z measured from ``bottom``.
@@ -123,7 +154,7 @@ def _heights(planes: list[PlaneArrays], mu: float) -> np.ndarray:
     return h
 
 
-def _complete(planes: list[PlaneArrays], params: ISAParams) -> int | None:
+def _complete(planes: list[PlaneArrays], params: StackingParams) -> int | None:
     """Number of planes of the shortest prefix that covers the window, or None."""
     top = 0.0
     rmax = 0.0
@@ -147,23 +178,26 @@ def build_stack(
 
     Planes are packed in batches on ``threads`` threads (the packing kernels release
     the GIL); the result is the shortest complete prefix, the same for any thread count.
+    Each plane's packer (:func:`plane_packer`) gets ``params.packing_params``; the
+    stacking reads ``params.stacking_params``.
     """
     seq = as_seed_sequence(seed)
     planes: list[PlaneArrays] = []
-    packer = plane_packer(params)
+    packing, stacking = params.packing_params, params.stacking_params
+    packer = plane_packer(packing)
 
     def pack(k: int) -> PlaneArrays:
-        return packer(params, np.random.default_rng(plane_seed(seq, k)))
+        return packer(packing, np.random.default_rng(plane_seed(seq, k)))
 
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
         estimate = 0
-        while (n_done := _complete(planes, params)) is None:
+        while (n_done := _complete(planes, stacking)) is None:
             if planes:
                 mean_h = float(np.mean([p.h_max for p in planes]))
                 rmax = max(p.h_max for p in planes)
-                step = max(mean_h * (1.0 - params.mu), 1e-9)
-                estimate = math.ceil((params.height + 2.0 * rmax) / step) + 1
+                step = max(mean_h * (1.0 - stacking.mu), 1e-9)
+                estimate = math.ceil((stacking.height + 2.0 * rmax) / step) + 1
             batch = max(threads, min(max(estimate - len(planes), 1), 4 * threads))
             if not planes:
                 batch = threads
@@ -176,4 +210,4 @@ def build_stack(
         if pool is not None:
             pool.shutdown()
     planes = planes[:n_done]
-    return Stack(planes, _heights(planes, params.mu), max(p.h_max for p in planes))
+    return Stack(planes, _heights(planes, stacking.mu), max(p.h_max for p in planes))
