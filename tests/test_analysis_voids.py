@@ -157,3 +157,58 @@ def test_weibull_degenerate_input_gives_nan():
     assert np.isnan(fit_weibull([0.5, 0.5, 0.5]).theta)
     with pytest.raises(ValueError, match="positive"):
         fit_weibull([0.0, 1.0])
+
+
+# ------------------------------------------------ one labelling, one "percolates"
+def _ct_like(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A random field whose mask leaves the first and last planes empty (a CT ROI)."""
+    rng = np.random.default_rng(seed)
+    void = rng.random((10, 9, 11)) < 0.45
+    mask = np.ones_like(void)
+    mask[0] = mask[-1] = False
+    mask[:, :, :2] = False
+    return void, mask
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_percolating_is_what_the_void_table_calls_percolates(seed):
+    from isa_data.analysis.voids import end_planes, percolating
+
+    void, mask = _ct_like(seed)
+    assert end_planes(mask, 10) == (1, 8)
+    labels, _ = label_voids(void, mask)
+    perc = percolating(labels, mask)
+    for threads in (1, 3):
+        v = voids(void, mask, threads=threads)
+        np.testing.assert_array_equal(v.label[v.touches_top & v.touches_bottom], perc)
+        assert v.percolates == bool(perc.size)
+    # Independently: the components (flood fill) with a point in plane 1 and in plane 8.
+    ref = labels_bruteforce(void & mask)
+    want = {int(a) for a in np.unique(ref[1]) if a and a in set(np.unique(ref[8]).tolist())}
+    assert len(want) == perc.size
+    assert {int(labels[ref == w].max()) for w in want} == set(perc.tolist())
+
+
+def test_end_planes_of_an_empty_mask_and_a_one_plane_mask():
+    from isa_data.analysis.voids import end_planes, percolating
+
+    assert end_planes(np.zeros((4, 2, 2), bool), 4) == (-1, -1)
+    assert end_planes(np.ones((1, 2, 2), bool), 5) == (0, 4)
+    assert percolating(np.ones((4, 2, 2), np.uint32), np.zeros((4, 2, 2), bool)).size == 0
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_the_mesh_uses_the_same_labels_and_percolation(seed):
+    from isa_data.mesh import keep_voids, void_labels
+    from isa_data.schema import voxel_dataset
+
+    void, mask = _ct_like(seed)
+    labels, n = label_voids(void, mask)
+    mlabels, mn = void_labels(void & mask)
+    assert mn == n and mlabels.dtype == np.int32
+    np.testing.assert_array_equal(mlabels, labels)
+    c = [np.arange(s, dtype=float) for s in void.shape]
+    ds = voxel_dataset(void & mask, mask, z=c[0], y=c[1], x=c[2])
+    v = voids(void, mask)
+    kept = np.isin(labels, v.label[v.touches_top & v.touches_bottom])
+    np.testing.assert_array_equal(keep_voids(ds, "percolating").void.values, kept)

@@ -43,3 +43,28 @@ def test_docstring_examples_run(name):
     module = importlib.import_module(name)
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
     assert result.failed == 0
+
+
+def _top_level_names() -> set[str]:
+    """Names isa_data/__init__.py defines (its API), not its submodules."""
+    subs = {m.name for m in pkgutil.iter_modules(isa_data.__path__)}
+    return set(isa_data.__all__) - subs
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "isa_data").glob("*/**/*.py")),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_upward_import_of_the_package_top_level(path):
+    """Subpackages import what they need from its module, never from isa_data itself."""
+    import ast
+
+    depth = len(path.relative_to(ROOT / "isa_data").parts) - 1  # 1: isa_data/sub/x.py
+    api = _top_level_names()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            assert all(a.name != "isa_data" for a in node.names), f"{path}:{node.lineno}"
+        elif isinstance(node, ast.ImportFrom):
+            top = (node.level == 0 and node.module == "isa_data") or (
+                node.level == depth + 1 and node.module is None)
+            if top:
+                bad = {a.name for a in node.names} & api
+                assert not bad, f"{path}:{node.lineno} imports {bad} from the package top level"

@@ -36,7 +36,69 @@ from numba import njit
 
 from ._common import check_field, mask_plane_step, n_threads, over_slabs, void_in_mask
 
-__all__ = ["Voids", "label_voids", "void_table", "voids"]
+__all__ = ["Voids", "end_planes", "label_voids", "percolating", "void_table", "voids"]
+
+
+def _label6(void: np.ndarray) -> tuple[np.ndarray, int]:
+    """The package's one 6-connected labelling of a boolean field.
+
+    Labels (uint32, 0 = not void) number the components 1..n in raster order of
+    their first point (cc3d's order); every void labelling of isa-data comes here.
+    """
+    labels, n = cc3d.connected_components(
+        np.ascontiguousarray(void, dtype=bool), connectivity=6, return_N=True,
+        out_dtype=np.uint32,
+    )
+    return labels, int(n)
+
+
+def end_planes(mask: np.ndarray, nz: int) -> tuple[int, int]:
+    """(bottom, top): the lowest and highest z planes of a field of ``nz`` planes that
+    hold sample points, or (-1, -1) when the mask is empty.
+
+    ``mask`` may be the field's mask or its one plane (shape (1, ny, nx)) when the
+    mask is the same in every plane. These are the planes "top" and "bottom" mean
+    in the definition of percolation (:func:`percolating`).
+    """
+    has_sample = np.asarray(mask).reshape(np.shape(mask)[0], -1).any(axis=1)
+    if np.shape(mask)[0] != nz:  # one mask plane for all z
+        has_sample = np.repeat(has_sample, nz)
+    planes = np.flatnonzero(has_sample) if nz else np.array([], int)
+    return (int(planes[0]), int(planes[-1])) if planes.size else (-1, -1)
+
+
+def percolating(labels: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Labels of the percolating voids: the one definition of "percolates" in isa-data.
+
+    A void percolates when it has a point in both the bottom and the top plane of the
+    sample, the lowest and highest z planes holding sample points (:func:`end_planes`):
+    a channel through which a fluid can cross the sample from bottom to top.
+
+    Parameters
+    ----------
+    labels : numpy.ndarray of int, shape (nz, ny, nx)
+        A void label field (0 = not void), e.g. from :func:`label_voids`.
+    mask : numpy.ndarray of bool
+        The sample mask (or its one plane when it is the same in every plane).
+
+    Returns
+    -------
+    numpy.ndarray
+        The labels, sorted, without 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> void = np.zeros((4, 3, 3), bool); void[:, 0, 0] = True; void[1:, 2, 2] = True
+    >>> labels, _ = label_voids(void, np.ones_like(void))
+    >>> percolating(labels, np.ones_like(void)).tolist()
+    [1]
+    """
+    bottom, top = end_planes(mask, labels.shape[0])
+    if bottom < 0:
+        return np.array([], labels.dtype)
+    up, down = np.unique(labels[top]), np.unique(labels[bottom])
+    return np.intersect1d(up[up > 0], down[down > 0])
 
 
 def label_voids(void: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
@@ -54,11 +116,7 @@ def label_voids(void: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
     2
     """
     v8, m8, _ = check_field(void, mask)
-    v = void_in_mask(v8, m8)
-    labels, n = cc3d.connected_components(
-        np.ascontiguousarray(v), connectivity=6, return_N=True, out_dtype=np.uint32
-    )
-    return labels, int(n)
+    return _label6(void_in_mask(v8, m8))
 
 
 @njit(nogil=True, cache=True, inline="always")
@@ -194,16 +252,13 @@ def void_table(
     if int(min_voxels) < 1:
         raise ValueError(f"min_voxels = {min_voxels} must be at least 1 (1 keeps all voids).")
     nz = labels.shape[0]
-    has_sample = m.reshape(m.shape[0], -1).any(axis=1)
-    if m.shape[0] != nz:  # one mask plane for all z
-        has_sample = np.repeat(has_sample, nz)
-    planes = np.flatnonzero(has_sample) if nz else np.array([], int)
+    lowest, highest = end_planes(m, nz)
     perc = np.zeros(n + 1, np.uint8)
-    if planes.size:
-        top = np.unique(labels[planes[-1]])
-        bottom = np.unique(labels[planes[0]])
+    if lowest >= 0:
+        top = np.unique(labels[highest])
+        bottom = np.unique(labels[lowest])
         top, bottom = top[top > 0], bottom[bottom > 0]
-        perc[np.intersect1d(top, bottom)] = 1
+        perc[percolating(labels, m)] = 1
     else:
         top = bottom = np.array([], labels.dtype)
     perc_z = np.zeros(nz, np.int64)
@@ -389,11 +444,7 @@ def voids(
     if v8.size == 0:
         labels, n = label_voids(void, mask)
         return void_table(labels, n, mask, sp, min_voxels=min_voxels, threads=threads)
-    has_sample = m8.reshape(m8.shape[0], -1).any(axis=1)
-    if m8.shape[0] != nz:  # one mask plane for all z
-        has_sample = np.repeat(has_sample, nz)
-    planes = np.flatnonzero(has_sample)
-    ends = (int(planes[0]), int(planes[-1])) if planes.size else (-1, -1)
+    ends = end_planes(m8, nz)
     workers = n_threads(threads)
     step = _slab_planes(nz, ny * nx, workers)
     bounds = [(z0, min(z0 + step, nz)) for z0 in range(0, nz, step)]
@@ -424,11 +475,8 @@ def voids(
     def piece(i: int, z0: int, z1: int) -> dict:
         ms = m8 if m8.shape[0] != nz else m8[z0:z1]
         vs = void_in_mask(v8[z0:z1], ms)
-        lab, k = cc3d.connected_components(
-            vs, connectivity=6, return_N=True, out_dtype=np.uint32
-        )
+        lab, k = _label6(vs)
         del vs
-        k = int(k)
         out: dict = {"k": k}
         # Labels present in a plane: flags, not np.unique (a sort of every plane).
         present = np.zeros(k + 1, bool)
@@ -497,6 +545,8 @@ def voids(
         got = [final[offsets[i] + p[key]] for i, p in enumerate(parts) if key in p]
         return np.unique(np.concatenate(got)) if got else np.array([], np.int64)
 
+    # percolating() on the pieces: its definition (a point in both end planes) without
+    # a label field of the whole sample.
     top, bottom = ends_of("top"), ends_of("bottom")
     perc = np.zeros(n + 1, bool)
     perc[np.intersect1d(top, bottom)] = True

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import cc3d
 import numpy as np
 import xarray as xr
 
@@ -216,11 +215,15 @@ def coarsen(ds: xr.Dataset, factor: int, *, rule: str = "majority") -> xr.Datase
 def void_labels(void: np.ndarray) -> tuple[np.ndarray, int]:
     """Label the voids by 6-connectivity (two points are connected only through a face).
 
-    Returns the label field (int32, 0 = not void, 1..n) and the number n of voids.
+    Returns the label field (int32, 0 = not void, 1..n) and the number n of voids: the
+    labelling of :func:`isa_data.analysis.label_voids`, whole field as sample.
     """
-    labels = cc3d.connected_components(np.ascontiguousarray(void, dtype=bool), connectivity=6)
-    labels = labels.astype(np.int32, copy=False)
-    return labels, int(labels.max()) if labels.size else 0
+    from ..analysis.voids import label_voids  # numba and cc3d: only when labelling
+
+    void = np.asarray(void, dtype=bool)
+    labels, n = label_voids(void, np.broadcast_to(np.ones((1, *void.shape[1:]), bool),
+                                                  void.shape))
+    return labels.astype(np.int32, copy=False), n
 
 
 def parse_keep(keep: str | tuple[str, int]) -> tuple[str, int]:
@@ -259,9 +262,10 @@ def keep_voids(ds: xr.Dataset, keep: str | tuple[str, int]) -> xr.Dataset:
     ds : xarray.Dataset
         A sample.
     keep : "percolating" or "largest:N" or ("largest", N)
-        ``"percolating"`` keeps the voids that touch both the bottom (first z) and the
-        top (last z) plane of the grid: the channels through which a fluid can cross
-        the sample. ``"largest:N"`` keeps the N voids with most points (ties broken by
+        ``"percolating"`` keeps the voids that percolate
+        (:func:`isa_data.analysis.voids.percolating`: a point in both the lowest and the
+        highest z plane holding sample points): the channels through which a fluid
+        can cross the sample. ``"largest:N"`` keeps the N voids with most points (ties broken by
         label order).
 
     Returns
@@ -279,14 +283,15 @@ def keep_voids(ds: xr.Dataset, keep: str | tuple[str, int]) -> xr.Dataset:
     >>> int(keep_voids(ds, "percolating").void.sum())
     3
     """
+    from ..analysis.voids import label_voids, percolating  # numba and cc3d: only here
+
     require_voxel_field(ds)
     mode, n = parse_keep(keep)
     mask = np.asarray(ds["mask"].values, bool)
     void = np.asarray(ds["void"].values, bool) & mask
-    labels, count = void_labels(void)
+    labels, count = label_voids(void, mask)
     if mode == "percolating":
-        both = np.intersect1d(np.unique(labels[0]), np.unique(labels[-1]))
-        chosen = both[both > 0]
+        chosen = percolating(labels, mask)
     else:
         sizes = np.bincount(labels.ravel(), minlength=count + 1)[1:]
         order = np.argsort(-sizes, kind="stable")

@@ -264,7 +264,7 @@ def fig_void_channels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     of its eight largest 6-connected voids has its own colour, smaller ones are grey.
     Beside it, the void fraction through the block along y shows where channels run.
     """
-    import cc3d
+    from ..analysis.voids import label_voids
 
     index = _densest_porous_member(agg, study)
     m = open_member(study, index)
@@ -277,7 +277,7 @@ def fig_void_channels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     block = void[z0 : z0 + n, y0 : y0 + n, x0 : x0 + n]
     z, y, x = (m[c].values for c in ("z", "y", "x"))
     dz, dy, dx = (float(np.diff(c[:2])[0]) if c.size > 1 else 1.0 for c in (z, y, x))
-    labels = cc3d.connected_components(block, connectivity=6)
+    labels, _ = label_voids(block, np.ones_like(block))
     counts = np.bincount(labels.ravel())
     counts[0] = 0
     order = np.argsort(counts)[::-1]
