@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from ._errors import SampleFileError
 from .schema import SCHEMA_VERSION
 
 __all__ = ["SampleFileError", "atomic_path", "open_sample", "save"]
@@ -39,10 +40,6 @@ _MASK_SLICE_TEXT = "the same in every z slice: one (y, x) slice stored"
 #: once crash the process (seen with dask's threaded scheduler writing study members).
 #: Every write and every eager read in this module holds this process-wide lock.
 NETCDF_LOCK = threading.RLock()
-
-
-class SampleFileError(ValueError):
-    """A file that is not a readable isa-data Dataset (wrong kind, truncated, too new)."""
 
 
 @contextmanager

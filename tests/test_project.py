@@ -43,3 +43,42 @@ def test_docstring_examples_run(name):
     module = importlib.import_module(name)
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
     assert result.failed == 0
+
+
+#: Modules whose import costs tenths of a second each; start-up must not need them.
+HEAVY = ("xarray", "numba", "scipy", "matplotlib", "dask", "distributed", "netCDF4", "skimage")
+
+
+@pytest.mark.parametrize(
+    "code",
+    [
+        "import isa_data",
+        "import isa_data.cli as c; c.build_parser()",
+        "import isa_data.cli as c, contextlib, io\n"
+        "with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):\n"
+        "    c.main(['--help'])",
+        "import isa_data; isa_data.ISAParams(eps=0.5)",
+    ],
+    ids=["import", "parser", "help", "params"],
+)
+def test_start_up_loads_no_heavy_module(code):
+    import subprocess
+    import sys
+
+    probe = f"{code}\nimport sys\nprint(' '.join(m for m in {HEAVY!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    assert out.stdout.strip() == "", f"start-up imported {out.stdout.strip()}"
+
+
+def test_lazy_top_level_names_resolve_to_their_modules():
+    from isa_data import analysis, generator, io, params, study
+
+    assert isa_data.generate is generator.generate
+    assert isa_data.analyse is analysis.analyse
+    assert isa_data.open_sample is io.open_sample
+    assert isa_data.ISAParams is params.ISAParams
+    assert isa_data.open_study is study.open_study
+    assert set(isa_data.__all__) <= set(dir(isa_data))
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        isa_data.nope  # noqa: B018

@@ -10,8 +10,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from .._errors import SampleFileError
 from .._version import __version__
-from ..io import SampleFileError
 
 #: Subcommand modules, in the order ``--help`` lists them.
 _COMMANDS: tuple[str, ...] = ("generate", "analyse", "mesh", "ct", "compare", "study")

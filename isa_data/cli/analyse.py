@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import math
 import time
+from typing import TYPE_CHECKING
 
-import numpy as np
-import xarray as xr
+if TYPE_CHECKING:  # imported where used: ``isa-data --help`` must not load xarray
+    import xarray as xr
 
 __all__ = ["register", "summary_table"]
 
@@ -30,7 +32,7 @@ _ROWS: tuple[tuple[str, str, str], ...] = (
 
 def _value(da: xr.DataArray, fmt: str) -> str:
     v = da.values.item()
-    if isinstance(v, float) and np.isnan(v):
+    if isinstance(v, float) and math.isnan(v):
         return "nan"
     if fmt == "{:d}":
         return fmt.format(int(v))

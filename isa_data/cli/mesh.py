@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from ..io import open_sample
-
 
 def _numbers(text: str, what: str) -> list[float]:
     try:
@@ -53,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
         from ..mesh.select import parse_keep
 
         parse_keep(args.keep)
+    from ..io import open_sample
+
     ds = open_sample(args.sample)
     out = export_mesh(
         ds,

@@ -8,16 +8,14 @@ from pathlib import Path
 
 import xarray as xr
 
-from ._files import file_format
+from ._files import FORMATS, SURFACE_FORMATS, VOLUME_FORMATS, file_format
 from .image import write_vti
 from .select import PHASES, coarsen, crop, keep_voids, parse_keep
-from .surface import SURFACE_FORMATS, surface_mesh, write_surface
-from .volume import VOLUME_FORMATS, voxel_mesh, write_volume
+from .surface import surface_mesh, write_surface
+from .volume import voxel_mesh, write_volume
 
 __all__ = ["FORMATS", "export_mesh", "prepare"]
 
-#: Every format :func:`export_mesh` writes.
-FORMATS: tuple[str, ...] = (*SURFACE_FORMATS, *VOLUME_FORMATS, "vti")
 
 
 def prepare(

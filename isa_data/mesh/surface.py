@@ -49,7 +49,7 @@ from skimage.measure import marching_cubes
 from ..io import atomic_path
 from ..schema import spacing
 from . import _kernels as _k
-from ._files import file_format
+from ._files import SURFACE_FORMATS, file_format
 from .select import phase_field
 
 __all__ = [
@@ -63,7 +63,6 @@ __all__ = [
 ]
 
 #: Surface file formats and their usual file suffix.
-SURFACE_FORMATS: dict[str, str] = {"stl": ".stl", "ply": ".ply", "obj": ".obj"}
 
 # Iso level for 0/1 fields, just above the tie value 0.5 (see the module docstring).
 _LEVEL = 0.51

@@ -21,7 +21,7 @@ import xarray as xr
 from ..io import atomic_path
 from ..schema import spacing
 from . import _vtkxml
-from ._files import file_format
+from ._files import VOLUME_FORMATS, file_format
 from .select import phase_field, void_labels
 
 __all__ = ["PHASE_CODES", "VOLUME_FORMATS", "voxel_mesh", "write_volume"]
@@ -30,7 +30,6 @@ __all__ = ["PHASE_CODES", "VOLUME_FORMATS", "voxel_mesh", "write_volume"]
 PHASE_CODES: dict[str, int] = {"outside": 0, "matter": 1, "void": 2}
 
 #: Volume mesh formats and the meshio format name used to write them.
-VOLUME_FORMATS: dict[str, str] = {"vtu": "vtu", "msh": "gmsh"}
 
 # Corner offsets (dz, dy, dx) of a VTK hexahedron, in node order.
 _HEX_CORNERS = (
