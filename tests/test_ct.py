@@ -19,6 +19,7 @@ from isa_data import open_sample, read_ct, save
 from isa_data.cli import main
 from isa_data.ct import Box, Disc
 from isa_data.ct.readers import natural_key
+from isa_data.datasets import ketton_path as shipped_ketton_path
 
 
 def _find_ketton() -> Path:
@@ -103,17 +104,18 @@ def test_ketton_keeps_its_porosity_and_provenance():
 
 
 def test_ketton_explicit_void_values(tmp_path):
-    detected = read_ct(ketton_path(), voxel_size=0.005, checksum=False)
-    given0 = read_ct(ketton_path(), voxel_size=0.005, void_value=0, checksum=False)
-    given255 = read_ct(ketton_path(), voxel_size=0.005, void_value=255, roi="whole",
-                       checksum=False)
+    # The crop shipped with the package: runs wherever isa-data is installed.
+    crop = shipped_ketton_path()
+    detected = read_ct(crop, voxel_size=0.005, checksum=False)
+    given0 = read_ct(crop, voxel_size=0.005, void_value=0, checksum=False)
+    given255 = read_ct(crop, voxel_size=0.005, void_value=255, roi="whole", checksum=False)
     np.testing.assert_array_equal(given0.void.values, detected.void.values)
     np.testing.assert_array_equal(given255.void.values, ~detected.void.values)
     assert given0.attrs["segmentation"] == "binary"
 
 
 def test_ketton_saves_and_reopens_losslessly(tmp_path):
-    ds = read_ct(ketton_path(), voxel_size=(0.006, 0.005, 0.005))
+    ds = read_ct(shipped_ketton_path(), voxel_size=(0.006, 0.005, 0.005))
     path = save(ds, tmp_path / "ketton.nc")
     back = open_sample(path)
     xr.testing.assert_identical(back[["void", "mask"]], ds[["void", "mask"]])
