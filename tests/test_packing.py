@@ -244,3 +244,22 @@ def test_adaptive_index_never_changes_a_plane(monkeypatch, growth, domain):
     for name in ("x", "y", "r", "generation"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(single, name))
     assert fast.pvr == single.pvr
+
+
+def test_pack_plane_of_ellipses_writes_their_axes(monkeypatch):
+    """pack_plane takes the ellipse packer of stacking.plane_packer (a stand-in here)."""
+    from isa_data.generator import stacking
+    from isa_data.generator.packing import PlaneArrays
+
+    def fake(params, rng):
+        n = 4
+        a = rng.uniform(1, 2, n)
+        return PlaneArrays(x=np.zeros(n), y=np.zeros(n), a=a, b=a / 2, angle=np.ones(n),
+                           c=a / 2, generation=np.zeros(n, np.int32), pvr=0.4,
+                           n_generations=1, reached_target=True)
+
+    monkeypatch.setattr(stacking, "plane_packer", lambda p: fake)
+    ds = pack_plane(ISAParams(diameter=10, shape="ellipse", aspect_ratio=2), seed=1)
+    assert ds.sizes == {"ellipse": 4} and "r" not in ds
+    np.testing.assert_array_equal(ds.b.values, ds.a.values / 2)
+    assert ds.angle.attrs["units"] == "rad" and ds.attrs["pvr"] == 0.4

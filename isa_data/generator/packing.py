@@ -271,7 +271,7 @@ def pack_plane_arrays(params: PackingParams | ISAParams, rng: np.random.Generato
 
 
 def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.Dataset:
-    """Pack one plane of circles by touch-and-stop growth.
+    """Pack one plane of circles (or ellipses) by touch-and-stop growth.
 
     Parameters
     ----------
@@ -283,9 +283,10 @@ def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.
     Returns
     -------
     xarray.Dataset
-        Dim ``circle`` with ``x``, ``y``, ``r`` (mm) and ``generation``; attrs
-        ``pvr`` (achieved planar void ratio), ``n_generations`` and
-        ``reached_target``.
+        Dim ``circle`` with ``x``, ``y``, ``r`` (mm) and ``generation``; for
+        ``shape = "ellipse"`` (the ellipse packer), dim ``ellipse`` with ``x``, ``y``,
+        ``a``, ``b``, ``angle``, ``c`` and ``generation``. Attrs ``pvr`` (achieved
+        planar void ratio), ``n_generations`` and ``reached_target``.
 
     Warns
     -----
@@ -300,15 +301,29 @@ def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.
     >>> bool(abs(plane.attrs["pvr"] - 0.5) < 1e-6)
     True
     """
+    from .stacking import plane_packer  # stacking imports this module
+
     rng = np.random.default_rng(seed)
-    p = pack_plane_arrays(params.packing_params, rng)
-    attrs_mm = {"units": "mm"}
+    p = plane_packer(params)(params.packing_params, rng)
+    mm = {"units": "mm"}
+    if params.shape == "circle":
+        dim = "circle"
+        shape_vars = {"r": (dim, p.r, {**mm, "long_name": "circle radius"})}
+    else:
+        dim = "ellipse"
+        shape_vars = {
+            "a": (dim, p.a, {**mm, "long_name": "major semi-axis"}),
+            "b": (dim, p.b, {**mm, "long_name": "minor semi-axis"}),
+            "angle": (dim, p.angle, {"units": "rad",
+                                     "long_name": "direction of a, counter-clockwise from x"}),
+            "c": (dim, p.c, {**mm, "long_name": "vertical semi-axis of the 3D particle"}),
+        }
     return xr.Dataset(
         {
-            "x": ("circle", p.x, {**attrs_mm, "long_name": "circle centre x"}),
-            "y": ("circle", p.y, {**attrs_mm, "long_name": "circle centre y"}),
-            "r": ("circle", p.r, {**attrs_mm, "long_name": "circle radius"}),
-            "generation": ("circle", p.generation,
+            "x": (dim, p.x, {**mm, "long_name": f"{dim} centre x"}),
+            "y": (dim, p.y, {**mm, "long_name": f"{dim} centre y"}),
+            **shape_vars,
+            "generation": (dim, p.generation,
                            {"units": "1", "long_name": "generation (0 = first)"}),
         },
         attrs={
