@@ -27,6 +27,7 @@ from .stacking import Stack, as_seed_sequence, build_stack
 __all__ = ["generate", "seed_attrs"]
 
 Progress = Callable[[str, int, int], None]
+Seed = int | np.random.SeedSequence
 
 
 def seed_attrs(seed: int | np.random.SeedSequence) -> dict[str, str | int]:
@@ -60,7 +61,7 @@ class _Packed:
 _COMPLETE_TEXT = "[r_max, r_max + height] of the stack; z from its bottom"
 
 
-def _stacked(params: ISAParams, seed, threads: int, progress: Progress | None) -> _Packed:
+def _stacked(params: ISAParams, seed: Seed, threads: int, progress: Progress | None) -> _Packed:
     stack = build_stack(params, seed, threads=threads, progress=progress)
     lo, hi = stack.window(params.stacking_params)
     if params.window == "complete":
@@ -72,7 +73,7 @@ def _stacked(params: ISAParams, seed, threads: int, progress: Progress | None) -
     return _Packed(stack.particles(bottom=lo), z, text, stack, lo)
 
 
-def _direct3d(params: ISAParams, seed, threads: int, progress: Progress | None) -> _Packed:
+def _direct3d(params: ISAParams, seed: Seed, threads: int, progress: Progress | None) -> _Packed:
     if importlib.util.find_spec(f"{__package__}.direct3d") is None:
         raise ValueError(
             "ISAParams: packing = 'direct3d' needs the direct 3D packer "
