@@ -98,8 +98,9 @@ def main() -> None:
     runs = {"analyse": _analyse, "generate": _generate, "pack": _pack}[args.what](other, args)
     best = {k: (np.inf, np.inf) for k in runs}
     out = {}
-    for _ in range(args.rounds):
-        for name, fn in runs.items():
+    for i in range(args.rounds):
+        # The order alternates, so that neither version always runs after the other.
+        for name, fn in list(runs.items())[:: 1 if i % 2 == 0 else -1]:
             t, c = time.perf_counter(), time.process_time()
             out[name] = fn()
             wall, cpu = time.perf_counter() - t, time.process_time() - c

@@ -94,3 +94,17 @@ def test_a_sample_file_of_version_4a2e36e_still_opens_and_analyses():
     void, mask = ds.void.values, ds.mask.values
     assert float(out.air_voids) == pytest.approx(void.sum() / mask.sum(), rel=1e-12)
     assert "percolates" in out and "void_volume" in out
+
+
+def test_a_table_of_spheres_keeps_one_radius_array():
+    r = np.array([1.0, 2.0, 3.0])
+    p = Particles.spheres(np.zeros(3), np.zeros(3), np.zeros(3), r)
+    assert p.a is p.b and p.a is p.c
+    q = p.select(np.array([True, False, True]))
+    assert q.a is q.c and q.r.tolist() == [1.0, 3.0]
+    with pytest.raises(ValueError, match="a mask of 2 values for 3 particles"):
+        p.select(np.array([True, False]))
+    # Equal values in separate arrays are spheres too (compared, not by identity).
+    s = Particles(x=[0.0], y=[0.0], z=[0.0], a=[1.0], b=[1.0], c=[1.0], angle=[0.0],
+                  plane=[0], generation=[0])
+    assert s.is_spherical and s.a is not s.b

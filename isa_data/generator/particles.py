@@ -59,9 +59,18 @@ class Particles:
 
     def __post_init__(self) -> None:
         n = np.asarray(self.x).size
+        # One input array given for several columns (a = b = c = r) stays one array, so
+        # that a table of spheres is known as one by identity, without comparing.
+        done: dict[int, tuple[object, np.ndarray]] = {}  # id -> (input kept alive, array)
         for name in _FLOAT + _INT:
             dtype = np.float64 if name in _FLOAT else np.int32
-            value = np.ascontiguousarray(np.asarray(getattr(self, name), dtype=dtype).ravel())
+            given = getattr(self, name)
+            if id(given) in done and done[id(given)][1].dtype == dtype:
+                object.__setattr__(self, name, done[id(given)][1])
+                continue
+            value = np.asarray(given, dtype=dtype)
+            value = np.ascontiguousarray(value if value.ndim == 1 else value.ravel())
+            done[id(given)] = (given, value)
             if value.size != n:
                 raise ValueError(
                     f"Particles: {name} has {value.size} values but x has {n}; give one value "
@@ -105,6 +114,8 @@ class Particles:
     @property
     def is_spherical(self) -> bool:
         """True when every particle is a sphere (a = b = c)."""
+        if self.a is self.b and self.a is self.c:  # a table made by spheres(): one array
+            return True
         return bool(np.array_equal(self.a, self.b) and np.array_equal(self.a, self.c))
 
     @property
@@ -129,7 +140,23 @@ class Particles:
         return 4.0 / 3.0 * np.pi * self.a * self.b * self.c
 
     def select(self, keep: np.ndarray) -> Particles:
-        """The rows where ``keep`` (bool mask or index array) selects."""
+        """The rows where ``keep`` (bool mask or index array) selects.
+
+        A table of spheres stays one of spheres sharing one radius array.
+        """
+        keep = np.asarray(keep)
+        if keep.dtype == bool:  # one pass over the mask, not one per column
+            if keep.shape != self.x.shape:
+                raise ValueError(
+                    f"Particles.select: a mask of {keep.size} values for {len(self)} "
+                    "particles; give one value per particle."
+                )
+            keep = np.flatnonzero(keep)
+        if self.a is self.b and self.a is self.c:
+            r = self.a[keep]
+            return Particles(x=self.x[keep], y=self.y[keep], z=self.z[keep], a=r, b=r, c=r,
+                             angle=self.angle[keep], plane=self.plane[keep],
+                             generation=self.generation[keep])
         return Particles(**{f.name: getattr(self, f.name)[keep] for f in fields(self)})
 
     def shifted(self, dz: float) -> Particles:

@@ -137,14 +137,18 @@ class Stack:
         """
         bottom = self.window_bottom if bottom is None else bottom
         counts = [len(p) for p in self.planes]
+
         def cat(name: str) -> np.ndarray:
             return np.concatenate([getattr(p, name) for p in self.planes])
-        return Particles(
-            x=cat("x"), y=cat("y"), z=np.repeat(self.heights - bottom, counts),
-            a=cat("a"), b=cat("b"), c=cat("c"), angle=cat("angle"),
-            plane=np.repeat(np.arange(len(counts), dtype=np.int32), counts),
-            generation=cat("generation"),
-        )
+
+        z = np.repeat(self.heights - bottom, counts)
+        plane = np.repeat(np.arange(len(counts), dtype=np.int32), counts)
+        if all(p.a is p.b and p.a is p.c for p in self.planes):  # circles: one radius array
+            r = cat("a")
+            return Particles.spheres(cat("x"), cat("y"), z, r, plane=plane,
+                                     generation=cat("generation"))
+        return Particles(x=cat("x"), y=cat("y"), z=z, a=cat("a"), b=cat("b"), c=cat("c"),
+                         angle=cat("angle"), plane=plane, generation=cat("generation"))
 
 
 def _heights(planes: list[PlaneArrays], mu: float) -> np.ndarray:
