@@ -366,3 +366,32 @@ def test_growth_rules_agree_statistically():
         gap[dr] = np.abs(quantiles(params.replace(growth="stepwise", dr=dr)) / exact - 1)
     assert np.all(gap[0.002] < 0.05), gap
     assert np.all(gap[0.002] < gap[0.01]), gap
+
+
+def test_generate_an_ellipsoid_sample():
+    """End to end: ellipse planes become ellipsoids (c = b by default) that the
+    sampler fills exactly: grid points checked against the particle table directly."""
+    import isa_data
+
+    params = ISAParams(shape="ellipse", aspect_ratio=2, diameter=16, height=5, eps=0.5)
+    ds = isa_data.generate(params, seed=1)
+    assert ds.identical(isa_data.generate(params, seed=1))
+    a, b, c = (ds[f"particle_{n}"].values for n in ("a", "b", "c"))
+    np.testing.assert_allclose(a / b, 2.0, rtol=1e-12)
+    np.testing.assert_array_equal(c, b)
+    assert 0.0 < float(ds.air_voids) < 1.0
+    x, y, z = (ds[f"particle_{n}"].values for n in ("x", "y", "z"))
+    t = ds.particle_angle.values
+    rng = np.random.default_rng(0)
+    pts = [tuple(int(rng.integers(n)) for n in ds.void.shape) for _ in range(400)]
+    checked = 0
+    for iz, iy, ix in pts:
+        if not ds.mask.values[iz, iy, ix]:
+            continue
+        pz, py, px = float(ds.z[iz]), float(ds.y[iy]), float(ds.x[ix])
+        f = ref.form(px, py, x, y, a, b, t) + ((pz - z) / c) ** 2
+        if np.min(np.abs(f - 1.0)) < 1e-9:
+            continue  # on a surface: either answer is round-off
+        assert bool(ds.void.values[iz, iy, ix]) == bool(np.all(f > 1.0))
+        checked += 1
+    assert checked > 200

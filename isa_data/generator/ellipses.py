@@ -27,11 +27,10 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import ISAParams
+from ..params import ISAParams, PackingParams
 from . import _ellipse_kernels as _ek
 from . import _packing_kernels as _k
 from .packing import (
@@ -40,43 +39,17 @@ from .packing import (
     _REGRID,
     _TRIES_PER_SEED,
     PackingWarning,
+    PlaneArrays,
     cell_size,
     domain_geometry,
 )
 
-__all__ = ["EllipsePlaneArrays", "EllipsePlaneState", "pack_ellipse_plane_arrays",
-           "third_semi_axis"]
+__all__ = ["EllipsePlaneState", "pack_ellipse_plane_arrays", "third_semi_axis"]
 
 #: Spawn key (appended to the plane's) of the stream the shapes are drawn from.
 _SHAPE_STREAM = 0x454C4C  # "ELL"
 #: Cell of the cover grid of the large particles, in units of the fine grid's first cell.
 _COVER_CELL = 2.0
-
-
-@dataclass(frozen=True, slots=True)
-class EllipsePlaneArrays:
-    """One packed plane of ellipses as plain arrays (mm, radians).
-
-    The fields of the 2D packers' common ``PlaneArrays``: centres ``x``, ``y``;
-    semi-axes ``a`` >= ``b`` in the plane, ``a`` along ``angle`` (radians from x,
-    in [0, pi)); ``c``, the vertical semi-axis of the ellipsoid the ellipse becomes.
-    """
-
-    x: np.ndarray
-    y: np.ndarray
-    a: np.ndarray
-    b: np.ndarray
-    angle: np.ndarray
-    c: np.ndarray
-    generation: np.ndarray
-    pvr: float
-    n_generations: int
-    reached_target: bool
-
-    @property
-    def h_max(self) -> float:
-        """Largest vertical semi-axis in the plane, mm (the stacking step uses it)."""
-        return float(self.c.max()) if self.c.size else 0.0
 
 
 def third_semi_axis(a: np.ndarray, b: np.ndarray, rule: str) -> np.ndarray:
@@ -121,7 +94,7 @@ def _shape_stream(rng: np.random.Generator) -> np.random.Generator:
     return np.random.default_rng(rng.integers(0, 2**63))
 
 
-def draw_shapes(params: ISAParams, rng: np.random.Generator,
+def draw_shapes(params: PackingParams | ISAParams, rng: np.random.Generator,
                 n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Aspect ratios and major-axis directions (cos, sin) of ``n`` candidate seeds."""
     if params.aspect_ratio_max is None or params.aspect_ratio_max == params.aspect_ratio:
@@ -144,7 +117,7 @@ class EllipsePlaneState:
     bounding radius. The index decides speed only, never a result.
     """
 
-    def __init__(self, params: ISAParams, capacity: int = 1024) -> None:
+    def __init__(self, params: PackingParams | ISAParams, capacity: int = 1024) -> None:
         self.params = params
         self.hx, self.hy, self.disc = domain_geometry(params)
         self.k_max = (params.aspect_ratio if params.aspect_ratio_max is None
@@ -220,12 +193,13 @@ class EllipsePlaneState:
         return area, reached
 
 
-def pack_ellipse_plane_arrays(params: ISAParams, rng: np.random.Generator) -> EllipsePlaneArrays:
+def pack_ellipse_plane_arrays(params: PackingParams | ISAParams,
+                              rng: np.random.Generator) -> PlaneArrays:
     """Pack one plane of ellipses by touch-and-stop growth.
 
     Parameters
     ----------
-    params : ISAParams
+    params : PackingParams or ISAParams
         Domain, seeds, growth rule, target void ratio, and the shapes: aspect ratio
         (fixed or a uniform range), orientation (uniform or a preferred direction with
         a normal spread, degrees) and the rule for the third semi-axis.
@@ -235,7 +209,7 @@ def pack_ellipse_plane_arrays(params: ISAParams, rng: np.random.Generator) -> El
 
     Returns
     -------
-    EllipsePlaneArrays
+    PlaneArrays
         Centres, semi-axes ``a`` >= ``b``, ``angle`` of ``a`` (radians in [0, pi)),
         vertical semi-axis ``c`` (``params.third_axis``), generation, the planar void
         ratio reached (area pi a b per ellipse), the number of generations and
@@ -303,7 +277,8 @@ def pack_ellipse_plane_arrays(params: ISAParams, rng: np.random.Generator) -> El
     a = plane.a[:n].copy()
     b = plane.b[:n].copy()
     angle = np.mod(np.arctan2(plane.si[:n], plane.co[:n]), math.pi)
+    angle[angle >= math.pi] = 0.0  # mod of a tiny negative angle rounds to pi
     pvr = 1.0 - float(np.sum(math.pi * a * b)) / area_domain
-    return EllipsePlaneArrays(plane.x[:n].copy(), plane.y[:n].copy(), a, b, angle,
-                              third_semi_axis(a, b, params.third_axis), gen, pvr,
-                              len(generations), reached)
+    return PlaneArrays(plane.x[:n].copy(), plane.y[:n].copy(), a, b, angle,
+                       third_semi_axis(a, b, params.third_axis), gen, pvr, len(generations),
+                       reached)
