@@ -34,7 +34,6 @@ from ..params import ISAParams, PackingParams
 from . import _ellipse_kernels as _ek
 from . import _packing_kernels as _k
 from .packing import (
-    _LARGE_RADIUS,
     _OCCUPANCY,
     _REGRID,
     _TRIES_PER_SEED,
@@ -48,7 +47,11 @@ __all__ = ["EllipsePlaneState", "pack_ellipse_plane_arrays", "third_semi_axis"]
 
 #: Spawn key (appended to the plane's) of the stream the shapes are drawn from.
 _SHAPE_STREAM = 0x454C4C  # "ELL"
-#: Cell of the cover grid of the large particles, in units of the fine grid's first cell.
+#: Particles of major semi-axis above this many fine cells go to the cover grid, and the
+#: cover grid's cell in units of the fine grid's first cell. A smaller threshold than the
+#: circle packer's (1.0) keeps the fine grid's ring searches to one ring around the cell;
+#: measured with benchmarks/bench_ellipses.py (0.35-1.0 and 1-3 give within 10 %).
+_LARGE_RADIUS = 0.7
 _COVER_CELL = 2.0
 
 
