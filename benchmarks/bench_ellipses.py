@@ -8,6 +8,7 @@ falls on both alike. Prints wall-clock and CPU (process) time, best and median, 
 ratio, the particle counts and the load average.
 
     python benchmarks/bench_ellipses.py [--planes 10] [--aspect 2] [--growth exact]
+                                        [--domain rectangle | disc]
 """
 
 from __future__ import annotations
@@ -24,14 +25,19 @@ def main() -> None:
     ap.add_argument("--planes", type=int, default=10, help="planes of each kind (seeds 1..N)")
     ap.add_argument("--aspect", type=float, default=2.0, help="aspect ratio of the ellipses")
     ap.add_argument("--growth", default="exact", choices=("exact", "stepwise"))
+    ap.add_argument("--domain", default="rectangle", choices=("rectangle", "disc"),
+                    help="rectangle: the author's 100 x 100 mm; disc: D = 100 mm (default plane)")
     args = ap.parse_args()
 
     from isa_data import ISAParams
     from isa_data.generator.ellipses import pack_ellipse_plane_arrays
     from isa_data.generator.packing import pack_plane_arrays
 
-    circle = ISAParams(domain="rectangle", width=100, length=100, n_first=500, r0=0.01,
-                       dr=0.01, target_pvr=0.30, growth=args.growth)
+    if args.domain == "rectangle":
+        circle = ISAParams(domain="rectangle", width=100, length=100, n_first=500, r0=0.01,
+                           dr=0.01, target_pvr=0.30, growth=args.growth)
+    else:  # the default sample's plane: seeds scaled by area from the author's
+        circle = ISAParams(diameter=100, r0=0.01, dr=0.01, target_pvr=0.30, growth=args.growth)
     ellipse = circle.replace(shape="ellipse", aspect_ratio=args.aspect)
     runs = {"circle": (pack_plane_arrays, circle), "ellipse": (pack_ellipse_plane_arrays, ellipse)}
     for fn, p in runs.values():  # compile / load the numba cache
@@ -46,7 +52,9 @@ def main() -> None:
             wall[name].append(time.perf_counter() - t0)
             cpu[name].append(time.process_time() - c0)
             count[name].append(len(plane))
-    print(f"one plane, 100 x 100 mm, N0 = 500, target 0.30, growth {args.growth}, "
+    where = ("100 x 100 mm, N0 = 500" if args.domain == "rectangle"
+             else f"disc D = 100 mm, N0 = {circle.first_seeds}")
+    print(f"one plane, {where}, target 0.30, growth {args.growth}, "
           f"{args.planes} planes each, interleaved")
     for name in runs:
         w = np.array(wall[name]) * 1e3
