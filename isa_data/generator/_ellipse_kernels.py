@@ -312,6 +312,9 @@ def _seed_hits(j, px, py, k, c, s, scale, m11, m12, m22, reach, X, Y, A, B, CO, 
     d = math.sqrt(d2)
     if d < B[j] + scale:  # inscribed circles overlap
         return True
+    u, v = _frame(dx, dy, CO[j], SI[j])
+    if (u / A[j]) ** 2 + (v / B[j]) ** 2 < 1.0:  # the centre is in particle j
+        return True
     ux = dx / d
     uy = dy / d
     p1, q1 = _frame(ux, uy, c, s)
@@ -419,10 +422,10 @@ def _fixed_candidates(px, py, k, c, s, m11, m12, m22, X, Y, A, B, CO, SI, grid, 
 
 
 # The large particles live in a *cover grid*: each is filed in every cell its bounding
-# box meets (cells of a few mm; a particle of major semi-axis A in about
-# (2 A / cs + 1)^2 of them), so a query visits only the cells its own reach meets,
-# however large the largest particle. A cover grid is the tuple
-# (heads, cs, gnx, gny, entry_particle, entry_next), rebuilt after every generation.
+# box meets (a particle of major semi-axis A in about (2 A / cs + 1)^2 cells), so a
+# query visits only the cells its own reach meets, however large the largest particle.
+# A cover grid is the tuple (heads, cs, gnx, gny, entry_particle, entry_next); entries
+# are only ever added (a generation's sizes are final), newest first in each cell.
 @njit(**_JIT)
 def _cover_range(x0, y0, x1, y1, hx, hy, cs, gnx, gny):
     ix0, iy0 = _cell_of(x0, y0, hx, hy, cs, gnx, gny)
@@ -446,7 +449,46 @@ def build_cover(X, Y, A, n, threshold, hx, hy, cs):
     en = np.empty(max(total, 1), dtype=np.int64)
     e = 0
     amax = 0.0
-    for i in range(n):
+    # Filed from the last to the first: each cell's list then starts with the oldest,
+    # largest particles, where a seed test that lands in matter usually ends.
+    for i in range(n - 1, -1, -1):
+        if A[i] > threshold:
+            amax = max(amax, A[i])
+            ix0, iy0, ix1, iy1 = _cover_range(X[i] - A[i], Y[i] - A[i], X[i] + A[i],
+                                              Y[i] + A[i], hx, hy, cs, gnx, gny)
+            for cy in range(iy0, iy1 + 1):
+                for cx in range(ix0, ix1 + 1):
+                    c = cy * gnx + cx
+                    ep[e] = i
+                    en[e] = heads[c]
+                    heads[c] = e
+                    e += 1
+    return (heads, cs, gnx, gny, ep, en), amax
+
+
+@njit(**_JIT)
+def extend_cover(cover, X, Y, A, lo, hi, threshold, hx, hy):
+    """The cover grid with the particles lo <= i < hi with A > threshold added (a
+    generation's sizes are final once it has grown); (grid, largest A added)."""
+    heads, cs, gnx, gny, ep, en = cover
+    heads = heads.copy()
+    used = 0
+    for c in range(heads.size):  # entries in use: the largest index reachable + 1
+        if heads[c] + 1 > used:
+            used = heads[c] + 1
+    extra = 0
+    for i in range(lo, hi):
+        if A[i] > threshold:
+            ix0, iy0, ix1, iy1 = _cover_range(X[i] - A[i], Y[i] - A[i], X[i] + A[i],
+                                              Y[i] + A[i], hx, hy, cs, gnx, gny)
+            extra += (ix1 - ix0 + 1) * (iy1 - iy0 + 1)
+    if used + extra > ep.size:
+        cap = max(2 * ep.size, used + extra)
+        ep = _grow_int(ep, used, cap)
+        en = _grow_int(en, used, cap)
+    e = used
+    amax = 0.0
+    for i in range(lo, hi):
         if A[i] > threshold:
             amax = max(amax, A[i])
             ix0, iy0, ix1, iy1 = _cover_range(X[i] - A[i], Y[i] - A[i], X[i] + A[i],

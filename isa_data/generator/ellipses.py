@@ -48,7 +48,8 @@ __all__ = ["EllipsePlaneState", "pack_ellipse_plane_arrays", "third_semi_axis"]
 #: Spawn key (appended to the plane's) of the stream the shapes are drawn from.
 _SHAPE_STREAM = 0x454C4C  # "ELL"
 #: Particles of major semi-axis above this many fine cells go to the cover grid, and the
-#: cover grid's cell in units of the fine grid's first cell. A smaller threshold than the
+#: cover grid's cell in fine cells (it is rebuilt with the fine grid when that refines,
+#: so that its cells stay in proportion to the particles). A smaller threshold than the
 #: circle packer's (1.0) keeps the fine grid's ring searches to one ring around the cell;
 #: measured with benchmarks/bench_ellipses.py (0.35-1.0 and 1-3 give within 10 %).
 _LARGE_RADIUS = 0.7
@@ -127,7 +128,6 @@ class EllipsePlaneState:
                       else params.aspect_ratio_max)
         self.base = cell_size(params)
         self.min_cell = 2.0 * (params.r0 + params.dr)
-        self.cover_cell = _COVER_CELL * self.base
         self._set_small_cell(self.base)
         self.x, self.y, self.a, self.b, self.co, self.si, self.k = (
             np.empty(capacity) for _ in range(7))
@@ -135,7 +135,7 @@ class EllipsePlaneState:
         self.n = 0
         self.n_large = 0
         self.large, self.amax_large = _ek.build_cover(self.x, self.y, self.a, 0, 0.0, self.hx,
-                                                      self.hy, self.cover_cell)
+                                                      self.hy, _COVER_CELL * self.base)
         self.amax_small = 0.0  # largest major semi-axis in the fine grid's finished generations
 
     def _set_small_cell(self, cs: float) -> None:
@@ -152,13 +152,16 @@ class EllipsePlaneState:
             self._set_small_cell(ideal)
             self.amax_small = _ek.refile_small(self.x, self.y, self.a, self.n, self.threshold,
                                                self.small, self.nxt, self.hx, self.hy)
+            self.large, self.amax_large = _ek.build_cover(
+                self.x, self.y, self.a, self.n, self.threshold, self.hx, self.hy,
+                _COVER_CELL * self.small[1])
         else:
             self.amax_small = max(self.amax_small, _ek.demote(
                 self.x, self.y, self.a, lo, self.n, self.threshold, self.small, self.nxt,
                 self.hx, self.hy))
-        self.large, self.amax_large = _ek.build_cover(self.x, self.y, self.a, self.n,
-                                                      self.threshold, self.hx, self.hy,
-                                                      self.cover_cell)
+            self.large, added = _ek.extend_cover(self.large, self.x, self.y, self.a, lo, self.n,
+                                                 self.threshold, self.hx, self.hy)
+            self.amax_large = max(self.amax_large, added)
         self.n_large = int(np.count_nonzero(self.a[:self.n] > self.threshold))
 
     def _reserve(self, extra: int) -> None:
