@@ -130,3 +130,87 @@ def multiply_covered(plane, spacing, tol=1e-9):
         px, py = np.meshgrid(gx[i0:i1], gy[j0:j1])
         count[j0:j1, i0:i1] += form(px, py, x, y, a, b, t) < 1.0 - tol
     return int(np.count_nonzero(count > 1)), int(np.count_nonzero(count))
+
+
+# ---------------------------------------------------------------------- slow growth
+# Brute-force versions of the two growth rules, every particle against every other, on
+# the kernels' contact functions (tested against the dense samples above): they check
+# the packer's bookkeeping (neighbour lists, static limits, the lazy event heap, the
+# cheap bounds, the grids), not the geometry again.
+def _shape(a, b, t):
+    from isa_data.generator._ellipse_kernels import shape_matrix
+
+    return shape_matrix(a, b, np.cos(t), np.sin(t))
+
+
+def grow_exact(fixed, new, r0, hx, hy, disc, r_max):
+    """Continuous touch-and-stop of one generation of ellipses, event by event.
+
+    ``fixed``: (x, y, a, b, angle) of earlier particles; ``new``: (x, y, k, angle) of the
+    seeds. Returns the minor semi-axes reached.
+    """
+    from isa_data.generator import _ellipse_kernels as ek
+
+    fx, fy, fa, fb, ft = fixed
+    gx, gy, gk, gt = new
+    n = len(gx)
+    s = np.full(n, r0)
+    growing = np.ones(n, dtype=bool)
+    unit = [_shape(gk[i], 1.0, gt[i]) for i in range(n)]
+    static = np.empty(n)
+    for i in range(n):
+        v = min(r_max / gk[i], ek.domain_limit(gx[i], gy[i], gk[i], np.cos(gt[i]),
+                                               np.sin(gt[i]), hx, hy, disc))
+        for j in range(len(fx)):
+            v = min(v, ek.contact_fixed(fx[j] - gx[i], fy[j] - gy[i], *unit[i],
+                                        *_shape(fa[j], fb[j], ft[j])))
+        static[i] = v
+    while growing.any():
+        best, who = np.inf, -1
+        for i in np.flatnonzero(growing):
+            c = static[i]
+            for j in range(n):
+                if j == i:
+                    continue
+                rx, ry = gx[j] - gx[i], gy[j] - gy[i]
+                if growing[j]:
+                    c = min(c, ek.contact_growing(rx, ry, *unit[i], *unit[j]))
+                else:
+                    c = min(c, ek.contact_fixed(rx, ry, *unit[i],
+                                                *_shape(gk[j] * s[j], s[j], gt[j])))
+            if c < best:
+                best, who = c, i
+        s[who] = best
+        growing[who] = False
+    return s
+
+
+def grow_stepwise(fixed, new, r0, dr, hx, hy, disc, r_max):
+    """The paper's sequential sweeps, literally: every ellipse checks every other."""
+    from isa_data.generator import _ellipse_kernels as ek
+
+    fx, fy, fa, fb, ft = fixed
+    gx, gy, gk, gt = new
+    n = len(gx)
+    s = np.full(n, r0)
+    growing = np.ones(n, dtype=bool)
+    while growing.any():
+        for i in range(n):
+            if not growing[i]:
+                continue
+            nr = s[i] + dr
+            ok = gk[i] * nr <= r_max and nr <= ek.domain_limit(
+                gx[i], gy[i], gk[i], np.cos(gt[i]), np.sin(gt[i]), hx, hy, disc)
+            me = _shape(gk[i] * nr, nr, gt[i])
+            others = [(fx[j], fy[j], _shape(fa[j], fb[j], ft[j])) for j in range(len(fx))]
+            others += [(gx[j], gy[j], _shape(gk[j] * s[j], s[j], gt[j]))
+                       for j in range(n) if j != i]
+            for ox, oy, shape in others:
+                if not ok:
+                    break
+                ok = ek.pw_max(ox - gx[i], oy - gy[i], *me, *shape) >= 1.0
+            if ok:
+                s[i] = nr
+            else:
+                growing[i] = False
+    return s

@@ -14,7 +14,12 @@ from hypothesis import strategies as st
 
 from isa_data import ISAParams, PackingWarning
 from isa_data.generator import _ellipse_kernels as ek
-from isa_data.generator.ellipses import pack_ellipse_plane_arrays, third_semi_axis
+from isa_data.generator.ellipses import (
+    EllipsePlaneState,
+    draw_shapes,
+    pack_ellipse_plane_arrays,
+    third_semi_axis,
+)
 from isa_data.generator.packing import domain_geometry, pack_plane_arrays
 
 TOUCH = 1e-6  # |min form - 1| of two ellipses said to touch (dense boundary samples)
@@ -219,6 +224,52 @@ def test_exact_growth_touches_and_stops():
         assert seps.min() > -TOUCH
         worst_touch = max(worst_touch, seps.min())
     assert worst_touch < TOUCH
+
+
+def _generation_setup(rng, n_fixed, n_new, disc):
+    """A plane with a grown first generation of ellipses and new seeds placed by the
+    real kernel. Returns the plane, the fixed ellipses, the seeds and the first seed."""
+    params = ISAParams(domain="disc" if disc else "rectangle", diameter=12, width=12,
+                       length=9, n_first=n_fixed, shape="ellipse", aspect_ratio=1.5,
+                       aspect_ratio_max=3.0)
+    plane = EllipsePlaneState(params)
+
+    def seeds(want):
+        cand = rng.random((5000, 2))
+        plane.place_seeds(cand, *draw_shapes(params, rng, 5000), want)
+        # one angle for both sides: the kernel's (cos, sin) are those of the angle
+        t = np.arctan2(plane.si[:plane.n], plane.co[:plane.n])
+        plane.co[:plane.n], plane.si[:plane.n] = np.cos(t), np.sin(t)
+        return t
+
+    seeds(n_fixed)
+    plane.grow(0, float(np.sum(np.pi * plane.k[:plane.n] * 1e-4)), np.inf)
+    lo = plane.n
+    t = seeds(n_new)
+    fixed = (*(v[:lo].copy() for v in (plane.x, plane.y, plane.a, plane.b)), t[:lo])
+    new = (plane.x[lo:plane.n].copy(), plane.y[lo:plane.n].copy(), plane.k[lo:plane.n].copy(),
+           t[lo:])
+    assert lo == n_fixed and plane.n - lo == n_new
+    return plane, fixed, new, lo
+
+
+@pytest.mark.parametrize("disc", [True, False])
+@pytest.mark.parametrize("seed", range(3))
+def test_exact_kernel_matches_brute_force_events(seed, disc):
+    plane, fixed, new, lo = _generation_setup(np.random.default_rng(seed), 20, 25, disc)
+    want = ref.grow_exact(fixed, new, 0.01, plane.hx, plane.hy, plane.disc, 70.0)
+    plane.grow(lo, 0.0, np.inf)
+    np.testing.assert_allclose(plane.b[lo:plane.n], want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(plane.a[lo:plane.n], new[2] * want, rtol=1e-14)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_stepwise_kernel_matches_literal_sweeps(seed):
+    plane, fixed, new, lo = _generation_setup(np.random.default_rng(seed), 15, 20, True)
+    want = ref.grow_stepwise(fixed, new, 0.01, 0.01, plane.hx, plane.hy, plane.disc, 70.0)
+    plane.params = plane.params.replace(growth="stepwise")
+    plane.grow(lo, 0.0, np.inf)
+    np.testing.assert_array_equal(plane.b[lo:plane.n], want)
 
 
 @pytest.mark.parametrize("growth", ["exact", "stepwise"])
