@@ -81,3 +81,24 @@ def test_missing_voxels(tmp_path: Path) -> None:
         s.member_path(s.member((pos, 0))).unlink()
     with pytest.raises(F.MissingQuantity, match="keep_voxels"):
         fig_aspect_ratio(ds, agg, s)
+
+
+def test_write_figures_once_registered(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Registered in figures.FIGURES (the integrator's one-line hook), the figure is
+    written for an aspect-ratio sweep and silently left out for any other study."""
+    # Only this figure (and no table), so that the test does not draw all the others.
+    monkeypatch.setattr(F, "FIGURES", {"shapes_aspect_ratio": fig_aspect_ratio})
+    monkeypatch.setattr(F, "TABLES", {})
+    (tmp_path / "a").mkdir()
+    s, _, _ = _study(tmp_path / "a")
+    logged: list[str] = []
+    written = F.write_figures(s, tmp_path / "a" / "fig", log=logged.append)
+    assert tmp_path / "a" / "fig" / "shapes_aspect_ratio.png" in written
+    assert not any("shapes_aspect_ratio" in m for m in logged)
+    (tmp_path / "b").mkdir()
+    s, _, _ = _study(tmp_path / "b", TEXT.replace("aspect_ratio = [3.0, 1.0, 2.0]",
+                                                  "mu = [0.7, 0.8]"))
+    logged.clear()
+    written = F.write_figures(s, tmp_path / "b" / "fig", log=logged.append)
+    assert written == [] and not (tmp_path / "b" / "fig" / "shapes_aspect_ratio.png").exists()
+    assert not any("shapes_aspect_ratio" in m for m in logged)
