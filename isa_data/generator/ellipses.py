@@ -116,9 +116,10 @@ def draw_shapes(params: PackingParams | ISAParams, rng: np.random.Generator,
 class EllipsePlaneState:
     """The ellipses of one plane being packed, with their spatial index.
 
-    The ellipse counterpart of :class:`~isa_data.generator.packing.PlaneState`: the
-    same two adaptive grids, filed by centre with the major semi-axis as the
-    bounding radius. The index decides speed only, never a result.
+    The ellipse counterpart of :class:`~isa_data.generator.packing.PlaneState`: a fine
+    grid of the small particles filed by centre (the major semi-axis as the bounding
+    radius), refined as the plane fills, and a cover grid of the large ones (see
+    :mod:`._ellipse_kernels`). The index decides speed only, never a result.
     """
 
     def __init__(self, params: PackingParams | ISAParams, capacity: int = 1024) -> None:
