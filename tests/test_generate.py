@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+import isa_data
 from isa_data import ISAParams, generate
 from isa_data.schema import SCHEMA_VERSION
 
@@ -20,7 +21,7 @@ def test_schema(sample, small_params):
     ds = sample
     assert ds.void.dims == ds.mask.dims == ("z", "y", "x")
     assert ds.void.dtype == bool and ds.mask.dtype == bool
-    assert ds.sizes["z"], ds.sizes["y"] == small_params.grid_shape[:2]
+    assert (ds.sizes["z"], ds.sizes["y"], ds.sizes["x"]) == small_params.grid_shape
     for name in ("z", "y", "x"):
         assert ds[name].attrs["units"] == "mm"
     for name in ("particle_x", "particle_y", "particle_z", "particle_r"):
@@ -35,7 +36,7 @@ def test_schema(sample, small_params):
     assert ISAParams.from_json(ds.attrs["isa_params"]) == small_params
     assert ds.attrs["seed"] == 7
     assert ds.attrs["isa_schema_version"] == SCHEMA_VERSION
-    assert ds.attrs["isa_data_version"]
+    assert ds.attrs["isa_data_version"] == isa_data.__version__
     assert "isa-data" in ds.attrs["history"]
 
 

@@ -50,3 +50,56 @@ def test_radial_profile_keeps_half_open_annuli_inside():
     prof = radial_air_voids(void, mask, (1.0, 1.0, 1.0), bin_width=1.0, centre=(0.0, 0.0))
     # r = 0..6: annuli [0,1) ... [5,6], the point at r = 6 closes the last one.
     assert prof.sample_points[0].tolist() == [1, 1, 1, 1, 1, 2]
+
+
+# --------------------------------------------------------------------------- item 14
+
+
+def _vacuous_asserts(source: str) -> list[tuple[int, str]]:
+    """Statements of a test module that look like checks but can never fail."""
+    import ast
+
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Assert):
+            if isinstance(node.test, ast.Tuple | ast.List | ast.Set | ast.Dict | ast.JoinedStr):
+                found.append((node.lineno, "assert of a literal (always true)"))
+            elif isinstance(node.test, ast.Constant) and node.test.value:
+                found.append((node.lineno, "assert of a true constant"))
+            elif isinstance(node.msg, ast.Compare):
+                # `assert a, b == c`: the comparison is only the message.
+                found.append((node.lineno, "comparison in the assert's message"))
+        elif isinstance(node, ast.Expr) and isinstance(node.value, ast.Compare):
+            found.append((node.lineno, "comparison without assert"))
+        elif isinstance(node, ast.FunctionDef) and node.name.startswith("test_"):
+            body = ast.unparse(node)
+            checks = ("assert", "pytest.raises", "pytest.warns", "pytest.fail", "check_")
+            if not any(c in body for c in checks):
+                found.append((node.lineno, f"{node.name} checks nothing"))
+    return sorted(found)
+
+
+@pytest.mark.timeout(30)
+def test_the_detector_of_vacuous_asserts_finds_each_kind():
+    src = (
+        "def test_a(ds):\n    assert ds.sizes['z'], ds.sizes['y'] == (1, 2)\n"
+        "def test_b(x):\n    assert (x, 1)\n"
+        "def test_c(x):\n    x == 3\n"
+        "def test_d(x):\n    print(x)\n"
+        "def test_e(x):\n    assert x == 3, 'x'\n"
+    )
+    # test_c (line 5) both compares without assert and checks nothing.
+    assert [line for line, _ in _vacuous_asserts(src)] == [2, 4, 5, 6, 7]
+
+
+@pytest.mark.timeout(60)
+def test_no_test_module_holds_an_assert_that_cannot_fail():
+    from pathlib import Path
+
+    here = Path(__file__).parent
+    bad = [
+        f"{path.relative_to(here)}:{line}: {what}"
+        for path in sorted(here.rglob("*.py"))
+        for line, what in _vacuous_asserts(path.read_text())
+    ]
+    assert bad == []
