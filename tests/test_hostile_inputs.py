@@ -103,3 +103,121 @@ def test_no_test_module_holds_an_assert_that_cannot_fail():
         for line, what in _vacuous_asserts(path.read_text())
     ]
     assert bad == []
+
+
+# --------------------------------------------------------------------------- item 6
+
+TINY = ["--diameter", "10", "--height", "3", "--eps", "0.5"]
+
+
+def _cli(capsys, *argv: str) -> tuple[int, str, str]:
+    from isa_data.cli import main
+
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _one_line_error(err: str, *words: str) -> None:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "error:" in lines[0] and "Traceback" not in err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+@pytest.fixture
+def no_generation(monkeypatch):
+    """Fail the test if a command starts computing: the target must be checked first."""
+    import importlib
+
+    gen = importlib.import_module("isa_data.generator.generate")  # the module, not the function
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("generate ran before the output target was checked")
+
+    monkeypatch.setattr(gen, "generate", refuse)
+
+
+@pytest.fixture
+def read_only_folder():
+    """A folder that refuses new files even to root (sysfs), or a skip."""
+    from pathlib import Path
+
+    folder = Path("/sys")
+    try:
+        (folder / "isa-data-probe").touch()
+    except OSError:
+        return folder
+    (folder / "isa-data-probe").unlink()
+    pytest.skip("no read-only folder on this machine (/sys accepts files)")
+
+
+@pytest.mark.timeout(30)
+def test_read_only_output_folder_is_refused_before_computing(capsys, no_generation,
+                                                             read_only_folder):
+    code, _, err = _cli(capsys, "generate", *TINY, "-o", str(read_only_folder / "s.nc"))
+    assert code == 2
+    _one_line_error(err, "/sys", "cannot be written in")
+
+
+@pytest.mark.timeout(30)
+def test_a_250_character_file_name_is_refused_before_computing(capsys, tmp_path,
+                                                               no_generation):
+    name = "a" * 247 + ".nc"
+    code, _, err = _cli(capsys, "generate", *TINY, "-o", str(tmp_path / name))
+    assert code == 2
+    _one_line_error(err, "250 bytes long", "shorter name")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.timeout(30)
+def test_an_output_that_is_a_folder_is_refused_before_computing(capsys, tmp_path,
+                                                                no_generation):
+    folder = tmp_path / "x.nc"
+    folder.mkdir()
+    code, _, err = _cli(capsys, "generate", *TINY, "-o", str(folder))
+    assert code == 2
+    _one_line_error(err, "is a folder")
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("command", [
+    ["analyse", "in.nc", "-o"], ["mesh", "in.nc", "-o"], ["ct", "import", "in.tif", "-o"],
+    ["study", "member", "s.toml", "--index", "0,0", "-o"],
+])
+def test_every_writing_command_checks_its_target_first(capsys, tmp_path, command):
+    folder = tmp_path / "out.stl"
+    folder.mkdir()
+    # The inputs do not exist: the target's check must come first and say what is wrong.
+    (tmp_path / "s.toml").write_text(
+        '[study]\nseed = 1\nrealizations = 1\n[fixed]\ndiameter = 10.0\nheight = 3.0\n'
+        'eps = 0.5\n')
+    argv = [str(tmp_path / a) if a.endswith((".nc", ".tif", ".toml")) else a for a in command]
+    code, _, err = _cli(capsys, *argv, str(folder))
+    assert code == 2
+    _one_line_error(err, "is a folder")
+
+
+@pytest.mark.timeout(60)
+def test_a_full_disk_gives_one_line_naming_the_path(capsys, tmp_path, monkeypatch):
+    import errno
+
+    import isa_data.io
+
+    target = tmp_path / "s.nc"
+
+    def full(ds, path, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(isa_data.io, "save", full)
+    code, _, err = _cli(capsys, "generate", *TINY, "-q", "-o", str(target))
+    assert code == 2
+    _one_line_error(err, str(target), "disk is full")
+
+
+@pytest.mark.timeout(30)
+def test_a_missing_input_names_the_path_in_one_line(capsys, tmp_path):
+    code, _, err = _cli(capsys, "mesh", str(tmp_path / "nope.nc"), "-o", str(tmp_path / "m.stl"))
+    assert code == 2
+    _one_line_error(err, "nope.nc")

@@ -50,8 +50,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, SampleFileError, UsageError) as exc:
+    except (ValueError, SampleFileError, UsageError) as exc:
         print(f"isa-data {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # FileNotFoundError too: a raw one names no cause in words
+        from ._output import os_error_line
+
+        text = str(exc) if exc.errno is None else os_error_line(exc)
+        print(f"isa-data {args.command}: error: {text}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"isa-data {args.command}: error: not enough memory for this input; use a "
+              "smaller sample, a coarser grid or a machine with more memory.", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"isa-data {args.command}: interrupted", file=sys.stderr)

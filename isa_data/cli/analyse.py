@@ -66,7 +66,10 @@ def summary_table(ds: xr.Dataset) -> str:
 def _run(args: argparse.Namespace) -> int:
     from ..analysis import analyse
     from ..io import open_sample, save
+    from ._output import check_output_file
 
+    if args.output:
+        check_output_file(args.output)
     ds = open_sample(args.sample)
     start = time.perf_counter()
     out = analyse(

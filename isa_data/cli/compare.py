@@ -60,7 +60,12 @@ def _run(args: argparse.Namespace) -> int:
     from ..ct.compare import compare, comparison_table
     from ..io import open_sample, save
     from . import UsageError
+    from ._output import check_output_file, check_output_folder
 
+    if args.output:
+        check_output_file(args.output)
+    if args.figures:
+        check_output_folder(args.figures, what="figure folder")
     scan = open_sample(args.scan)
     samples = [open_sample(p) for p in args.samples]
     names = args.names

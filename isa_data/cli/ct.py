@@ -82,7 +82,9 @@ def register(subparsers: Any) -> None:
 def _import(args: argparse.Namespace) -> int:
     from ..ct import read_ct
     from ..io import save
+    from ._output import check_output_file
 
+    check_output_file(args.output)
     voxel = args.voxel_size
     if voxel is not None and len(voxel) not in (1, 3):
         raise ValueError(f"--voxel-size takes one or three values in mm; got {len(voxel)}.")

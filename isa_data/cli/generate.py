@@ -91,11 +91,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..generator.generate import generate
     from ..io import save
+    from ._output import check_output_file
 
     params = params_from_args(args)
     params.check_fits_memory()
-    if args.output.suffix.lower() not in (".nc", ".nc4", ".netcdf"):
-        raise ValueError(f"output {str(args.output)!r} should end in .nc (a NetCDF4 file).")
+    check_output_file(args.output, suffixes=(".nc", ".nc4", ".netcdf"))
     progress = None if args.quiet else StageProgress(sys.stderr)
     t0 = time.perf_counter()
     ds = generate(params, args.seed, threads=args.threads, progress=progress)

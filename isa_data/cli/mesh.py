@@ -53,6 +53,9 @@ def run(args: argparse.Namespace) -> int:
         from ..mesh.select import parse_keep
 
         parse_keep(args.keep)
+    from ._output import check_output_file
+
+    check_output_file(args.output)
     ds = open_sample(args.sample)
     out = export_mesh(
         ds,

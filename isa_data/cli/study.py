@@ -68,8 +68,10 @@ def _load(args: argparse.Namespace):
 
 def _run(args: argparse.Namespace) -> int:
     from ..study import run_study
+    from ._output import check_output_folder
 
     study = _load(args)
+    check_output_folder(study.output, what="study output folder")
     report = run_study(
         study, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress
     )
@@ -91,8 +93,10 @@ def _status(args: argparse.Namespace) -> int:
 def _member(args: argparse.Namespace) -> int:
     from ..io import save
     from ..study.runner import MEMBER_COMPLEVEL, compute_member, member_params, member_task
+    from ._output import check_output_file
 
     study = _load(args)
+    check_output_file(args.out)
     try:
         index = tuple(int(i) for i in args.index.split(","))
     except ValueError:
@@ -109,9 +113,11 @@ def _member(args: argparse.Namespace) -> int:
 
 def _figures(args: argparse.Namespace) -> int:
     from ..study.figures import write_figures
+    from ._output import check_output_folder
 
     study = _load(args)
     out = args.out or study.output / "figures"
+    check_output_folder(out, what="figure folder")
     written = write_figures(study, out)
     for path in written:
         print(path)
