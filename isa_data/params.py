@@ -32,6 +32,9 @@ _THIRD_AXES = ("minor", "major", "mean")
 _PACKINGS = ("stacked", "direct3d")
 #: Smallest number of grid points across the sample that still resolves anything.
 _MIN_POINTS_ACROSS = 8
+#: Largest length any parameter may have, mm (1 km): far beyond any lab sample, and
+#: small enough that areas, volumes and grid counts stay finite numbers.
+MAX_LENGTH_MM = 1e6
 
 
 def _grid_count(length: float, spacing: float) -> int:
@@ -40,7 +43,13 @@ def _grid_count(length: float, spacing: float) -> int:
     For L/s an integer this is the paper's ``D / eps - 1``; the tolerance keeps
     100 / 0.4 from becoming 250.00000000000003.
     """
-    return max(math.ceil(length / spacing - 1e-9) - 1, 0)
+    ratio = length / spacing
+    if not ratio < 2.0**62:  # also NaN and inf: a spacing of 1e-310 mm
+        raise ValueError(
+            f"ISAParams: a length of {length:g} mm at a spacing of {spacing:g} mm gives more "
+            "grid points than can be counted; use a larger spacing."
+        )
+    return max(math.ceil(ratio - 1e-9) - 1, 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -173,6 +182,8 @@ class ISAParams:
         for name in ("width", "length", "dz"):
             if getattr(self, name) is not None:
                 _positive(name, getattr(self, name))
+        for name in ("diameter", "height", "r0", "dr", "eps", "width", "length", "dz"):
+            _not_huge(name, getattr(self, name))
         if self.domain == "rectangle" and (self.width is None or self.length is None):
             raise ValueError(
                 "ISAParams: domain = 'rectangle' needs both width and length (mm); "
@@ -417,6 +428,16 @@ def _as_float(name: str, value: Any) -> float:
 def _positive(name: str, value: float) -> None:
     if value <= 0:
         raise ValueError(f"ISAParams: {name} = {value} is out of range; allowed {name} > 0.")
+
+
+def _not_huge(name: str, value: float | None) -> None:
+    # r_max is a cap, not a size: a cap beyond the sample is harmless, but a length of
+    # 1e308 mm overflows the area (1e308 ** 2) and the grid counts.
+    if value is not None and value > MAX_LENGTH_MM:
+        raise ValueError(
+            f"ISAParams: {name} = {value:g} mm is out of range; allowed {name} <= "
+            f"{MAX_LENGTH_MM:g} mm (1 km)."
+        )
 
 
 def _as_count(name: str, value: Any) -> int:

@@ -221,3 +221,17 @@ def test_a_missing_input_names_the_path_in_one_line(capsys, tmp_path):
     code, _, err = _cli(capsys, "mesh", str(tmp_path / "nope.nc"), "-o", str(tmp_path / "m.stl"))
     assert code == 2
     _one_line_error(err, "nope.nc")
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("option", ["--diameter", "--height", "--eps", "--dz"])
+def test_huge_lengths_are_refused_in_one_line(capsys, tmp_path, option):
+    code, _, err = _cli(capsys, "generate", option, "1e308", "-o", str(tmp_path / "s.nc"))
+    assert code == 2
+    _one_line_error(err)
+
+
+@pytest.mark.timeout(30)
+def test_a_vanishing_spacing_is_refused_in_one_line():
+    with pytest.raises(ValueError, match="more grid points than can be counted"):
+        ISAParams(diameter=100, eps=1e-310)
