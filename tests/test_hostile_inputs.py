@@ -235,3 +235,30 @@ def test_huge_lengths_are_refused_in_one_line(capsys, tmp_path, option):
 def test_a_vanishing_spacing_is_refused_in_one_line():
     with pytest.raises(ValueError, match="more grid points than can be counted"):
         ISAParams(diameter=100, eps=1e-310)
+
+
+@pytest.mark.timeout(20)
+@pytest.mark.parametrize("address, words", [
+    ("foo://127.0.0.1:8786", "scheme 'foo'"),
+    ("tcp://127.0.0.1:1", "cannot be reached"),
+    ("tcp://127.0.0.1", "host and a port"),
+    ("tcp://127.0.0.1:notaport", "host and a port"),
+    ("localhost:8786", "not known"),
+])
+def test_a_bad_scheduler_address_fails_at_once_in_one_line(address, words):
+    from isa_data.study.scheduler import check_scheduler
+
+    with pytest.raises(ValueError, match=words):
+        check_scheduler(address, timeout=2.0)
+
+
+@pytest.mark.timeout(20)
+def test_run_study_checks_the_scheduler_before_anything(tmp_path):
+    from isa_data.study import run_study
+
+    path = tmp_path / "s.toml"
+    path.write_text('[study]\nseed = 1\nrealizations = 1\noutput = "out"\n'
+                    '[fixed]\ndiameter = 10.0\nheight = 3.0\neps = 0.5\n')
+    with pytest.raises(ValueError, match="cannot be reached"):
+        run_study(path, scheduler="tcp://127.0.0.1:1", progress=False)
+    assert not (tmp_path / "out" / "members").exists()

@@ -68,10 +68,12 @@ def _load(args: argparse.Namespace):
 
 def _run(args: argparse.Namespace) -> int:
     from ..study import run_study
+    from ..study.scheduler import check_scheduler
     from ._output import check_output_folder
 
     study = _load(args)
     check_output_folder(study.output, what="study output folder")
+    check_scheduler(args.scheduler)
     report = run_study(
         study, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress
     )

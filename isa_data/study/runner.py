@@ -43,6 +43,7 @@ from ..io import atomic_path, save
 from ..params import ISAParams
 from .calibrate import Calibration, calibrate, measure_air_voids
 from .definition import AIR_VOIDS, Member, Study, load_study
+from .scheduler import check_scheduler
 from .seeds import member_seed, seed_attrs
 
 __all__ = [
@@ -558,6 +559,7 @@ def run_study(
             f"scheduler {scheduler!r} is not known; use threads, processes, synchronous "
             "or the address of a dask.distributed scheduler (tcp://HOST:PORT)."
         )
+    check_scheduler(scheduler)  # before the lock: a bad address fails in seconds, in one line
     start = time.perf_counter()
     with _locked(study):
         _check_definition(study)
