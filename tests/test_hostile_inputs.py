@@ -262,3 +262,30 @@ def test_run_study_checks_the_scheduler_before_anything(tmp_path):
     with pytest.raises(ValueError, match="cannot be reached"):
         run_study(path, scheduler="tcp://127.0.0.1:1", progress=False)
     assert not (tmp_path / "out" / "members").exists()
+
+
+@pytest.mark.timeout(120)
+def test_an_unreachable_air_voids_level_exits_non_zero(capsys, tmp_path, monkeypatch):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent / "study"))
+    from standin import standin_member
+
+    import isa_data.study.runner as runner
+
+    # The stand-in's air voids are about 0.8 target_pvr - 0.05: 1 % is out of reach.
+    monkeypatch.setattr(runner, "default_member_fn", standin_member)
+    monkeypatch.setattr(runner, "measure_air_voids",
+                        lambda p, s: runner._measure_with(standin_member, p, s))
+    path = tmp_path / "s.toml"
+    path.write_text('[study]\nseed = 1\nrealizations = 1\noutput = "out"\n'
+                    '[fixed]\ndiameter = 10.0\nheight = 3.0\neps = 0.5\n'
+                    '[sweep]\nair_voids = [0.01]\n'
+                    '[calibration]\nrealizations = 1\nmax_rounds = 2\n')
+    code, out, _ = _cli(capsys, "study", "run", str(path), "--scheduler", "synchronous",
+                        "--no-progress")
+    assert code == 3
+    assert "1 members written" in out
+    not_reached = [line for line in out.splitlines() if "NOT REACHED" in line]
+    assert len(not_reached) == 1 and "air voids 1.0%" in not_reached[0]

@@ -19,7 +19,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = parser.add_subparsers(dest="study_command", metavar="ACTION")
     sub.required = True
 
-    run = sub.add_parser("run", help="run the members that are not done yet")
+    run = sub.add_parser(
+        "run", help="run the members that are not done yet",
+        epilog="exit status: 0 done; 1 some members failed; 2 bad input; 3 every member "
+        "written, but an air_voids level was not reached (the summary says which).",
+    )
     run.add_argument("file", type=Path, metavar="FILE", help="study definition (TOML)")
     run.add_argument(
         "--scheduler",
@@ -82,7 +86,15 @@ def _run(args: argparse.Namespace) -> int:
         f"study {study.name!r}: {ok} members written, {len(report.failed)} failed, "
         f"{report.skipped} already done, in {report.wall_seconds:.1f} s -> {study.members_dir}"
     )
-    return 1 if report.failed else 0
+    # A member generated at an air void content it was not asked for is written, but
+    # the study did not do what its definition says: say so last, and exit non-zero.
+    missed = [text for cal in report.calibrations if not cal.converged
+              for text in cal.shortfalls()]
+    for text in missed:
+        print(f"study {study.name!r}: NOT REACHED: {text}")
+    if report.failed:
+        return 1
+    return 3 if missed else 0
 
 
 def _status(args: argparse.Namespace) -> int:
