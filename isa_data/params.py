@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-__all__ = ["AUTHOR_SCHEDULE", "ISAParams"]
+__all__ = ["AUTHOR_SCHEDULE", "ISAParams", "WorkLimitError"]
 
 #: The author's generation schedule for a 100 x 100 mm plane: (PVR lower bound, seeds).
 #: A new generation gets the seeds of the first row whose bound the current PVR exceeds.
@@ -35,6 +35,23 @@ _MIN_POINTS_ACROSS = 8
 #: Largest length any parameter may have, mm (1 km): far beyond any lab sample, and
 #: small enough that areas, volumes and grid counts stay finite numbers.
 MAX_LENGTH_MM = 1e6
+
+# Work one sample may ask for before it is refused unless forced (``force=True``,
+# CLI ``--force``). The default 100 x 60 mm core stacks about 85 planes of about 4,600
+# circles; a tall 1 m column at mu = 0.8 about 1,300 planes.
+#: Planes of one stack.
+MAX_PLANES = 100_000
+#: Particles of one stack (about 64 bytes each in memory: 50 million is 3 GiB).
+MAX_PARTICLES = 50_000_000
+#: Lowest target PVR a plane is asked for unless forced. Touch-and-stop packing stalls
+#: above it: with r0 = dr = 0.01 mm, planes of 20 and 50 mm stopped at PVR 0.069 and
+#: 0.061 when no new seed found room, after 700 to 1,000 generations and 4 s and 200 s
+#: of packing a plane (each plane then warns; a 100 mm core takes hours).
+PVR_FLOOR = 0.07
+
+
+class WorkLimitError(ValueError):
+    """Parameters that ask for absurd work (an estimate above a limit); pass force=True."""
 
 
 def _grid_count(length: float, spacing: float) -> int:
@@ -302,12 +319,77 @@ class ISAParams:
         nz, ny, nx = self.grid_shape
         return nz * ny * nx
 
+    def planes_lower_bound(self) -> int:
+        """Fewest planes a stack of these parameters can have.
+
+        No circle is larger than ``r_max`` or half the domain's smaller side, so planes
+        lie at least ``h (1 - mu)`` apart for that largest h, and the stack must rise
+        to ``height + 2 h`` (see :mod:`isa_data.generator.stacking`).
+        """
+        h = min(self.r_max, min(self.extent) / 2.0)
+        return max(1, math.ceil((self.height + 2.0 * h) / (h * (1.0 - self.mu))))
+
+    def check_work(self, *, force: bool = False) -> None:
+        """Raise WorkLimitError if these parameters ask for absurd work before any is done.
+
+        Refused (unless ``force``): more seeds per generation than circles of radius
+        ``r0 + dr`` fit in the domain, at least :data:`MAX_PLANES` planes or
+        :data:`MAX_PARTICLES` particles for certain (lower bounds), or a target PVR below
+        :data:`PVR_FLOOR`, where the packing stalls. The stacking checks its estimate
+        again once the first planes are packed.
+
+        Examples
+        --------
+        >>> ISAParams(mu=0.999999999999).check_work()  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        isa_data.params.WorkLimitError: ISAParams: mu = 0.999999999999 stacks at least ...
+        >>> ISAParams().check_work()  # the default core: about 85 planes
+        """
+        if force:
+            return
+        # A generation's seeds are disjoint circles of radius r0 + dr in the domain: more
+        # than fit can never all be placed, and the packing tries 2,000 candidates per
+        # missing seed before it gives up (for 1e12 seeds, for ever).
+        fit = int(self.area / (math.pi * (self.r0 + self.dr) ** 2))
+        for what, n in (("n_first", self.first_seeds),
+                        *(("schedule seeds", n) for _, n in self.seed_schedule)):
+            if n > fit:
+                raise WorkLimitError(
+                    f"ISAParams: {what} = {n:,} seeds per generation cannot all be placed: at "
+                    f"most {fit:,} circles of radius r0 + dr = {self.r0 + self.dr:g} mm fit in "
+                    f"the domain ({self.area:.6g} mm^2); give fewer seeds, or pass force=True "
+                    "(CLI --force) to run anyway."
+                )
+        planes = self.planes_lower_bound()
+        if planes > MAX_PLANES:
+            raise WorkLimitError(
+                f"ISAParams: mu = {self.mu} stacks at least {planes:,} planes (limit "
+                f"{MAX_PLANES:,}): planes lie h_max (1 - mu) apart; use a smaller mu, or pass "
+                "force=True (CLI --force) to run anyway."
+            )
+        particles = planes * self.first_seeds
+        if particles > MAX_PARTICLES:
+            raise WorkLimitError(
+                f"ISAParams: {self.first_seeds:,} first seeds on each of at least {planes:,} "
+                f"planes make at least {particles:,} particles (limit {MAX_PARTICLES:,}); "
+                "give fewer seeds or a smaller sample, or pass force=True (CLI --force)."
+            )
+        if self.target_pvr < PVR_FLOOR and self.packing == "stacked":
+            raise WorkLimitError(
+                f"ISAParams: target_pvr = {self.target_pvr} is below {PVR_FLOOR}, where "
+                "touch-and-stop packing stalls (no seed finds room; measured PVR 0.06-0.07 "
+                "with r0 = 0.01 mm): each plane would pack for minutes and stop short of "
+                "the target. Use target_pvr >= 0.07 (a larger mu lowers the air voids), or "
+                "pass force=True (CLI --force) to run anyway."
+            )
+
     def estimated_bytes(self) -> int:
         """Memory a sample needs while it is generated (voxel field and particles), bytes."""
         # 1 byte per voxel for the void field, one more for the matter scratch field;
         # particles: about 12 circles per first-generation seed per plane, 8 numbers each.
         nz = self.grid_shape[0]
-        planes = max(nz * self.dz_mm / 1.0, 1.0)
+        planes = max(nz * self.dz_mm / 1.0, 1.0, self.planes_lower_bound())
         particles = 12 * self.first_seeds * planes * 1.5
         return int(2 * self.n_voxels + particles * 8 * 8)
 
@@ -322,6 +404,12 @@ class ISAParams:
         if available is None:
             available = _available_memory()
         need = self.estimated_bytes()
+        if need > available and 2 * self.n_voxels < need / 2:
+            raise ValueError(
+                f"ISAParams: the particles of at least {self.planes_lower_bound():,} planes "
+                f"(mu = {self.mu}) need about {need / 2**30:.1f} GiB, but only "
+                f"{available / 2**30:.1f} GiB is available; use a smaller mu or sample."
+            )
         if need > available:
             raise ValueError(
                 f"ISAParams: eps = {self.eps} mm (dz = {self.dz_mm} mm) needs a grid of "

@@ -289,3 +289,76 @@ def test_an_unreachable_air_voids_level_exits_non_zero(capsys, tmp_path, monkeyp
     assert "1 members written" in out
     not_reached = [line for line in out.splitlines() if "NOT REACHED" in line]
     assert len(not_reached) == 1 and "air voids 1.0%" in not_reached[0]
+
+
+# --------------------------------------------------------------------------- item 5
+
+
+@pytest.mark.timeout(30)
+def test_mu_next_to_one_is_refused_with_its_plane_estimate(capsys, tmp_path, no_generation):
+    code, _, err = _cli(capsys, "generate", "--mu", "0.999999999999", "-o",
+                        str(tmp_path / "s.nc"))
+    assert code == 2
+    _one_line_error(err, "planes (limit 100,000)", "--force")
+
+
+@pytest.mark.timeout(60)
+def test_a_stack_estimated_too_tall_from_its_first_plane_is_refused():
+    from isa_data import generate
+    from isa_data.params import MAX_PLANES, WorkLimitError
+
+    # No circle exceeds 20 mm, so at least 50,000 planes: allowed before packing; the
+    # first plane's h_max (about 4 mm) shows that the stack needs about 170,000.
+    params = ISAParams(diameter=40, height=60, eps=2.0, mu=0.9999)
+    assert params.planes_lower_bound() <= MAX_PLANES
+    params.check_work()
+    with pytest.raises(WorkLimitError, match=r"about [\d,]+ planes .* first 1 planes"):
+        generate(params, seed=1, threads=1)
+
+
+@pytest.mark.timeout(30)
+def test_a_target_pvr_where_packing_stalls_is_refused(capsys, tmp_path, no_generation):
+    code, _, err = _cli(capsys, "generate", "--target-pvr", "0.01", "-o",
+                        str(tmp_path / "s.nc"))
+    assert code == 2
+    _one_line_error(err, "target_pvr = 0.01", "stalls", "--force")
+
+
+@pytest.mark.timeout(30)
+def test_a_schedule_of_1e12_seeds_is_refused(capsys, tmp_path, no_generation):
+    code, _, err = _cli(capsys, "generate", "--schedule", "0:1000000000000", "-o",
+                        str(tmp_path / "s.nc"))
+    assert code == 2
+    _one_line_error(err, "1,000,000,000,000 seeds", "cannot all be placed", "--force")
+
+
+@pytest.mark.timeout(60)
+def test_planes_that_stop_short_warn_once_for_the_stack():
+    import warnings
+
+    from isa_data import PackingWarning, generate
+
+    # Circles of at least 0.8 mm in a 10 mm disc cannot reach PVR 0.01: every plane stops.
+    params = ISAParams(diameter=10, height=3, eps=0.5, r0=0.4, dr=0.4, target_pvr=0.01,
+                       n_first=5, schedule=((0.0, 10),))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ds = generate(params, seed=2, threads=1, force=True)
+    packing = [w for w in caught if issubclass(w.category, PackingWarning)]
+    n = ds.sizes["plane"]
+    assert n > 1 and not ds.plane_reached_target.values.any()
+    assert len(packing) == 1
+    assert f"{n} of {n} planes stopped before the target" in str(packing[0].message)
+
+
+@pytest.mark.timeout(60)
+def test_force_runs_what_the_limits_refuse():
+    from isa_data import PackingWarning, generate
+    from isa_data.params import WorkLimitError
+
+    params = ISAParams(diameter=10, height=3, eps=0.5, r0=0.4, dr=0.4, n_first=100)
+    with pytest.raises(WorkLimitError, match="n_first = 100 seeds"):
+        generate(params, seed=1, threads=1)
+    with pytest.warns(PackingWarning):  # 100 seeds of 0.8 mm do not fit: planes stop short
+        ds = generate(params, seed=1, threads=1, force=True)
+    assert ds.sizes["particle"] > 0

@@ -85,6 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="output NetCDF file (.nc)")
     p.add_argument("--threads", type=int, default=None, help="threads (default: all CPUs)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress, no summary")
+    p.add_argument("--force", action="store_true",
+                   help="run even if the estimated work (planes, particles) is above the limits")
     p.set_defaults(func=run)
 
 
@@ -94,11 +96,12 @@ def run(args: argparse.Namespace) -> int:
     from ._output import check_output_file
 
     params = params_from_args(args)
+    params.check_work(force=args.force)
     params.check_fits_memory()
     check_output_file(args.output, suffixes=(".nc", ".nc4", ".netcdf"))
     progress = None if args.quiet else StageProgress(sys.stderr)
     t0 = time.perf_counter()
-    ds = generate(params, args.seed, threads=args.threads, progress=progress)
+    ds = generate(params, args.seed, threads=args.threads, progress=progress, force=args.force)
     t_gen = time.perf_counter() - t0
     path = save(ds, args.output)
     t_all = time.perf_counter() - t0

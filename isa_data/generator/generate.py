@@ -52,6 +52,7 @@ def generate(
     *,
     threads: int | None = None,
     progress: Progress | None = None,
+    force: bool = False,
 ) -> xr.Dataset:
     """Generate one ISA virtual sample.
 
@@ -70,6 +71,9 @@ def generate(
         Threads for packing and sampling (default: all CPUs).
     progress : callable, optional
         Called as ``progress(stage, done, total)`` during long work.
+    force : bool
+        Run even if the work estimated from the parameters (planes, particles, a
+        target PVR where packing stalls) is above the limits of :mod:`isa_data.params`.
 
     Returns
     -------
@@ -83,6 +87,8 @@ def generate(
     ------
     ValueError
         If the grid would not fit in the available memory, or the seed is invalid.
+    WorkLimitError
+        If the estimated work is absurd (see ``force``); a ValueError.
 
     Examples
     --------
@@ -101,9 +107,10 @@ def generate(
             f"ISAParams: shape = {params.shape!r}, packing = {params.packing!r} is not "
             "generated yet; use shape = 'circle' and packing = 'stacked'."
         )
+    params.check_work(force=force)
     params.check_fits_memory()
     threads = resolve_threads(threads)
-    stack = build_stack(params, seed, threads=threads, progress=progress)
+    stack = build_stack(params, seed, threads=threads, progress=progress, force=force)
     parts = stack_particles(stack)
 
     z, y, x = grid_axes(params)

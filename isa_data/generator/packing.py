@@ -152,7 +152,9 @@ class PlaneState:
         return area, reached
 
 
-def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArrays:
+def pack_plane_arrays(
+    params: ISAParams, rng: np.random.Generator, *, warn: bool = True
+) -> PlaneArrays:
     """Pack one plane; the arrays-only core of :func:`pack_plane`.
 
     Parameters
@@ -161,6 +163,9 @@ def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArray
         Domain, seeds, growth rule and target void ratio.
     rng : numpy.random.Generator
         Source of every random number the plane uses.
+    warn : bool
+        Warn (PackingWarning) if the plane stops short of its target; the stacking
+        passes False and warns once for the whole stack.
     """
     area_domain = params.area
     area_stop = (1.0 - params.target_pvr) * area_domain
@@ -187,6 +192,8 @@ def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArray
             batch = int(min(max(4 * missing / max(pvr, 0.02), 256), max_tries - tries))
             tries += plane.place_seeds(rng.random((batch, 2)), missing)
         if plane.n == start:
+            if not warn:
+                break
             warnings.warn(
                 f"packing stopped at planar void ratio {pvr:.4f} before the target "
                 f"{params.target_pvr}: no seed found room in {tries} tries "

@@ -20,14 +20,15 @@ so every plane is independent of every other and of how many threads pack them.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import ISAParams
-from .packing import PlaneArrays, pack_plane_arrays
+from ..params import MAX_PARTICLES, MAX_PLANES, ISAParams, WorkLimitError
+from .packing import PackingWarning, PlaneArrays, pack_plane_arrays
 
 __all__ = ["Stack", "as_seed_sequence", "build_stack", "plane_seed"]
 
@@ -86,43 +87,84 @@ def _complete(planes: list[PlaneArrays], params: ISAParams) -> int | None:
     return None
 
 
+def estimate_planes(planes: list[PlaneArrays], params: ISAParams) -> int:
+    """Planes the whole stack will need, from the planes packed so far (at least one)."""
+    mean_h = float(np.mean([p.h_max for p in planes]))
+    rmax = max(p.h_max for p in planes)
+    step = max(mean_h * (1.0 - params.mu), 1e-300)
+    return max(math.ceil((params.height + 2.0 * rmax) / step) + 1, len(planes))
+
+
+def _check_estimate(planes: list[PlaneArrays], estimate: int) -> None:
+    """Refuse a stack whose planes or particles, estimated from its first planes, are absurd."""
+    per_plane = float(np.mean([p.r.size for p in planes]))
+    particles = per_plane * estimate
+    if estimate > MAX_PLANES or particles > MAX_PARTICLES:
+        raise WorkLimitError(
+            f"the stack would need about {estimate:,} planes of about {per_plane:,.0f} "
+            f"particles ({particles:,.0f} particles; limits {MAX_PLANES:,} planes, "
+            f"{MAX_PARTICLES:,} particles), estimated from its first {len(planes)} planes; "
+            "use a smaller mu, height or sample, or pass force=True (CLI --force)."
+        )
+
+
+def _warn_short_planes(planes: list[PlaneArrays], params: ISAParams) -> None:
+    """One warning for the whole stack, not one per plane, if planes stopped short."""
+    short = [p.pvr for p in planes if not p.reached_target]
+    if short:
+        warnings.warn(
+            f"{len(short)} of {len(planes)} planes stopped before the target planar void "
+            f"ratio {params.target_pvr} (no new seed found room); they reached "
+            f"{min(short):.4f} to {max(short):.4f}.",
+            PackingWarning,
+            stacklevel=3,
+        )
+
+
 def build_stack(
     params: ISAParams,
     seed: int | np.random.SeedSequence,
     *,
     threads: int = 1,
     progress: Progress | None = None,
+    force: bool = False,
 ) -> Stack:
     """Pack and stack planes until the sampled window is complete.
 
     Planes are packed in batches on ``threads`` threads (the packing kernels release
     the GIL); the result is the shortest complete prefix, the same for any thread count.
+    After each batch the planes and particles of the whole stack are estimated from
+    the planes so far; above the limits of :mod:`isa_data.params` the stack is refused
+    (WorkLimitError) unless ``force``. Planes that stop short of the target PVR give
+    one PackingWarning for the stack.
     """
+    params.check_work(force=force)
     seq = as_seed_sequence(seed)
     planes: list[PlaneArrays] = []
 
     def pack(k: int) -> PlaneArrays:
-        return pack_plane_arrays(params, np.random.default_rng(plane_seed(seq, k)))
+        return pack_plane_arrays(params, np.random.default_rng(plane_seed(seq, k)), warn=False)
 
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
         estimate = 0
         while (n_done := _complete(planes, params)) is None:
-            if planes:
-                mean_h = float(np.mean([p.h_max for p in planes]))
-                rmax = max(p.h_max for p in planes)
-                step = max(mean_h * (1.0 - params.mu), 1e-9)
-                estimate = math.ceil((params.height + 2.0 * rmax) / step) + 1
             batch = max(threads, min(max(estimate - len(planes), 1), 4 * threads))
             if not planes:
                 batch = threads
             ks = range(len(planes), len(planes) + batch)
             new = list(pool.map(pack, ks)) if pool else [pack(k) for k in ks]
             planes.extend(new)
+            estimate = estimate_planes(planes, params)
+            if not force:
+                _check_estimate(planes, estimate)
             if progress is not None:
-                progress("packing", len(planes), max(estimate, len(planes)))
+                progress("packing", len(planes), estimate)
     finally:
         if pool is not None:
             pool.shutdown()
     planes = planes[:n_done]
+    if progress is not None:
+        progress("packing", len(planes), len(planes))
+    _warn_short_planes(planes, params)
     return Stack(planes, _heights(planes, params.mu), max(p.h_max for p in planes))
