@@ -362,3 +362,46 @@ def test_force_runs_what_the_limits_refuse():
     with pytest.warns(PackingWarning):  # 100 seeds of 0.8 mm do not fit: planes stop short
         ds = generate(params, seed=1, threads=1, force=True)
     assert ds.sizes["particle"] > 0
+
+
+_MUS = [round(0.5 + 0.0001 * i, 4) for i in range(1000)]
+_R0S = [round(0.001 + 0.00001 * i, 5) for i in range(1000)]
+_HEIGHTS = [3.0 + 0.01 * i for i in range(1000)]
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("study, sweep", [
+    ("realizations = 1000000000\n", ""),
+    ("realizations = 1\n", f"[sweep]\nmu = {_MUS}\nr0 = {_R0S}\nheight = {_HEIGHTS}\n"),
+])
+def test_a_study_of_a_billion_members_is_refused_at_once(capsys, tmp_path, study, sweep):
+    path = tmp_path / "s.toml"
+    fixed = "[fixed]\ndiameter = 10.0\neps = 0.5\n" + ("" if sweep else "height = 3.0\n")
+    path.write_text(f"[study]\nseed = 1\n{study}output = 'out'\n{fixed}{sweep}")
+    code, _, err = _cli(capsys, "study", "status", str(path))
+    assert code == 2
+    _one_line_error(err, "1,000,000,000 members", "limit of 100,000", "--force")
+
+
+@pytest.mark.timeout(60)
+def test_force_accepts_a_large_study(tmp_path):
+    from isa_data.study import load_study
+    from isa_data.study.definition import MAX_MEMBERS
+
+    path = tmp_path / "s.toml"
+    path.write_text(f"[study]\nseed = 1\nrealizations = {MAX_MEMBERS + 1}\n"
+                    "[fixed]\ndiameter = 10.0\nheight = 3.0\neps = 0.5\n")
+    with pytest.raises(ValueError, match="limit of 100,000"):
+        load_study(path)
+    assert load_study(path, force=True).size == MAX_MEMBERS + 1
+
+
+@pytest.mark.timeout(30)
+def test_a_study_sweep_point_of_absurd_work_is_refused_at_load(tmp_path):
+    from isa_data.study import load_study
+
+    path = tmp_path / "s.toml"
+    path.write_text("[study]\nseed = 1\nrealizations = 1\n[fixed]\ndiameter = 10.0\n"
+                    "height = 3.0\neps = 0.5\n[sweep]\nmu = [0.8, 0.999999999999]\n")
+    with pytest.raises(ValueError, match=r"mu = 0\.999999999999.*planes"):
+        load_study(path)

@@ -18,9 +18,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     sub = parser.add_subparsers(dest="study_command", metavar="ACTION")
     sub.required = True
+    # Every action reads the definition, so every one takes --force.
+    force = argparse.ArgumentParser(add_help=False)
+    force.add_argument("--force", action="store_true",
+                       help="accept a study above the limits (members, work per sample)")
 
     run = sub.add_parser(
-        "run", help="run the members that are not done yet",
+        "run", help="run the members that are not done yet", parents=[force],
         epilog="exit status: 0 done; 1 some members failed; 2 bad input; 3 every member "
         "written, but an air_voids level was not reached (the summary says which).",
     )
@@ -38,12 +42,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_run)
 
-    status = sub.add_parser("status", help="show done, missing and failed members")
+    status = sub.add_parser("status", help="show done, missing and failed members",
+                            parents=[force])
     status.add_argument("file", type=Path, metavar="FILE")
     status.add_argument("--output", type=Path, default=None)
     status.set_defaults(func=_status)
 
-    member = sub.add_parser("member", help="regenerate one member alone (bit-identical)")
+    member = sub.add_parser("member", help="regenerate one member alone (bit-identical)",
+                            parents=[force])
     member.add_argument("file", type=Path, metavar="FILE")
     member.add_argument("--index", required=True,
                         help="sweep positions then the realization, e.g. 0,2,7")
@@ -56,7 +62,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="the study's output folder (holds its calibration)")
     member.set_defaults(func=_member)
 
-    figures = sub.add_parser("figures", help="write the papers' figures and tables (PNG, CSV, MD)")
+    figures = sub.add_parser("figures", help="write the papers' figures and tables (PNG, CSV, MD)",
+                             parents=[force])
     figures.add_argument("file", type=Path, metavar="FILE")
     figures.add_argument("-o", "--out", type=Path, default=None,
                          help="folder of the figures (default: OUTPUT/figures)")
@@ -67,7 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _load(args: argparse.Namespace):
     from ..study import load_study
 
-    return load_study(args.file, output=args.output)
+    return load_study(args.file, output=args.output, force=args.force)
 
 
 def _run(args: argparse.Namespace) -> int:

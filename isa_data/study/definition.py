@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..params import ISAParams
+from ..params import ISAParams, WorkLimitError
 
 __all__ = ["AIR_VOIDS", "Member", "Study", "load_study"]
 
@@ -64,6 +64,9 @@ _STUDY_KEYS = {
 _CALIBRATION_KEYS = {"realizations": int, "tolerance": float, "max_rounds": int}
 _TABLES = ("study", "fixed", "sweep", "calibration")
 DEFAULT_REALIZATIONS = 15
+#: Members a study may have unless forced: the paper's study has 75, a large one
+#: thousands; 10^9 would make even ``study status`` (one file check each) run for hours.
+MAX_MEMBERS = 100_000
 
 
 @dataclass(frozen=True)
@@ -194,7 +197,9 @@ def sweep_dim(name: str) -> str:
     return AIR_VOIDS_DIM if name == AIR_VOIDS else name
 
 
-def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
+def load_study(
+    path: str | Path, *, output: str | Path | None = None, force: bool = False
+) -> Study:
     """Read and validate a study definition file.
 
     Parameters
@@ -204,6 +209,9 @@ def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
     output : path-like, optional
         Override of the output folder (default: ``[study] output`` relative to the
         file, or ``runs/<name>`` beside it).
+    force : bool
+        Accept more than :data:`MAX_MEMBERS` members, and sweep points whose estimated
+        work is above the limits of :meth:`ISAParams.check_work`.
 
     Raises
     ------
@@ -211,7 +219,8 @@ def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
         If there is no such file.
     ValueError
         If the file is not valid TOML or a key is unknown, of the wrong type, out of
-        range or contradicts another; the message names the file and the key.
+        range or contradicts another; the message names the file and the key. A
+        WorkLimitError (a ValueError) if the study is too large (see ``force``).
 
     Examples
     --------
@@ -230,11 +239,15 @@ def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML: {exc}") from None
-    return study_from_dict(data, source=path, output=output)
+    return study_from_dict(data, source=path, output=output, force=force)
 
 
 def study_from_dict(
-    data: Mapping[str, Any], *, source: Path | None = None, output: str | Path | None = None
+    data: Mapping[str, Any],
+    *,
+    source: Path | None = None,
+    output: str | Path | None = None,
+    force: bool = False,
 ) -> Study:
     """Validate a parsed definition (the TOML tables as a dict); see :func:`load_study`."""
     where = str(source) if source is not None else "study definition"
@@ -332,13 +345,23 @@ def study_from_dict(
                 f"{n!r} changes the packing itself, so its members cannot be the same samples.",
             )
 
-    # Every sweep point must give valid ISAParams (air_voids replaced by a valid PVR).
+    # Counted before anything iterates over the members (validation, status, runs).
+    points = math.prod(len(v) for v in sweep.values())
+    if points * realizations > MAX_MEMBERS and not force:
+        shape = " x ".join([*(str(len(v)) for v in sweep.values()), str(realizations)])
+        raise WorkLimitError(
+            f"{where}: the study has {points * realizations:,} members ({shape} "
+            f"realizations), above the limit of {MAX_MEMBERS:,}; sweep fewer values or "
+            "realizations, or pass force=True (CLI --force) to accept it."
+        )
+    # Every sweep point must give valid ISAParams (air_voids replaced by a valid PVR),
+    # whose work is not absurd.
     for combo in itertools.product(*sweep.values()):
         values = dict(zip(sweep, combo, strict=True))
         params = {**fixed, **values}
         params.pop(AIR_VOIDS, None)
         try:
-            ISAParams.from_dict(params)
+            ISAParams.from_dict(params).check_work(force=force)
         except ValueError as exc:
             point = ", ".join(f"{k} = {v!r}" for k, v in values.items()) or "[fixed]"
             raise fail(f"parameters at {point}", str(exc)) from None
