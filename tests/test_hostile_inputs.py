@@ -405,3 +405,37 @@ def test_a_study_sweep_point_of_absurd_work_is_refused_at_load(tmp_path):
                     "height = 3.0\neps = 0.5\n[sweep]\nmu = [0.8, 0.999999999999]\n")
     with pytest.raises(ValueError, match=r"mu = 0\.999999999999.*planes"):
         load_study(path)
+
+
+def _tiny_sample(path):
+    from isa_data import save
+    from isa_data.schema import voxel_dataset
+
+    c = np.arange(8) * 0.5
+    void = np.zeros((8, 8, 8), bool)
+    void[2:6, 2:6, 2:6] = True
+    return save(voxel_dataset(void, np.ones_like(void), z=c, y=c, x=c), path)
+
+
+@pytest.mark.timeout(30)
+def test_smoothing_100000_times_is_refused_before_reading(capsys, tmp_path):
+    sample = _tiny_sample(tmp_path / "s.nc")
+    code, _, err = _cli(capsys, "mesh", str(sample), "-o", str(tmp_path / "m.stl"),
+                        "--smooth", "100000")
+    assert code == 2
+    _one_line_error(err, "100,000 Taubin iterations", "limit of 1,000", "--force")
+    assert not (tmp_path / "m.stl").exists()
+
+
+@pytest.mark.timeout(60)
+def test_smoothing_reports_progress_and_force_lifts_the_limit(tmp_path):
+    from isa_data import open_sample
+    from isa_data.mesh import export_mesh
+
+    ds = open_sample(_tiny_sample(tmp_path / "s.nc"))
+    calls = []
+    export_mesh(ds, tmp_path / "m.stl", smooth=1001, force=True,
+                progress=lambda *a: calls.append(a))
+    assert calls[-1] == ("smoothing", 1001, 1001)
+    assert 50 <= len(calls) <= 102  # about a hundred reports, not one per iteration
+    assert [c[1] for c in calls] == sorted(c[1] for c in calls)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from ..io import open_sample
 
@@ -53,10 +54,14 @@ def run(args: argparse.Namespace) -> int:
         from ..mesh.select import parse_keep
 
         parse_keep(args.keep)
+    from ..mesh.surface import check_smooth
     from ._output import check_output_file
+    from .progress import StageProgress
 
+    check_smooth(args.smooth, force=args.force)
     check_output_file(args.output)
     ds = open_sample(args.sample)
+    progress = StageProgress(sys.stderr) if args.smooth else None
     out = export_mesh(
         ds,
         args.output,
@@ -67,8 +72,12 @@ def run(args: argparse.Namespace) -> int:
         keep=args.keep,
         smooth=args.smooth,
         decimate_to=args.decimate,
+        force=args.force,
+        progress=progress,
         **crop,
     )
+    if progress is not None:
+        progress.close()
     print(f"wrote {out} ({out.stat().st_size / 2**20:.2f} MiB)")
     return 0
 
@@ -109,7 +118,11 @@ def register(subparsers) -> None:
         metavar="WHICH",
         help="keep only 'percolating' voids (bottom to top) or 'largest:N' voids",
     )
-    p.add_argument("--smooth", type=int, default=0, metavar="N", help="Taubin smoothing iterations")
+    p.add_argument("--smooth", type=int, default=0, metavar="N",
+                   help="Taubin smoothing iterations (10-50 are plenty; at most 1000 without "
+                   "--force)")
+    p.add_argument("--force", action="store_true",
+                   help="accept more smoothing iterations than the limit")
     p.add_argument(
         "--decimate", type=float, default=None, metavar="F", help="keep fraction F of the triangles"
     )

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import xarray as xr
@@ -11,7 +11,7 @@ import xarray as xr
 from ._files import file_format
 from .image import write_vti
 from .select import PHASES, coarsen, crop, keep_voids, parse_keep
-from .surface import SURFACE_FORMATS, surface_mesh, write_surface
+from .surface import SURFACE_FORMATS, check_smooth, surface_mesh, write_surface
 from .volume import VOLUME_FORMATS, voxel_mesh, write_volume
 
 __all__ = ["FORMATS", "export_mesh", "prepare"]
@@ -53,6 +53,8 @@ def export_mesh(
     keep: str | None = None,
     smooth: int = 0,
     decimate_to: float | None = None,
+    force: bool = False,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> Path:
     """Mesh one phase of a sample and write it; every option is checked before any work.
 
@@ -71,6 +73,10 @@ def export_mesh(
         :func:`~isa_data.mesh.keep_voids`.
     smooth, decimate_to
         Surface formats only: Taubin iterations and fraction of triangles kept.
+    force : bool
+        Accept more than :data:`~isa_data.mesh.surface.MAX_SMOOTH_ITERATIONS` iterations.
+    progress : callable, optional
+        ``progress(stage, done, total)`` along the smoothing.
 
     Returns
     -------
@@ -91,6 +97,7 @@ def export_mesh(
         )
     if isinstance(smooth, bool) or not isinstance(smooth, int) or smooth < 0:
         raise ValueError(f"smooth must be an integer >= 0 (Taubin iterations); got {smooth!r}.")
+    check_smooth(smooth, force=force)
     if decimate_to is not None and not 0 < decimate_to <= 1:
         raise ValueError(
             f"decimate must be in (0, 1] (fraction of triangles kept); got {decimate_to}."
@@ -99,7 +106,8 @@ def export_mesh(
         ds, box=box, cylinder=cylinder, coarsen_by=coarsen_by, coarsen_rule=coarsen_rule, keep=keep
     )
     if fmt in SURFACE_FORMATS:
-        mesh = surface_mesh(ds, phase, smooth=smooth, decimate_to=decimate_to)
+        mesh = surface_mesh(ds, phase, smooth=smooth, decimate_to=decimate_to,
+                            progress=progress)
         return write_surface(mesh, path, fmt)
     if fmt in VOLUME_FORMATS:
         return write_volume(voxel_mesh(ds, phase), path, fmt)

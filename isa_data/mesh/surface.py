@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -260,14 +261,44 @@ def surface_from_field(
     return mesh
 
 
+#: Taubin iterations refused unless forced: 10 to 50 remove the staircase of a voxel
+#: surface; beyond a thousand the surface only drifts, for minutes on a large mesh.
+MAX_SMOOTH_ITERATIONS = 1000
+
+
+def check_smooth(iterations: int, *, force: bool = False) -> None:
+    """Raise ValueError unless ``iterations`` is a sensible number of Taubin iterations."""
+    if (
+        isinstance(iterations, bool)
+        or not isinstance(iterations, int | np.integer)
+        or iterations < 0
+    ):
+        raise ValueError(f"smoothing iterations must be an integer >= 0; got {iterations!r}.")
+    if iterations > MAX_SMOOTH_ITERATIONS and not force:
+        from ..params import WorkLimitError
+
+        raise WorkLimitError(
+            f"smooth = {iterations:,} Taubin iterations is above the limit of "
+            f"{MAX_SMOOTH_ITERATIONS:,} (10 to 50 remove the voxel staircase; each "
+            "iteration passes over every vertex twice); use fewer, or pass force=True "
+            "(CLI --force) to run anyway."
+        )
+
+
 def taubin_smooth(
-    mesh: TriangleMesh, iterations: int, *, lamb: float = 0.5, mu: float = -0.53
+    mesh: TriangleMesh,
+    iterations: int,
+    *,
+    lamb: float = 0.5,
+    mu: float = -0.53,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> TriangleMesh:
     """Taubin (lambda|mu) smoothing: removes the staircase without shrinking the surface.
 
     Each iteration is a Laplacian step with ``lamb`` (shrinks) and one with ``mu``
     (inflates back), with the uniform umbrella operator. Only vertices move, so the
-    surface stays closed and consistently oriented.
+    surface stays closed and consistently oriented. ``progress(stage, done, total)``,
+    if given, is called about a hundred times along the iterations.
 
     Examples
     --------
@@ -277,20 +308,19 @@ def taubin_smooth(
     >>> s.is_closed(), abs(s.volume / m.volume - 1) < 0.05
     (True, True)
     """
-    if (
-        isinstance(iterations, bool)
-        or not isinstance(iterations, int | np.integer)
-        or iterations < 0
-    ):
-        raise ValueError(f"smoothing iterations must be an integer >= 0; got {iterations!r}.")
+    check_smooth(iterations, force=True)
     if iterations == 0:
         return mesh
     ptr, nb = _k.neighbours(np.asarray(mesh.faces, np.int64), mesh.vertices.shape[0])
     v = np.ascontiguousarray(mesh.vertices, dtype=np.float64).copy()
     tmp = np.empty_like(v)
-    for _ in range(int(iterations)):
+    total = int(iterations)
+    every = max(1, total // 100)
+    for i in range(total):
         _k.umbrella_step(v, ptr, nb, lamb, tmp)
         _k.umbrella_step(tmp, ptr, nb, mu, v)
+        if progress is not None and ((i + 1) % every == 0 or i + 1 == total):
+            progress("smoothing", i + 1, total)
     f = mesh.faces
     return TriangleMesh(v, f)
 
@@ -382,6 +412,7 @@ def surface_mesh(
     *,
     smooth: int = 0,
     decimate_to: float | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> TriangleMesh:
     """Watertight surface of one phase of a sample, in mm.
 
@@ -398,6 +429,8 @@ def surface_mesh(
         Keep about this fraction of the triangles, by extracting the surface from the
         phase resampled on a coarser grid (:func:`reduced_surface_from_field`); closed by
         construction. Smoothing comes after.
+    progress : callable, optional
+        ``progress(stage, done, total)`` along the smoothing.
 
     Returns
     -------
@@ -421,7 +454,7 @@ def surface_mesh(
         mesh = surface_from_field(field, **grid)  # type: ignore[arg-type]
     else:
         mesh = reduced_surface_from_field(field, float(decimate_to), **grid)  # type: ignore[arg-type]
-    return taubin_smooth(mesh, smooth)
+    return taubin_smooth(mesh, smooth, progress=progress)
 
 
 def _write_stl(mesh: TriangleMesh, fh) -> None:
