@@ -235,6 +235,15 @@ def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
             f"this isa-data's {SCHEMA_VERSION}; upgrade isa-data to read it."
         )
     if chunks is None:
+        # The header's sizes, before a byte of data is read (issue 12 item 5).
+        from ._memory import load_refusal
+
+        slice_mask = ds.variables.get("mask") is not None and (
+            ds["mask"].attrs.get(_MASK_SLICE) == _MASK_SLICE_TEXT)
+        refusal = load_refusal(ds, str(path), expanded=("mask",) if slice_mask else ())
+        if refusal is not None:
+            ds.close()
+            raise SampleFileError(refusal)
         try:
             ds.load()
         except (OSError, ValueError, RuntimeError) as exc:

@@ -439,3 +439,30 @@ def test_smoothing_reports_progress_and_force_lifts_the_limit(tmp_path):
     assert calls[-1] == ("smoothing", 1001, 1001)
     assert 50 <= len(calls) <= 102  # about a hundred reports, not one per iteration
     assert [c[1] for c in calls] == sorted(c[1] for c in calls)
+
+
+@pytest.mark.timeout(60)
+def test_a_small_file_declaring_a_huge_field_is_refused_before_loading(tmp_path,
+                                                                      monkeypatch):
+    import netCDF4
+
+    import isa_data.params
+    from isa_data import open_sample
+    from isa_data.io import SampleFileError
+
+    # A few KB on disk, 2 x 0.75 GiB declared (chunks never written). The file
+    # declared 2000^3 (15 GiB); a 200-slice one keeps the test harmless on old code.
+    path = tmp_path / "forged.nc"
+    with netCDF4.Dataset(path, "w") as nc:
+        for d, n in (("z", 200), ("y", 2000), ("x", 2000)):
+            nc.createDimension(d, n)
+            nc.createVariable(d, "f8", (d,))[:] = np.arange(n) * 0.1
+        for name in ("void", "mask"):
+            nc.createVariable(name, "u1", ("z", "y", "x"), zlib=True,
+                              chunksizes=(16, 256, 256))
+        nc.isa_schema_version = 2
+    assert path.stat().st_size < 100_000
+    monkeypatch.setattr(isa_data.params, "_available_memory", lambda: 2**30)
+    with pytest.raises(SampleFileError, match=r"declares variables of 1\.5 GiB .*200 x 2,000"):
+        open_sample(path)
+    assert open_sample(path, chunks={"z": 16}).sizes["z"] == 200  # lazily: allowed
