@@ -466,3 +466,53 @@ def test_a_small_file_declaring_a_huge_field_is_refused_before_loading(tmp_path,
     with pytest.raises(SampleFileError, match=r"declares variables of 1\.5 GiB .*200 x 2,000"):
         open_sample(path)
     assert open_sample(path, chunks={"z": 16}).sizes["z"] == 200  # lazily: allowed
+
+
+# --------------------------------------------------------------------------- item 7
+
+
+def _grey_stack(tmp_path, bad=None, where=(0, 20, 20)):
+    grey = np.full((4, 32, 32), 200, np.float32)
+    grey[:, 10:14, 10:14] = 20  # 64 void voxels of 4096
+    if bad is not None:
+        grey[where] = bad
+    path = tmp_path / "grey.npy"
+    np.save(path, grey)
+    return path
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("bad", [np.inf, -np.inf, np.nan])
+@pytest.mark.parametrize("threshold", ["otsu", 100.0])
+def test_non_finite_grey_values_are_refused_unless_told(tmp_path, bad, threshold):
+    from isa_data import read_ct
+
+    path = _grey_stack(tmp_path, bad)
+    with pytest.raises(ValueError, match=r"1 non-finite grey values .* nonfinite="):
+        read_ct(path, 0.1, threshold=threshold, roi="whole")
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("nonfinite, voids", [("void", 65), ("matter", 64)])
+def test_non_finite_grey_values_become_what_they_are_told(tmp_path, nonfinite, voids):
+    from isa_data import read_ct
+
+    # Before: one +inf put every other voxel in Otsu's first bin: the stack all void.
+    path = _grey_stack(tmp_path, np.inf)
+    ds = read_ct(path, 0.1, threshold="otsu", roi="whole", nonfinite=nonfinite)
+    assert int(ds.void.sum()) == voids
+    assert 20 <= ds.attrs["segmentation_threshold"] < 200
+    assert ds.attrs["nonfinite_voxels"] == 1 and ds.attrs["nonfinite_as"] == nonfinite
+
+
+@pytest.mark.timeout(60)
+def test_ct_import_cli_takes_nonfinite(capsys, tmp_path):
+    path = _grey_stack(tmp_path, np.nan)
+    out = tmp_path / "s.nc"
+    code, _, err = _cli(capsys, "ct", "import", str(path), "-o", str(out), "--voxel-size",
+                        "0.1", "--threshold", "100", "--roi", "whole")
+    assert code == 2
+    _one_line_error(err, "non-finite", "--nonfinite")
+    code, _, _ = _cli(capsys, "ct", "import", str(path), "-o", str(out), "--voxel-size",
+                      "0.1", "--threshold", "100", "--roi", "whole", "--nonfinite", "void")
+    assert code == 0 and out.is_file()

@@ -54,6 +54,8 @@ def register(subparsers: Any) -> None:
                    help="binary stacks: the value that is void (e.g. 0)")
     p.add_argument("--threshold", type=_threshold, default=None,
                    help="grey stacks: 'otsu' or a grey value")
+    p.add_argument("--nonfinite", choices=("void", "matter"), default=None,
+                   help="float stacks: what NaN and inf voxels are (refused without it)")
     p.add_argument("--void-side", choices=("dark", "bright"), default="dark",
                    help="which side of the threshold is void (default dark: value <= t)")
     p.add_argument("--roi", default="auto",
@@ -103,6 +105,7 @@ def _import(args: argparse.Namespace) -> int:
         offset=args.offset,
         variable=args.variable,
         lazy=args.lazy,
+        nonfinite=args.nonfinite,
     )
     out = save(ds, args.output, complevel=args.complevel)
     nz, ny, nx = ds.sizes["z"], ds.sizes["y"], ds.sizes["x"]

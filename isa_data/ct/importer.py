@@ -79,6 +79,7 @@ def read_ct(
     variable: str | None = None,
     lazy: bool | str = "auto",
     checksum: bool = True,
+    nonfinite: str | None = None,
 ) -> xr.Dataset:
     """Read a CT stack and segment it into an isa-data sample.
 
@@ -111,6 +112,11 @@ def read_ct(
         Stream the grey values by z slabs with dask (auto: above 64 MiB).
     checksum : bool
         Record the sha256 of every source file (reads them once more).
+    nonfinite : {"void", "matter"}, optional
+        What NaN and inf grey values of a float stack are. Without it such a stack is
+        refused: they have no side of a threshold (one +inf makes a whole-stack Otsu
+        threshold call everything void; NaN would silently be matter). With it they
+        are left out of the histogram and their count is recorded (``nonfinite_voxels``).
 
     Returns
     -------
@@ -187,7 +193,7 @@ def read_ct(
     if threshold is not None and void_value is None:
         given_void = None
     seg = plan_segmentation(sub, region, void_value=given_void, threshold=threshold,
-                            void_side=void_side)
+                            void_side=void_side, nonfinite=nonfinite)
     void = apply_segmentation(sub, seg, region)
     if seg.threshold is not None:
         attrs["segmentation_region"] = "whole field" if spec in ("auto", "whole") else "roi"
@@ -223,7 +229,8 @@ def read_ct(
                     z_lo, z_hi = z_lo + lead, z_hi - trail
                     pre_trim = (trail, lead)
                 sub = sub[:, cy0:cy1, cx0:cx1]
-                seg = plan_segmentation(sub, region, threshold="otsu", void_side=void_side)
+                seg = plan_segmentation(sub, region, threshold="otsu", void_side=void_side,
+                                        nonfinite=nonfinite)
                 void = apply_segmentation(sub, seg, region)
                 if prior is not None:
                     void &= prior

@@ -15,6 +15,11 @@ Rules (documented for users in :func:`isa_data.ct.read_ct`):
 - ``threshold=t``: a given grey value.
 - With a threshold, ``void_side="dark"`` makes void the voxels with value <= t;
   ``"bright"`` the voxels with value > t (Otsu's "foreground" convention).
+- Non-finite grey values (NaN, +inf, -inf) have no side of a threshold: one +inf
+  stretches Otsu's histogram so that every other voxel lands in its first bin (the
+  whole stack void), and NaN <= t is false (NaN silently matter). Float stacks are
+  scanned for them whatever the method, and refused unless ``nonfinite`` says what
+  they are ("void" or "matter"); they are then left out of the histogram.
 
 Both passes over the data work slab by slab in threads, so a lazy stack never has to
 be in memory at once; the histogram and the comparison run in nogil kernels.
@@ -22,6 +27,7 @@ be in memory at once; the histogram and the comparison run in nogil kernels.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Callable, Iterator
@@ -39,6 +45,9 @@ _FLOAT_BINS = 1024
 _DETECTED_BINARY = ((0, 255), (0, 65535))
 
 
+_NONFINITE = ("void", "matter")
+
+
 @dataclass(frozen=True)
 class Segmentation:
     """How grey values became void, as recorded in the Dataset's attributes."""
@@ -47,9 +56,14 @@ class Segmentation:
     void_side: str
     threshold: float | None = None
     void_value: Any = None
+    nonfinite: str | None = None  # what NaN and inf voxels are: "void", "matter"
+    nonfinite_voxels: int = 0
 
     def attrs(self) -> dict[str, Any]:
         out: dict[str, Any] = {"segmentation": self.method}
+        if self.nonfinite_voxels:
+            out["nonfinite_voxels"] = int(self.nonfinite_voxels)
+            out["nonfinite_as"] = str(self.nonfinite)
         if self.threshold is not None:
             out["segmentation_threshold"] = float(self.threshold)
             out["void_side"] = self.void_side
@@ -73,6 +87,7 @@ class ValueStats:
     upper_edges: np.ndarray  # value at or below which a bin's voxels lie
     vmin: float
     vmax: float
+    nonfinite: int = 0  # NaN and inf voxels inside the region (left out of the rest)
 
 
 # --------------------------------------------------------------------------- kernels
@@ -90,7 +105,8 @@ def _hist_int(a, region, offset, out):  # pragma: no cover - compiled
 
 @njit(nogil=True, cache=True)
 def _minmax_distinct(a, region, out_minmax, distinct):  # pragma: no cover - compiled
-    """Min, max, NaN flag and up to three distinct values; returns the number found (<= 3)."""
+    """Min, max, count of non-finite values and up to three distinct finite values;
+    returns the number of distinct values found (<= 3). Non-finite values are skipped."""
     nz, ny, nx = a.shape
     nd = 0
     lo = np.inf
@@ -102,8 +118,8 @@ def _minmax_distinct(a, region, out_minmax, distinct):  # pragma: no cover - com
                 if not region[j, i]:
                     continue
                 v = np.float64(a[k, j, i])
-                if v != v:
-                    nan = 1
+                if not np.isfinite(v):
+                    nan += 1
                     continue
                 lo = min(lo, v)
                 hi = max(hi, v)
@@ -129,7 +145,10 @@ def _hist_float(a, region, lo, width, out):  # pragma: no cover - compiled
         for j in range(ny):
             for i in range(nx):
                 if region[j, i]:
-                    b = int((np.float64(a[k, j, i]) - lo) / width)
+                    v = np.float64(a[k, j, i])
+                    if not np.isfinite(v):
+                        continue
+                    b = int((v - lo) / width)
                     out[min(max(b, 0), nb - 1)] += 1
 
 
@@ -181,8 +200,21 @@ def _map_slabs(data: Any, fn: Callable[[int, int, np.ndarray], Any]) -> list[Any
 # --------------------------------------------------------------------------- passes
 
 
-def value_stats(data: Any, region: np.ndarray) -> ValueStats:
-    """One pass (two for non-8/16-bit data) over the values inside a 2-d ``region``."""
+def _refuse_nonfinite(count: int, nonfinite: str | None) -> None:
+    if count and nonfinite is None:
+        raise ValueError(
+            f"the stack holds {count:,} non-finite grey values (NaN or inf) inside the "
+            "region, which no threshold can place; say what they are with "
+            "nonfinite='void' or 'matter' (CLI --nonfinite), or replace them first."
+        )
+
+
+def value_stats(data: Any, region: np.ndarray, *, nonfinite: str | None = None) -> ValueStats:
+    """One pass (two for non-8/16-bit data) over the values inside a 2-d ``region``.
+
+    Non-finite values of float data are counted and left out of the statistics; they
+    are refused (ValueError) unless ``nonfinite`` says what they are.
+    """
     dtype = np.dtype(data.dtype)
     region = np.ascontiguousarray(region, dtype=np.bool_)
     if dtype == np.bool_ or (dtype.kind in "iu" and dtype.itemsize <= 2):
@@ -214,14 +246,13 @@ def value_stats(data: Any, region: np.ndarray) -> ValueStats:
         return mm, distinct[:nd], nd
 
     parts = _map_slabs(data, scan)
-    if any(p[0][2] for p in parts):
-        raise ValueError(
-            "the stack holds NaN values; replace them (e.g. by the air grey value) first."
-        )
+    n_bad = int(sum(p[0][2] for p in parts))
+    _refuse_nonfinite(n_bad, nonfinite)
     vmin = min(float(p[0][0]) for p in parts)
     vmax = max(float(p[0][1]) for p in parts)
     if not math.isfinite(vmin):
-        raise ValueError("the region of interest holds no voxel; check roi and trim.")
+        what = "only non-finite values" if n_bad else "no voxel"
+        raise ValueError(f"the region of interest holds {what}; check roi and trim.")
     distinct = np.unique(np.concatenate([p[1] for p in parts]))
     values = distinct if distinct.size <= 2 else None
     width = (vmax - vmin) / _FLOAT_BINS if vmax > vmin else 1.0
@@ -235,7 +266,21 @@ def value_stats(data: Any, region: np.ndarray) -> ValueStats:
     edges = vmin + width * np.arange(_FLOAT_BINS + 1)
     edges[-1] = vmax
     centres = 0.5 * (edges[:-1] + edges[1:])
-    return ValueStats(dtype, values, counts, centres, edges[1:], vmin, vmax)
+    return ValueStats(dtype, values, counts, centres, edges[1:], vmin, vmax, n_bad)
+
+
+def count_nonfinite(data: Any, region: np.ndarray) -> int:
+    """NaN and inf voxels inside ``region`` (0 for integer and bool data); one pass."""
+    if np.dtype(data.dtype).kind != "f":
+        return 0
+    region = np.ascontiguousarray(region, dtype=np.bool_)
+
+    def scan(_z0: int, _z1: int, slab: np.ndarray) -> int:
+        mm = np.zeros(3)
+        _minmax_distinct(np.ascontiguousarray(slab), region, mm, np.zeros(3))
+        return int(mm[2])
+
+    return int(sum(_map_slabs(data, scan)))
 
 
 def _otsu(stats: ValueStats) -> float:
@@ -261,10 +306,30 @@ def plan_segmentation(
     void_value: Any = None,
     threshold: Any = None,
     void_side: str = "dark",
+    nonfinite: str | None = None,
 ) -> Segmentation:
-    """Decide how to segment (reading the data once if needed) without segmenting yet."""
+    """Decide how to segment (reading the data once if needed) without segmenting yet.
+
+    Float data are always scanned for NaN and inf: refused unless ``nonfinite``
+    ("void" or "matter") says what they are.
+    """
     if void_side not in ("dark", "bright"):
         raise ValueError(f"void_side = {void_side!r} is not allowed; use 'dark' or 'bright'.")
+    if nonfinite is not None and nonfinite not in _NONFINITE:
+        raise ValueError(
+            f"nonfinite = {nonfinite!r} is not allowed; use 'void' or 'matter' (what NaN "
+            "and inf voxels are)."
+        )
+    seg = _plan(data, region, void_value, threshold, void_side, nonfinite)
+    bad = seg.nonfinite_voxels
+    if seg.method == "threshold":  # no statistics were taken: scan for them now
+        bad = count_nonfinite(data, region)
+        _refuse_nonfinite(bad, nonfinite)
+    return dataclasses.replace(seg, nonfinite=nonfinite, nonfinite_voxels=bad)
+
+
+def _plan(data: Any, region: np.ndarray, void_value: Any, threshold: Any, void_side: str,
+          nonfinite: str | None) -> Segmentation:
     if void_value is not None and threshold is not None:
         raise ValueError(
             "give either void_value (binary stacks) or threshold (grey stacks), not both."
@@ -279,9 +344,10 @@ def plan_segmentation(
         if not math.isfinite(t):
             raise ValueError(f"threshold = {threshold!r} must be a finite grey value.")
         return Segmentation("threshold", void_side, threshold=t)
-    stats = value_stats(data, region)
+    stats = value_stats(data, region, nonfinite=nonfinite)
+    bad = stats.nonfinite
     if threshold == "otsu":
-        return Segmentation("otsu", void_side, threshold=_otsu(stats))
+        return Segmentation("otsu", void_side, threshold=_otsu(stats), nonfinite_voxels=bad)
     shown = "many" if stats.values is None else ", ".join(f"{v:g}" for v in stats.values)
     if void_value is not None:
         if stats.values is None:
@@ -295,12 +361,13 @@ def plan_segmentation(
                 f"void_value = {void_value!r} occurs nowhere in the stack (its values: "
                 f"{shown}); pass one of them."
             )
-        return Segmentation("binary", void_side, void_value=void_value)
+        return Segmentation("binary", void_side, void_value=void_value, nonfinite_voxels=bad)
     if stats.values is not None and stats.values.size == 2:
         pair = (float(stats.values[0]), float(stats.values[1]))
         if pair in _DETECTED_BINARY and stats.dtype.kind in "iu":
             v = pair[0] if void_side == "dark" else pair[1]
-            return Segmentation("binary (detected)", void_side, void_value=int(v))
+            return Segmentation("binary (detected)", void_side, void_value=int(v),
+                                nonfinite_voxels=bad)
     raise ValueError(
         f"cannot tell how to segment this stack (grey values: {shown}, {stats.vmin:g} to "
         f"{stats.vmax:g}): pass void_value=... for a binary stack (which value is void), or "
@@ -345,6 +412,8 @@ def apply_segmentation(data: Any, seg: Segmentation, region: np.ndarray) -> np.n
                 np.less_equal(slab, t, out=out)
             else:
                 np.greater(slab, t, out=out)
+        if seg.nonfinite_voxels and slab.dtype.kind == "f":
+            out[~np.isfinite(slab)] = seg.nonfinite == "void"
         out &= region
 
     _map_slabs(data, fill)
