@@ -516,3 +516,32 @@ def test_ct_import_cli_takes_nonfinite(capsys, tmp_path):
     code, _, _ = _cli(capsys, "ct", "import", str(path), "-o", str(out), "--voxel-size",
                       "0.1", "--threshold", "100", "--roi", "whole", "--nonfinite", "void")
     assert code == 0 and out.is_file()
+
+
+def _forged_tiff(tmp_path, samples: int):
+    import struct
+
+    import tifffile
+
+    path = tmp_path / f"forged{samples}.tif"
+    tifffile.imwrite(path, np.zeros((4, 4), np.uint8), description=None, metadata=None)
+    with tifffile.TiffFile(path) as tif:
+        offsets = {t.name: t.valueoffset for t in tif.pages[0].tags.values()}
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<I", data, offsets["ImageWidth"], 60000)
+    struct.pack_into("<I", data, offsets["ImageLength"], 60000)
+    struct.pack_into("<H", data, offsets["SamplesPerPixel"], samples)
+    path.write_bytes(bytes(data))
+    return path
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("samples", [1, 3])
+def test_a_forged_tiff_header_is_reported_as_such(tmp_path, samples):
+    from isa_data import read_ct
+
+    # samples = 3 used to be reported as "a colour (RGB) TIFF"; 1 as a failed read.
+    path = _forged_tiff(tmp_path, samples)
+    with pytest.raises(ValueError, match=r"declares an image of 60,000 x 60,000.*"
+                       r"holds only 16 bytes.*truncated or its header is wrong"):
+        read_ct(path, 0.1, threshold="otsu", lazy=False)

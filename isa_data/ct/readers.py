@@ -216,11 +216,39 @@ def _tiff_voxel_size(tif: Any) -> tuple[tuple[float, float, float] | None, str |
     return None, None, notes
 
 
+def _check_tiff_data(tif: Any, path: Path) -> None:
+    """Refuse a TIFF whose header declares more image data than the file holds.
+
+    A header is a few bytes: a forged or truncated one may declare a 60000 x 60000
+    page in a 272-byte file. Checked on the first and the last page (the others are
+    written alike): every strip or tile must lie inside the file, and an uncompressed
+    page must hold all the bytes its shape needs.
+    """
+    size = os.path.getsize(path)
+    pages = tif.pages
+    for index in sorted({0, len(pages) - 1}):
+        page = pages[index]
+        shape = tuple(int(n) for n in page.shape)
+        declared = int(np.prod(shape)) * np.dtype(page.dtype).itemsize if page.dtype else 0
+        held = int(sum(page.databytecounts))
+        beyond = any(o + c > size for o, c in zip(page.dataoffsets, page.databytecounts,
+                                                   strict=False))
+        dims = " x ".join(f"{n:,}" for n in shape)
+        if beyond or (page.compression == 1 and held < declared):
+            raise ValueError(
+                f"{path}: the TIFF header of page {index} declares an image of {dims} "
+                f"({declared / 2**20:,.1f} MiB) but the file holds only "
+                f"{min(held, size):,} bytes of image data ({size:,} bytes in all): the "
+                "file is truncated or its header is wrong."
+            )
+
+
 def _read_tiff(path: Path, lazy: bool | str) -> Stack:
     import tifffile
 
     try:
         with tifffile.TiffFile(path) as tif:
+            _check_tiff_data(tif, path)
             series = tif.series[0]
             shape, axes, dtype = tuple(series.shape), series.axes, series.dtype
             voxel, origin, notes = _tiff_voxel_size(tif)
