@@ -545,3 +545,45 @@ def test_a_forged_tiff_header_is_reported_as_such(tmp_path, samples):
     with pytest.raises(ValueError, match=r"declares an image of 60,000 x 60,000.*"
                        r"holds only 16 bytes.*truncated or its header is wrong"):
         read_ct(path, 0.1, threshold="otsu", lazy=False)
+
+
+def _one_slice_sample(tmp_path, nz=1):
+    from isa_data import read_ct, save
+
+    grey = np.full((nz, 32, 32), 200, np.uint8)
+    grey[:, 8:24, 14:18] = 10  # a void crossing the slice
+    np.save(tmp_path / "g.npy", grey)
+    return save(read_ct(tmp_path / "g.npy", 0.1, threshold=100, roi="whole"),
+                tmp_path / f"s{nz}.nc")
+
+
+@pytest.mark.timeout(60)
+def test_one_slice_says_z_measures_need_two_slices(tmp_path):
+    import warnings
+
+    from isa_data import analyse, open_sample
+
+    ds = open_sample(_one_slice_sample(tmp_path))
+    with pytest.warns(UserWarning, match="z measures need two"):
+        out = analyse(ds, threads=1)
+    assert np.isnan(float(out.delta.sel(axis="z")))
+    assert np.isnan(float(out.delta_anisotropy.sel(anisotropy="z_xy")))
+    assert np.isfinite(float(out.delta.sel(axis="x")))
+    assert "z needs two" in out.percolates.attrs["z_measures"]
+    # Two slices: nothing to say, delta z is measured.
+    two = open_sample(_one_slice_sample(tmp_path, nz=2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out2 = analyse(two, threads=1)
+    assert float(out2.delta.sel(axis="z")) > 0 and "z_measures" not in out2.percolates.attrs
+
+
+@pytest.mark.timeout(60)
+def test_one_slice_summary_shows_no_percolation_verdict(capsys, tmp_path):
+    path = _one_slice_sample(tmp_path)
+    with pytest.warns(UserWarning, match="z measures need two"):
+        code, out, _ = _cli(capsys, "analyse", str(path))
+    assert code == 0
+    row = next(line for line in out.splitlines() if line.startswith("percolates"))
+    assert "n/a" in row and "one slice" in row
+    assert "-100.00%" not in out

@@ -8,6 +8,7 @@ in the Dataset attribute ``analysis_options`` (JSON).
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import xarray as xr
@@ -148,6 +149,21 @@ def analyse(
 
     coord = coordination(void, mask, connectivity=connectivity, counts=counts)
     delta = directional_connections(void, mask, counts=counts)
+    # One slice has no z neighbours: delta z would read 0 and the z anisotropy -100 %,
+    # and every void would touch "bottom" and "top" (the same slice) and percolate.
+    z_slices = int(np.count_nonzero(counts.mask_per_z))
+    z_note = {}
+    if z_slices < 2:
+        delta = np.array(delta, dtype=np.float64)
+        delta[2] = np.nan
+        z_note = {"z_measures": f"undefined: {z_slices} slice holds sample points, z needs two"}
+        warnings.warn(
+            f"the sample has {z_slices} slice holding sample points; z measures need two: "
+            "delta z and the z anisotropy are NaN, and percolates and the effective air "
+            "voids (bottom to top) say nothing along z.",
+            UserWarning,
+            stacklevel=2,
+        )
     surf = surface_from_counts(counts, spacing)
     weib = fit_weibull(table.lam)
 
@@ -180,8 +196,8 @@ def analyse(
             ),
             "cn_histogram": (("cn",), coord.histogram, {"connectivity": int(connectivity)}),
             "cn_mean": ((), coord.mean, {"connectivity": int(connectivity)}),
-            "delta": (("axis",), delta),
-            "delta_anisotropy": (("anisotropy",), delta_anisotropy(delta)),
+            "delta": (("axis",), delta, z_note),
+            "delta_anisotropy": (("anisotropy",), delta_anisotropy(delta), z_note),
             "void_voxels": (("void_label",), table.voxels, void_attrs),
             "void_volume": (("void_label",), table.volume, void_attrs),
             "void_lambda": (("void_label",), table.lam, void_attrs),
@@ -194,12 +210,13 @@ def analyse(
             "weibull_theta": ((), weib.theta, void_attrs),
             "weibull_ks_statistic": ((), weib.ks_statistic, void_attrs),
             "weibull_ks_pvalue": ((), weib.ks_pvalue, void_attrs),
-            "percolates": ((), table.percolates, {"connectivity": 6}),
-            "effective_air_voids": ((), table.effective_air_voids, {"connectivity": 6}),
+            "percolates": ((), table.percolates, {"connectivity": 6, **z_note}),
+            "effective_air_voids": (
+                (), table.effective_air_voids, {"connectivity": 6, **z_note}),
             "effective_air_voids_profile": (
                 ("z",),
                 table.effective_profile,
-                {"connectivity": 6},
+                {"connectivity": 6, **z_note},
             ),
             "surface_area": ((), surf.area, {"method": options["surface_method"]}),
             "specific_surface": (

@@ -45,7 +45,10 @@ def summary_table(ds: xr.Dataset) -> str:
     for name, label, fmt in _ROWS:
         if name in ds:
             units = ds[name].attrs.get("units", "1")
-            rows.append((label, _value(ds[name], fmt), "" if units == "1" else units))
+            value = _value(ds[name], fmt)
+            if "z_measures" in ds[name].attrs:  # one slice: no bottom-to-top meaning
+                value, units = "n/a", "(one slice: z needs two)"
+            rows.append((label, value, "" if units == "1" else units))
     if "delta" in ds:
         d = ds["delta"]
         rows.append(
