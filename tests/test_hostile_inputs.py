@@ -587,3 +587,75 @@ def test_one_slice_summary_shows_no_percolation_verdict(capsys, tmp_path):
     row = next(line for line in out.splitlines() if line.startswith("percolates"))
     assert "n/a" in row and "one slice" in row
     assert "-100.00%" not in out
+
+
+# --------------------------------------------------------------------------- item 13
+
+
+class _Log:
+    """A stream that is not a terminal (a log file), keeping what was written."""
+
+    def __init__(self):
+        self.text = ""
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return False
+
+
+@pytest.mark.timeout(30)
+def test_a_log_shows_the_end_of_every_stage():
+    from isa_data.cli.progress import StageProgress
+
+    log = _Log()
+    p = StageProgress(log)
+    for call in [("packing", 2, 77), ("packing", 10, 81), ("packing", 81, 81),
+                 ("packing", 81, 81), ("sampling", 0, 1), ("sampling", 1, 1)]:
+        p(*call)
+    lines = [line.split("  (")[0] for line in log.text.splitlines()]
+    assert lines == ["packing: 2/77", "packing: 81/81", "sampling: 0/1", "sampling: 1/1"]
+
+
+@pytest.mark.timeout(60)
+def test_packing_progress_starts_with_an_estimate_and_ends_complete(small_params):
+    from isa_data import generate
+
+    calls = []
+    ds = generate(small_params, seed=1, threads=2, progress=lambda *a: calls.append(a))
+    packing = [c for c in calls if c[0] == "packing"]
+    n = ds.sizes["plane"]
+    assert n > 10
+    first, last = packing[0], packing[-1]
+    assert first[1] == 2 and first[2] > 2 * first[1]  # not "2/2" for a stack of n planes
+    assert last == ("packing", n, n)
+    assert calls[-1] == ("sampling", 1, 1)
+
+
+@pytest.mark.timeout(120)
+def test_study_member_does_not_say_calibrating_on_a_cache_hit(capsys, tmp_path, monkeypatch):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent / "study"))
+    from standin import standin_member
+
+    import isa_data.study.runner as runner
+
+    monkeypatch.setattr(runner, "default_member_fn", standin_member)
+    monkeypatch.setattr(runner, "measure_air_voids",
+                        lambda p, s: runner._measure_with(standin_member, p, s))
+    path = tmp_path / "s.toml"
+    path.write_text('[study]\nseed = 1\nrealizations = 1\noutput = "out"\n'
+                    '[fixed]\ndiameter = 10.0\nheight = 3.0\neps = 0.5\n'
+                    '[sweep]\nair_voids = [0.15]\n[calibration]\ntolerance = 0.02\n')
+    code, _, err = _cli(capsys, "study", "run", str(path), "--scheduler", "synchronous")
+    assert code == 0 and "calibrating target_pvr" in err
+    code, _, err = _cli(capsys, "study", "member", str(path), "--index", "0,0", "-o",
+                        str(tmp_path / "m.nc"))
+    assert code == 0
+    assert "calibrating" not in err and "calibration (cached) of target_pvr" in err

@@ -10,7 +10,8 @@ class StageProgress:
     """Callable ``progress(stage, done, total)`` that reports on a stream.
 
     On a terminal it redraws one line; in a log (not a tty) it writes a line per
-    stage change and at most one every 5 seconds, so logs stay short.
+    stage change, the line that ends a stage (done = total), and at most one every 5
+    seconds between, so logs stay short and the last line of a stage says it finished.
     """
 
     def __init__(self, stream: TextIO, min_interval: float = 5.0) -> None:
@@ -18,14 +19,19 @@ class StageProgress:
         self.tty = bool(getattr(stream, "isatty", lambda: False)())
         self.min_interval = min_interval
         self._stage = ""
+        self._ended: tuple[str, int, int] | None = None
         self._last = 0.0
         self._start = time.perf_counter()
 
     def __call__(self, stage: str, done: int, total: int) -> None:
         now = time.perf_counter()
         changed = stage != self._stage
-        if not self.tty and not changed and now - self._last < self.min_interval:
+        finished = total > 0 and done >= total
+        if not self.tty and not changed and not finished and now - self._last < self.min_interval:
             return
+        if not self.tty and not changed and finished and self._ended == (stage, done, total):
+            return  # the same end reported twice
+        self._ended = (stage, done, total) if finished else None
         self._stage, self._last = stage, now
         text = f"{stage}: {done}/{total}  ({now - self._start:.1f} s)"
         if self.tty:

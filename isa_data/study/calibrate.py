@@ -367,6 +367,27 @@ def _bisect(points: Mapping[float, Sequence[float]], level: float) -> float:
     return _clip(0.5 * (lo + hi))
 
 
+def is_cached(
+    air_voids: Iterable[float],
+    params: ISAParams,
+    *,
+    realizations: int = 3,
+    tolerance: float = 0.005,
+    seed: int = 0,
+    cache: str | Path | None = None,
+) -> bool:
+    """Whether :func:`calibrate` would answer these levels from ``cache`` without a probe."""
+    if cache is None:
+        return False
+    key = calibration_key(params, realizations=realizations, tolerance=tolerance, seed=seed)
+    cached = _read_cache(cache).get(key)
+    if cached is None:
+        return False
+    old = Calibration.from_dict(cached)
+    return old.converged and all(
+        any(abs(float(a) - b) < 1e-12 for b in old.air_voids) for a in air_voids)
+
+
 def _read_cache(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():

@@ -41,7 +41,7 @@ import xarray as xr
 
 from ..io import atomic_path, save
 from ..params import ISAParams
-from .calibrate import Calibration, calibrate, measure_air_voids
+from .calibrate import Calibration, calibrate, is_cached, measure_air_voids
 from .definition import AIR_VOIDS, Member, Study, load_study
 from .scheduler import check_scheduler
 from .seeds import member_seed, seed_attrs
@@ -208,7 +208,11 @@ def member_params(
         params = ISAParams.from_json(params_json)
         levels = sorted({float(study.requested_air_voids(m)) for m in group})
         if log is not None:
-            log(f"calibrating target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
+            cached = is_cached(levels, params, realizations=study.calibration.realizations,
+                               tolerance=study.calibration.tolerance, seed=study.seed,
+                               cache=study.calibration_path)
+            verb = "calibration (cached) of" if cached else "calibrating"
+            log(f"{verb} target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
         cal = calibrate(
             levels,
             params,
