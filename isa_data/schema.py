@@ -58,8 +58,10 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "radius": ("mm", "distance from the sample axis (annulus centre)"),
     "radial_air_voids": ("1", "air void content of each annulus about the sample axis, per plane"),
     "radial_air_voids_mean": ("1", "air void content of each annulus over the whole height"),
-    "cn": ("1", "void coordination number (void neighbours of a void point)"),
-    "cn_histogram": ("1", "fraction of void points with each coordination number"),
+    # Short: xarray's plot() writes "long_name [units]" as the axis label, and wraps
+    # (then cuts at the figure's edge) a longer one. The meaning is in the docs table.
+    "cn": ("1", "void coordination number"),
+    "cn_histogram": ("1", "fraction of void points"),
     "cn_mean": ("1", "mean void coordination number"),
     "axis": ("1", "lattice axis"),
     "delta": ("1", "void-void neighbour pairs along the axis per void point"),

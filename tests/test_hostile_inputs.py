@@ -659,3 +659,32 @@ def test_study_member_does_not_say_calibrating_on_a_cache_hit(capsys, tmp_path, 
                         str(tmp_path / "m.nc"))
     assert code == 0
     assert "calibrating" not in err and "calibration (cached) of target_pvr" in err
+
+
+@pytest.mark.timeout(60)
+def test_the_readme_cn_histogram_plot_keeps_its_labels_inside_the_figure():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from isa_data import analyse
+    from isa_data.schema import voxel_dataset
+
+    c = np.arange(8) * 0.5
+    void = np.zeros((8, 8, 8), bool)
+    void[2:6, 2:6, 2:6] = True
+    ds = analyse(voxel_dataset(void, np.ones_like(void), z=c, y=c, x=c), threads=1)
+    fig = plt.figure()  # matplotlib's default size, as in the README
+    try:
+        ds.cn_histogram.plot()  # the README's line
+        ax = fig.axes[0]
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        for label in (ax.xaxis.label, ax.yaxis.label):
+            box = label.get_window_extent(renderer)
+            assert box.x0 >= 0 and box.y0 >= 0, (label.get_text(), box)
+            assert box.x1 <= fig.bbox.x1 and box.y1 <= fig.bbox.y1, (label.get_text(), box)
+            assert "\n" not in label.get_text()
+    finally:
+        plt.close(fig)
