@@ -688,3 +688,84 @@ def test_the_readme_cn_histogram_plot_keeps_its_labels_inside_the_figure():
             assert "\n" not in label.get_text()
     finally:
         plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def standin_study(tmp_path_factory):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent / "study"))
+    from standin import standin_member
+
+    from isa_data.study import aggregate, load_study, open_study, run_study
+
+    path = tmp_path_factory.mktemp("figs") / "s.toml"
+    path.write_text('[study]\nseed = 9\nrealizations = 3\noutput = "o"\n'
+                    "[fixed]\ndiameter = 12.0\nheight = 4.0\neps = 0.4\n"
+                    "[sweep]\ntarget_pvr = [0.2, 0.35, 0.5]\n")
+    run_study(path, member_fn=standin_member, progress=False)
+    s = load_study(path)
+    ds = open_study(s)
+    return s, ds.compute(), aggregate(ds).compute()
+
+
+def _texts(fig):
+    out = [t.get_text() for t in fig.texts]
+    for ax in fig.axes:
+        out.append(ax.get_title())
+        legend = ax.get_legend()
+        if legend is not None:
+            out.extend(t.get_text() for t in legend.get_texts())
+    return "\n".join(out)
+
+
+@pytest.mark.timeout(120)
+def test_fig05_says_how_many_levels_it_shows(standin_study):
+    import matplotlib.pyplot as plt
+
+    from isa_data.study import figures as F
+
+    fig = F.fig_cn_histogram(*standin_study[1:], standin_study[0])
+    try:
+        assert "2 of the 3 levels shown" in _texts(fig)
+    finally:
+        plt.close(fig)
+
+
+@pytest.mark.timeout(120)
+def test_fig07_names_the_member_by_its_level(standin_study):
+    import matplotlib.pyplot as plt
+
+    from isa_data.study import figures as F
+
+    fig = F.fig_void_channels(*standin_study[1:], standin_study[0])
+    try:
+        text = _texts(fig)
+        assert "target_pvr = " in text and "realization 0" in text
+        assert "member 1,0" not in text and "member 2,0" not in text
+    finally:
+        plt.close(fig)
+
+
+@pytest.mark.timeout(120)
+def test_fig13_shows_the_quality_of_its_power_law(standin_study):
+    import re
+
+    import matplotlib.pyplot as plt
+
+    from isa_data.study import figures as F
+
+    s, ds, agg = standin_study
+    fig = F.fig_matter_distance(ds, agg, s)
+    try:
+        text = _texts(fig)
+        r2 = [float(v) for v in re.findall(r"R² = (-?[\d.]+)", text)]
+        assert len(r2) == 2 and all(v <= 1 for v in r2)
+        # R^2 of a least-squares line is the squared correlation (log-log, members).
+        x = np.log(100 * ds["air_voids"].values.ravel())
+        y = np.log(ds["matter_distance_mean"].values.ravel())
+        assert r2[0] == pytest.approx(np.corrcoef(x, y)[0, 1] ** 2, abs=6e-4)
+        assert len(re.findall(r"level means up to \d+ % off", text)) == 2
+    finally:
+        plt.close(fig)

@@ -216,7 +216,11 @@ def fig_cn_histogram(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     ax.set_xlabel("void coordination number C$_n$ (void neighbours of 26)")
     ax.set_ylabel("fraction of void points")
     ax.set_xticks(cn[::2])
-    ax.set_title(f"{study.name}: normalised C$_n$ histogram (mean ± 1 s.d.)", fontsize=9)
+    shown = len(pick)
+    total = len(levels(study))
+    which = "" if shown == total else f"; {shown} of the {total} levels shown"
+    ax.set_title(f"{study.name}: normalised C$_n$ histogram (mean ± 1 s.d.{which})",
+                 fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
@@ -254,6 +258,12 @@ def _densest_porous_member(agg: xr.Dataset, study: Study) -> tuple[int, ...]:
         av = np.array([float(agg["air_voids_mean"].sel(level.select)) for level in lv])
         return (*lv[int(np.nanargmin(np.abs(av - 0.20)))].point, 0)
     return (*lv[-1].point, 0)
+
+
+def _member_label(study: Study, index: tuple[int, ...]) -> str:
+    """'20 % air voids, realization 0' for a member index (not its bare positions)."""
+    level = next(lv for lv in levels(study) if lv.point == tuple(index[:-1]))
+    return f"{level.label}, realization {index[-1]}"
 
 
 def fig_void_channels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
@@ -315,8 +325,8 @@ def fig_void_channels(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     ax2.set_ylabel("z (mm)")
     ax2.set_title("the same block seen along y (dark: void all through)", fontsize=9)
     av = float(void[m["mask"].values].mean())
-    fig.suptitle(f"{study.name}: void channels of member {','.join(map(str, index))} "
-                 f"({100 * av:.1f} % air voids)", fontsize=10)
+    fig.suptitle(f"{study.name}: void channels of {_member_label(study, index)} "
+                 f"(this sample: {100 * av:.1f} % air voids)", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -409,10 +419,17 @@ def _against_air_voids(ds: xr.Dataset, agg: xr.Dataset, study: Study, ax: Any, n
     ax.errorbar(xm, ym, xerr=xs, yerr=ys, fmt="o", color="C0", capsize=3,
                 label="level mean ± 1 s.d.")
     if fit_power and ok.sum() >= 3 and np.all(y_all[ok] > 0) and np.all(x_all[ok] > 0):
-        b, log_a = np.polyfit(np.log(x_all[ok]), np.log(y_all[ok]), 1)
+        lx, ly = np.log(x_all[ok]), np.log(y_all[ok])
+        b, log_a = np.polyfit(lx, ly, 1)
+        # How well it fits: R^2 of the log-log fit over the members, and how far the
+        # level means lie from the curve (a power law may miss them).
+        r2 = 1.0 - np.sum((ly - (log_a + b * lx)) ** 2) / np.sum((ly - ly.mean()) ** 2)
+        fit_at = np.exp(log_a) * np.asarray(xm) ** b
+        off = np.nanmax(np.abs(np.asarray(ym) / fit_at - 1.0)) if len(xm) else np.nan
         grid = np.linspace(x_all[ok].min(), x_all[ok].max(), 100)
         ax.plot(grid, np.exp(log_a) * grid**b, "--", color="C3",
-                label=f"power law {np.exp(log_a):.3g} · AV^{b:.2f} (AV in %)")
+                label=f"power law {np.exp(log_a):.3g} · AV^{b:.2f} (AV in %)\n"
+                f"fit on members: R² = {r2:.3f}; level means up to {100 * off:.0f} % off")
     units = _units(ds[name])
     ax.set_xlabel("air void content (%)")
     ax.set_ylabel(f"{ds[name].attrs.get('long_name', name)}" + (f" ({units})" if units else ""))
@@ -764,8 +781,9 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
             width = float(m["x"].max() - m["x"].min())
             try:
                 render(m, path, phase="void", inset=min(4.0, 0.1 * width),
-                       title=f"{study.name}: void channels of member "
-                       f"{','.join(map(str, index))} ({100 * av:.1f} % air voids)")
+                       title=f"{study.name}: void channels of "
+                       f"{_member_label(study, index)} (this sample: {100 * av:.1f} % "
+                       "air voids)")
             except ValueError as exc:  # e.g. a sample too small to render
                 log(f"{name}: render_core failed ({exc}); writing the voxel view instead")
                 fig = fig_void_channels(ds, agg, study)
