@@ -89,8 +89,7 @@ def _status(args: argparse.Namespace) -> int:
 
 
 def _member(args: argparse.Namespace) -> int:
-    from ..io import save
-    from ..study.runner import MEMBER_COMPLEVEL, compute_member, member_params, member_task
+    from ..study.runner import member_params, member_task, write_member
 
     study = _load(args)
     try:
@@ -102,7 +101,7 @@ def _member(args: argparse.Namespace) -> int:
     member = study.member(index)
     params, _ = member_params(study, [member], log=lambda m: print(m, file=sys.stderr))
     task = member_task(study, member, params[member.index], threads=args.threads)
-    save(compute_member(task), args.out, complevel=MEMBER_COMPLEVEL)
+    write_member(task, args.out)
     print(f"member {member.name} (index {args.index}) -> {args.out}")
     return 0
 

@@ -54,6 +54,7 @@ __all__ = [
     "member_params",
     "run_study",
     "study_status",
+    "write_member",
 ]
 
 #: ``member_fn(params, seed, threads) -> Dataset``: one member's sample, analysed.
@@ -128,31 +129,40 @@ class MemberResult:
         return self.error is None
 
 
-def compute_member(task: MemberTask) -> xr.Dataset:
-    """The member's Dataset exactly as the study stores it (no file written)."""
+def _member_dataset(task: MemberTask) -> tuple[xr.Dataset, float]:
+    """The member pipeline, the one copy of it: the member's Dataset exactly as the study
+    stores it, and the seconds spent in the member function (generation + analysis)."""
     params = ISAParams.from_json(task.params_json)
     seed = member_seed(task.root_seed, task.seed_key)
+    t0 = time.perf_counter()
     ds = task.member_fn(params, seed, task.threads)
+    compute = time.perf_counter() - t0
     ds = _trim(ds, keep_particles=task.keep_particles, keep_voxels=task.keep_voxels)
     ds.attrs.update(task.attrs)
     ds.attrs.update(seed_attrs(seed))
-    return ds
+    return ds, compute
+
+
+def compute_member(task: MemberTask) -> xr.Dataset:
+    """The member's Dataset exactly as the study stores it (no file written)."""
+    return _member_dataset(task)[0]
+
+
+def write_member(task: MemberTask, path: str | os.PathLike[str] | None = None) -> float:
+    """Compute the member and write it (atomically) to ``path``, default its place in
+    the study; ``study run`` and ``study member`` both go through here, so that a member
+    regenerated alone is the file the run wrote. Returns the seconds spent in the member
+    function."""
+    ds, compute = _member_dataset(task)
+    save(ds, task.path if path is None else path, complevel=MEMBER_COMPLEVEL)
+    return compute
 
 
 def run_member_task(task: MemberTask) -> MemberResult:
     """Compute, analyse and write one member; any error is recorded, never raised."""
     start = time.perf_counter()
-    compute = 0.0
     try:
-        params = ISAParams.from_json(task.params_json)
-        seed = member_seed(task.root_seed, task.seed_key)
-        t0 = time.perf_counter()
-        ds = task.member_fn(params, seed, task.threads)
-        compute = time.perf_counter() - t0
-        ds = _trim(ds, keep_particles=task.keep_particles, keep_voxels=task.keep_voxels)
-        ds.attrs.update(task.attrs)
-        ds.attrs.update(seed_attrs(seed))
-        save(ds, task.path, complevel=MEMBER_COMPLEVEL)
+        compute = write_member(task)
     except Exception as exc:  # one member's failure must not stop the others
         message = f"{type(exc).__name__}: {exc}"
         record = {
@@ -163,7 +173,7 @@ def run_member_task(task: MemberTask) -> MemberResult:
         }
         with contextlib.suppress(OSError), atomic_path(task.failure_path) as tmp:
             tmp.write_text(json.dumps(record, indent=1))
-        return MemberResult(task.name, task.index, message, compute, time.perf_counter() - start)
+        return MemberResult(task.name, task.index, message, 0.0, time.perf_counter() - start)
     with contextlib.suppress(FileNotFoundError):
         os.unlink(task.failure_path)
     return MemberResult(task.name, task.index, None, compute, time.perf_counter() - start)

@@ -61,11 +61,27 @@ def test_threads_processes_and_distributed_write_identical_members(tmp_path: Pat
     assert "void" in a  # keep_voxels = true
 
 
-def test_member_command_regenerates_bit_identical(tmp_path: Path, tiny_study: Path) -> None:
+def test_member_command_regenerates_bit_identical(
+    tmp_path: Path, tiny_study: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from isa_data.study import runner
+
+    # study run and study member go through one member pipeline (issue 11: there were two
+    # copies): every member either command makes passes through runner._member_dataset.
+    seen: list[str] = []
+    pipeline = runner._member_dataset
+
+    def spy(task: runner.MemberTask):
+        seen.append(task.name)
+        return pipeline(task)
+
+    monkeypatch.setattr(runner, "_member_dataset", spy)
     run_study(tiny_study, progress=False, workers=1)
+    assert sorted(seen) == sorted(_members(tiny_study))
     out = tmp_path / "again.nc"
     # The run used 1 thread per worker, as the member command does by default.
     assert main(["study", "member", str(tiny_study), "--index", "1,1", "-o", str(out)]) == 0
+    assert seen[4:] == ["m-1_r01"]
     assert_same_member(_members(tiny_study)["m-1_r01"], out)
     assert main(["study", "member", str(tiny_study), "--index", "1,5", "-o", str(out)]) == 2
     assert main(["study", "member", str(tiny_study), "--index", "x", "-o", str(out)]) == 2
