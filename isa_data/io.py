@@ -10,8 +10,15 @@ leaves a half-written sample behind.
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import glob
+import hashlib
 import json
 import os
+import re
+import socket
+import stat
 import threading
 import uuid
 from collections.abc import Iterator, Mapping
@@ -45,18 +52,114 @@ class SampleFileError(ValueError):
     """A file that is not a readable isa-data Dataset (wrong kind, truncated, too new)."""
 
 
+#: Temporary files are named ``.<target>.isa-data-<host>-<pid>-<random>.tmp``: a name no
+#: other program writes, that says which machine and process own it, so that a later
+#: write can tell a leftover of a killed isa-data process (owner gone) from a file being
+#: written right now, or from somebody else's ``.something.tmp``, which is never touched.
+_TMP_RE = re.compile(
+    r"^\.(?P<stem>.+)\.isa-data-(?P<host>[0-9a-f]{8})-(?P<pid>[0-9]+)-[0-9a-f]{12}\.tmp$"
+)
+#: Longest target name kept whole in a temporary's name (file names end at 255 bytes).
+_TMP_STEM_MAX = 160
+
+
+@functools.cache
+def _host_id() -> str:
+    return hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
+
+
+def _tmp_stem(name: str) -> str:
+    """The target's name as a temporary's name carries it (shortened, if long, so that
+    the temporary's name stays a legal file name wherever the target's is)."""
+    if len(name.encode()) <= _TMP_STEM_MAX:
+        return name
+    digest = hashlib.sha1(name.encode()).hexdigest()[:12]
+    return name.encode()[: _TMP_STEM_MAX - 13].decode(errors="ignore") + "~" + digest
+
+
+def temporary_path(target: str | os.PathLike[str]) -> Path:
+    """A new temporary path beside ``target`` in isa-data's own naming (not created)."""
+    target = Path(target)
+    token = uuid.uuid4().hex[:12]
+    return target.with_name(
+        f".{_tmp_stem(target.name)}.isa-data-{_host_id()}-{os.getpid()}-{token}.tmp"
+    )
+
+
+def owned_temporary(path: str | os.PathLike[str]) -> tuple[str, str, int] | None:
+    """``(target stem, host id, pid)`` if ``path`` is named as isa-data's temporaries
+    are, else None (a file isa-data did not write)."""
+    match = _TMP_RE.match(Path(path).name)
+    if match is None:
+        return None
+    return match["stem"], match["host"], int(match["pid"])
+
+
+def _process_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # exists, but another user's (PermissionError)
+    try:  # a killed process not yet reaped by its parent is a zombie: gone for our purpose
+        fields = Path(f"/proc/{pid}/stat").read_text()
+        return fields[fields.rindex(")") + 2] != "Z"
+    except (OSError, ValueError, IndexError):
+        return True
+
+
+def is_leftover(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a temporary file of an isa-data process of this machine that
+    no longer runs (killed mid-write): safe to delete."""
+    owner = owned_temporary(path)
+    return owner is not None and owner[1] == _host_id() and not _process_alive(owner[2])
+
+
+def clean_leftovers(target: str | os.PathLike[str]) -> list[Path]:
+    """Delete the leftover temporaries of earlier writes of ``target`` (see
+    :func:`is_leftover`); those of live processes and other files are left alone."""
+    target = Path(target)
+    stem = _tmp_stem(target.name)
+    removed = []
+    for path in target.parent.glob(f".{glob.escape(stem)}.isa-data-*.tmp"):
+        owner = owned_temporary(path)
+        # The glob may match a longer target's name: only this target's temporaries.
+        if owner is not None and owner[0] == stem and is_leftover(path):
+            with contextlib.suppress(OSError):
+                path.unlink()
+                removed.append(path)
+    return removed
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success rename it onto ``path``.
 
     The rename is atomic on POSIX file systems, so readers see either the old file or
-    the complete new one. On any error the temporary file is removed.
+    the complete new one. On any error the temporary file is removed; one left by a
+    killed process is removed by the next write of the same target. A replaced file
+    keeps its permission bits (a 0600 file stays 0600).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{uuid.uuid4().hex[:12]}.tmp")
+    clean_leftovers(target)
+    try:
+        old_mode: int | None = stat.S_IMODE(target.stat().st_mode)
+    except FileNotFoundError:
+        old_mode = None
+    tmp = temporary_path(target)
+    # Created here, exclusively, so that the name is ours; with the old file's mode (the
+    # umask applies: never more open than it) so that its content is never more exposed
+    # while written than it was.
+    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL,
+                     0o666 if old_mode is None else old_mode))
     try:
         yield tmp
+        if old_mode is not None:
+            os.chmod(tmp, old_mode)
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, target)

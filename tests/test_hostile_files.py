@@ -131,3 +131,64 @@ def _standin(params, seed, threads=None):
     ds["air_voids"] = ((), float(rng.random()))
     ds.attrs["isa_params"] = params.to_json()
     return ds
+
+
+# ---------------------------------------------------------------------- item 4: standalone save
+_KILLED_SAVE = """
+import sys, time
+import numpy as np, xarray as xr
+from isa_data.io import save
+from isa_data.schema import voxel_dataset
+real = xr.Dataset.to_netcdf
+def stalled(self, *args, **kwargs):  # the file is written, the rename not yet done
+    real(self, *args, **kwargs)
+    print("written", flush=True)
+    time.sleep(120)
+xr.Dataset.to_netcdf = stalled
+ones = np.ones((2, 3, 3), bool)
+save(voxel_dataset(ones, ones, z=np.arange(2.), y=np.arange(3.), x=np.arange(3.)), sys.argv[1])
+"""
+
+
+@pytest.mark.timeout(60)
+def test_save_killed_mid_write_leaves_no_temporary_after_the_next_save(tmp_path):
+    import os
+    import signal
+
+    target = tmp_path / "s.nc"
+    save(_tiny_dataset(), target)
+    before = target.read_bytes()
+    foreign = [tmp_path / ".s.nc.tmp", tmp_path / ".thesis.tex.tmp"]
+    for f in foreign:
+        f.write_text("not isa-data's")
+    child = subprocess.Popen([sys.executable, "-c", _KILLED_SAVE, str(target)],
+                             env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert child.stdout.readline().strip() == "written", child.stderr.read()
+    os.kill(child.pid, signal.SIGKILL)
+    child.wait()
+    left = sorted(tmp_path.glob(".s.nc.isa-data-*.tmp"))
+    assert len(left) == 1 and target.read_bytes() == before  # the fault, and no damage
+    # A temporary of a process still running (this one) is somebody's write in progress.
+    from isa_data.io import temporary_path
+
+    live = temporary_path(target)
+    live.write_bytes(b"being written")
+    save(_tiny_dataset(), target)
+    assert not left[0].exists(), "the killed save's leftover survived the next save"
+    assert live.exists() and all(f.read_text() == "not isa-data's" for f in foreign)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [target.name, live.name, *(f.name for f in foreign)])
+    open_sample(target)
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("mode", [0o600, 0o664, 0o640])
+def test_overwriting_a_file_keeps_its_mode(tmp_path, mode):
+    import os
+    import stat
+
+    target = save(_tiny_dataset(), tmp_path / "private.nc")
+    os.chmod(target, mode)
+    save(_tiny_dataset(), target)
+    assert stat.S_IMODE(target.stat().st_mode) == mode

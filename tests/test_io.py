@@ -165,3 +165,34 @@ def test_version_1_files_still_open(sample, tmp_path):
     assert back.identical(old)
     save(back, tmp_path / "v2.nc")  # rewritten in this version's layout
     assert open_sample(tmp_path / "v2.nc").attrs["isa_schema_version"] == 2
+
+
+def test_temporaries_are_named_and_owned(tmp_path):
+    from isa_data.io import _host_id, is_leftover, owned_temporary, temporary_path
+
+    target = tmp_path / "s.nc"
+    tmp = temporary_path(target)
+    stem, host, pid = owned_temporary(tmp)
+    assert (stem, host, pid) == ("s.nc", _host_id(), os.getpid())
+    assert tmp.parent == tmp_path and tmp.name.startswith(".s.nc.isa-data-")
+    assert not is_leftover(tmp)  # this process is alive
+    dead = tmp.name.replace(f"-{os.getpid()}-", "-999999999-")
+    assert is_leftover(tmp_path / dead)
+    other_host = dead.replace(f"-{_host_id()}-", "-00000000-" if _host_id() != "00000000"
+                              else "-11111111-")
+    assert not is_leftover(tmp_path / other_host)  # its owner may live on another machine
+    for foreign in (".s.nc.tmp", ".s.nc.0123456789ab.tmp", ".thesis.tex.tmp", "s.nc"):
+        assert owned_temporary(tmp_path / foreign) is None
+
+
+def test_a_long_file_name_gets_a_legal_temporary(sample, tmp_path):
+    """A target name near the 255-byte limit: the temporary's name must be legal too."""
+    from isa_data.io import clean_leftovers, temporary_path
+
+    target = tmp_path / ("n" * 240 + ".nc")
+    save(sample, target)
+    assert [p.name for p in tmp_path.iterdir()] == [target.name]
+    # Its leftovers are found again by the shortened stem.
+    dead = temporary_path(target).name.replace(f"-{os.getpid()}-", "-999999999-")
+    (tmp_path / dead).write_bytes(b"")
+    assert clean_leftovers(target) == [tmp_path / dead]
