@@ -192,3 +192,67 @@ def test_overwriting_a_file_keeps_its_mode(tmp_path, mode):
     os.chmod(target, mode)
     save(_tiny_dataset(), target)
     assert stat.S_IMODE(target.stat().st_mode) == mode
+
+
+# ---------------------------------------------------------------------- item 1: foreign files
+def _one_member_study(tmp_path: Path, output: str = "o") -> Path:
+    definition = tmp_path / "s.toml"
+    definition.write_text(f'[study]\nseed = 1\nrealizations = 2\noutput = "{output}"\n'
+                          "[fixed]\ndiameter = 12.0\nheight = 4.0\neps = 0.4\n")
+    return definition
+
+
+@pytest.mark.timeout(60)
+def test_study_run_refuses_a_folder_with_foreign_files_and_never_deletes_them(tmp_path):
+    import os
+
+    from isa_data.io import temporary_path
+    from isa_data.study import load_study, run_study
+
+    study = load_study(_one_member_study(tmp_path))
+    out = study.output
+    out.mkdir()
+    thesis = {out / ".thesis.tex.tmp": "chapter 1", out / "thesis.tex": "chapter 1",
+              out / "members" / ".m-0_r00.nc.tmp": "mine"}
+    (out / "members").mkdir()
+    for f, text in thesis.items():
+        f.write_text(text)
+    with pytest.raises(ValueError) as info:
+        run_study(study, member_fn=_standin, progress=False, scheduler="synchronous")
+    text = str(info.value)
+    assert "\n" not in text and str(out) in text and "--allow-foreign-files" in text
+    assert ".thesis.tex.tmp" in text and "members/.m-0_r00.nc.tmp" in text
+    assert sorted(p.name for p in out.iterdir()) == [".thesis.tex.tmp", "members", "thesis.tex"]
+    # Asked to, it runs beside them; it removes the leftovers of a killed run (named by
+    # isa-data, of the study's files: a dead process's, an old-style one) and nothing else.
+    member = study.member_path(study.member((0,)))
+    dead = temporary_path(member).name.replace(f"-{os.getpid()}-", "-999999999-")
+    leftovers = [study.members_dir / dead, study.members_dir / ".m-0_r01.nc.0123456789ab.tmp",
+                 out / temporary_path(out / "study.json").name.replace(
+                     f"-{os.getpid()}-", "-999999999-")]
+    for f in leftovers:
+        f.write_bytes(b"half a file")
+    report = run_study(study, member_fn=_standin, progress=False, scheduler="synchronous",
+                       allow_foreign_files=True)
+    assert len(report.results) == 2 and not report.failed
+    assert not any(f.exists() for f in leftovers)
+    assert all(f.read_text() == t for f, t in thesis.items())
+    # A folder holding only what runs and figures write is the study's own: no refusal.
+    for f in thesis:
+        f.unlink()
+    (out / "figures").mkdir()
+    (out / "figures" / "fig01.png").write_bytes(b"png")
+    assert run_study(study, member_fn=_standin, progress=False).skipped == 2
+
+
+@pytest.mark.timeout(120)
+def test_study_run_cli_refuses_foreign_files_unless_asked(tmp_path):
+    definition = _one_member_study(tmp_path, output=".")  # the folder of the definition
+    run = _cli("study", "run", str(definition), "--no-progress")
+    assert run.returncode == 2 and "s.toml" in run.stderr and "--allow-foreign-files" in run.stderr
+    assert "Traceback" not in run.stderr and len(run.stderr.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+    run = _cli("study", "run", str(definition), "--no-progress", "--allow-foreign-files",
+               timeout=110)
+    assert run.returncode == 0, run.stderr
+    assert "2 members written" in run.stdout and (tmp_path / "s.toml").is_file()

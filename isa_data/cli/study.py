@@ -32,6 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--output", type=Path, default=None,
                      help="output folder (default: the definition's [study] output)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--allow-foreign-files", action="store_true",
+                     help="run although the output folder holds files that are not the "
+                     "study's (they are left untouched)")
     run.set_defaults(func=_run)
 
     status = sub.add_parser("status", help="show done, missing and failed members")
@@ -71,7 +74,8 @@ def _run(args: argparse.Namespace) -> int:
 
     study = _load(args)
     report = run_study(
-        study, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress
+        study, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress,
+        allow_foreign_files=args.allow_foreign_files,
     )
     ok = len(report.results) - len(report.failed)
     print(

@@ -8,8 +8,10 @@ Layout of a study's output folder::
     members/m-0-2_r07.failed.json  the error of a member that failed (removed once it succeeds)
 
 A member file exists only once complete (written to a hidden temporary file and renamed),
-so a run killed at any moment leaves complete members and, at worst, hidden ``.*.tmp``
-leftovers, which the next run deletes. Because every member's random stream depends
+so a run killed at any moment leaves complete members and, at worst, hidden temporaries
+named ``.<file>.isa-data-<host>-<pid>-<random>.tmp``, which the next run deletes; it
+deletes nothing else. A folder holding files that are not a study's is refused unless
+``allow_foreign_files`` is given. Because every member's random stream depends
 only on the root seed and its index, the next run computes the remaining members exactly
 as an uninterrupted run would have. One run at a time may use a folder (a lock file
 enforces it).
@@ -28,6 +30,7 @@ import fcntl
 import functools
 import json
 import os
+import re
 import sys
 import time
 import traceback
@@ -39,7 +42,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..io import atomic_path, save
+from ..io import _host_id, atomic_path, is_leftover, owned_temporary, save
 from ..params import ISAParams
 from .calibrate import Calibration, calibrate, measure_air_voids
 from .definition import AIR_VOIDS, Member, Study, load_study
@@ -397,10 +400,13 @@ def _check_definition(study: Study) -> None:
         tmp.write_text(json.dumps(record, indent=1))
 
 
+_LOCK = ".lock"
+
+
 @contextlib.contextmanager
 def _locked(study: Study) -> Iterator[None]:
     study.output.mkdir(parents=True, exist_ok=True)
-    with open(study.output / ".lock", "w") as fh:
+    with open(study.output / _LOCK, "w") as fh:
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -413,13 +419,86 @@ def _locked(study: Study) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _clean_leftovers(study: Study) -> None:
-    """Delete hidden temporary files of a killed run (complete files are never temporary)."""
-    for folder in (study.output, study.members_dir):
-        if folder.is_dir():
-            for tmp in folder.glob(".*.tmp"):
+#: File names of a study's output folder and of its members folder (see the layout above;
+#: ``figures`` is where ``study figures`` writes by default).
+_STUDY_FILES = ("study.json", "calibration.json")
+_STUDY_DIRS = ("members", "figures")
+_MEMBER_FILE = re.compile(r"^m-[0-9]+(?:-[0-9]+)*_r[0-9]+(?:\.nc|\.failed\.json)$")
+#: Temporaries isa-data wrote before they were named ``.isa-data-<host>-<pid>-...``:
+#: ``.<a study file>.<12 hex digits>.tmp``, recognised (and cleaned) in a study's folders.
+_LEGACY_TMP = re.compile(r"^\.(?P<stem>.+)\.[0-9a-f]{12}\.tmp$")
+
+
+def _temporary_of(name: str, owns: Callable[[str], bool]) -> bool:
+    """Whether ``name`` is a temporary isa-data writes for a file ``owns`` accepts."""
+    owner = owned_temporary(name)
+    if owner is not None:
+        return owns(owner[0])
+    legacy = _LEGACY_TMP.match(name)
+    return legacy is not None and owns(legacy["stem"])
+
+
+def _is_output_file(name: str) -> bool:
+    return name == _LOCK or name in _STUDY_FILES or _temporary_of(name, _STUDY_FILES.__contains__)
+
+
+def _is_members_file(name: str) -> bool:
+    def is_member(stem: str) -> bool:
+        return _MEMBER_FILE.match(stem) is not None
+
+    return is_member(name) or _temporary_of(name, is_member)
+
+
+def _foreign_files(study: Study) -> list[Path]:
+    """Files of the output folder that no study run, calibration or figures wrote."""
+    out: list[Path] = []
+    if not study.output.is_dir():
+        return out
+    for entry in sorted(study.output.iterdir()):
+        if entry.name in _STUDY_DIRS and entry.is_dir() and not entry.is_symlink():
+            if entry.name == "members":
+                out += [f for f in sorted(entry.iterdir()) if not _is_members_file(f.name)
+                        or not f.is_file()]
+        elif not (_is_output_file(entry.name) and entry.is_file()):
+            out.append(entry)
+    return out
+
+
+def _check_foreign_files(study: Study) -> None:
+    """Refuse an output folder shared with files that are not the study's: a run writes
+    and deletes files there, and must not do so beside somebody's work by surprise."""
+    foreign = _foreign_files(study)
+    if foreign:
+        names = ", ".join(str(f.relative_to(study.output)) for f in foreign[:5])
+        more = f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
+        raise ValueError(
+            f"output folder {study.output} holds files that are not study {study.name!r}'s "
+            f"({names}{more}); choose an empty or new folder ([study] output or --output), "
+            "or pass --allow-foreign-files (allow_foreign_files=True) to run beside them "
+            "(they are left untouched)."
+        )
+
+
+def _clean_leftovers(study: Study) -> list[Path]:
+    """Delete the temporary files a killed run left (complete files are never temporary).
+
+    Only temporaries named as isa-data names them, of the study's own files: those of a
+    dead process of this machine, of another machine (a distributed worker of a run that
+    is over: this run holds the folder's lock), or named in the old way. A temporary of
+    a live local process, and any other file, stays.
+    """
+    removed = []
+    for folder, owns in ((study.output, _is_output_file), (study.members_dir, _is_members_file)):
+        if not folder.is_dir():
+            continue
+        for tmp in folder.glob(".*.tmp"):
+            owner = owned_temporary(tmp)
+            if owns(tmp.name) and (owner is None or owner[1] != _host_id()
+                                   or is_leftover(tmp)):
                 with contextlib.suppress(OSError):
                     tmp.unlink()
+                    removed.append(tmp)
+    return removed
 
 
 class _Progress:
@@ -529,6 +608,7 @@ def run_study(
     member_fn: MemberFn | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = None,
+    allow_foreign_files: bool = False,
 ) -> RunReport:
     """Run the members of a study that are not done yet.
 
@@ -548,6 +628,10 @@ def run_study(
         Show a progress bar on stderr.
     log : callable, optional
         Receives one-line messages (calibration, failures); default: stderr if ``progress``.
+    allow_foreign_files : bool
+        Run although the output folder holds files that are not the study's (by default
+        refused: a run writes there and removes its own temporary files). Those files
+        are left untouched either way.
 
     Returns
     -------
@@ -569,6 +653,8 @@ def run_study(
             "or the address of a dask.distributed scheduler (tcp://HOST:PORT)."
         )
     start = time.perf_counter()
+    if not allow_foreign_files:
+        _check_foreign_files(study)  # before the lock file: a refused folder stays as it was
     with _locked(study):
         _check_definition(study)
         _clean_leftovers(study)
