@@ -8,7 +8,6 @@ centre of the core as it stands in the stack), unless a centre is given.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -191,9 +190,7 @@ def radial_air_voids(
         Grid steps in mm; dy and dx may differ (distances are physical).
     bin_width : float
         Annulus width in mm (default 2 mm). Annulus k holds the points whose
-        distance r from the axis satisfies ``k * bin_width <= r < (k + 1) * bin_width``;
-        the last annulus is closed: it also holds the outermost points lying exactly
-        on its outer edge (the rim of a disc whose radius is a multiple of the width).
+        distance r from the axis satisfies ``k * bin_width <= r < (k + 1) * bin_width``.
     centre : (y, x), optional
         Axis position in grid index units; default :func:`mask_centroid`.
     threads : int, optional
@@ -221,16 +218,7 @@ def radial_air_voids(
     r = np.hypot(ry[:, None], rx[None, :])
     bins = np.floor(r / bin_width).astype(np.int32)
     column_has_sample = np.asarray(m.any(axis=0)) if nz else np.zeros((ny, nx), bool)
-    if column_has_sample.any():
-        # The outermost sample points close the last annulus: a disc's points lying
-        # exactly on its rim (r = D / 2, a multiple of the bin width) belong to the last
-        # annulus, not to one of their own outside the sample. The tolerance keeps
-        # 50.00000000000001 (a rounding of 125 x 0.4) on the rim.
-        r_out = float(r[column_has_sample].max())
-        nr = max(1, math.ceil(r_out / bin_width - 1e-9))
-        np.minimum(bins, nr - 1, out=bins)
-    else:
-        nr = 0
+    nr = int(bins[column_has_sample].max()) + 1 if column_has_sample.any() else 0
     bins[~column_has_sample] = -1
     vcount = np.zeros((nz, nr), np.int64)
     mcount = np.zeros((nz, nr), np.int64)
