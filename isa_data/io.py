@@ -317,6 +317,36 @@ def open_sample(
         return _open_sample(path, chunks)
 
 
+def _check_schema_version(path: Path, version: Any) -> int:
+    """The file's schema version as an int, or SampleFileError saying what is wrong.
+
+    isa-data writes a whole number from 1 up; anything else ("abc", 1.5, -1, a list) is
+    a damaged or forged file, refused here rather than read on a guess.
+    """
+    value = version
+    if isinstance(value, np.ndarray) and value.size == 1:
+        value = value.reshape(()).item()
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise SampleFileError(
+            f"{path}: isa_schema_version = {version!r} is not a schema version (a whole "
+            f"number from 1 to {SCHEMA_VERSION}); the file is damaged or not written by "
+            "isa-data: write it again with isa_data.save."
+        )
+    value = int(value)
+    if value < 1:
+        raise SampleFileError(
+            f"{path}: isa_schema_version = {value} is not a schema version (a whole number "
+            f"from 1 to {SCHEMA_VERSION}); the file is damaged or not written by isa-data: "
+            "write it again with isa_data.save."
+        )
+    if value > SCHEMA_VERSION:
+        raise SampleFileError(
+            f"{path} was written with isa-data schema version {value}, newer than "
+            f"this isa-data's {SCHEMA_VERSION}; upgrade isa-data to read it."
+        )
+    return value
+
+
 def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
     try:
         ds = xr.open_dataset(path, engine="netcdf4", chunks=chunks)
@@ -331,12 +361,11 @@ def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
             f"{path} is a NetCDF file but not an isa-data one (no isa_schema_version "
             "attribute); import CT data with isa_data.read_ct."
         )
-    if int(version) > SCHEMA_VERSION:
+    try:
+        _check_schema_version(path, version)
+    except SampleFileError:
         ds.close()
-        raise SampleFileError(
-            f"{path} was written with isa-data schema version {int(version)}, newer than "
-            f"this isa-data's {SCHEMA_VERSION}; upgrade isa-data to read it."
-        )
+        raise
     if chunks is None:
         try:
             ds.load()

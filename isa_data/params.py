@@ -358,7 +358,20 @@ class ISAParams:
     @classmethod
     def from_json(cls, text: str) -> ISAParams:
         """Parse the output of :meth:`to_json`."""
-        return cls.from_dict(json.loads(text))
+        try:
+            data = json.loads(text)
+        except RecursionError:
+            # A record nested thousands deep (forged or damaged) exhausts the parser's stack.
+            raise ValueError(
+                "ISAParams: the JSON record is nested too deeply to be parameters (a flat "
+                "object of name: value is expected); write it with ISAParams.to_json."
+            ) from None
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"ISAParams: the JSON record is a {type(data).__name__}, not an object of "
+                "name: value; write it with ISAParams.to_json."
+            )
+        return cls.from_dict(data)
 
     def to_toml(self) -> str:
         """TOML text (keys left at ``None`` are omitted: TOML has no null)."""
@@ -375,6 +388,11 @@ class ISAParams:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"ISAParams: the TOML text is not valid: {exc}") from None
+        except RecursionError:
+            raise ValueError(
+                "ISAParams: the TOML text is nested too deeply to be parameters (flat "
+                "name = value lines are expected)."
+            ) from None
         return cls.from_dict(data)
 
     @classmethod
@@ -385,12 +403,15 @@ class ISAParams:
             text = path.read_text()
         except OSError as exc:
             raise ValueError(f"cannot read parameter file {str(path)!r}: {exc.strerror}") from None
-        if path.suffix.lower() == ".json":
-            try:
-                return cls.from_json(text)
-            except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}: not valid JSON: {exc}") from None
-        return cls.from_toml(text)
+        try:
+            if path.suffix.lower() == ".json":
+                try:
+                    return cls.from_json(text)
+                except json.JSONDecodeError as exc:
+                    raise ValueError(f"not valid JSON: {exc}") from None
+            return cls.from_toml(text)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
 
 
 # ---------------------------------------------------------------------- helpers

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..io import NETCDF_LOCK, open_sample
+from ..io import NETCDF_LOCK, SampleFileError, open_sample
 from ..params import ISAParams
 from .definition import AIR_VOIDS, Study, load_study, study_from_dict, sweep_dim
 
@@ -49,7 +49,9 @@ def resolve_study(source: Study | str | Path) -> Study:
                 f"{path} is not a study output folder (no study.json); give the study's "
                 "TOML file or the folder a run wrote."
             )
-        data = json.loads(record.read_text())
+        from .runner import _read_definition
+
+        data = _read_definition(record)
         tables = {
             "study": {
                 k: data[k]
@@ -98,11 +100,11 @@ def _drop_unshared(ds: xr.Dataset) -> xr.Dataset:
 
 def _check_archive(study: Study) -> None:
     """Refuse to label an archive with a definition that did not write it."""
-    from .runner import _definition_record
+    from .runner import _definition_record, _read_definition
 
     record = study.output / "study.json"
     if record.is_file():
-        old = json.loads(record.read_text())
+        old = _read_definition(record)
         new = _definition_record(study)
         diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         if diff and diff != ["realizations"]:
@@ -172,7 +174,13 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
         ds.attrs = {}
         pieces.append(ds)
         if "isa_params" in member_attrs:
-            pvr[m.point] = ISAParams.from_json(member_attrs["isa_params"]).target_pvr
+            try:
+                pvr[m.point] = ISAParams.from_json(member_attrs["isa_params"]).target_pvr
+            except ValueError as exc:
+                raise SampleFileError(
+                    f"{path}: its isa_params attribute is not a parameter record ({exc}); "
+                    f"delete the file and run the study again to regenerate member {m.name}."
+                ) from None
     if not pieces:
         raise FileNotFoundError(
             f"study {study.name!r} has no completed member in {study.members_dir}; run it "

@@ -373,7 +373,7 @@ def _read_cache(path: str | Path) -> dict[str, Any]:
         return {}
     try:
         data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, json.JSONDecodeError, RecursionError) as exc:
         raise ValueError(
             f"calibration cache {str(path)!r} is not readable JSON ({exc}); delete it to "
             "recalibrate."

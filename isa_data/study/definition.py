@@ -230,6 +230,11 @@ def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ValueError(
+            f"{path}: nested too deeply to be a study definition (tables [study], [fixed], "
+            "[sweep] of name = value lines are expected)."
+        ) from None
     return study_from_dict(data, source=path, output=output)
 
 

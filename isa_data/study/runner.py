@@ -380,12 +380,31 @@ def _definition_record(study: Study) -> dict[str, Any]:
     }
 
 
+def _read_definition(path: Path) -> dict[str, Any]:
+    """A folder's study.json, or a one-line ValueError naming it (damaged, forged, nested
+    too deeply for the JSON parser)."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError, RecursionError) as exc:
+        reason = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+        raise ValueError(
+            f"{path} is not a readable study record ({reason}); it is written by "
+            "'isa-data study run': delete it (or the whole folder) and run the study again."
+        ) from None
+    if not isinstance(data, dict):
+        raise ValueError(
+            f"{path} is not a study record (a JSON {type(data).__name__}, not an object); "
+            "delete it (or the whole folder) and run the study again."
+        )
+    return data
+
+
 def _check_definition(study: Study) -> None:
     """Refuse to mix members of different definitions in one folder."""
     path = study.output / "study.json"
     record = _definition_record(study)
     if path.is_file():
-        old = json.loads(path.read_text())
+        old = _read_definition(path)
         if old != record:
             diff = sorted(k for k in set(old) | set(record) if old.get(k) != record.get(k))
             if set(diff) <= {"realizations"} and record["realizations"] > old["realizations"]:
