@@ -5,7 +5,10 @@ is stored: zlib compression, chunks of whole z slabs (so that reading one slice 
 one chunk row), no fill values on exact data, a mask that is the same in every slice
 (every virtual sample's, most CT ROIs) stored as one slice and expanded again on
 reading, and atomic replacement of the target file so that a killed process never
-leaves a half-written sample behind.
+leaves a half-written sample behind. The last thing written into a file before its
+rename is a completion stamp (the variables, their shapes and CRC-32 checksums): a file
+without it, or that disagrees with it, is not a complete isa-data file
+(:func:`verify_sample` checks the metadata, :func:`open_sample` the values as it reads).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import socket
 import stat
 import threading
 import uuid
+import zlib
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -31,7 +35,7 @@ import xarray as xr
 
 from .schema import SCHEMA_VERSION
 
-__all__ = ["SampleFileError", "atomic_path", "open_sample", "save"]
+__all__ = ["SampleFileError", "atomic_path", "open_sample", "save", "verify_sample"]
 
 #: Target size of one chunk before compression, bytes: measured, chunks of 4 MiB wrote a
 #: default sample's void and mask in about 180 ms, chunks of 256 KiB in about 140 ms
@@ -50,6 +54,135 @@ NETCDF_LOCK = threading.RLock()
 
 class SampleFileError(ValueError):
     """A file that is not a readable isa-data Dataset (wrong kind, truncated, too new)."""
+
+
+# ---------------------------------------------------------------------- completion stamp
+#: Global attribute :func:`save` writes last, into the finished file before its rename:
+#: JSON ``{"schema_version": N, "variables": {name: [shape, crc32]}}``. A file is complete
+#: only if it carries it and every variable it lists is there with that shape (cheap:
+#: metadata only, see :func:`verify_sample`); reading the data checks the checksums too.
+COMPLETION_STAMP = "isa_complete"
+#: Bytes of one slab of a field fed to the checksum at a time (lazy fields never whole).
+_CHECKSUM_SLAB_BYTES = 32 * 2**20
+
+
+def _crc_of(values: np.ndarray, crc: int) -> int:
+    """CRC-32 of values as a reader gets them back (native byte order; text by element)."""
+    values = np.asarray(values)
+    if values.dtype.kind in "OUS":
+        text = "".join(
+            (v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)) + "\0"
+            for v in values.reshape(-1)
+        )
+        return zlib.crc32(text.encode("utf-8", "surrogatepass"), crc)
+    flat = np.ascontiguousarray(values, dtype=values.dtype.newbyteorder("=")).reshape(-1)
+    return zlib.crc32(flat.view(np.uint8), crc)
+
+
+def _checksum(var: xr.Variable) -> int:
+    """CRC-32 of a variable's values, read slab by slab along its first dimension."""
+    if var.ndim == 0 or var.shape[0] == 0:
+        return _crc_of(var.values, 0)
+    per_row = max(1, var.dtype.itemsize * int(np.prod(var.shape[1:], dtype=np.int64)))
+    step = max(1, _CHECKSUM_SLAB_BYTES // per_row)
+    crc = 0
+    for k in range(0, var.shape[0], step):
+        crc = _crc_of(var[k:k + step].values, crc)
+    return crc
+
+
+def _stamp_text(variables: Mapping[Any, xr.Variable]) -> str:
+    return json.dumps({
+        "schema_version": SCHEMA_VERSION,
+        "variables": {str(n): [list(v.shape), _checksum(v)] for n, v in variables.items()},
+    })
+
+
+def _parse_stamp(path: Path, attrs: Mapping[str, Any]) -> dict[str, list[Any]]:
+    """The stamp's ``{name: [shape, crc32]}``, or SampleFileError if absent or malformed."""
+    text = attrs.get(COMPLETION_STAMP)
+    if text is None:
+        raise SampleFileError(
+            f"{path} carries no completion stamp ({COMPLETION_STAMP!r}, written last by "
+            "isa_data.save): it was never finished (interrupted, a cut copy) or was written "
+            "by an older isa-data"
+        )
+    try:
+        variables = json.loads(str(text))["variables"]
+        out = {str(n): [[int(k) for k in shape], int(crc)] for n, (shape, crc) in
+               variables.items()}
+    except (ValueError, TypeError, KeyError, AttributeError, RecursionError):
+        raise SampleFileError(
+            f"{path}: its completion stamp ({COMPLETION_STAMP!r}) is not readable: the "
+            "file is damaged"
+        ) from None
+    return out
+
+
+def _check_shapes(path: Path, stamp: Mapping[str, list[Any]],
+                  shapes: Mapping[str, tuple[int, ...]]) -> None:
+    for name, (shape, _) in stamp.items():
+        if name not in shapes:
+            raise SampleFileError(
+                f"{path} is incomplete: variable {name!r}, written with it, is missing"
+            )
+        if list(shapes[name]) != shape:
+            raise SampleFileError(
+                f"{path} is damaged: variable {name!r} has shape {tuple(shapes[name])}, "
+                f"written with shape {tuple(shape)}"
+            )
+
+
+def _check_values(path: Path, stamp: Mapping[str, list[Any]],
+                  variables: Mapping[Any, xr.Variable]) -> None:
+    """Compare the checksums of ``variables`` (read from ``path``) with the stamp's."""
+    for name, var in variables.items():
+        entry = stamp.get(str(name))
+        if entry is not None and _checksum(var) != entry[1]:
+            raise SampleFileError(
+                f"{path} is damaged: the values of {str(name)!r} differ from those written "
+                "(checksum mismatch)"
+            )
+
+
+def verify_sample(path: str | os.PathLike[str]) -> None:
+    """Raise SampleFileError unless ``path`` is a complete isa-data file.
+
+    Complete means: it opens as NetCDF4, its schema version is one this isa-data reads,
+    and it carries the completion stamp :func:`save` writes last, every variable of
+    which is in the file with its shape. Only metadata is read (a few ms a file); the
+    checksums of the values are checked whenever :func:`open_sample` reads them.
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no such file.
+    SampleFileError
+        Saying what is wrong (one line, naming the file).
+    """
+    import netCDF4
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such sample file: {str(path)!r}")
+    with NETCDF_LOCK:
+        try:
+            nc = netCDF4.Dataset(path, "r")
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise SampleFileError(_unreadable(path, exc)) from None
+        try:
+            attrs = {k: nc.getncattr(k) for k in nc.ncattrs()}
+            _check_isa_version(path, attrs)
+            shapes = {str(n): tuple(v.shape) for n, v in nc.variables.items()}
+        finally:
+            nc.close()
+    _check_shapes(path, _parse_stamp(path, attrs), shapes)
+
+
+def _unreadable(path: Path, exc: BaseException) -> str:
+    size = path.stat().st_size if path.exists() else 0
+    what = "it is empty (0 bytes)" if size == 0 else "truncated, or not NetCDF at all"
+    return f"{path} cannot be read as NetCDF4 ({what}): {exc}"
 
 
 #: Temporary files are named ``.<target>.isa-data-<host>-<pid>-<random>.tmp``: a name no
@@ -246,13 +379,37 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
     for name in out.variables:
         out[name].attrs = _netcdf_attrs(ds[name].attrs, f"variable {name!r}")
     _store_mask_as_slice(out)
+    out.attrs.pop(COMPLETION_STAMP, None)  # a stale stamp is never written, not even first
     target = Path(path)
     with atomic_path(target) as tmp:
         with NETCDF_LOCK:
             out.to_netcdf(
                 tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(out, complevel)
             )
+            _write_stamp(out, tmp)
     return target
+
+
+def _write_stamp(ds: xr.Dataset, path: Path) -> None:
+    """Append the completion stamp to the finished file (the last thing written to it).
+
+    Checksums come from memory for in-memory variables, and from the file itself for
+    dask-backed ones (read back slab by slab), so that nothing is computed twice.
+    """
+    import netCDF4
+
+    lazy = [n for n, v in ds.variables.items() if v.chunks is not None]
+    variables = dict(ds.variables)
+    back = xr.open_dataset(path, engine="netcdf4", cache=False) if lazy else None
+    try:
+        for name in lazy:
+            variables[name] = back.variables[name]
+        text = _stamp_text(variables)
+    finally:
+        if back is not None:
+            back.close()
+    with netCDF4.Dataset(path, "a") as nc:
+        nc.setncattr(COMPLETION_STAMP, text)
 
 
 def _store_mask_as_slice(ds: xr.Dataset) -> None:
@@ -307,8 +464,10 @@ def open_sample(
     FileNotFoundError
         If there is no such file.
     SampleFileError
-        If the file is not NetCDF, is truncated, is not an isa-data file, or was
-        written with a newer schema version than this isa-data reads.
+        If the file is not NetCDF, is truncated, is not an isa-data file, was written
+        with a newer schema version than this isa-data reads, or disagrees with its
+        completion stamp (a variable missing, or values that differ from their
+        checksums). Files of older isa-data, which carry no stamp, open unchecked.
     """
     path = Path(path)
     if not path.is_file():
@@ -347,30 +506,38 @@ def _check_schema_version(path: Path, version: Any) -> int:
     return value
 
 
-def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
-    try:
-        ds = xr.open_dataset(path, engine="netcdf4", chunks=chunks)
-    except (OSError, ValueError, RuntimeError) as exc:
-        raise SampleFileError(
-            f"{path} cannot be read as NetCDF4 (truncated, or not NetCDF at all): {exc}"
-        ) from None
-    version = ds.attrs.get("isa_schema_version")
+def _check_isa_version(path: Path, attrs: Mapping[str, Any]) -> int:
+    version = attrs.get("isa_schema_version")
     if version is None:
-        ds.close()
         raise SampleFileError(
             f"{path} is a NetCDF file but not an isa-data one (no isa_schema_version "
             "attribute); import CT data with isa_data.read_ct."
         )
+    return _check_schema_version(path, version)
+
+
+def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
     try:
-        _check_schema_version(path, version)
+        ds = xr.open_dataset(path, engine="netcdf4", chunks=chunks)
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise SampleFileError(_unreadable(path, exc)) from None
+    try:
+        _check_isa_version(path, ds.attrs)
+        # Files of older isa-data carry no stamp; one that does is checked against it.
+        stamp = (_parse_stamp(path, ds.attrs) if COMPLETION_STAMP in ds.attrs else None)
+        if stamp is not None:
+            _check_shapes(path, stamp, {str(n): v.shape for n, v in ds.variables.items()})
+        if chunks is None:
+            try:
+                ds.load()
+            except (OSError, ValueError, RuntimeError) as exc:
+                raise SampleFileError(f"{path} is damaged (truncated?): {exc}") from None
+            if stamp is not None:
+                _check_values(path, stamp, ds.variables)
     except SampleFileError:
         ds.close()
         raise
     if chunks is None:
-        try:
-            ds.load()
-        except (OSError, ValueError, RuntimeError) as exc:
-            ds.close()
-            raise SampleFileError(f"{path} is damaged (truncated?): {exc}") from None
         ds.close()
+    ds.attrs.pop(COMPLETION_STAMP, None)  # how the file was stored, not what it holds
     return _expand_mask_slice(ds)

@@ -8,6 +8,7 @@ issue are in tests/test_hostile_inputs.py.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -256,3 +257,84 @@ def test_study_run_cli_refuses_foreign_files_unless_asked(tmp_path):
                timeout=110)
     assert run.returncode == 0, run.stderr
     assert "2 members written" in run.stdout and (tmp_path / "s.toml").is_file()
+
+
+# ---------------------------------------------------------------------- item 2: corrupt members
+def _damage(path: Path, how: str) -> None:
+    data = path.read_bytes()
+    if how == "zero-byte":
+        path.write_bytes(b"")
+    elif how == "truncated":
+        path.write_bytes(data[: len(data) // 2])
+    elif how == "unstamped":  # complete NetCDF, but never finished by save (or older)
+        with netCDF4.Dataset(path, "a") as nc:
+            nc.delncattr("isa_complete")
+    elif how == "flipped":  # one value changed behind the file's back
+        with netCDF4.Dataset(path, "a") as nc:
+            nc.variables["air_voids"][...] = 0.123456789
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize("how", ["zero-byte", "truncated", "unstamped", "flipped"])
+def test_a_corrupt_member_is_not_done_and_is_named(tmp_path, how, capfd):
+    from isa_data.cli import main
+    from isa_data.study import load_study, open_study, run_study, study_status
+
+    definition = _one_member_study(tmp_path)
+    study = load_study(definition)
+    run_study(study, member_fn=_standin, progress=False, scheduler="synchronous")
+    bad = study.member_path(study.member((1,)))
+    good = bad.read_bytes()
+    _damage(bad, how)
+    status = study_status(study)
+    if how == "flipped":  # metadata intact: only reading the values can tell
+        assert len(status.done) == 2
+    else:
+        assert [m.name for m in status.done] == ["m-0_r00"]
+        assert [(m.name, str(bad) in err) for m, err in status.corrupt] == [("m-0_r01", True)]
+        assert not status.complete and "1 corrupt" in status.summary()
+        assert "corrupt m-0_r01" in status.summary() and "regenerates it" in status.summary()
+    # open_study, and study figures through it: one line naming the file, no HDF traceback.
+    with pytest.raises(SampleFileError) as info:
+        open_study(study)
+    text = str(info.value)
+    assert str(bad) in text and "study run" in text and "\n" not in text
+    assert main(["study", "figures", str(definition)]) == 2
+    err = capfd.readouterr().err
+    assert str(bad) in err and "Traceback" not in err and "HDF5-DIAG" not in err
+    if how == "flipped":
+        return
+    # study run regenerates it, bit-identical to what the run wrote first.
+    report = run_study(study, member_fn=_standin, progress=False, scheduler="synchronous",
+                       log=(messages := []).append)
+    assert [r.name for r in report.results] == ["m-0_r01"] and report.skipped == 1
+    assert any("m-0_r01" in m and "regenerating" in m for m in messages)
+    assert study_status(study).complete
+    xr.testing.assert_identical(open_sample(bad), _open_bytes(tmp_path, good))
+
+
+def _open_bytes(folder: Path, data: bytes):
+    copy = folder / "copy.nc"
+    copy.write_bytes(data)
+    return open_sample(copy)
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("how", ["zero-byte", "truncated", "unstamped", "flipped"])
+def test_verify_and_open_sample_on_damaged_files(tmp_path, how):
+    from isa_data.io import verify_sample
+
+    path = save(_tiny_dataset(), tmp_path / "s.nc")
+    verify_sample(path)
+    _damage(path, how)
+    if how == "flipped":
+        verify_sample(path)  # metadata only: the values are checked when read
+    else:
+        with pytest.raises(SampleFileError, match=re.escape(str(path))):
+            verify_sample(path)
+    if how == "unstamped":
+        open_sample(path)  # files of older isa-data open: nothing to check them against
+    else:
+        with pytest.raises(SampleFileError, match=r"empty|truncated|checksum") as info:
+            open_sample(path)
+        assert "\n" not in str(info.value)

@@ -196,3 +196,28 @@ def test_a_long_file_name_gets_a_legal_temporary(sample, tmp_path):
     dead = temporary_path(target).name.replace(f"-{os.getpid()}-", "-999999999-")
     (tmp_path / dead).write_bytes(b"")
     assert clean_leftovers(target) == [tmp_path / dead]
+
+
+def test_completion_stamp_of_in_memory_and_dask_backed_saves(sample, tmp_path):
+    """The stamp's checksums are those a reader computes, whether they came from memory
+    or (dask-backed variables) from the file itself; the stamp never reaches a Dataset."""
+    import json
+
+    from isa_data.io import COMPLETION_STAMP, verify_sample
+
+    first = save(sample, tmp_path / "a.nc")
+    lazy = open_sample(first, chunks={})  # dask-backed, in the stored chunks
+    assert lazy.void.chunks is not None and COMPLETION_STAMP not in lazy.attrs
+    second = save(lazy, tmp_path / "b.nc")
+    lazy.close()
+    for path in (first, second):
+        verify_sample(path)
+        back = open_sample(path)  # checks every checksum
+        assert back.identical(sample) and COMPLETION_STAMP not in back.attrs
+    with netCDF4.Dataset(first) as a, netCDF4.Dataset(second) as b:
+        stamps = [json.loads(f.getncattr(COMPLETION_STAMP))["variables"] for f in (a, b)]
+        assert [set(st) for st in stamps] == [set(a.variables), set(b.variables)]
+    # The same values give the same checksum from memory (first) and from the file
+    # (second; a lazy mask is stored whole, so its entry differs by design).
+    assert {n: v for n, v in stamps[0].items() if n != "mask"} == {
+        n: v for n, v in stamps[1].items() if n != "mask"}

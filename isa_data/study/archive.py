@@ -123,9 +123,33 @@ def _read_shared(path: Path) -> tuple[xr.Dataset, dict[str, Any]]:
     (segmentation fault, reproducible in the figure tests). The analysed quantities are
     small (the voxel field is never read), and the combined result is dask-backed.
     """
-    with NETCDF_LOCK, xr.open_dataset(path, engine="netcdf4") as raw:
-        attrs = dict(raw.attrs)
-        ds = _drop_unshared(raw).load()
+    from ..io import (
+        COMPLETION_STAMP,
+        _check_isa_version,
+        _check_shapes,
+        _check_values,
+        _parse_stamp,
+        _unreadable,
+    )
+
+    with NETCDF_LOCK:
+        try:
+            raw = xr.open_dataset(path, engine="netcdf4")
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise SampleFileError(_unreadable(path, exc)) from None
+        with raw:
+            attrs = dict(raw.attrs)
+            # The same test as study status: a member without its stamp is not done.
+            _check_isa_version(path, attrs)
+            stamp = _parse_stamp(path, attrs)
+            _check_shapes(path, stamp, {str(n): v.shape for n, v in raw.variables.items()})
+            try:
+                ds = _drop_unshared(raw).load()
+            except (OSError, ValueError, RuntimeError) as exc:
+                raise SampleFileError(f"{path} is damaged (truncated?): {exc}") from None
+            _check_values(path, stamp, {n: raw.variables[n] for n in ds.variables
+                                        if n in raw.variables})
+    attrs.pop(COMPLETION_STAMP, None)
     return ds, attrs
 
 
@@ -150,6 +174,9 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
     ------
     FileNotFoundError
         If no member is done yet.
+    SampleFileError
+        If a member file is corrupt (truncated, empty, without its completion stamp, or
+        with values that differ from their checksums): one line naming the file.
     """
     study = resolve_study(source)
     _check_archive(study)
@@ -159,7 +186,14 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
         path = study.member_path(m)
         if not path.is_file():
             continue
-        ds, member_attrs = _read_shared(path)
+        try:
+            ds, member_attrs = _read_shared(path)
+        except SampleFileError as exc:
+            raise SampleFileError(
+                f"member {m.name} of study {study.name!r} is corrupt: {exc}; run "
+                "'isa-data study run' on the study again to regenerate it ('isa-data study "
+                "status' lists every corrupt member)."
+            ) from None
         for d in ds.dims:  # dims without coordinates (e.g. void) get integer positions
             if d not in ds.coords:
                 ds = ds.assign_coords({d: np.arange(ds.sizes[d])})

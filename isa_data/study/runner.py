@@ -7,7 +7,9 @@ Layout of a study's output folder::
     members/m-0-2_r07.nc        one NetCDF per member, named by sweep position + realization
     members/m-0-2_r07.failed.json  the error of a member that failed (removed once it succeeds)
 
-A member file exists only once complete (written to a hidden temporary file and renamed),
+A member file exists only once complete (written to a hidden temporary file, stamped as
+complete last, and renamed; a member counts as done only if its file opens and carries
+that stamp, so a truncated or empty file is reported as corrupt and regenerated),
 so a run killed at any moment leaves complete members and, at worst, hidden temporaries
 named ``.<file>.isa-data-<host>-<pid>-<random>.tmp``, which the next run deletes; it
 deletes nothing else. A folder holding files that are not a study's is refused unless
@@ -42,7 +44,15 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..io import _host_id, atomic_path, is_leftover, owned_temporary, save
+from ..io import (
+    SampleFileError,
+    _host_id,
+    atomic_path,
+    is_leftover,
+    owned_temporary,
+    save,
+    verify_sample,
+)
 from ..params import ISAParams
 from .calibrate import Calibration, calibrate, measure_air_voids
 from .definition import AIR_VOIDS, Member, Study, load_study
@@ -280,27 +290,34 @@ def member_task(
 # ---------------------------------------------------------------------- status
 @dataclass
 class StudyStatus:
-    """Which members of a study are done, missing or failed (with their errors)."""
+    """Which members of a study are done, missing, failed (with their errors) or corrupt
+    (a member file that is not complete: truncated, empty, without its completion stamp;
+    with what is wrong). ``study run`` regenerates the corrupt ones."""
 
     study: Study
     done: list[Member] = field(default_factory=list)
     missing: list[Member] = field(default_factory=list)
     failed: list[tuple[Member, str]] = field(default_factory=list)
+    corrupt: list[tuple[Member, str]] = field(default_factory=list)
 
     @property
     def complete(self) -> bool:
-        return not self.missing and not self.failed
+        return not self.missing and not self.failed and not self.corrupt
 
     def summary(self) -> str:
         s = self.study
+        corrupt = f", {len(self.corrupt)} corrupt" if self.corrupt else ""
         lines = [
             f"study {s.name!r}: {len(self.done)} done, {len(self.missing)} missing, "
-            f"{len(self.failed)} failed of {s.size} members "
+            f"{len(self.failed)} failed{corrupt} of {s.size} members "
             f"({' x '.join(f'{d} {n}' for d, n in zip(s.dims, s.shape, strict=True))})",
             f"output: {s.output}",
         ]
         for m, err in self.failed:
             lines.append(f"  failed {m.name} (index {','.join(map(str, m.index))}): {err}")
+        for m, err in self.corrupt:
+            lines.append(f"  corrupt {m.name} (index {','.join(map(str, m.index))}): {err}; "
+                         "'isa-data study run' regenerates it")
         if s.calibration_path.is_file():
             try:
                 records = json.loads(s.calibration_path.read_text()).values()
@@ -321,14 +338,38 @@ class StudyStatus:
         return "\n".join(lines)
 
 
+_NO_FILE = "no file"
+
+
+def member_problem(study: Study, member: Member) -> str | None:
+    """None if the member's file is complete; else what is wrong with it (one line), or
+    ``"no file"``."""
+    path = study.member_path(member)
+    if not path.exists():
+        return _NO_FILE
+    try:
+        verify_sample(path)
+    except (SampleFileError, OSError) as exc:
+        return str(exc)
+    return None
+
+
 def study_status(study: Study | str | Path) -> StudyStatus:
-    """Done, missing and failed members of a study (from its output folder)."""
+    """Done, missing, failed and corrupt members of a study (from its output folder).
+
+    A member is done only if its file is complete (:func:`isa_data.io.verify_sample`:
+    it opens and carries the completion stamp written last, with every variable it
+    lists); a member file that is not is corrupt, with the reason.
+    """
     if not isinstance(study, Study):
         study = load_study(study)
     status = StudyStatus(study)
     for m in study.members():
-        if study.member_path(m).is_file():
+        problem = member_problem(study, m)
+        if problem is None:
             status.done.append(m)
+        elif problem != _NO_FILE:
+            status.corrupt.append((m, problem))
         elif study.failure_path(m).is_file():
             try:
                 err = json.loads(study.failure_path(m).read_text())["error"]
@@ -678,7 +719,13 @@ def run_study(
         _check_definition(study)
         _clean_leftovers(study)
         study.members_dir.mkdir(parents=True, exist_ok=True)
-        todo = [m for m in study.members() if not study.member_path(m).is_file()]
+        todo = []
+        for m in study.members():
+            problem = member_problem(study, m)
+            if problem is not None:
+                todo.append(m)
+                if problem != _NO_FILE:
+                    log(f"member {m.name}: {problem}; regenerating it")
         skipped = study.size - len(todo)
         execute, cleanup = _make_executor(scheduler, workers)
         try:
