@@ -338,3 +338,68 @@ def test_verify_and_open_sample_on_damaged_files(tmp_path, how):
         with pytest.raises(SampleFileError, match=r"empty|truncated|checksum") as info:
             open_sample(path)
         assert "\n" not in str(info.value)
+
+
+# ---------------------------------------------------------------------- item 3: orphan workers
+def sleeping_member(params, seed, threads=None):
+    """A member that announces its worker process (a file named by its pid), then works
+    for two minutes: far longer than the test waits for the worker to go."""
+    import os
+    import time
+
+    Path(os.environ["ISA_TEST_PID_DIR"], str(os.getpid())).touch()
+    time.sleep(120)
+    return _standin(params, seed, threads)
+
+
+_KILLED_RUN = """
+import sys
+sys.path.insert(0, sys.argv[2])
+from test_hostile_files import sleeping_member
+from isa_data.study import load_study, run_study
+run_study(load_study(sys.argv[1]), scheduler="processes", workers=2,
+          member_fn=sleeping_member, progress=False)
+"""
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL and process ids are POSIX")
+def test_workers_die_with_a_killed_study_run(tmp_path):
+    import os
+    import signal
+    import time
+
+    from isa_data.io import _process_alive
+
+    definition = _one_member_study(tmp_path)
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    run = subprocess.Popen(
+        [sys.executable, "-c", _KILLED_RUN, str(definition), str(Path(__file__).parent)],
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "ISA_TEST_PID_DIR": str(pids)},
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 90
+        while len(workers) < 2:
+            assert run.poll() is None, run.communicate()
+            assert time.monotonic() < deadline, "the workers did not start in 90 s"
+            time.sleep(0.05)
+            workers = [int(p.name) for p in pids.iterdir()]
+        assert all(_process_alive(pid) for pid in workers)
+        os.kill(run.pid, signal.SIGKILL)
+        run.wait()
+        # Their members have 2 minutes to go: gone within seconds means they died with
+        # the run (the bound is generous for a loaded machine, not a measure of speed).
+        deadline = time.monotonic() + 15
+        while any(_process_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        alive = [pid for pid in workers if _process_alive(pid)]
+        assert not alive, f"worker processes {alive} outlived the killed run"
+    finally:
+        if run.poll() is None:
+            run.kill()
+        for pid in workers:  # a failing run must not leave them behind either
+            if _process_alive(pid):
+                os.kill(pid, signal.SIGKILL)

@@ -34,6 +34,7 @@ import json
 import os
 import re
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -595,6 +596,54 @@ class _Progress:
             self._next_line = self.done + -(-self.total // 10)  # about ten lines a run
 
 
+# ---------------------------------------------------------------------- worker processes
+#: Seconds between two looks of a worker's watchdog at the process that started it.
+_WATCH_SECONDS = 0.5
+_PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Initializer of the ``processes`` scheduler's workers: end with the study run.
+
+    A run killed with SIGKILL cannot stop its workers, which went on computing (about
+    300 MB each) and writing into the study for minutes. On Linux the kernel kills the
+    worker when its parent dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``); everywhere, a
+    daemon thread checks every half second that the run still exists and ends the
+    worker at once if not (the portable fallback, and the guard when the worker was
+    started by a fork server rather than by the run itself).
+    """
+    started_by = os.getppid()
+    if started_by == parent_pid and sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+            import signal
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if not _parent_alive(parent_pid, started_by):  # died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent_pid, started_by), daemon=True,
+                     name="isa-data-parent-watchdog").start()
+
+
+def _parent_alive(parent_pid: int, started_by: int) -> bool:
+    if os.getppid() != started_by:  # re-parented: whoever started us is gone
+        return False
+    try:
+        os.kill(parent_pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        pass  # exists (another user's: cannot happen for our parent, but not "dead")
+    return True
+
+
+def _watch_parent(parent_pid: int, started_by: int) -> None:
+    while _parent_alive(parent_pid, started_by):
+        time.sleep(_WATCH_SECONDS)
+    os._exit(1)  # no clean-up to do: member files are atomic, and the run is gone
+
+
 def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., Any], Any]:
     """(map over (fn, args) with per-result callback, cleanup) for a scheduler."""
     if isinstance(scheduler, str) and scheduler in _LOCAL_SCHEDULERS:
@@ -620,13 +669,16 @@ def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., An
                     if key in keys and on_result is not None:
                         on_result(result)
 
+            # Worker processes end with this process, even if it is killed (SIGKILL).
+            extra = ({"initializer": functools.partial(_die_with_parent, os.getpid())}
+                     if scheduler == "processes" else {})
             with _OnFinish():
                 return list(
                     dask.compute(
                         *tasks, scheduler=scheduler, num_workers=workers, optimize_graph=False,
                         # The process pool would otherwise hand out tasks six at a time:
                         # a worker idles while another still has five members queued.
-                        chunksize=1,
+                        chunksize=1, **extra,
                     )
                 )
 
