@@ -48,6 +48,7 @@ import xarray as xr
 from ..io import (
     SampleFileError,
     _host_id,
+    _process_alive,
     atomic_path,
     is_leftover,
     owned_temporary,
@@ -516,7 +517,7 @@ def _foreign_files(study: Study) -> list[Path]:
     if not study.output.is_dir():
         return out
     for entry in sorted(study.output.iterdir()):
-        if entry.name in _STUDY_DIRS and entry.is_dir() and not entry.is_symlink():
+        if entry.name in _STUDY_DIRS and entry.is_dir():
             if entry.name == "members":
                 out += [f for f in sorted(entry.iterdir()) if not _is_members_file(f.name)
                         or not f.is_file()]
@@ -627,15 +628,9 @@ def _die_with_parent(parent_pid: int) -> None:
 
 
 def _parent_alive(parent_pid: int, started_by: int) -> bool:
-    if os.getppid() != started_by:  # re-parented: whoever started us is gone
-        return False
-    try:
-        os.kill(parent_pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:
-        pass  # exists (another user's: cannot happen for our parent, but not "dead")
-    return True
+    # Re-parented: whoever started us is gone. Else the run itself must be there (and
+    # not a zombie: a fork server, not the run, may have started us).
+    return os.getppid() == started_by and _process_alive(parent_pid)
 
 
 def _watch_parent(parent_pid: int, started_by: int) -> None:
