@@ -403,3 +403,51 @@ def test_workers_die_with_a_killed_study_run(tmp_path):
         for pid in workers:  # a failing run must not leave them behind either
             if _process_alive(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+_ORPHAN = """
+import subprocess, sys, time
+# The run stand-in starts a worker that guards itself as a study worker does, but with
+# the portable watchdog only (as on a system without prctl), then waits for ever.
+worker = subprocess.Popen([sys.executable, "-c", '''
+import os, sys, time
+from isa_data.study import runner
+sys.platform = "darwin"  # no prctl: the watchdog thread alone must end this process
+runner._die_with_parent(os.getppid())
+print(os.getpid(), flush=True)
+time.sleep(120)
+'''], stdout=subprocess.PIPE, text=True)
+print(worker.stdout.readline().strip(), flush=True)
+time.sleep(120)
+"""
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL and process ids are POSIX")
+def test_the_portable_watchdog_alone_ends_an_orphaned_worker(tmp_path):
+    import os
+    import signal
+    import time
+
+    from isa_data.io import _process_alive
+
+    run = subprocess.Popen([sys.executable, "-c", _ORPHAN],
+                           env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+                           stdout=subprocess.PIPE, text=True)
+    worker = None
+    try:
+        worker = int(run.stdout.readline())
+        assert _process_alive(worker)
+        time.sleep(1.5)  # the watchdog leaves a live run's worker alone
+        assert _process_alive(worker)
+        os.kill(run.pid, signal.SIGKILL)
+        run.wait()
+        deadline = time.monotonic() + 15  # generous: the watchdog looks every 0.5 s
+        while _process_alive(worker) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _process_alive(worker), "the watchdog did not end the orphaned worker"
+    finally:
+        if run.poll() is None:
+            run.kill()
+        if worker is not None and _process_alive(worker):
+            os.kill(worker, signal.SIGKILL)
