@@ -178,8 +178,10 @@ def verify_sample(path: str | os.PathLike[str]) -> None:
 
 def _unreadable(path: Path, exc: BaseException) -> str:
     size = path.stat().st_size if path.exists() else 0
-    what = "it is empty (0 bytes)" if size == 0 else "truncated, or not NetCDF at all"
-    return f"{path} cannot be read as NetCDF4 ({what}): {exc}"
+    what = "empty: 0 bytes" if size == 0 else "truncated, or not NetCDF at all"
+    # netCDF4's OSError repeats the path: its strerror alone says what the library saw.
+    reason = getattr(exc, "strerror", None) or str(exc)
+    return f"{path} cannot be read as NetCDF4 ({what}; {reason})"
 
 
 #: Temporary files are named ``.<target>.isa-data-<host>-<pid>-<random>.tmp``: a name no

@@ -196,9 +196,10 @@ def test_overwriting_a_file_keeps_its_mode(tmp_path, mode):
 
 
 # ---------------------------------------------------------------------- item 1: foreign files
-def _one_member_study(tmp_path: Path, output: str = "o") -> Path:
+def _one_member_study(tmp_path: Path, output: str = "o", realizations: int = 2) -> Path:
     definition = tmp_path / "s.toml"
-    definition.write_text(f'[study]\nseed = 1\nrealizations = 2\noutput = "{output}"\n'
+    definition.write_text(f'[study]\nseed = 1\nrealizations = {realizations}\n'
+                          f'output = "{output}"\n'
                           "[fixed]\ndiameter = 12.0\nheight = 4.0\neps = 0.4\n")
     return definition
 
@@ -248,7 +249,7 @@ def test_study_run_refuses_a_folder_with_foreign_files_and_never_deletes_them(tm
 
 @pytest.mark.timeout(120)
 def test_study_run_cli_refuses_foreign_files_unless_asked(tmp_path):
-    definition = _one_member_study(tmp_path, output=".")  # the folder of the definition
+    definition = _one_member_study(tmp_path, output=".", realizations=1)  # beside its TOML
     run = _cli("study", "run", str(definition), "--no-progress")
     assert run.returncode == 2 and "s.toml" in run.stderr and "--allow-foreign-files" in run.stderr
     assert "Traceback" not in run.stderr and len(run.stderr.strip().splitlines()) == 1
@@ -256,7 +257,7 @@ def test_study_run_cli_refuses_foreign_files_unless_asked(tmp_path):
     run = _cli("study", "run", str(definition), "--no-progress", "--allow-foreign-files",
                timeout=110)
     assert run.returncode == 0, run.stderr
-    assert "2 members written" in run.stdout and (tmp_path / "s.toml").is_file()
+    assert "1 members written" in run.stdout and (tmp_path / "s.toml").is_file()
 
 
 # ---------------------------------------------------------------------- item 2: corrupt members

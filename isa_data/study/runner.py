@@ -534,8 +534,8 @@ def _check_foreign_files(study: Study) -> None:
         names = ", ".join(str(f.relative_to(study.output)) for f in foreign[:5])
         more = f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
         raise ValueError(
-            f"output folder {study.output} holds files that are not study {study.name!r}'s "
-            f"({names}{more}); choose an empty or new folder ([study] output or --output), "
+            f"output folder {study.output} holds files that study {study.name!r} did not "
+            f"write ({names}{more}); choose an empty or new folder ([study] output or --output), "
             "or pass --allow-foreign-files (allow_foreign_files=True) to run beside them "
             "(they are left untouched)."
         )
