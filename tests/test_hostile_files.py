@@ -279,7 +279,7 @@ def _damage(path: Path, how: str) -> None:
 @pytest.mark.parametrize("how", ["zero-byte", "truncated", "unstamped", "flipped"])
 def test_a_corrupt_member_is_not_done_and_is_named(tmp_path, how, capfd):
     from isa_data.cli import main
-    from isa_data.study import load_study, open_study, run_study, study_status
+    from isa_data.study import load_study, open_member, open_study, run_study, study_status
 
     definition = _one_member_study(tmp_path)
     study = load_study(definition)
@@ -300,6 +300,8 @@ def test_a_corrupt_member_is_not_done_and_is_named(tmp_path, how, capfd):
         open_study(study)
     text = str(info.value)
     assert str(bad) in text and "study run" in text and "\n" not in text
+    with pytest.raises(SampleFileError, match=re.escape(str(bad))):
+        open_member(study, (1,))  # for the figures of one member, as well
     assert main(["study", "figures", str(definition)]) == 2
     err = capfd.readouterr().err
     assert str(bad) in err and "Traceback" not in err and "HDF5-DIAG" not in err

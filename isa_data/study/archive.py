@@ -68,9 +68,29 @@ def resolve_study(source: Study | str | Path) -> Study:
 
 
 def open_member(source: Study | str | Path, index: tuple[int, ...]) -> xr.Dataset:
-    """One member of a study, loaded in full (voxel field included if it was kept)."""
+    """One member of a study, loaded in full (voxel field included if it was kept).
+
+    Raises SampleFileError, one line naming the file, if the member file is corrupt
+    (as :func:`open_study` does): a member without its completion stamp is not done.
+    """
+    from ..io import verify_sample
+
     study = resolve_study(source)
-    return open_sample(study.member_path(study.member(index)))
+    member = study.member(index)
+    path = study.member_path(member)
+    try:
+        verify_sample(path)
+        return open_sample(path)
+    except SampleFileError as exc:
+        raise _corrupt_member(study, member.name, exc) from None
+
+
+def _corrupt_member(study: Study, name: str, exc: SampleFileError) -> SampleFileError:
+    return SampleFileError(
+        f"member {name} of study {study.name!r} is corrupt: {exc}; run 'isa-data study run' "
+        "on the study again to regenerate it ('isa-data study status' lists every corrupt "
+        "member)."
+    )
 
 
 #: Per-void tables: of these only ``void_lambda`` is kept (the Weibull figures need it);
@@ -189,11 +209,7 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
         try:
             ds, member_attrs = _read_shared(path)
         except SampleFileError as exc:
-            raise SampleFileError(
-                f"member {m.name} of study {study.name!r} is corrupt: {exc}; run "
-                "'isa-data study run' on the study again to regenerate it ('isa-data study "
-                "status' lists every corrupt member)."
-            ) from None
+            raise _corrupt_member(study, m.name, exc) from None
         for d in ds.dims:  # dims without coordinates (e.g. void) get integer positions
             if d not in ds.coords:
                 ds = ds.assign_coords({d: np.arange(ds.sizes[d])})
