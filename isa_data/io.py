@@ -189,7 +189,8 @@ def _unreadable(path: Path, exc: BaseException) -> str:
 #: write can tell a leftover of a killed isa-data process (owner gone) from a file being
 #: written right now, or from somebody else's ``.something.tmp``, which is never touched.
 _TMP_RE = re.compile(
-    r"^\.(?P<stem>.+)\.isa-data-(?P<host>[0-9a-f]{8})-(?P<pid>[0-9]+)-[0-9a-f]{12}\.tmp$"
+    r"^\.(?P<stem>.+)\.isa-data-(?P<host>[0-9a-f]{8})-(?P<pid>[0-9]+)-[0-9a-f]{12}\.tmp$",
+    re.DOTALL,  # a target name may hold any character but "/", even a newline
 )
 #: Longest target name kept whole in a temporary's name (file names end at 255 bytes).
 _TMP_STEM_MAX = 160

@@ -221,3 +221,14 @@ def test_completion_stamp_of_in_memory_and_dask_backed_saves(sample, tmp_path):
     # (second; a lazy mask is stored whole, so its entry differs by design).
     assert {n: v for n, v in stamps[0].items() if n != "mask"} == {
         n: v for n, v in stamps[1].items() if n != "mask"}
+
+
+def test_leftovers_of_odd_names_are_found(tmp_path):
+    from isa_data.io import clean_leftovers, temporary_path
+
+    for name in ("a b.nc", "line\nbreak.nc", "ünï.nc", ".hidden.nc", "x.isa-data-1.nc"):
+        target = tmp_path / name
+        dead = temporary_path(target).name.replace(f"-{os.getpid()}-", "-999999999-")
+        (tmp_path / dead).write_bytes(b"")
+        assert clean_leftovers(target) == [tmp_path / dead], name
+    assert list(tmp_path.iterdir()) == []
