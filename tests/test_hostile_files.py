@@ -290,6 +290,11 @@ def test_a_corrupt_member_is_not_done_and_is_named(tmp_path, how, capfd):
     status = study_status(study)
     if how == "flipped":  # metadata intact: only reading the values can tell
         assert len(status.done) == 2
+        status = study_status(study, verify_values=True)
+        assert [m.name for m in status.done] == ["m-0_r00"]
+        assert [(m.name, "checksum" in err) for m, err in status.corrupt] == [("m-0_r01", True)]
+        assert main(["study", "status", str(definition), "--verify-values"]) == 0
+        assert "1 corrupt" in capfd.readouterr().out
     else:
         assert [m.name for m in status.done] == ["m-0_r00"]
         assert [(m.name, str(bad) in err) for m, err in status.corrupt] == [("m-0_r01", True)]
@@ -305,11 +310,10 @@ def test_a_corrupt_member_is_not_done_and_is_named(tmp_path, how, capfd):
     assert main(["study", "figures", str(definition)]) == 2
     err = capfd.readouterr().err
     assert str(bad) in err and "Traceback" not in err and "HDF5-DIAG" not in err
-    if how == "flipped":
-        return
-    # study run regenerates it, bit-identical to what the run wrote first.
+    # study run regenerates it, bit-identical to what the run wrote first (a member whose
+    # values alone are damaged when asked to read them).
     report = run_study(study, member_fn=_standin, progress=False, scheduler="synchronous",
-                       log=(messages := []).append)
+                       log=(messages := []).append, verify_values=how == "flipped")
     assert [r.name for r in report.results] == ["m-0_r01"] and report.skipped == 1
     assert any("m-0_r01" in m and "regenerating" in m for m in messages)
     assert study_status(study).complete

@@ -35,11 +35,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--allow-foreign-files", action="store_true",
                      help="run although the output folder holds files that are not the "
                      "study's (they are left untouched)")
+    run.add_argument("--verify-values", action="store_true",
+                     help="read every member file already there and regenerate those whose "
+                     "values differ from their checksums (slower)")
     run.set_defaults(func=_run)
 
     status = sub.add_parser("status", help="show done, missing and failed members")
     status.add_argument("file", type=Path, metavar="FILE")
     status.add_argument("--output", type=Path, default=None)
+    status.add_argument("--verify-values", action="store_true",
+                        help="read every member file and compare its values with their "
+                        "checksums (slower; by default only the files' metadata)")
     status.set_defaults(func=_status)
 
     member = sub.add_parser("member", help="regenerate one member alone (bit-identical)")
@@ -75,7 +81,7 @@ def _run(args: argparse.Namespace) -> int:
     study = _load(args)
     report = run_study(
         study, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress,
-        allow_foreign_files=args.allow_foreign_files,
+        allow_foreign_files=args.allow_foreign_files, verify_values=args.verify_values,
     )
     ok = len(report.results) - len(report.failed)
     print(
@@ -88,7 +94,7 @@ def _run(args: argparse.Namespace) -> int:
 def _status(args: argparse.Namespace) -> int:
     from ..study import study_status
 
-    print(study_status(_load(args)).summary())
+    print(study_status(_load(args), verify_values=args.verify_values).summary())
     return 0
 
 

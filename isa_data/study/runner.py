@@ -51,6 +51,7 @@ from ..io import (
     _process_alive,
     atomic_path,
     is_leftover,
+    open_sample,
     owned_temporary,
     save,
     verify_sample,
@@ -343,31 +344,36 @@ class StudyStatus:
 _NO_FILE = "no file"
 
 
-def member_problem(study: Study, member: Member) -> str | None:
+def member_problem(study: Study, member: Member, *, values: bool = False) -> str | None:
     """None if the member's file is complete; else what is wrong with it (one line), or
-    ``"no file"``."""
+    ``"no file"``. With ``values`` the whole file is read and every variable compared
+    with its checksum (about 0.1 s a default member, against a few ms)."""
     path = study.member_path(member)
     if not path.exists():
         return _NO_FILE
     try:
         verify_sample(path)
+        if values:
+            open_sample(path).close()
     except (SampleFileError, OSError) as exc:
         return str(exc)
     return None
 
 
-def study_status(study: Study | str | Path) -> StudyStatus:
+def study_status(study: Study | str | Path, *, verify_values: bool = False) -> StudyStatus:
     """Done, missing, failed and corrupt members of a study (from its output folder).
 
     A member is done only if its file is complete (:func:`isa_data.io.verify_sample`:
     it opens and carries the completion stamp written last, with every variable it
-    lists); a member file that is not is corrupt, with the reason.
+    lists); a member file that is not is corrupt, with the reason. With ``verify_values``,
+    every member file is also read in full and compared with its checksums (finds
+    values damaged behind the file's back, which the metadata cannot show).
     """
     if not isinstance(study, Study):
         study = load_study(study)
     status = StudyStatus(study)
     for m in study.members():
-        problem = member_problem(study, m)
+        problem = member_problem(study, m, values=verify_values)
         if problem is None:
             status.done.append(m)
         elif problem != _NO_FILE:
@@ -716,6 +722,7 @@ def run_study(
     progress: bool = True,
     log: Callable[[str], None] | None = None,
     allow_foreign_files: bool = False,
+    verify_values: bool = False,
 ) -> RunReport:
     """Run the members of a study that are not done yet.
 
@@ -739,6 +746,10 @@ def run_study(
         Run although the output folder holds files that are not the study's (by default
         refused: a run writes there and removes its own temporary files). Those files
         are left untouched either way.
+    verify_values : bool
+        Read every member file already there in full and regenerate those whose values
+        differ from their checksums (by default only the metadata and the completion
+        stamp are checked, a few ms a member).
 
     Returns
     -------
@@ -768,7 +779,7 @@ def run_study(
         study.members_dir.mkdir(parents=True, exist_ok=True)
         todo = []
         for m in study.members():
-            problem = member_problem(study, m)
+            problem = member_problem(study, m, values=verify_values)
             if problem is not None:
                 todo.append(m)
                 if problem != _NO_FILE:
