@@ -162,13 +162,22 @@ def test_read_only_output_folder_is_refused_before_computing(capsys, no_generati
 
 
 @pytest.mark.timeout(30)
-def test_a_250_character_file_name_is_refused_before_computing(capsys, tmp_path,
-                                                               no_generation):
-    name = "a" * 247 + ".nc"
+def test_a_file_name_too_long_is_refused_before_computing(capsys, tmp_path, no_generation):
+    name = "a" * 253 + ".nc"
     code, _, err = _cli(capsys, "generate", *TINY, "-o", str(tmp_path / name))
     assert code == 2
-    _one_line_error(err, "250 bytes long", "shorter name")
+    _one_line_error(err, "256 bytes long", "at most 255", "shorter name")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.timeout(60)
+def test_a_250_character_file_name_is_written(capsys, tmp_path):
+    # The case: it failed on the temporary file of the atomic save, whose name
+    # is longer than the target's (io now shortens it); the check must not refuse it.
+    target = tmp_path / ("a" * 247 + ".nc")
+    code, _, err = _cli(capsys, "generate", *TINY, "-q", "-o", str(target))
+    assert code == 0, err
+    assert [p.name for p in tmp_path.iterdir()] == [target.name]
 
 
 @pytest.mark.timeout(30)

@@ -16,10 +16,6 @@ from pathlib import Path
 
 __all__ = ["check_output_file", "check_output_folder", "os_error_line"]
 
-#: Characters the atomic save adds to a file name for its temporary file
-#: (``.NAME.<12 hex>.tmp`` today), with a margin for a longer scheme.
-TEMP_NAME_OVERHEAD = 32
-
 _HINTS = {
     errno.ENOSPC: "the disk is full; free some space or write elsewhere",
     errno.EDQUOT: "the disk quota is exceeded; free some space or write elsewhere",
@@ -104,34 +100,33 @@ def check_output_file(
     """Raise ValueError (one line) unless ``path`` can be written as a new or replaced file.
 
     Checks, before any work: the suffix (if ``suffixes`` is given), that the path is
-    not a folder, that its name leaves room for the temporary file of the atomic save
-    in the folder's name limit, and that the folder (or the one that will hold it)
-    accepts a new file.
+    not a folder, that its name fits the folder's limit (the atomic save shortens the
+    name of its temporary file to fit, see :func:`isa_data.io.temporary_path`), and
+    that the folder (or the one that will hold it) accepts a new file.
     """
     path = Path(path)
     if suffixes is not None and path.suffix.lower() not in suffixes:
         raise ValueError(
             f"{what} {str(path)!r} should end in {' or '.join(suffixes)}."
         )
-    if path.is_dir():
-        raise ValueError(f"{what} {str(path)!r} is a folder; give a file name inside it.")
     folder = path.parent
     base = _existing_ancestor(folder)
-    if not base.is_dir():
-        raise ValueError(
-            f"{what} {str(path)!r} cannot be made: {str(base)!r} is a file, not a folder."
-        )
+    # The name first: asking whether a too long name is a folder is an OSError itself.
     try:
         name_max = os.pathconf(base, "PC_NAME_MAX")
     except (OSError, ValueError):
         name_max = 255
-    longest = name_max - TEMP_NAME_OVERHEAD
     size = len(os.fsencode(path.name))
-    if size > longest:
+    if size > name_max:
         raise ValueError(
-            f"{what} file name is {size} bytes long; this folder takes at most {longest} "
-            f"(its limit {name_max}, less room for the temporary file of the atomic save): "
+            f"{what} file name is {size} bytes long; this folder takes at most {name_max}: "
             "use a shorter name."
+        )
+    if path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a folder; give a file name inside it.")
+    if not base.is_dir():
+        raise ValueError(
+            f"{what} {str(path)!r} cannot be made: {str(base)!r} is a file, not a folder."
         )
     _probe_writable(base, f"{what} folder" if base == folder else f"{what} {str(path)!r}: folder")
     return path

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..io import open_sample
-
 
 def _numbers(text: str, what: str) -> list[float]:
     try:
@@ -54,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         from ..mesh.select import parse_keep
 
         parse_keep(args.keep)
+    from ..io import open_sample
     from ..mesh.surface import check_smooth
     from ._output import check_output_file
     from .progress import StageProgress
