@@ -138,6 +138,19 @@ def _minmax_distinct(a, region, out_minmax, distinct):  # pragma: no cover - com
 
 
 @njit(nogil=True, cache=True)
+def _nonfinite(a, region):  # pragma: no cover - compiled
+    """Number of NaN and inf values inside the 2-d ``region`` (one read of the slab)."""
+    nz, ny, nx = a.shape
+    n = 0
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                if region[j, i] and not np.isfinite(a[k, j, i]):
+                    n += 1
+    return n
+
+
+@njit(nogil=True, cache=True)
 def _hist_float(a, region, lo, width, out):  # pragma: no cover - compiled
     nz, ny, nx = a.shape
     nb = out.shape[0]
@@ -276,9 +289,7 @@ def count_nonfinite(data: Any, region: np.ndarray) -> int:
     region = np.ascontiguousarray(region, dtype=np.bool_)
 
     def scan(_z0: int, _z1: int, slab: np.ndarray) -> int:
-        mm = np.zeros(3)
-        _minmax_distinct(np.ascontiguousarray(slab), region, mm, np.zeros(3))
-        return int(mm[2])
+        return int(_nonfinite(np.ascontiguousarray(slab), region))
 
     return int(sum(_map_slabs(data, scan)))
 
