@@ -334,8 +334,9 @@ def test_a_target_pvr_where_packing_stalls_is_refused(capsys, tmp_path, no_gener
 
 
 @pytest.mark.timeout(30)
-def test_a_schedule_of_1e12_seeds_is_refused(capsys, tmp_path, no_generation):
-    code, _, err = _cli(capsys, "generate", "--schedule", "0:1000000000000", "-o",
+@pytest.mark.parametrize("schedule", ["0:1e12", "0:1000000000000"])
+def test_a_schedule_of_1e12_seeds_is_refused(capsys, tmp_path, no_generation, schedule):
+    code, _, err = _cli(capsys, "generate", "--schedule", schedule, "-o",
                         str(tmp_path / "s.nc"))
     assert code == 2
     _one_line_error(err, "1,000,000,000,000 seeds", "cannot all be placed", "--force")

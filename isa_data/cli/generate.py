@@ -45,10 +45,16 @@ PARAM_OPTIONS: dict[str, tuple[Any, str]] = {
 
 def parse_schedule(text: str) -> tuple[tuple[float, int], ...]:
     """'0.45:200,0.35:400,0:600' -> ((0.45, 200), (0.35, 400), (0.0, 600))."""
+    def count(n: str) -> int:
+        value = float(n)  # '1e12' is a whole number too; its size is check_work's concern
+        if not value.is_integer():
+            raise ValueError(n)
+        return int(value)
+
     try:
         rows = [item.split(":") for item in text.split(",") if item.strip()]
-        return tuple((float(b), int(n)) for b, n in rows)
-    except ValueError:
+        return tuple((float(b), count(n)) for b, n in rows)
+    except (ValueError, OverflowError):
         raise ValueError(
             f"--schedule {text!r} is not valid; give 'pvr:seeds' pairs such as "
             "'0.45:200,0.35:400,0:600'."
