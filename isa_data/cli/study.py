@@ -18,8 +18,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     sub = parser.add_subparsers(dest="study_command", metavar="ACTION")
     sub.required = True
+    # Every action reads the definition, so every one takes --force.
+    force = argparse.ArgumentParser(add_help=False)
+    force.add_argument("--force", action="store_true",
+                       help="accept a study above the limits (members, work per sample)")
 
-    run = sub.add_parser("run", help="run the members that are not done yet")
+    run = sub.add_parser(
+        "run", help="run the members that are not done yet", parents=[force],
+        epilog="exit status: 0 done; 1 some members failed; 2 bad input; 3 every member "
+        "written, but an air_voids level was not reached (the summary says which).",
+    )
     run.add_argument("file", type=Path, metavar="FILE", help="study definition (TOML)")
     run.add_argument(
         "--scheduler",
@@ -40,7 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      "values differ from their checksums (slower)")
     run.set_defaults(func=_run)
 
-    status = sub.add_parser("status", help="show done, missing and failed members")
+    status = sub.add_parser("status", help="show done, missing and failed members",
+                            parents=[force])
     status.add_argument("file", type=Path, metavar="FILE")
     status.add_argument("--output", type=Path, default=None)
     status.add_argument("--verify-values", action="store_true",
@@ -48,7 +57,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "checksums (slower; by default only the files' metadata)")
     status.set_defaults(func=_status)
 
-    member = sub.add_parser("member", help="regenerate one member alone (bit-identical)")
+    member = sub.add_parser("member", help="regenerate one member alone (bit-identical)",
+                            parents=[force])
     member.add_argument("file", type=Path, metavar="FILE")
     member.add_argument("--index", required=True,
                         help="sweep positions then the realization, e.g. 0,2,7")
@@ -61,7 +71,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="the study's output folder (holds its calibration)")
     member.set_defaults(func=_member)
 
-    figures = sub.add_parser("figures", help="write the papers' figures and tables (PNG, CSV, MD)")
+    figures = sub.add_parser("figures", help="write the papers' figures and tables (PNG, CSV, MD)",
+                             parents=[force])
     figures.add_argument("file", type=Path, metavar="FILE")
     figures.add_argument("-o", "--out", type=Path, default=None,
                          help="folder of the figures (default: OUTPUT/figures)")
@@ -72,13 +83,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _load(args: argparse.Namespace):
     from ..study import load_study
 
-    return load_study(args.file, output=args.output)
+    return load_study(args.file, output=args.output, force=args.force)
 
 
 def _run(args: argparse.Namespace) -> int:
     from ..study import run_study
+    from ..study.scheduler import check_scheduler
+    from ._output import check_output_folder
 
     study = _load(args)
+    check_output_folder(study.output, what="study output folder")
+    check_scheduler(args.scheduler)
     report = run_study(
         study, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress,
         allow_foreign_files=args.allow_foreign_files, verify_values=args.verify_values,
@@ -88,7 +103,15 @@ def _run(args: argparse.Namespace) -> int:
         f"study {study.name!r}: {ok} members written, {len(report.failed)} failed, "
         f"{report.skipped} already done, in {report.wall_seconds:.1f} s -> {study.members_dir}"
     )
-    return 1 if report.failed else 0
+    # A member generated at an air void content it was not asked for is written, but
+    # the study did not do what its definition says: say so last, and exit non-zero.
+    missed = [text for cal in report.calibrations if not cal.converged
+              for text in cal.shortfalls()]
+    for text in missed:
+        print(f"study {study.name!r}: NOT REACHED: {text}")
+    if report.failed:
+        return 1
+    return 3 if missed else 0
 
 
 def _status(args: argparse.Namespace) -> int:
@@ -100,8 +123,10 @@ def _status(args: argparse.Namespace) -> int:
 
 def _member(args: argparse.Namespace) -> int:
     from ..study.runner import member_params, member_task, write_member
+    from ._output import check_output_file
 
     study = _load(args)
+    check_output_file(args.out)
     try:
         index = tuple(int(i) for i in args.index.split(","))
     except ValueError:
@@ -118,9 +143,11 @@ def _member(args: argparse.Namespace) -> int:
 
 def _figures(args: argparse.Namespace) -> int:
     from ..study.figures import write_figures
+    from ._output import check_output_folder
 
     study = _load(args)
     out = args.out or study.output / "figures"
+    check_output_folder(out, what="figure folder")
     written = write_figures(study, out)
     for path in written:
         print(path)

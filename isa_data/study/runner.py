@@ -57,8 +57,9 @@ from ..io import (
     verify_sample,
 )
 from ..params import ISAParams
-from .calibrate import Calibration, calibrate, measure_air_voids
+from .calibrate import Calibration, calibrate, is_cached, measure_air_voids
 from .definition import AIR_VOIDS, Member, Study, load_study
+from .scheduler import check_scheduler
 from .seeds import member_seed, seed_attrs
 
 __all__ = [
@@ -233,7 +234,11 @@ def member_params(
         params = ISAParams.from_json(params_json)
         levels = sorted({float(study.requested_air_voids(m)) for m in group})
         if log is not None:
-            log(f"calibrating target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
+            cached = is_cached(levels, params, realizations=study.calibration.realizations,
+                               tolerance=study.calibration.tolerance, seed=study.seed,
+                               cache=study.calibration_path)
+            verb = "calibration (cached) of" if cached else "calibrating"
+            log(f"{verb} target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
         cal = calibrate(
             levels,
             params,
@@ -770,6 +775,7 @@ def run_study(
             f"scheduler {scheduler!r} is not known; use threads, processes, synchronous "
             "or the address of a dask.distributed scheduler (tcp://HOST:PORT)."
         )
+    check_scheduler(scheduler)  # before the lock: a bad address fails in seconds, in one line
     start = time.perf_counter()
     if not allow_foreign_files:
         _check_foreign_files(study)  # before the lock file: a refused folder stays as it was
