@@ -76,8 +76,20 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "void_count": ("1", "number of 6-connected voids"),
     "weibull_beta": ("1", "Weibull shape of the relative void sizes (maximum likelihood)"),
     "weibull_theta": ("1", "Weibull scale of the relative void sizes (maximum likelihood)"),
-    "weibull_ks_statistic": ("1", "Kolmogorov-Smirnov statistic of the Weibull fit"),
-    "weibull_ks_pvalue": ("1", "Kolmogorov-Smirnov p-value of the Weibull fit"),
+    "void_points": ("1", "number of void points in the sample"),
+    "largest_void_share": ("1", "share of the void points held by the largest void"),
+    "weibull_ks_statistic": ("1", "KS distance of the void sizes to the fitted discretised "
+                             "Weibull law (voxels)"),
+    "weibull_ks_pvalue": ("1", "Weibull goodness of fit: parametric-bootstrap p-value of the "
+                          "KS distance, valid for voxel data"),
+    "weibull_ks_statistic_naive": ("1", "paper's naive KS statistic of lambda against the "
+                                   "fitted continuous Weibull law"),
+    "weibull_ks_pvalue_naive": ("1", "paper's naive KS p-value (continuous law fitted on the "
+                                "same data: invalid for tied voxel data)"),
+    "weibull_discrete_beta": ("1", "Weibull shape of the void sizes, maximum likelihood of "
+                              "the discretised law"),
+    "weibull_discrete_theta": ("1", "Weibull scale (V_max units) of the void sizes, maximum "
+                               "likelihood of the discretised law"),
     "percolates": ("1", "whether a void connects the top and bottom of the sample"),
     "effective_air_voids": ("1", "content of the voids connecting top and bottom"),
     "effective_air_voids_profile": ("1", "content of top-to-bottom connected voids per plane"),

@@ -18,7 +18,7 @@ from .lattice import LatticeCounts, lattice_counts
 from .porosity import RadialProfile, air_voids, air_voids_profile, mask_centroid, radial_air_voids
 from .surface import Surface, crofton_weights, face_count_area, surface_area
 from .voids import Voids, label_voids, void_table, voids
-from .weibull import WeibullFit, fit_weibull
+from .weibull import WeibullFit, WeibullTest, fit_weibull, weibull_gof
 
 __all__ = [
     "Coordination",
@@ -28,6 +28,7 @@ __all__ = [
     "Surface",
     "Voids",
     "WeibullFit",
+    "WeibullTest",
     "air_voids",
     "air_voids_profile",
     "analyse",
@@ -45,4 +46,5 @@ __all__ = [
     "surface_area",
     "void_table",
     "voids",
+    "weibull_gof",
 ]

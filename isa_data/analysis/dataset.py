@@ -19,7 +19,7 @@ from .lattice import lattice_counts
 from .porosity import air_voids, air_voids_profile, radial_air_voids
 from .surface import surface_from_counts
 from .voids import voids
-from .weibull import fit_weibull
+from .weibull import fit_weibull, weibull_gof
 
 __all__ = ["ANALYSIS_VARIABLES", "analyse"]
 
@@ -46,10 +46,16 @@ ANALYSIS_VARIABLES: tuple[str, ...] = (
     "void_touches_bottom",
     "void_touches_side",
     "void_count",
+    "void_points",
+    "largest_void_share",
     "weibull_beta",
     "weibull_theta",
     "weibull_ks_statistic",
     "weibull_ks_pvalue",
+    "weibull_ks_statistic_naive",
+    "weibull_ks_pvalue_naive",
+    "weibull_discrete_beta",
+    "weibull_discrete_theta",
     "percolates",
     "effective_air_voids",
     "effective_air_voids_profile",
@@ -70,6 +76,10 @@ def analyse(
     radial_bin_mm: float = 2.0,
     distance_bin_mm: float | None = None,
     min_void_voxels: int = 1,
+    weibull_min_voxels: int | None = None,
+    weibull_test: str = "bootstrap",
+    weibull_resamples: int = 199,
+    weibull_seed: int = 0,
     threads: int | None = None,
 ) -> xr.Dataset:
     """Analyse a sample's void structure; return the Dataset with every result added.
@@ -89,6 +99,21 @@ def analyse(
     min_void_voxels : int
         Voids with fewer points are left out of the per-void table and the Weibull fit
         (default 1: keep all, as the paper).
+    weibull_min_voxels : int, optional
+        Smallest void (grid points) entering the Weibull fits and the test (default:
+        ``min_void_voxels``, so every void of the table, as the paper). Larger values
+        leave out the smallest voids, whose sizes depend most on how the grid met
+        them; the test's law is then truncated there (see
+        :func:`isa_data.analysis.weibull_gof`). Must be >= ``min_void_voxels``.
+    weibull_test : {"bootstrap", "none"}
+        The valid goodness-of-fit test of ``weibull_ks_pvalue``: a parametric bootstrap
+        of the KS distance to the fitted discretised Weibull law, the fit redone on
+        every resample (default); "none" leaves it NaN (the paper's naive KS,
+        ``weibull_ks_pvalue_naive``, is always computed).
+    weibull_resamples : int
+        Bootstrap resamples (default 199; about 1 ms each).
+    weibull_seed : int
+        Seed of the bootstrap's random stream (default 0): one seed, one p-value.
     threads : int, optional
         Worker threads (default: all usable CPUs).
 
@@ -130,6 +155,8 @@ def analyse(
     (0.125, 1, 0.75)
     """
     schema.require_voxel_field(ds)
+    weib_min, test = _weibull_options(min_void_voxels, weibull_min_voxels, weibull_test,
+                                      weibull_resamples)
     spacing = schema.spacing(ds)
     void = np.ascontiguousarray(ds["void"].values)
     # Not made contiguous: a z-broadcast mask (generator, CT import) stays one plane.
@@ -149,7 +176,13 @@ def analyse(
     coord = coordination(void, mask, connectivity=connectivity, counts=counts)
     delta = directional_connections(void, mask, counts=counts)
     surf = surface_from_counts(counts, spacing)
-    weib = fit_weibull(table.lam)
+    fitted = table.voxels >= weib_min
+    # lambda stays V / V_max of the whole table: the largest void always enters the fit.
+    weib = fit_weibull(table.lam[fitted])
+    gof = weibull_gof(table.voxels[fitted], min_voxels=weib_min,
+                      resamples=weibull_resamples, seed=weibull_seed) if test else None
+    nan = float("nan")
+    void_points = int(counts.void_per_z.sum())
 
     y0, x0 = float(ds["y"].values[0]), float(ds["x"].values[0])
     axis_y = y0 + radial.centre[0] * spacing[1]
@@ -161,8 +194,22 @@ def analyse(
         "distance_bin_mm": float(dist.bin_width),
         "min_void_voxels": int(min_void_voxels),
         "surface_method": "Crofton intersection counting, 49 lattice directions",
+        "weibull_min_voxels": int(weib_min),
+        "weibull_fit": "maximum likelihood of lambda = V / V_max (continuous law: the "
+                       "paper's protocol) for weibull_beta/theta; of the rounded, truncated "
+                       "Weibull law of V in voxels for weibull_discrete_beta/theta",
+        "weibull_test": (
+            "parametric bootstrap of the KS distance to the fitted rounded Weibull law of "
+            "the void sizes in voxels (V = round(v), conditioned on V >= "
+            "weibull_min_voxels), fit redone on each resample" if test else "none"),
+        "weibull_resamples": int(weibull_resamples) if test else 0,
+        "weibull_seed": int(weibull_seed),
     }
     void_attrs = {"connectivity": 6, "min_void_voxels": int(min_void_voxels)}
+    fit_attrs = {**void_attrs, "weibull_min_voxels": int(weib_min),
+                 "voids_fitted": int(fitted.sum())}
+    test_attrs = {**fit_attrs, "resamples": int(weibull_resamples) if test else 0,
+                  "seed": int(weibull_seed)}
     edges = dist.bin_edges
     new = xr.Dataset(
         {
@@ -190,10 +237,16 @@ def analyse(
             "void_touches_bottom": (("void_label",), table.touches_bottom, void_attrs),
             "void_touches_side": (("void_label",), table.touches_side, void_attrs),
             "void_count": ((), table.count, {**void_attrs, "count_all_sizes": table.total_count}),
-            "weibull_beta": ((), weib.beta, void_attrs),
-            "weibull_theta": ((), weib.theta, void_attrs),
-            "weibull_ks_statistic": ((), weib.ks_statistic, void_attrs),
-            "weibull_ks_pvalue": ((), weib.ks_pvalue, void_attrs),
+            "void_points": ((), void_points),
+            "largest_void_share": ((), _largest_share(table.voxels, void_points)),
+            "weibull_beta": ((), weib.beta, fit_attrs),
+            "weibull_theta": ((), weib.theta, fit_attrs),
+            "weibull_ks_statistic": ((), gof.statistic if gof else nan, test_attrs),
+            "weibull_ks_pvalue": ((), gof.pvalue if gof else nan, test_attrs),
+            "weibull_ks_statistic_naive": ((), weib.ks_statistic, fit_attrs),
+            "weibull_ks_pvalue_naive": ((), weib.ks_pvalue, fit_attrs),
+            "weibull_discrete_beta": ((), gof.beta if gof else nan, test_attrs),
+            "weibull_discrete_theta": ((), gof.theta if gof else nan, test_attrs),
             "percolates": ((), table.percolates, {"connectivity": 6}),
             "effective_air_voids": ((), table.effective_air_voids, {"connectivity": 6}),
             "effective_air_voids_profile": (
@@ -238,3 +291,24 @@ def analyse(
         out[name].attrs.pop("units", None)
         out[name].attrs.pop("long_name", None)
     return schema.annotate(out)
+
+
+def _weibull_options(min_void_voxels: int, weibull_min_voxels: int | None, test: str,
+                     resamples: int) -> tuple[int, bool]:
+    """The smallest void entering the Weibull fits, and whether to run the test."""
+    m = min_void_voxels if weibull_min_voxels is None else weibull_min_voxels
+    if int(m) != m or m < max(1, min_void_voxels):
+        raise ValueError(
+            f"weibull_min_voxels must be a whole number >= min_void_voxels "
+            f"({min_void_voxels}); got {weibull_min_voxels!r}."
+        )
+    if test not in ("bootstrap", "none"):
+        raise ValueError(f"weibull_test must be 'bootstrap' or 'none'; got {test!r}.")
+    if int(resamples) != resamples or resamples < 1:
+        raise ValueError(f"weibull_resamples must be a whole number >= 1; got {resamples!r}.")
+    return int(m), test == "bootstrap"
+
+
+def _largest_share(voxels: np.ndarray, void_points: int) -> float:
+    """Share of all void points held by the largest 6-connected void (NaN without void)."""
+    return float(voxels.max() / void_points) if voxels.size and void_points else float("nan")
