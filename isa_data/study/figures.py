@@ -662,11 +662,22 @@ def table_same_samples(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[di
     return [*rows, summary, spread]
 
 
+def table_paper_comparison(ds: xr.Dataset, agg: xr.Dataset,
+                           study: Study) -> list[dict[str, Any]]:
+    """Every number of the paper's data file beside ours, with tolerance and verdict
+    (:func:`isa_data.study.paper.paper_comparison`)."""
+    from .paper import paper_comparison
+
+    _need(ds, "air_voids")
+    return paper_comparison(ds, agg, study)
+
+
 TABLES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], list[dict[str, Any]]]] = {
     "table_cn_mean": table_cn,
     "table_delta": table_delta,
     "table_weibull": table_weibull,
     "table_same_samples": table_same_samples,
+    "paper_comparison": table_paper_comparison,
 }
 
 
@@ -676,7 +687,8 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def _write_table(rows: list[dict[str, Any]], stem: Path, title: str) -> list[Path]:
+def _write_table(rows: list[dict[str, Any]], stem: Path, title: str,
+                 notes: tuple[str, ...] | list[str] = ()) -> list[Path]:
     cols = list(rows[0])
     csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
     with atomic_path(csv_path) as tmp, open(tmp, "w", newline="") as fh:
@@ -684,7 +696,9 @@ def _write_table(rows: list[dict[str, Any]], stem: Path, title: str) -> list[Pat
         w.writeheader()
         for r in rows:
             w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    lines = [f"# {title}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines = [f"# {title}", ""]
+    lines += [f"{n}\n" for n in notes]
+    lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     lines += ["| " + " | ".join(_fmt(r[c]) for c in cols) + " |" for r in rows]
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
@@ -785,7 +799,9 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
               "table_weibull": "Weibull fit of relative void sizes per level, with the "
                                "Kolmogorov-Smirnov p-value",
               "table_same_samples": "Air voids of each realization (one stack) at every "
-                                    "swept value, with mean and s.d. across them"}
+                                    "swept value, with mean and s.d. across them",
+              "paper_comparison": "The paper's numbers (Granular Matter 2015) beside this "
+                                  "study's"}
     for name, fn in TABLES.items():
         try:
             rows = fn(ds, agg, study)
@@ -794,5 +810,10 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
             continue
         except NotApplicable:
             continue
-        written += _write_table(rows, out / name, titles[name])
+        notes: list[str] = []
+        if name == "paper_comparison":
+            from .paper import notes as paper_notes
+
+            notes = paper_notes()
+        written += _write_table(rows, out / name, titles[name], notes)
     return written

@@ -14,6 +14,7 @@ from study_helpers import write_study
 from isa_data.cli import main
 from isa_data.study import aggregate, load_study, open_study, run_study
 from isa_data.study import figures as F
+from isa_data.study.paper import COLUMNS, paper_comparison
 
 TEXT = (
     '[study]\nseed = 9\nrealizations = 3\noutput = "o"\n'
@@ -79,6 +80,15 @@ def test_write_figures_and_tables(study, tmp_path: Path) -> None:
     cn = list(csv.DictReader(open(tmp_path / "table_cn_mean.csv")))
     assert float(cn[1]["cn_mean"]) == pytest.approx(float(agg["cn_mean_mean"][1]))
     assert "| target_pvr |" in (tmp_path / "table_weibull.md").read_text()
+    # The paper comparison, with its source and matching rule above the table.
+    assert {"paper_comparison.md", "paper_comparison.csv"} <= names
+    md = (tmp_path / "paper_comparison.md").read_text()
+    assert "10.1007/s10035-015-0585-x" in md and "nearest in measured air voids" in md
+    rows = list(csv.DictReader(open(tmp_path / "paper_comparison.csv")))
+    assert tuple(rows[0]) == COLUMNS
+    assert len(rows) == len(paper_comparison(*study[1:], s))
+    assert {r["inside"] for r in rows} <= {"yes", "no", "n/a", "not reached",
+                                           "not in this study", "no data"}
 
 
 def test_cli_figures(study, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
