@@ -161,10 +161,59 @@ def _band(ax: Any, x: np.ndarray, mean: np.ndarray, std: np.ndarray, color: Any,
         ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.25, lw=0)
 
 
+#: Short names of the generator's sampled windows (the ``window`` parameter), for titles.
+_WINDOWS = {
+    "complete": "complete window (floating end layers cut: flat by design)",
+    "stack": "whole stack (floating end layers kept: the paper's bathtub)",
+}
+
+
+def sampled_window(study: Study) -> tuple[str, str]:
+    """(short name, description) of the window the study's members were sampled in.
+
+    Read from the members themselves: the ``sampled_window`` attribute the generator
+    writes and the ``window`` of their ``isa_params``. Samples written before the
+    generator offered a choice hold the complete window. Members with different windows
+    (a swept ``window``) give ("mixed", ...).
+    """
+    from ..io import NETCDF_LOCK
+
+    found: dict[str, str] = {}
+    for m in study.members():
+        path = study.member_path(m)
+        if not path.is_file():
+            continue
+        with NETCDF_LOCK, xr.open_dataset(path, engine="netcdf4") as raw:
+            attrs = dict(raw.attrs)
+        text = str(attrs.get("sampled_window", ""))
+        try:
+            name = json.loads(attrs.get("isa_params", "{}")).get("window")
+        except (TypeError, ValueError):
+            name = None
+        if name is None:
+            name = "stack" if text.startswith("stack") else "complete"
+        found.setdefault(str(name), text)
+        if "window" not in study.sweep:
+            break  # one window for the whole study
+    if not found:
+        return "unknown", "no member file found"
+    if len(found) > 1:
+        return "mixed", "; ".join(f"{k}: {v}" for k, v in found.items())
+    (name, text), = found.items()
+    return name, text or _WINDOWS.get(name, name)
+
+
 def fig_vertical_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
-    """Fig 4: air voids of each sampling plane against height, per level."""
+    """Fig 4: air voids of each sampling plane against height, per level.
+
+    The title says which window the members were sampled in (:func:`sampled_window`):
+    the complete window (the default, for measurements) is flat by design; the whole
+    stack (``window = "stack"``) keeps the floating end layers and shows the paper's
+    bathtub.
+    """
     _need(agg, "air_voids_profile_mean")
     lv = levels(study)
+    window, text = sampled_window(study)
     fig, ax = plt.subplots(figsize=(5.5, 6.5))
     for level, c in zip(lv, _colors(len(lv)), strict=True):
         mean = agg["air_voids_profile_mean"].sel(level.select)
@@ -175,9 +224,10 @@ def fig_vertical_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figur
               level.label + _measured_av(agg, level), vertical=True)
     ax.set_xlabel("air void content of the plane (%)")
     ax.set_ylabel("height z (mm)")
-    ax.set_title(f"{study.name}: vertical air void profile (mean ± 1 s.d. over realizations)",
-                 fontsize=9)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1)
+    ax.set_title(f"{study.name}: vertical air void profile (mean ± 1 s.d. over realizations)\n"
+                 f"sampled window: {_WINDOWS.get(window, window)}", fontsize=9)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1,
+              title=_wrap(f"window: {text}", 70), title_fontsize=6)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
@@ -350,13 +400,18 @@ def fig_weibull_probability(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Fi
         beta = float(agg["weibull_beta_mean"].sel(level.select))
         theta = float(agg["weibull_theta_mean"].sel(level.select))
         bs = float(np.nan_to_num(agg["weibull_beta_std"].sel(level.select)))
+        # The fit only over the range of the data shown: beyond it a fit is no evidence.
         line = np.linspace(np.log(values[0]), np.log(values[-1]), 50)
+        test = ""
+        if "weibull_ks_pvalue" in ds:
+            p0 = float(ds["weibull_ks_pvalue"].sel(level.select).isel(realization=0))
+            test = f", GOF p = {p0:.2g}" if np.isfinite(p0) else ""
         ax.plot(line, beta * (line - np.log(theta)), color=c,
-                label=f"{level.label}: β = {beta:.3f} ± {bs:.1g}, θ = {theta:.3g}")
+                label=f"{level.label}: β = {beta:.3f} ± {bs:.1g}, θ = {theta:.3g}{test}")
     ax.set_xlabel("ln λ  (λ = V_void / V_max, 1)")
     ax.set_ylabel("ln(−ln(1 − F))")
     ax.set_title(f"{study.name}: Weibull probability plot (points: realization 0; "
-                 "lines: mean ML fit)", fontsize=9)
+                 "lines: mean ML fit, over the range of the data)", fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -369,13 +424,15 @@ def fig_weibull_cdf(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     _need(ds, "weibull_beta", "weibull_theta")
     lv = _weibull_levels(ds, agg, study)
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    grid = np.logspace(-6, 0, 300)
     for level, c in zip(lv, _colors(len(lv)), strict=True):
         values = lam.sel(level.select).isel(realization=0).values
         values = np.sort(values[np.isfinite(values) & (values > 0)])
-        if values.size:
-            ax.step(values, np.arange(1, values.size + 1) / values.size, where="post",
-                    color=c, lw=0.8, alpha=0.7)
+        if values.size < 2:
+            continue
+        ax.step(values, np.arange(1, values.size + 1) / values.size, where="post",
+                color=c, lw=0.8, alpha=0.7)
+        # The fits only over the range of the data shown: beyond it a fit is no evidence.
+        grid = np.logspace(np.log10(values[0]), np.log10(values[-1]), 300)
         beta = ds["weibull_beta"].sel(level.select).values
         theta = ds["weibull_theta"].sel(level.select).values
         ok = np.isfinite(beta) & np.isfinite(theta)
@@ -386,8 +443,8 @@ def fig_weibull_cdf(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     ax.set_xscale("log")
     ax.set_xlabel("relative void size λ = V_void / V_max (1)")
     ax.set_ylabel("cumulative probability F(λ)")
-    ax.set_title(f"{study.name}: Weibull CDF (steps: realization 0; band: fits ± 1 s.d.)",
-                 fontsize=9)
+    ax.set_title(f"{study.name}: Weibull CDF (steps: realization 0; band: fits ± 1 s.d., "
+                 "over the range of the data)", fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -168,3 +168,61 @@ def test_sweep_anisotropy_sorts_the_values_and_skips_words(tmp_path: Path) -> No
     with pytest.raises(F.NotApplicable, match="not numeric"):
         F.fig_sweep_anisotropy(ds, aggregate(ds).compute(), s)
     assert F.write_figures(s, words / "fig", log=lambda m: None)  # the others are written
+
+
+def _lambda_range(ds, s, level):
+    v = ds["void_lambda"].sel(level.select).isel(realization=0).values
+    v = v[np.isfinite(v) & (v > 0)]
+    return v.min(), v.max()
+
+
+def test_weibull_fits_are_drawn_only_over_the_range_of_the_data(study) -> None:
+    s, ds, agg = study
+    lv = F._weibull_levels(ds, agg, s)
+    fig8 = F.fig_weibull_probability(ds, agg, s)
+    fig9 = F.fig_weibull_cdf(ds, agg, s)
+    try:
+        fits = [line for line in fig8.axes[0].lines if line.get_linestyle() == "-"]
+        assert len(fits) == len(lv)
+        for line, level in zip(fits, lv, strict=True):
+            lo, hi = _lambda_range(ds, s, level)
+            x = line.get_xdata()
+            assert x.min() == pytest.approx(np.log(lo)) and x.max() == pytest.approx(np.log(hi))
+        # Fig 9: per level a step (the data) and a fitted curve with its band.
+        curves = fig9.axes[0].lines[1::2]
+        assert len(curves) == len(lv)
+        for line, level in zip(curves, lv, strict=True):
+            lo, hi = _lambda_range(ds, s, level)
+            x = line.get_xdata()
+            assert x.min() == pytest.approx(lo) and x.max() == pytest.approx(hi)
+        assert "range of the data" in fig9.axes[0].get_title()
+    finally:
+        plt.close(fig8)
+        plt.close(fig9)
+
+
+def _stack_window_member(params, seed, threads=None):
+    ds = standin_member(params, seed, threads)
+    ds.attrs["sampled_window"] = ("stack: [lowest particle bottom, highest particle top] "
+                                  "of the stack; z from its bottom")
+    return ds
+
+
+def test_vertical_profile_says_which_window_it_shows(study, tmp_path: Path) -> None:
+    s, ds, agg = study
+    assert F.sampled_window(s)[0] == "complete"  # members without the attribute
+    fig = F.fig_vertical_profile(ds, agg, s)
+    assert "complete window" in fig.axes[0].get_title()
+    plt.close(fig)
+    path = write_study(tmp_path, TEXT)
+    run_study(path, member_fn=_stack_window_member, progress=False)
+    s2 = load_study(path)
+    name, text = F.sampled_window(s2)
+    assert name == "stack" and text.startswith("stack: [lowest particle bottom")
+    d2 = open_study(s2).compute()
+    fig = F.fig_vertical_profile(d2, aggregate(d2).compute(), s2)
+    try:
+        assert "whole stack" in fig.axes[0].get_title()
+        assert "lowest particle bottom" in fig.axes[0].get_legend().get_title().get_text()
+    finally:
+        plt.close(fig)
