@@ -214,7 +214,7 @@ def test_vertical_profile_says_which_window_it_shows(study, tmp_path: Path) -> N
     fig = F.fig_vertical_profile(ds, agg, s)
     assert "complete window" in fig.axes[0].get_title()
     plt.close(fig)
-    path = write_study(tmp_path, TEXT)
+    path = write_study(tmp_path, TEXT.replace("[fixed]\n", '[fixed]\nwindow = "stack"\n'))
     run_study(path, member_fn=_stack_window_member, progress=False)
     s2 = load_study(path)
     name, text = F.sampled_window(s2)
