@@ -738,14 +738,14 @@ TABLES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], list[dict[str, Any]]
 }
 
 
-def _fmt(v: Any) -> str:
+def _fmt(v: Any, nan: str = "nan") -> str:
     if isinstance(v, float):
-        return "nan" if not math.isfinite(v) else f"{v:.4g}"
+        return nan if not math.isfinite(v) else f"{v:.4g}"
     return str(v)
 
 
 def _write_table(rows: list[dict[str, Any]], stem: Path, title: str,
-                 notes: tuple[str, ...] | list[str] = ()) -> list[Path]:
+                 notes: tuple[str, ...] | list[str] = (), nan: str = "nan") -> list[Path]:
     cols = list(rows[0])
     csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
     with atomic_path(csv_path) as tmp, open(tmp, "w", newline="") as fh:
@@ -756,7 +756,7 @@ def _write_table(rows: list[dict[str, Any]], stem: Path, title: str,
     lines = [f"# {title}", ""]
     lines += [f"{n}\n" for n in notes]
     lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(_fmt(r[c]) for c in cols) + " |" for r in rows]
+    lines += ["| " + " | ".join(_fmt(r[c], nan) for c in cols) + " |" for r in rows]
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
     return [csv_path, md_path]
@@ -868,9 +868,10 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
         except NotApplicable:
             continue
         notes: list[str] = []
+        nan = "nan"
         if name == "paper_comparison":
             from .paper import notes as paper_notes
 
-            notes = paper_notes()
-        written += _write_table(rows, out / name, titles[name], notes)
+            notes, nan = paper_notes(), ""  # most cells are empty: blank reads better
+        written += _write_table(rows, out / name, titles[name], notes, nan)
     return written

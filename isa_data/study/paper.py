@@ -308,7 +308,9 @@ def _fig5(lv: _Levels, p: dict[str, Any]) -> list[dict[str, Any]]:
     return [_row("Fig. 5", "realizations per level", p["fig5"]["realizations"],
                  ours=n if n.size else None, tolerance=f"at least {p['fig5']['realizations']}",
                  inside=_yes(bool(n.size) and n.min() >= p["fig5"]["realizations"])
-                 if n.size else "no data", note="mean over levels; ours_std: their spread")]
+                 if n.size else "no data",
+                 note=f"ours: realizations per level, mean and s.d. over the {n.size} "
+                      "levels (column realizations: the number of levels)")]
 
 
 def _trend(lv: _Levels, name: str, sign: int) -> tuple[np.ndarray | None, str, bool | None]:
@@ -429,7 +431,7 @@ def notes(numbers: dict[str, Any] | None = None) -> list[str]:
     return [
         f"Paper: {citation(p)}.",
         f"Levels: a paper level is matched by the study level nearest in measured air "
-        f"voids (mean over realizations), if within {100 * w:g} percentage points; "
+        f"voids (mean over realizations), if within {100 * w:g} pp (percentage points); "
         "otherwise the row says 'not reached'.",
         "ours_mean, ours_std: mean and standard deviation over the realizations of the "
         "level; difference = ours_mean - paper, relative_difference = difference / paper; "
