@@ -302,6 +302,45 @@ def _fig4(lv: _Levels, p: dict[str, Any], tol: dict[str, Any]) -> list[dict[str,
     return rows
 
 
+def _bathtub(lv: _Levels, p: dict[str, Any], tol: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per level: air voids of the end planes (top and bottom 5 % of the height) minus the
+    middle third, in pp, per realization; the window the members were sampled in."""
+    from .figures import sampled_window
+
+    window, _ = sampled_window(lv.study)
+    least = 100 * tol["rise_min"]
+    above = f"above {least:g} pp"
+    rows = []
+    q = "vertical profile: end planes minus the middle third (pp)"
+    for level in lv.ordered() if lv.matchable else lv.all:
+        av = _stats(lv.members("air_voids", level))[0]
+        if "air_voids_profile" not in lv.ds:
+            rows.append(_row("Fig. 4", q, p["fig4"]["profile"], ours_av=av, tolerance=above,
+                             inside="no data", note=_missing("air_voids_profile")))
+            continue
+        prof = lv.ds["air_voids_profile"].sel(level.select).transpose("realization", "z")
+        z = prof["z"].values.astype(float)
+        rise = []
+        for row in prof.values.astype(float):
+            ok = np.isfinite(row)
+            if ok.sum() < 6:
+                continue
+            zr, vr = z[ok], row[ok]
+            lo, hi = zr.min(), zr.max()
+            h = hi - lo
+            ends = vr[(zr <= lo + 0.05 * h) | (zr >= hi - 0.05 * h)]
+            middle = vr[(zr >= lo + h / 3) & (zr <= hi - h / 3)]
+            rise.append(100 * (ends.mean() - middle.mean()))
+        values = np.array(rise)
+        rows.append(_row("Fig. 4", q, p["fig4"]["profile"], ours=values if values.size else None,
+                         ours_av=av, tolerance=above,
+                         inside=_yes(float(values.mean()) > least) if values.size else "no data",
+                         note=f"{level.label}; sampled window: {window} (the complete window "
+                              "cuts the floating end layers: flat by design; window = "
+                              "'stack' keeps them)"))
+    return rows
+
+
 def _fig5(lv: _Levels, p: dict[str, Any]) -> list[dict[str, Any]]:
     counts = [lv.members("air_voids", level) for level in lv.all]
     n = np.array([c.size for c in counts if c is not None], dtype=float)
@@ -370,11 +409,13 @@ def _claims(lv: _Levels, p: dict[str, Any], tol: dict[str, Any]) -> list[dict[st
                          + " with air voids", inside="no data" if ok is None else _yes(ok),
                          note=note))
     var = "radial_air_voids_mean_mean"
+    least = 100 * tol["rise_min"]
+    above = f"above {least:g} pp"
     for level in order:
         av = _stats(lv.members("air_voids", level))[0]
         q = "radial air voids: outermost annulus minus the inner half (pp)"
         if "radial_air_voids_mean" not in lv.ds or var not in lv.agg:
-            rows.append(_row("Text", q, c["radial_rises"], ours_av=av, tolerance="above 0",
+            rows.append(_row("Text", q, c["radial_rises"], ours_av=av, tolerance=above,
                              inside="no data", note=_missing("radial_air_voids_mean")))
             continue
         prof = lv.ds["radial_air_voids_mean"].sel(level.select)
@@ -390,8 +431,8 @@ def _claims(lv: _Levels, p: dict[str, Any], tol: dict[str, Any]) -> list[dict[st
         rise = 100 * (outer - inner)
         rise = rise[np.isfinite(rise)]
         rows.append(_row("Text", q, c["radial_rises"], ours=rise if rise.size else None,
-                         ours_av=av, tolerance="above 0",
-                         inside=_yes(float(rise.mean()) > 0) if rise.size else "no data",
+                         ours_av=av, tolerance=above,
+                         inside=_yes(float(rise.mean()) > least) if rise.size else "no data",
                          note=level.label))
     return rows
 
@@ -420,6 +461,7 @@ def paper_comparison(ds: xr.Dataset, agg: xr.Dataset, study: Study,
     tol = p["tolerances"]
     lv = _Levels(ds, agg, study)
     rows = _table1(lv, p, tol) + _table2(lv, p) + _table3(lv, p, tol) + _fig4(lv, p, tol)
+    rows += _bathtub(lv, p, tol)
     rows += _fig5(lv, p) + _claims(lv, p, tol)
     return [{k: r[k] for k in COLUMNS} for r in rows]
 

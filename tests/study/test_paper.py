@@ -59,6 +59,13 @@ def synthetic(tmp_path: Path):
     radial = np.tile(np.array([0.10, 0.10, 0.11, 0.12, 0.16]), (3, R, 1))
     ds["radial_air_voids_mean"] = (("air_voids_target", "realization", "radius"), radial)
     ds = ds.assign_coords(axis=["x", "y", "z"], radius=[1.0, 2.0, 3.0, 4.0, 5.0])
+    # Vertical profiles over 40 planes: a bathtub (ends 30 %, middle 10 %) at the lowest
+    # level, flat at the next, none at the highest.
+    z = np.arange(40) * 0.5
+    tub = np.where((z <= 0.05 * z[-1]) | (z >= 0.95 * z[-1]), 0.30, 0.10)
+    prof = np.stack([np.tile(tub, (R, 1)), np.full((R, 40), 0.15), np.full((R, 40), np.nan)])
+    ds["air_voids_profile"] = (("air_voids_target", "realization", "z"), prof)
+    ds = ds.assign_coords(z=z)
     assert t1["air_voids"][0] == 0.092
     return s, ds, aggregate(ds).compute()
 
@@ -150,8 +157,12 @@ def test_table2_and_claims(tmp_path: Path) -> None:
     radial = rows_of(rows, "Text", "radial air voids: outermost annulus minus the inner half (pp)")
     assert len(radial) == 3 and radial[0]["ours_mean"] == pytest.approx(100 * (0.16 - 0.10))
     assert radial[0]["inside"] == "yes"
-    fig4 = [r for r in rows if r["source"] == "Fig. 4"]
+    fig4 = [r for r in rows if r["source"] == "Fig. 4" and "across eps" in r["quantity"]]
     assert len(fig4) == 2 and all(r["inside"] == "not in this study" for r in fig4)
+    tub = rows_of(rows, "Fig. 4", "vertical profile: end planes minus the middle third (pp)")
+    assert [r["inside"] for r in tub] == ["yes", "no", "no data"]
+    assert tub[0]["ours_mean"] == pytest.approx(100 * (0.30 - 0.10))
+    assert tub[0]["paper"] == P["fig4"]["profile"]
     (fig5,) = [r for r in rows if r["source"] == "Fig. 5"]
     assert fig5["ours_mean"] == 3 and fig5["inside"] == "no"  # 3 < the paper's 15
 
@@ -176,7 +187,7 @@ def test_fig4_from_a_study_sharing_stacks_across_eps(tmp_path: Path) -> None:
     ds = xr.Dataset({"air_voids": (("eps", "realization"), av.T)},
                     coords={"eps": [0.4, 0.8, 1.2], "realization": np.arange(3)})
     rows = paper_comparison(ds, aggregate(ds).compute(), s)
-    mean, sd = [r for r in rows if r["source"] == "Fig. 4"]
+    mean, sd = [r for r in rows if r["source"] == "Fig. 4" and "across eps" in r["quantity"]]
     assert mean["ours_mean"] == pytest.approx(av.mean(axis=1).mean())
     assert mean["inside"] == "yes"
     assert sd["ours_mean"] == pytest.approx(av.std(axis=1, ddof=1).mean())
