@@ -673,20 +673,28 @@ def table_delta(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[dict[str,
 
 
 def table_weibull(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[dict[str, Any]]:
-    """Weibull beta, theta and the KS p-value per level (mean, spread, share accepted)."""
+    """Weibull beta, theta and the KS p-values per level (mean, spread, share accepted).
+
+    ``ks_p_*`` is the valid test (parametric bootstrap, :func:`isa_data.analysis.weibull_gof`);
+    ``naive_ks_*`` the paper's KS (invalid for tied voxel data), where the members hold it.
+    """
     _need(ds, "weibull_beta", "weibull_theta", "weibull_ks_pvalue")
     rows = []
     for level in levels(study):
         row = _level_columns(level, agg)
-        for name in ("weibull_beta", "weibull_theta"):
-            row[name] = float(agg[f"{name}_mean"].sel(level.select))
-            row[f"{name}_std"] = float(agg[f"{name}_std"].sel(level.select))
-        p = ds["weibull_ks_pvalue"].sel(level.select).values
-        p = p[np.isfinite(p)]
-        row["ks_p_mean"] = float(p.mean()) if p.size else float("nan")
-        row["ks_p_min"] = float(p.min()) if p.size else float("nan")
-        row["ks_p_max"] = float(p.max()) if p.size else float("nan")
-        row["ks_accepted_5pct"] = f"{int((p > 0.05).sum())}/{p.size}"
+        for name in ("weibull_beta", "weibull_theta", "weibull_discrete_beta"):
+            if f"{name}_mean" in agg:
+                row[name] = float(agg[f"{name}_mean"].sel(level.select))
+                row[f"{name}_std"] = float(agg[f"{name}_std"].sel(level.select))
+        for var, prefix in (("weibull_ks_pvalue", "ks"), ("weibull_ks_pvalue_naive", "naive_ks")):
+            if var not in ds:
+                continue
+            p = ds[var].sel(level.select).values
+            p = p[np.isfinite(p)]
+            row[f"{prefix}_p_mean"] = float(p.mean()) if p.size else float("nan")
+            row[f"{prefix}_p_min"] = float(p.min()) if p.size else float("nan")
+            row[f"{prefix}_p_max"] = float(p.max()) if p.size else float("nan")
+            row[f"{prefix}_accepted_5pct"] = f"{int((p > 0.05).sum())}/{p.size}"
         rows.append(row)
     return rows
 
@@ -853,8 +861,9 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
     titles = {"table_cn_mean": "Mean void coordination number <C_n> per level",
               "table_delta": "Directional connections delta per level; relative differences "
                              "(x vs y, z vs mean of x and y) in %",
-              "table_weibull": "Weibull fit of relative void sizes per level, with the "
-                               "Kolmogorov-Smirnov p-value",
+              "table_weibull": "Weibull fit of relative void sizes per level: the "
+                               "valid goodness of fit (ks_: parametric bootstrap) and the "
+                               "paper's naive KS (naive_ks_: invalid for tied voxel data)",
               "table_same_samples": "Air voids of each realization (one stack) at every "
                                     "swept value, with mean and s.d. across them",
               "paper_comparison": "The paper's numbers (Granular Matter 2015) beside this "

@@ -195,3 +195,13 @@ def test_fig4_from_a_study_sharing_stacks_across_eps(tmp_path: Path) -> None:
     # No air void sweep: the level rows say so instead of matching eps levels.
     t1 = [r for r in rows if r["source"] == "Table 1"]
     assert t1 and all(r["inside"] == "not in this study" for r in t1)
+
+
+def test_weibull_table_shows_the_valid_and_the_naive_test(tmp_path: Path) -> None:
+    from isa_data.study import figures as F
+
+    ds, agg, s = _args(tmp_path)
+    rows = F.table_weibull(ds, agg, s)
+    assert [r["ks_accepted_5pct"] for r in rows] == ["3/3", "0/3", "3/3"]
+    assert [r["naive_ks_accepted_5pct"] for r in rows] == ["0/3"] * 3
+    assert rows[0]["weibull_beta"] == pytest.approx(0.6686)
