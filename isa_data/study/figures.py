@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -185,7 +186,8 @@ def sampled_window(study: Study) -> tuple[str, str]:
             continue
         with NETCDF_LOCK, xr.open_dataset(path, engine="netcdf4") as raw:
             attrs = dict(raw.attrs)
-        text = str(attrs.get("sampled_window", ""))
+        # The generic description: a stack window's extent in mm is one member's own.
+        text = re.sub(r" = \[[^\]]*\] mm", "", str(attrs.get("sampled_window", "")))
         try:
             name = json.loads(attrs.get("isa_params", "{}")).get("window")
         except (TypeError, ValueError):
@@ -203,6 +205,46 @@ def sampled_window(study: Study) -> tuple[str, str]:
     return name, text or _WINDOWS.get(name, name)
 
 
+def _level_profile(ds: xr.Dataset, agg: xr.Dataset,
+                   level: Level) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(z, mean, s.d.) of a level's vertical profile over realizations.
+
+    Members on one z grid: the aggregate itself. Members on grids offset from each other
+    (the whole-stack window starts at each stack's lowest particle, so the opened study
+    holds the union of their heights, each from one member): every profile is
+    interpolated onto one grid of the members' spacing, NaN outside its own range, so
+    that the mean is over realizations and not a zigzag from member to member.
+    """
+    mean = agg["air_voids_profile_mean"].sel(level.select)
+    std = agg["air_voids_profile_std"].sel(level.select)
+    count = agg["air_voids_profile_count"].sel(level.select).values
+    ok = np.isfinite(mean.values)
+    if "air_voids_profile" in ds:
+        members = ds["air_voids_profile"].sel(level.select).notnull().any("z")
+        n_real = int(members.sum())
+    else:
+        n_real = int(count[ok].max()) if ok.any() else 0
+    shared = ok.any() and np.mean(count[ok] >= n_real) > 0.5
+    if shared or "air_voids_profile" not in ds:
+        return mean["z"].values[ok], mean.values[ok], np.nan_to_num(std.values[ok])
+    prof = ds["air_voids_profile"].sel(level.select).transpose("realization", "z")
+    z_all = prof["z"].values.astype(float)
+    rows = [(z_all[np.isfinite(r)], r[np.isfinite(r)]) for r in prof.values.astype(float)]
+    rows = [(zr, vr) for zr, vr in rows if zr.size >= 2]
+    step = min(float(np.min(np.diff(zr))) for zr, _ in rows)
+    grid = np.arange(min(zr[0] for zr, _ in rows), max(zr[-1] for zr, _ in rows) + step / 2,
+                     step)
+    values = np.array([np.where((grid >= zr[0]) & (grid <= zr[-1]), np.interp(grid, zr, vr),
+                                np.nan) for zr, vr in rows])
+    n = np.isfinite(values).sum(axis=0)
+    keep = n > 0
+    cols = values[:, keep]
+    m = np.array([c[np.isfinite(c)].mean() for c in cols.T])
+    sd = np.array([c[np.isfinite(c)].std(ddof=1) if k > 1 else 0.0
+                   for c, k in zip(cols.T, n[keep], strict=True)])
+    return grid[keep], m, sd
+
+
 def fig_vertical_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     """Fig 4: air voids of each sampling plane against height, per level.
 
@@ -216,12 +258,9 @@ def fig_vertical_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figur
     window, text = sampled_window(study)
     fig, ax = plt.subplots(figsize=(5.5, 6.5))
     for level, c in zip(lv, _colors(len(lv)), strict=True):
-        mean = agg["air_voids_profile_mean"].sel(level.select)
-        std = agg["air_voids_profile_std"].sel(level.select)
-        ok = np.isfinite(mean.values)
-        z = mean["z"].values[ok]
-        _band(ax, z, 100 * mean.values[ok], 100 * std.values[ok], c,
-              level.label + _measured_av(agg, level), vertical=True)
+        z, mean, std = _level_profile(ds, agg, level)
+        _band(ax, z, 100 * mean, 100 * std, c, level.label + _measured_av(agg, level),
+              vertical=True)
     ax.set_xlabel("air void content of the plane (%)")
     ax.set_ylabel("height z (mm)")
     ax.set_title(f"{study.name}: vertical air void profile (mean ± 1 s.d. over realizations)\n"

@@ -8,6 +8,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+import xarray as xr
 from standin import standin_member
 from study_helpers import write_study
 
@@ -203,8 +204,8 @@ def test_weibull_fits_are_drawn_only_over_the_range_of_the_data(study) -> None:
 
 def _stack_window_member(params, seed, threads=None):
     ds = standin_member(params, seed, threads)
-    ds.attrs["sampled_window"] = ("stack: [lowest particle bottom, highest particle top] "
-                                  "of the stack; z from its bottom")
+    ds.attrs["sampled_window"] = ("stack: [lowest particle bottom, highest particle top] = "
+                                  "[-4.35, 34.9] mm of the stack; z from its bottom")
     return ds
 
 
@@ -219,6 +220,7 @@ def test_vertical_profile_says_which_window_it_shows(study, tmp_path: Path) -> N
     s2 = load_study(path)
     name, text = F.sampled_window(s2)
     assert name == "stack" and text.startswith("stack: [lowest particle bottom")
+    assert "34.9" not in text and "of the stack" in text  # one member's extent left out
     d2 = open_study(s2).compute()
     fig = F.fig_vertical_profile(d2, aggregate(d2).compute(), s2)
     try:
@@ -226,3 +228,25 @@ def test_vertical_profile_says_which_window_it_shows(study, tmp_path: Path) -> N
         assert "lowest particle bottom" in fig.axes[0].get_legend().get_title().get_text()
     finally:
         plt.close(fig)
+
+
+def test_profiles_on_offset_grids_are_averaged_over_realizations() -> None:
+    # Two realizations on z grids offset by half a step (as whole-stack windows are):
+    # the union of heights holds each value once; the level's curve must be the mean of
+    # the two interpolated profiles, not a zigzag between them.
+    z = np.arange(0.0, 10.0, 1.0)
+    a = xr.DataArray(0.1 + 0.01 * z, dims="z", coords={"z": z})
+    b = xr.DataArray(0.3 + 0.01 * (z + 0.5), dims="z", coords={"z": z + 0.5})
+    prof = xr.concat([a, b], "realization", join="outer").expand_dims(target_pvr=[0.2])
+    ds = xr.Dataset({"air_voids_profile": prof.assign_coords(realization=[0, 1])})
+    agg = aggregate(ds)
+    level = F.Level((0,), {"target_pvr": 0.2}, "x")
+    zz, mean, std = F._level_profile(ds, agg, level)
+    inside = (zz >= 0.5) & (zz <= 9.0)
+    np.testing.assert_allclose(mean[inside], 0.2 + 0.01 * zz[inside])  # (0.1 + 0.3) / 2 + ...
+    np.testing.assert_allclose(std[inside], np.std([0.1, 0.3], ddof=1))
+    # On one shared grid the aggregate itself is drawn.
+    one = xr.Dataset({"air_voids_profile": xr.concat([a, a + 0.2], "realization")
+                      .expand_dims(target_pvr=[0.2]).assign_coords(realization=[0, 1])})
+    zz, mean, _ = F._level_profile(one, aggregate(one), level)
+    np.testing.assert_allclose(mean, 0.2 + 0.01 * z)
