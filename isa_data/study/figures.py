@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -161,23 +162,111 @@ def _band(ax: Any, x: np.ndarray, mean: np.ndarray, std: np.ndarray, color: Any,
         ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.25, lw=0)
 
 
+#: Short names of the generator's sampled windows (the ``window`` parameter), for titles.
+_WINDOWS = {
+    "complete": "complete window (floating end layers cut: flat by design)",
+    "stack": "whole stack (floating end layers kept: the paper's bathtub)",
+}
+
+
+def sampled_window(study: Study) -> tuple[str, str]:
+    """(short name, description) of the window the study's members were sampled in.
+
+    Read from the members themselves: the ``sampled_window`` attribute the generator
+    writes and the ``window`` of their ``isa_params``. Samples written before the
+    generator offered a choice hold the complete window. Members with different windows
+    (a swept ``window``) give ("mixed", ...).
+    """
+    from ..io import NETCDF_LOCK
+
+    found: dict[str, str] = {}
+    for m in study.members():
+        path = study.member_path(m)
+        if not path.is_file():
+            continue
+        with NETCDF_LOCK, xr.open_dataset(path, engine="netcdf4") as raw:
+            attrs = dict(raw.attrs)
+        # The generic description: a stack window's extent in mm is one member's own.
+        text = re.sub(r" = \[[^\]]*\] mm", "", str(attrs.get("sampled_window", "")))
+        try:
+            name = json.loads(attrs.get("isa_params", "{}")).get("window")
+        except (TypeError, ValueError):
+            name = None
+        if name is None:
+            name = "stack" if text.startswith("stack") else "complete"
+        found.setdefault(str(name), text)
+        if "window" not in study.sweep:
+            break  # one window for the whole study
+    if not found:
+        return "unknown", "no member file found"
+    if len(found) > 1:
+        return "mixed", "; ".join(f"{k}: {v}" for k, v in found.items())
+    (name, text), = found.items()
+    return name, text or _WINDOWS.get(name, name)
+
+
+def _level_profile(ds: xr.Dataset, agg: xr.Dataset,
+                   level: Level) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(z, mean, s.d.) of a level's vertical profile over realizations.
+
+    Members on one z grid: the aggregate itself. Members on grids offset from each other
+    (the whole-stack window starts at each stack's lowest particle, so the opened study
+    holds the union of their heights, each from one member): every profile is
+    interpolated onto one grid of the members' spacing, NaN outside its own range, so
+    that the mean is over realizations and not a zigzag from member to member.
+    """
+    mean = agg["air_voids_profile_mean"].sel(level.select)
+    std = agg["air_voids_profile_std"].sel(level.select)
+    count = agg["air_voids_profile_count"].sel(level.select).values
+    ok = np.isfinite(mean.values)
+    if "air_voids_profile" in ds:
+        members = ds["air_voids_profile"].sel(level.select).notnull().any("z")
+        n_real = int(members.sum())
+    else:
+        n_real = int(count[ok].max()) if ok.any() else 0
+    shared = ok.any() and np.mean(count[ok] >= n_real) > 0.5
+    if shared or "air_voids_profile" not in ds:
+        return mean["z"].values[ok], mean.values[ok], np.nan_to_num(std.values[ok])
+    prof = ds["air_voids_profile"].sel(level.select).transpose("realization", "z")
+    z_all = prof["z"].values.astype(float)
+    rows = [(z_all[np.isfinite(r)], r[np.isfinite(r)]) for r in prof.values.astype(float)]
+    rows = [(zr, vr) for zr, vr in rows if zr.size >= 2]
+    step = min(float(np.min(np.diff(zr))) for zr, _ in rows)
+    grid = np.arange(min(zr[0] for zr, _ in rows), max(zr[-1] for zr, _ in rows) + step / 2,
+                     step)
+    values = np.array([np.where((grid >= zr[0]) & (grid <= zr[-1]), np.interp(grid, zr, vr),
+                                np.nan) for zr, vr in rows])
+    n = np.isfinite(values).sum(axis=0)
+    keep = n > 0
+    cols = values[:, keep]
+    m = np.array([c[np.isfinite(c)].mean() for c in cols.T])
+    sd = np.array([c[np.isfinite(c)].std(ddof=1) if k > 1 else 0.0
+                   for c, k in zip(cols.T, n[keep], strict=True)])
+    return grid[keep], m, sd
+
+
 def fig_vertical_profile(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
-    """Fig 4: air voids of each sampling plane against height, per level."""
+    """Fig 4: air voids of each sampling plane against height, per level.
+
+    The title says which window the members were sampled in (:func:`sampled_window`):
+    the complete window (the default, for measurements) is flat by design; the whole
+    stack (``window = "stack"``) keeps the floating end layers and shows the paper's
+    bathtub.
+    """
     _need(agg, "air_voids_profile_mean")
     lv = levels(study)
+    window, text = sampled_window(study)
     fig, ax = plt.subplots(figsize=(5.5, 6.5))
     for level, c in zip(lv, _colors(len(lv)), strict=True):
-        mean = agg["air_voids_profile_mean"].sel(level.select)
-        std = agg["air_voids_profile_std"].sel(level.select)
-        ok = np.isfinite(mean.values)
-        z = mean["z"].values[ok]
-        _band(ax, z, 100 * mean.values[ok], 100 * std.values[ok], c,
-              level.label + _measured_av(agg, level), vertical=True)
+        z, mean, std = _level_profile(ds, agg, level)
+        _band(ax, z, 100 * mean, 100 * std, c, level.label + _measured_av(agg, level),
+              vertical=True)
     ax.set_xlabel("air void content of the plane (%)")
     ax.set_ylabel("height z (mm)")
-    ax.set_title(f"{study.name}: vertical air void profile (mean ± 1 s.d. over realizations)",
-                 fontsize=9)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1)
+    ax.set_title(f"{study.name}: vertical air void profile (mean ± 1 s.d. over realizations)\n"
+                 f"sampled window: {_WINDOWS.get(window, window)}", fontsize=9)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1,
+              title=_wrap(f"window: {text}", 70), title_fontsize=6)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
@@ -360,13 +449,18 @@ def fig_weibull_probability(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Fi
         beta = float(agg["weibull_beta_mean"].sel(level.select))
         theta = float(agg["weibull_theta_mean"].sel(level.select))
         bs = float(np.nan_to_num(agg["weibull_beta_std"].sel(level.select)))
+        # The fit only over the range of the data shown: beyond it a fit is no evidence.
         line = np.linspace(np.log(values[0]), np.log(values[-1]), 50)
+        test = ""
+        if "weibull_ks_pvalue" in ds:
+            p0 = float(ds["weibull_ks_pvalue"].sel(level.select).isel(realization=0))
+            test = f", GOF p = {p0:.2g}" if np.isfinite(p0) else ""
         ax.plot(line, beta * (line - np.log(theta)), color=c,
-                label=f"{level.label}: β = {beta:.3f} ± {bs:.1g}, θ = {theta:.3g}")
+                label=f"{level.label}: β = {beta:.3f} ± {bs:.1g}, θ = {theta:.3g}{test}")
     ax.set_xlabel("ln λ  (λ = V_void / V_max, 1)")
     ax.set_ylabel("ln(−ln(1 − F))")
     ax.set_title(f"{study.name}: Weibull probability plot (points: realization 0; "
-                 "lines: mean ML fit)", fontsize=9)
+                 "lines: mean ML fit, over the range of the data)", fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -379,13 +473,15 @@ def fig_weibull_cdf(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     _need(ds, "weibull_beta", "weibull_theta")
     lv = _weibull_levels(ds, agg, study)
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    grid = np.logspace(-6, 0, 300)
     for level, c in zip(lv, _colors(len(lv)), strict=True):
         values = lam.sel(level.select).isel(realization=0).values
         values = np.sort(values[np.isfinite(values) & (values > 0)])
-        if values.size:
-            ax.step(values, np.arange(1, values.size + 1) / values.size, where="post",
-                    color=c, lw=0.8, alpha=0.7)
+        if values.size < 2:
+            continue
+        ax.step(values, np.arange(1, values.size + 1) / values.size, where="post",
+                color=c, lw=0.8, alpha=0.7)
+        # The fits only over the range of the data shown: beyond it a fit is no evidence.
+        grid = np.logspace(np.log10(values[0]), np.log10(values[-1]), 300)
         beta = ds["weibull_beta"].sel(level.select).values
         theta = ds["weibull_theta"].sel(level.select).values
         ok = np.isfinite(beta) & np.isfinite(theta)
@@ -396,8 +492,8 @@ def fig_weibull_cdf(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     ax.set_xscale("log")
     ax.set_xlabel("relative void size λ = V_void / V_max (1)")
     ax.set_ylabel("cumulative probability F(λ)")
-    ax.set_title(f"{study.name}: Weibull CDF (steps: realization 0; band: fits ± 1 s.d.)",
-                 fontsize=9)
+    ax.set_title(f"{study.name}: Weibull CDF (steps: realization 0; band: fits ± 1 s.d., "
+                 "over the range of the data)", fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -633,20 +729,28 @@ def table_delta(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[dict[str,
 
 
 def table_weibull(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[dict[str, Any]]:
-    """Weibull beta, theta and the KS p-value per level (mean, spread, share accepted)."""
+    """Weibull beta, theta and the KS p-values per level (mean, spread, share accepted).
+
+    ``ks_p_*`` is the valid test (parametric bootstrap, :func:`isa_data.analysis.weibull_gof`);
+    ``naive_ks_*`` the paper's KS (invalid for tied voxel data), where the members hold it.
+    """
     _need(ds, "weibull_beta", "weibull_theta", "weibull_ks_pvalue")
     rows = []
     for level in levels(study):
         row = _level_columns(level, agg)
-        for name in ("weibull_beta", "weibull_theta"):
-            row[name] = float(agg[f"{name}_mean"].sel(level.select))
-            row[f"{name}_std"] = float(agg[f"{name}_std"].sel(level.select))
-        p = ds["weibull_ks_pvalue"].sel(level.select).values
-        p = p[np.isfinite(p)]
-        row["ks_p_mean"] = float(p.mean()) if p.size else float("nan")
-        row["ks_p_min"] = float(p.min()) if p.size else float("nan")
-        row["ks_p_max"] = float(p.max()) if p.size else float("nan")
-        row["ks_accepted_5pct"] = f"{int((p > 0.05).sum())}/{p.size}"
+        for name in ("weibull_beta", "weibull_theta", "weibull_discrete_beta"):
+            if f"{name}_mean" in agg:
+                row[name] = float(agg[f"{name}_mean"].sel(level.select))
+                row[f"{name}_std"] = float(agg[f"{name}_std"].sel(level.select))
+        for var, prefix in (("weibull_ks_pvalue", "ks"), ("weibull_ks_pvalue_naive", "naive_ks")):
+            if var not in ds:
+                continue
+            p = ds[var].sel(level.select).values
+            p = p[np.isfinite(p)]
+            row[f"{prefix}_p_mean"] = float(p.mean()) if p.size else float("nan")
+            row[f"{prefix}_p_min"] = float(p.min()) if p.size else float("nan")
+            row[f"{prefix}_p_max"] = float(p.max()) if p.size else float("nan")
+            row[f"{prefix}_accepted_5pct"] = f"{int((p > 0.05).sum())}/{p.size}"
         rows.append(row)
     return rows
 
@@ -679,21 +783,33 @@ def table_same_samples(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> list[di
     return [*rows, summary, spread]
 
 
+def table_paper_comparison(ds: xr.Dataset, agg: xr.Dataset,
+                           study: Study) -> list[dict[str, Any]]:
+    """Every number of the paper's data file beside ours, with tolerance and verdict
+    (:func:`isa_data.study.paper.paper_comparison`)."""
+    from .paper import paper_comparison
+
+    _need(ds, "air_voids")
+    return paper_comparison(ds, agg, study)
+
+
 TABLES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], list[dict[str, Any]]]] = {
     "table_cn_mean": table_cn,
     "table_delta": table_delta,
     "table_weibull": table_weibull,
     "table_same_samples": table_same_samples,
+    "paper_comparison": table_paper_comparison,
 }
 
 
-def _fmt(v: Any) -> str:
+def _fmt(v: Any, nan: str = "nan") -> str:
     if isinstance(v, float):
-        return "nan" if not math.isfinite(v) else f"{v:.4g}"
+        return nan if not math.isfinite(v) else f"{v:.4g}"
     return str(v)
 
 
-def _write_table(rows: list[dict[str, Any]], stem: Path, title: str) -> list[Path]:
+def _write_table(rows: list[dict[str, Any]], stem: Path, title: str,
+                 notes: tuple[str, ...] | list[str] = (), nan: str = "nan") -> list[Path]:
     cols = list(rows[0])
     csv_path, md_path = stem.with_suffix(".csv"), stem.with_suffix(".md")
     with atomic_path(csv_path) as tmp, open(tmp, "w", newline="") as fh:
@@ -701,8 +817,10 @@ def _write_table(rows: list[dict[str, Any]], stem: Path, title: str) -> list[Pat
         w.writeheader()
         for r in rows:
             w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    lines = [f"# {title}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(_fmt(r[c]) for c in cols) + " |" for r in rows]
+    lines = [f"# {title}", ""]
+    lines += [f"{n}\n" for n in notes]
+    lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(_fmt(r[c], nan) for c in cols) + " |" for r in rows]
     with atomic_path(md_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
     return [csv_path, md_path]
@@ -800,10 +918,13 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
     titles = {"table_cn_mean": "Mean void coordination number <C_n> per level",
               "table_delta": "Directional connections delta per level; relative differences "
                              "(x vs y, z vs mean of x and y) in %",
-              "table_weibull": "Weibull fit of relative void sizes per level, with the "
-                               "Kolmogorov-Smirnov p-value",
+              "table_weibull": "Weibull fit of relative void sizes per level: the "
+                               "valid goodness of fit (ks_: parametric bootstrap) and the "
+                               "paper's naive KS (naive_ks_: invalid for tied voxel data)",
               "table_same_samples": "Air voids of each realization (one stack) at every "
-                                    "swept value, with mean and s.d. across them"}
+                                    "swept value, with mean and s.d. across them",
+              "paper_comparison": "The paper's numbers (Granular Matter 2015) beside this "
+                                  "study's"}
     for name, fn in TABLES.items():
         try:
             rows = fn(ds, agg, study)
@@ -812,5 +933,11 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
             continue
         except NotApplicable:
             continue
-        written += _write_table(rows, out / name, titles[name])
+        notes: list[str] = []
+        nan = "nan"
+        if name == "paper_comparison":
+            from .paper import notes as paper_notes
+
+            notes, nan = paper_notes(), ""  # most cells are empty: blank reads better
+        written += _write_table(rows, out / name, titles[name], notes, nan)
     return written
