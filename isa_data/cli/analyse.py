@@ -47,7 +47,10 @@ def summary_table(ds: xr.Dataset) -> str:
     for name, label, fmt in _ROWS:
         if name in ds:
             units = ds[name].attrs.get("units", "1")
-            rows.append((label, _value(ds[name], fmt), "" if units == "1" else units))
+            value = _value(ds[name], fmt)
+            if "z_measures" in ds[name].attrs:  # one slice: no bottom-to-top meaning
+                value, units = "n/a", "(one slice: z needs two)"
+            rows.append((label, value, "" if units == "1" else units))
     if "delta" in ds:
         d = ds["delta"]
         rows.append(
@@ -68,7 +71,10 @@ def summary_table(ds: xr.Dataset) -> str:
 def _run(args: argparse.Namespace) -> int:
     from ..analysis import analyse
     from ..io import open_sample, save
+    from ._output import check_output_file
 
+    if args.output:
+        check_output_file(args.output)
     ds = open_sample(args.sample)
     start = time.perf_counter()
     out = analyse(

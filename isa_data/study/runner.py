@@ -7,9 +7,13 @@ Layout of a study's output folder::
     members/m-0-2_r07.nc        one NetCDF per member, named by sweep position + realization
     members/m-0-2_r07.failed.json  the error of a member that failed (removed once it succeeds)
 
-A member file exists only once complete (written to a hidden temporary file and renamed),
-so a run killed at any moment leaves complete members and, at worst, hidden ``.*.tmp``
-leftovers, which the next run deletes. Because every member's random stream depends
+A member file exists only once complete (written to a hidden temporary file, stamped as
+complete last, and renamed; a member counts as done only if its file opens and carries
+that stamp, so a truncated or empty file is reported as corrupt and regenerated),
+so a run killed at any moment leaves complete members and, at worst, hidden temporaries
+named ``.<file>.isa-data-<host>-<pid>-<random>.tmp``, which the next run deletes; it
+deletes nothing else. A folder holding files that are not a study's is refused unless
+``allow_foreign_files`` is given. Because every member's random stream depends
 only on the root seed and its index, the next run computes the remaining members exactly
 as an uninterrupted run would have. One run at a time may use a folder (a lock file
 enforces it).
@@ -28,7 +32,9 @@ import fcntl
 import functools
 import json
 import os
+import re
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -39,10 +45,21 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..io import atomic_path, save
+from ..io import (
+    SampleFileError,
+    _host_id,
+    _process_alive,
+    atomic_path,
+    is_leftover,
+    open_sample,
+    owned_temporary,
+    save,
+    verify_sample,
+)
 from ..params import ISAParams
-from .calibrate import Calibration, calibrate, measure_air_voids
+from .calibrate import Calibration, calibrate, is_cached, measure_air_voids
 from .definition import AIR_VOIDS, Member, Study, load_study
+from .scheduler import check_scheduler
 from .seeds import member_seed, seed_attrs
 
 __all__ = [
@@ -54,6 +71,7 @@ __all__ = [
     "member_params",
     "run_study",
     "study_status",
+    "write_member",
 ]
 
 #: ``member_fn(params, seed, threads) -> Dataset``: one member's sample, analysed.
@@ -128,31 +146,40 @@ class MemberResult:
         return self.error is None
 
 
-def compute_member(task: MemberTask) -> xr.Dataset:
-    """The member's Dataset exactly as the study stores it (no file written)."""
+def _member_dataset(task: MemberTask) -> tuple[xr.Dataset, float]:
+    """The member pipeline, the one copy of it: the member's Dataset exactly as the study
+    stores it, and the seconds spent in the member function (generation + analysis)."""
     params = ISAParams.from_json(task.params_json)
     seed = member_seed(task.root_seed, task.seed_key)
+    t0 = time.perf_counter()
     ds = task.member_fn(params, seed, task.threads)
+    compute = time.perf_counter() - t0
     ds = _trim(ds, keep_particles=task.keep_particles, keep_voxels=task.keep_voxels)
     ds.attrs.update(task.attrs)
     ds.attrs.update(seed_attrs(seed))
-    return ds
+    return ds, compute
+
+
+def compute_member(task: MemberTask) -> xr.Dataset:
+    """The member's Dataset exactly as the study stores it (no file written)."""
+    return _member_dataset(task)[0]
+
+
+def write_member(task: MemberTask, path: str | os.PathLike[str] | None = None) -> float:
+    """Compute the member and write it (atomically) to ``path``, default its place in
+    the study; ``study run`` and ``study member`` both go through here, so that a member
+    regenerated alone is the file the run wrote. Returns the seconds spent in the member
+    function."""
+    ds, compute = _member_dataset(task)
+    save(ds, task.path if path is None else path, complevel=MEMBER_COMPLEVEL)
+    return compute
 
 
 def run_member_task(task: MemberTask) -> MemberResult:
     """Compute, analyse and write one member; any error is recorded, never raised."""
     start = time.perf_counter()
-    compute = 0.0
     try:
-        params = ISAParams.from_json(task.params_json)
-        seed = member_seed(task.root_seed, task.seed_key)
-        t0 = time.perf_counter()
-        ds = task.member_fn(params, seed, task.threads)
-        compute = time.perf_counter() - t0
-        ds = _trim(ds, keep_particles=task.keep_particles, keep_voxels=task.keep_voxels)
-        ds.attrs.update(task.attrs)
-        ds.attrs.update(seed_attrs(seed))
-        save(ds, task.path, complevel=MEMBER_COMPLEVEL)
+        compute = write_member(task)
     except Exception as exc:  # one member's failure must not stop the others
         message = f"{type(exc).__name__}: {exc}"
         record = {
@@ -163,7 +190,7 @@ def run_member_task(task: MemberTask) -> MemberResult:
         }
         with contextlib.suppress(OSError), atomic_path(task.failure_path) as tmp:
             tmp.write_text(json.dumps(record, indent=1))
-        return MemberResult(task.name, task.index, message, compute, time.perf_counter() - start)
+        return MemberResult(task.name, task.index, message, 0.0, time.perf_counter() - start)
     with contextlib.suppress(FileNotFoundError):
         os.unlink(task.failure_path)
     return MemberResult(task.name, task.index, None, compute, time.perf_counter() - start)
@@ -207,7 +234,11 @@ def member_params(
         params = ISAParams.from_json(params_json)
         levels = sorted({float(study.requested_air_voids(m)) for m in group})
         if log is not None:
-            log(f"calibrating target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
+            cached = is_cached(levels, params, realizations=study.calibration.realizations,
+                               tolerance=study.calibration.tolerance, seed=study.seed,
+                               cache=study.calibration_path)
+            verb = "calibration (cached) of" if cached else "calibrating"
+            log(f"{verb} target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
         cal = calibrate(
             levels,
             params,
@@ -267,27 +298,34 @@ def member_task(
 # ---------------------------------------------------------------------- status
 @dataclass
 class StudyStatus:
-    """Which members of a study are done, missing or failed (with their errors)."""
+    """Which members of a study are done, missing, failed (with their errors) or corrupt
+    (a member file that is not complete: truncated, empty, without its completion stamp;
+    with what is wrong). ``study run`` regenerates the corrupt ones."""
 
     study: Study
     done: list[Member] = field(default_factory=list)
     missing: list[Member] = field(default_factory=list)
     failed: list[tuple[Member, str]] = field(default_factory=list)
+    corrupt: list[tuple[Member, str]] = field(default_factory=list)
 
     @property
     def complete(self) -> bool:
-        return not self.missing and not self.failed
+        return not self.missing and not self.failed and not self.corrupt
 
     def summary(self) -> str:
         s = self.study
+        corrupt = f", {len(self.corrupt)} corrupt" if self.corrupt else ""
         lines = [
             f"study {s.name!r}: {len(self.done)} done, {len(self.missing)} missing, "
-            f"{len(self.failed)} failed of {s.size} members "
+            f"{len(self.failed)} failed{corrupt} of {s.size} members "
             f"({' x '.join(f'{d} {n}' for d, n in zip(s.dims, s.shape, strict=True))})",
             f"output: {s.output}",
         ]
         for m, err in self.failed:
             lines.append(f"  failed {m.name} (index {','.join(map(str, m.index))}): {err}")
+        for m, err in self.corrupt:
+            lines.append(f"  corrupt {m.name} (index {','.join(map(str, m.index))}): {err}; "
+                         "'isa-data study run' regenerates it")
         if s.calibration_path.is_file():
             try:
                 records = json.loads(s.calibration_path.read_text()).values()
@@ -308,14 +346,43 @@ class StudyStatus:
         return "\n".join(lines)
 
 
-def study_status(study: Study | str | Path) -> StudyStatus:
-    """Done, missing and failed members of a study (from its output folder)."""
+_NO_FILE = "no file"
+
+
+def member_problem(study: Study, member: Member, *, values: bool = False) -> str | None:
+    """None if the member's file is complete; else what is wrong with it (one line), or
+    ``"no file"``. With ``values`` the whole file is read and every variable compared
+    with its checksum (about 0.1 s a default member, against a few ms)."""
+    path = study.member_path(member)
+    if not path.exists():
+        return _NO_FILE
+    try:
+        verify_sample(path)
+        if values:
+            open_sample(path).close()
+    except (SampleFileError, OSError) as exc:
+        return str(exc)
+    return None
+
+
+def study_status(study: Study | str | Path, *, verify_values: bool = False) -> StudyStatus:
+    """Done, missing, failed and corrupt members of a study (from its output folder).
+
+    A member is done only if its file is complete (:func:`isa_data.io.verify_sample`:
+    it opens and carries the completion stamp written last, with every variable it
+    lists); a member file that is not is corrupt, with the reason. With ``verify_values``,
+    every member file is also read in full and compared with its checksums (finds
+    values damaged behind the file's back, which the metadata cannot show).
+    """
     if not isinstance(study, Study):
         study = load_study(study)
     status = StudyStatus(study)
     for m in study.members():
-        if study.member_path(m).is_file():
+        problem = member_problem(study, m, values=verify_values)
+        if problem is None:
             status.done.append(m)
+        elif problem != _NO_FILE:
+            status.corrupt.append((m, problem))
         elif study.failure_path(m).is_file():
             try:
                 err = json.loads(study.failure_path(m).read_text())["error"]
@@ -367,12 +434,31 @@ def _definition_record(study: Study) -> dict[str, Any]:
     }
 
 
+def _read_definition(path: Path) -> dict[str, Any]:
+    """A folder's study.json, or a one-line ValueError naming it (damaged, forged, nested
+    too deeply for the JSON parser)."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError, RecursionError) as exc:
+        reason = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+        raise ValueError(
+            f"{path} is not a readable study record ({reason}); it is written by "
+            "'isa-data study run': delete it (or the whole folder) and run the study again."
+        ) from None
+    if not isinstance(data, dict):
+        raise ValueError(
+            f"{path} is not a study record (a JSON {type(data).__name__}, not an object); "
+            "delete it (or the whole folder) and run the study again."
+        )
+    return data
+
+
 def _check_definition(study: Study) -> None:
     """Refuse to mix members of different definitions in one folder."""
     path = study.output / "study.json"
     record = _definition_record(study)
     if path.is_file():
-        old = json.loads(path.read_text())
+        old = _read_definition(path)
         if old != record:
             diff = sorted(k for k in set(old) | set(record) if old.get(k) != record.get(k))
             if set(diff) <= {"realizations"} and record["realizations"] > old["realizations"]:
@@ -387,10 +473,13 @@ def _check_definition(study: Study) -> None:
         tmp.write_text(json.dumps(record, indent=1))
 
 
+_LOCK = ".lock"
+
+
 @contextlib.contextmanager
 def _locked(study: Study) -> Iterator[None]:
     study.output.mkdir(parents=True, exist_ok=True)
-    with open(study.output / ".lock", "w") as fh:
+    with open(study.output / _LOCK, "w") as fh:
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -403,13 +492,86 @@ def _locked(study: Study) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _clean_leftovers(study: Study) -> None:
-    """Delete hidden temporary files of a killed run (complete files are never temporary)."""
-    for folder in (study.output, study.members_dir):
-        if folder.is_dir():
-            for tmp in folder.glob(".*.tmp"):
+#: File names of a study's output folder and of its members folder (see the layout above;
+#: ``figures`` is where ``study figures`` writes by default).
+_STUDY_FILES = ("study.json", "calibration.json")
+_STUDY_DIRS = ("members", "figures")
+_MEMBER_FILE = re.compile(r"^m-[0-9]+(?:-[0-9]+)*_r[0-9]+(?:\.nc|\.failed\.json)$")
+#: Temporaries isa-data wrote before they were named ``.isa-data-<host>-<pid>-...``:
+#: ``.<a study file>.<12 hex digits>.tmp``, recognised (and cleaned) in a study's folders.
+_LEGACY_TMP = re.compile(r"^\.(?P<stem>.+)\.[0-9a-f]{12}\.tmp$")
+
+
+def _temporary_of(name: str, owns: Callable[[str], bool]) -> bool:
+    """Whether ``name`` is a temporary isa-data writes for a file ``owns`` accepts."""
+    owner = owned_temporary(name)
+    if owner is not None:
+        return owns(owner[0])
+    legacy = _LEGACY_TMP.match(name)
+    return legacy is not None and owns(legacy["stem"])
+
+
+def _is_output_file(name: str) -> bool:
+    return name == _LOCK or name in _STUDY_FILES or _temporary_of(name, _STUDY_FILES.__contains__)
+
+
+def _is_members_file(name: str) -> bool:
+    def is_member(stem: str) -> bool:
+        return _MEMBER_FILE.match(stem) is not None
+
+    return is_member(name) or _temporary_of(name, is_member)
+
+
+def _foreign_files(study: Study) -> list[Path]:
+    """Files of the output folder that no study run, calibration or figures wrote."""
+    out: list[Path] = []
+    if not study.output.is_dir():
+        return out
+    for entry in sorted(study.output.iterdir()):
+        if entry.name in _STUDY_DIRS and entry.is_dir():
+            if entry.name == "members":
+                out += [f for f in sorted(entry.iterdir()) if not _is_members_file(f.name)
+                        or not f.is_file()]
+        elif not (_is_output_file(entry.name) and entry.is_file()):
+            out.append(entry)
+    return out
+
+
+def _check_foreign_files(study: Study) -> None:
+    """Refuse an output folder shared with files that are not the study's: a run writes
+    and deletes files there, and must not do so beside somebody's work by surprise."""
+    foreign = _foreign_files(study)
+    if foreign:
+        names = ", ".join(str(f.relative_to(study.output)) for f in foreign[:5])
+        more = f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
+        raise ValueError(
+            f"output folder {study.output} holds files that study {study.name!r} did not "
+            f"write ({names}{more}); choose an empty or new folder ([study] output or --output), "
+            "or pass --allow-foreign-files (allow_foreign_files=True) to run beside them "
+            "(they are left untouched)."
+        )
+
+
+def _clean_leftovers(study: Study) -> list[Path]:
+    """Delete the temporary files a killed run left (complete files are never temporary).
+
+    Only temporaries named as isa-data names them, of the study's own files: those of a
+    dead process of this machine, of another machine (a distributed worker of a run that
+    is over: this run holds the folder's lock), or named in the old way. A temporary of
+    a live local process, and any other file, stays.
+    """
+    removed = []
+    for folder, owns in ((study.output, _is_output_file), (study.members_dir, _is_members_file)):
+        if not folder.is_dir():
+            continue
+        for tmp in folder.glob(".*.tmp"):
+            owner = owned_temporary(tmp)
+            if owns(tmp.name) and (owner is None or owner[1] != _host_id()
+                                   or is_leftover(tmp)):
                 with contextlib.suppress(OSError):
                     tmp.unlink()
+                    removed.append(tmp)
+    return removed
 
 
 class _Progress:
@@ -446,6 +608,48 @@ class _Progress:
             self._next_line = self.done + -(-self.total // 10)  # about ten lines a run
 
 
+# ---------------------------------------------------------------------- worker processes
+#: Seconds between two looks of a worker's watchdog at the process that started it.
+_WATCH_SECONDS = 0.5
+_PR_SET_PDEATHSIG = 1  # from <linux/prctl.h>
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Initializer of the ``processes`` scheduler's workers: end with the study run.
+
+    A run killed with SIGKILL cannot stop its workers, which went on computing (about
+    300 MB each) and writing into the study for minutes. On Linux the kernel kills the
+    worker when its parent dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)``); everywhere, a
+    daemon thread checks every half second that the run still exists and ends the
+    worker at once if not (the portable fallback, and the guard when the worker was
+    started by a fork server rather than by the run itself).
+    """
+    started_by = os.getppid()
+    if started_by == parent_pid and sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+            import signal
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if not _parent_alive(parent_pid, started_by):  # died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent_pid, started_by), daemon=True,
+                     name="isa-data-parent-watchdog").start()
+
+
+def _parent_alive(parent_pid: int, started_by: int) -> bool:
+    # Re-parented: whoever started us is gone. Else the run itself must be there (and
+    # not a zombie: a fork server, not the run, may have started us).
+    return os.getppid() == started_by and _process_alive(parent_pid)
+
+
+def _watch_parent(parent_pid: int, started_by: int) -> None:
+    while _parent_alive(parent_pid, started_by):
+        time.sleep(_WATCH_SECONDS)
+    os._exit(1)  # no clean-up to do: member files are atomic, and the run is gone
+
+
 def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., Any], Any]:
     """(map over (fn, args) with per-result callback, cleanup) for a scheduler."""
     if isinstance(scheduler, str) and scheduler in _LOCAL_SCHEDULERS:
@@ -471,13 +675,16 @@ def _make_executor(scheduler: str | Any, workers: int) -> tuple[Callable[..., An
                     if key in keys and on_result is not None:
                         on_result(result)
 
+            # Worker processes end with this process, even if it is killed (SIGKILL).
+            extra = ({"initializer": functools.partial(_die_with_parent, os.getpid())}
+                     if scheduler == "processes" else {})
             with _OnFinish():
                 return list(
                     dask.compute(
                         *tasks, scheduler=scheduler, num_workers=workers, optimize_graph=False,
                         # The process pool would otherwise hand out tasks six at a time:
                         # a worker idles while another still has five members queued.
-                        chunksize=1,
+                        chunksize=1, **extra,
                     )
                 )
 
@@ -519,6 +726,8 @@ def run_study(
     member_fn: MemberFn | None = None,
     progress: bool = True,
     log: Callable[[str], None] | None = None,
+    allow_foreign_files: bool = False,
+    verify_values: bool = False,
 ) -> RunReport:
     """Run the members of a study that are not done yet.
 
@@ -538,6 +747,14 @@ def run_study(
         Show a progress bar on stderr.
     log : callable, optional
         Receives one-line messages (calibration, failures); default: stderr if ``progress``.
+    allow_foreign_files : bool
+        Run although the output folder holds files that are not the study's (by default
+        refused: a run writes there and removes its own temporary files). Those files
+        are left untouched either way.
+    verify_values : bool
+        Read every member file already there in full and regenerate those whose values
+        differ from their checksums (by default only the metadata and the completion
+        stamp are checked, a few ms a member).
 
     Returns
     -------
@@ -558,12 +775,21 @@ def run_study(
             f"scheduler {scheduler!r} is not known; use threads, processes, synchronous "
             "or the address of a dask.distributed scheduler (tcp://HOST:PORT)."
         )
+    check_scheduler(scheduler)  # before the lock: a bad address fails in seconds, in one line
     start = time.perf_counter()
+    if not allow_foreign_files:
+        _check_foreign_files(study)  # before the lock file: a refused folder stays as it was
     with _locked(study):
         _check_definition(study)
         _clean_leftovers(study)
         study.members_dir.mkdir(parents=True, exist_ok=True)
-        todo = [m for m in study.members() if not study.member_path(m).is_file()]
+        todo = []
+        for m in study.members():
+            problem = member_problem(study, m, values=verify_values)
+            if problem is not None:
+                todo.append(m)
+                if problem != _NO_FILE:
+                    log(f"member {m.name}: {problem}; regenerating it")
         skipped = study.size - len(todo)
         execute, cleanup = _make_executor(scheduler, workers)
         try:
