@@ -425,8 +425,8 @@ def test_generate_an_ellipsoid_sample():
     import isa_data
 
     params = ISAParams(shape="ellipse", aspect_ratio=2, diameter=16, height=5, eps=0.5)
-    ds = isa_data.generate(params, seed=1)
-    assert ds.identical(isa_data.generate(params, seed=1))
+    ds = isa_data.generate(params, seed=1, threads=1)
+    assert ds.identical(isa_data.generate(params, seed=1, threads=2))  # whatever the threads
     a, b, c = (ds[f"particle_{n}"].values for n in ("a", "b", "c"))
     np.testing.assert_allclose(a / b, 2.0, rtol=1e-12)
     np.testing.assert_array_equal(c, b)
