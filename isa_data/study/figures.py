@@ -39,6 +39,7 @@ from matplotlib.figure import Figure
 from ..io import atomic_path
 from .archive import aggregate, open_member, open_study, resolve_study
 from .definition import AIR_VOIDS, Study, sweep_dim
+from .figures_shapes import fig_aspect_ratio
 
 __all__ = ["MissingQuantity", "NotApplicable", "levels", "write_figures"]
 
@@ -681,6 +682,7 @@ FIGURES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], Figure]] = {
     "fig13_matter_distance": fig_matter_distance,
     "calibration": fig_calibration,
     "sweep_anisotropy": fig_sweep_anisotropy,
+    "shapes_aspect_ratio": fig_aspect_ratio,
 }
 
 

@@ -33,7 +33,11 @@ def study(tmp_path_factory: pytest.TempPathFactory):
     return s, ds.compute(), aggregate(ds).compute()
 
 
-@pytest.mark.parametrize("name", [n for n in F.FIGURES if n != "calibration"])
+#: Figures drawn only for some studies (a calibration, a swept shape or packing).
+CONDITIONAL = {"calibration", "shapes_aspect_ratio"}
+
+
+@pytest.mark.parametrize("name", [n for n in F.FIGURES if n not in CONDITIONAL])
 def test_each_figure_has_labelled_axes_and_legend(study, name: str) -> None:
     s, ds, agg = study
     fig = F.FIGURES[name](ds, agg, s)
@@ -65,7 +69,7 @@ def test_write_figures_and_tables(study, tmp_path: Path) -> None:
     written = F.write_figures(s, tmp_path, log=messages.append)
     names = {p.name for p in written}
     for n in F.FIGURES:
-        if n != "calibration":
+        if n not in CONDITIONAL:
             assert f"{n}.png" in names
     assert any("calibration" in m for m in messages)  # reported, not silently skipped
     for p in written:
