@@ -23,6 +23,12 @@ A study is the ISA flow mapped over a parameter grid. Its definition file reads:
     tolerance = 0.005        # allowed |mean air voids - requested| (fraction, 0.005 = 0.5 pp)
     max_rounds = 8
 
+    [analysis]               # options of isa_data.analyse for every member (default: none)
+    connectivity = 6         # neighbourhood of C_n: 6, 18 or 26
+    min_void_voxels = 1      # smallest void in the per-void table and the Weibull fit
+    radial_bin_mm = 2.0
+    distance_bin_mm = 0.5
+
 ``air_voids`` (the 3D air void content, a fraction) may be swept or fixed instead of
 ``target_pvr``: the study then calibrates ``target_pvr`` per parameter set (see
 :mod:`isa_data.study.calibrate`). Members are the cartesian product of the sweep lists
@@ -62,7 +68,10 @@ _STUDY_KEYS = {
     "same_samples_across": list,
 }
 _CALIBRATION_KEYS = {"realizations": int, "tolerance": float, "max_rounds": int}
-_TABLES = ("study", "fixed", "sweep", "calibration")
+#: Options of :func:`isa_data.analyse` a study may set (passed to it as keywords).
+ANALYSIS_KEYS = {"connectivity": int, "min_void_voxels": int, "radial_bin_mm": float,
+                 "distance_bin_mm": float}
+_TABLES = ("study", "fixed", "sweep", "calibration", "analysis")
 DEFAULT_REALIZATIONS = 15
 
 
@@ -113,6 +122,8 @@ class Study:
     keep_voxels: bool = True
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
     same_samples_across: tuple[str, ...] = ()
+    #: Keyword options of :func:`isa_data.analyse` for every member (``[analysis]``).
+    analysis: Mapping[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ layout
     @property
@@ -285,6 +296,8 @@ def study_from_dict(
     if settings.max_rounds < 1:
         raise fail("[calibration] max_rounds", "out of range; allowed >= 1.")
 
+    analysis = _analysis_options(tables["analysis"], fail)
+
     known = (*ISAParams.field_names(), AIR_VOIDS)
     fixed = tables["fixed"]
     for key in fixed:
@@ -354,7 +367,24 @@ def study_from_dict(
         keep_voxels=study.get("keep_voxels", True),
         calibration=settings,
         same_samples_across=tuple(shared),
+        analysis=analysis,
     )
+
+
+def _analysis_options(table: Mapping[str, Any], fail: Any) -> dict[str, Any]:
+    """The ``[analysis]`` table, validated: known keys, right types, values in range."""
+    _check_keys(table, ANALYSIS_KEYS, "analysis", fail)
+    out = {k: (float(v) if ANALYSIS_KEYS[k] is float else v) for k, v in table.items()}
+    if "connectivity" in out and out["connectivity"] not in (6, 18, 26):
+        raise fail("[analysis] connectivity",
+                   f"{out['connectivity']} is not a lattice connectivity; use 6, 18 or 26.")
+    if out.get("min_void_voxels", 1) < 1:
+        raise fail("[analysis] min_void_voxels",
+                   f"{out['min_void_voxels']} is out of range; allowed >= 1.")
+    for key in ("radial_bin_mm", "distance_bin_mm"):
+        if key in out and not (math.isfinite(out[key]) and out[key] > 0):
+            raise fail(f"[analysis] {key}", f"{out[key]} is out of range; allowed > 0 (mm).")
+    return out
 
 
 def _check_keys(table: Mapping[str, Any], spec: Mapping[str, type], name: str, fail: Any) -> None:

@@ -31,7 +31,7 @@ import os
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,6 +53,7 @@ __all__ = [
     "default_member_fn",
     "member_params",
     "run_study",
+    "study_member_fn",
     "study_status",
 ]
 
@@ -67,13 +68,26 @@ MEMBER_COMPLEVEL = 1
 
 # ---------------------------------------------------------------------- the member pipeline
 def default_member_fn(
-    params: ISAParams, seed: np.random.SeedSequence, threads: int | None = None
+    params: ISAParams,
+    seed: np.random.SeedSequence,
+    threads: int | None = None,
+    *,
+    analysis: Mapping[str, Any] | None = None,
 ) -> xr.Dataset:
-    """Generate one sample and analyse it: the product's member pipeline."""
+    """Generate one sample and analyse it (with the study's ``[analysis]`` options):
+    the product's member pipeline."""
     from ..analysis import analyse
     from ..generator.generate import generate
 
-    return analyse(generate(params, seed, threads=threads), threads=threads)
+    return analyse(generate(params, seed, threads=threads), threads=threads,
+                   **dict(analysis or {}))
+
+
+def study_member_fn(study: Study) -> MemberFn:
+    """The default member pipeline with the study's analysis options (picklable)."""
+    if not study.analysis:
+        return default_member_fn
+    return functools.partial(default_member_fn, analysis=dict(study.analysis))
 
 
 def _is_particle_variable(name: str, var: xr.Variable) -> bool:
@@ -260,7 +274,7 @@ def member_task(
         keep_particles=study.keep_particles,
         keep_voxels=study.keep_voxels,
         threads=threads,
-        member_fn=member_fn or default_member_fn,
+        member_fn=member_fn or study_member_fn(study),
     )
 
 
@@ -364,6 +378,8 @@ def _definition_record(study: Study) -> dict[str, Any]:
             "tolerance": study.calibration.tolerance,
             "max_rounds": study.calibration.max_rounds,
         },
+        # Only when given: archives of studies without [analysis] stay valid.
+        **({"analysis": dict(study.analysis)} if study.analysis else {}),
     }
 
 

@@ -61,6 +61,16 @@ def test_defaults(tmp_path: Path) -> None:
         ("[study]\nseed = 1\nsame_samples_across = [\"eps\"]\n",
          "[study] same_samples_across", "not a swept name"),
         ("[study\nseed = 1\n", "not valid TOML", ""),
+        ("[study]\nseed = 1\n[analysis]\nconectivity = 6\n", "[analysis] conectivity",
+         "unknown key"),
+        ("[study]\nseed = 1\n[analysis]\nconnectivity = 8\n", "[analysis] connectivity",
+         "use 6, 18 or 26"),
+        ('[study]\nseed = 1\n[analysis]\nconnectivity = "6"\n', "[analysis] connectivity",
+         "give a int"),
+        ("[study]\nseed = 1\n[analysis]\nmin_void_voxels = 0\n", "[analysis] min_void_voxels",
+         "out of range"),
+        ("[study]\nseed = 1\n[analysis]\nradial_bin_mm = -1.0\n", "[analysis] radial_bin_mm",
+         "out of range"),
     ],
 )
 def test_invalid_definitions_name_key_and_reason(
@@ -71,6 +81,16 @@ def test_invalid_definitions_name_key_and_reason(
         load_study(path)
     message = str(info.value)
     assert str(path) in message and key in message and reason in message
+
+
+def test_analysis_table_is_read_and_defaults_to_none(tmp_path: Path) -> None:
+    s = load_study(write_study(tmp_path, f"[study]\nseed = 1\n[fixed]\n{TINY_FIXED}"))
+    assert dict(s.analysis) == {}
+    s = load_study(write_study(
+        tmp_path, f"[study]\nseed = 1\n[fixed]\n{TINY_FIXED}[analysis]\nconnectivity = 6\n"
+        "min_void_voxels = 2\ndistance_bin_mm = 1\n"))
+    assert dict(s.analysis) == {"connectivity": 6, "min_void_voxels": 2, "distance_bin_mm": 1.0}
+    assert isinstance(s.analysis["distance_bin_mm"], float)
 
 
 def test_cli_invalid_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

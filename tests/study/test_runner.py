@@ -237,3 +237,35 @@ def test_progress_redraws_on_a_terminal_and_writes_lines_to_a_log() -> None:
     assert [ln.split()[0] for ln in lines] == ["1/25", "4/25", "7/25", "10/25", "13/25",
                                                "16/25", "19/25", "22/25", "25/25"]
     assert lines[-1].startswith("25/25 members, 1 failed")
+
+
+def test_analysis_options_reach_every_member_and_the_record(tmp_path: Path) -> None:
+    """[analysis] options go to analyse in each worker (processes: the pipeline pickles),
+    to the member command, and into study.json (changing them is a new definition)."""
+    body = tiny_study_text(realizations=1) + "[analysis]\nconnectivity = 6\nmin_void_voxels = 2\n"
+    path = write_study(tmp_path, body)
+    r = run_study(path, scheduler="processes", workers=2, progress=False)
+    assert not r.failed, r.failed
+    s = load_study(path)
+    for m in s.members():
+        ds = open_sample(s.member_path(m))
+        options = json.loads(ds.attrs["analysis_options"])
+        assert options["connectivity"] == 6 and options["min_void_voxels"] == 2
+        assert ds["cn_histogram"].values[7:].sum() == 0  # no C_n above 6
+        assert (ds["void_voxels"].values >= 2).all()
+    out = tmp_path / "again.nc"
+    assert main(["study", "member", str(path), "--index", "1,0", "-o", str(out)]) == 0
+    assert_same_member(s.member_path(s.member((1, 0))), out)
+    record = json.loads((s.output / "study.json").read_text())
+    assert record["analysis"] == {"connectivity": 6, "min_void_voxels": 2}
+    write_study(tmp_path, tiny_study_text(realizations=1) + "[analysis]\nconnectivity = 18\n")
+    with pytest.raises(ValueError, match="changed: analysis"):
+        run_study(path, workers=1, progress=False)
+
+
+def test_study_without_analysis_table_keeps_its_record(tmp_path: Path) -> None:
+    """Archives made before [analysis] existed stay valid: no key when none is given."""
+    path = write_study(tmp_path, tiny_study_text())
+    run_study(path, member_fn=standin_member, progress=False)
+    record = json.loads((load_study(path).output / "study.json").read_text())
+    assert "analysis" not in record
