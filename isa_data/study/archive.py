@@ -60,6 +60,7 @@ def resolve_study(source: Study | str | Path) -> Study:
             "fixed": data["fixed"],
             "sweep": data["sweep"],
             "calibration": data["calibration"],
+            "analysis": data.get("analysis", {}),
         }
         return study_from_dict(tables, source=None, output=path)
     return load_study(path)
