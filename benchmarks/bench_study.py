@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import shutil
 import sys
 import tempfile
@@ -62,6 +63,8 @@ def main() -> int:
     warnings.simplefilter("ignore", RuntimeWarning)
 
     full = load_study(args.study)
+    print("load average (1, 5, 15 min) at the start: "
+          + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
     realizations = args.realizations or full.realizations
     tmp = Path(tempfile.mkdtemp(prefix="bench_study_"))
     try:
@@ -121,7 +124,8 @@ def main() -> int:
             t0 = time.perf_counter()
             for m in base.members():
                 task = member_task(base, m, params[m.index])
-                ds = default_member_fn(params[m.index], member_seed(base.seed, m.index), 1)
+                ds = default_member_fn(params[m.index], member_seed(base.seed, m.index), 1,
+                                       analysis=base.analysis)  # the study's [analysis]
                 save(ds.drop_vars([v for v in ds.variables if str(v).startswith(
                     ("particle_", "plane_"))]), out / f"{task.name}.nc",
                     complevel=MEMBER_COMPLEVEL)  # as the study writes them
@@ -140,6 +144,16 @@ def main() -> int:
                   f"({'met' if full_2 <= 180 else 'NOT met'}); efficiency >= 80 %: {eff_text}; "
                   f"outside gen+analysis <= 10 %: {100 * over:.1f} % "
                   f"({'met' if over <= 0.10 else 'NOT met'})")
+            n_levels = full.size // full.realizations
+            if n_levels != 5:
+                # Issue 10's target is for the paper's 5 levels x 15; a study with fewer
+                # (levels out of reach) is scaled by its mean member time: an estimate.
+                five = full_2 * 5 / n_levels
+                print(f"    the paper's 5 levels x {full.realizations} (this study has "
+                      f"{n_levels}; scaled x 5/{n_levels}, an estimate): {five:.1f} s "
+                      f"({'met' if five <= 180 else 'NOT met'})")
+        print("load average (1, 5, 15 min) at the end: "
+              + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return 0

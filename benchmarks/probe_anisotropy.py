@@ -9,8 +9,13 @@ several ways of placing the spheres of a packed plane in z:
 * ``diameter``: the same with h_max read as the largest diameter (spacing doubled);
 * ``base``: every sphere resting on its plane's level (centre at k_i + r);
 * ``jitter``: diagnostic only, not a reading of the method: each sphere's centre moved
-  by a uniform random offset within +-(plane spacing)/2, which breaks the alignment of
-  the centres of a plane.
+  by a uniform random offset within +-(plane spacing)/2, which removes the layering
+  of the matter (centres uniform in z) but keeps each plane's spheres side by side;
+* ``spread``: diagnostic only: each sphere's centre moved by a uniform offset within
+  +-its own radius, so that the spheres of a plane no longer share a height;
+* ``shuffle``: diagnostic only: each sphere keeps its plane and radius but takes a
+  uniform random centre in the disc, so that a plane is no longer a packing (its
+  spheres overlap, a Boolean layer).
 
 Also the grid-free version of the excess: S2 along z over S2 along x at physical lags
 r, from one fine grid (``--fine``), where S2(r) is the probability that two sample
@@ -52,12 +57,18 @@ def placements(stack, mu: float, rng: np.random.Generator) -> dict[str, dict[str
     k2 = np.concatenate([[0.0], np.cumsum(2.0 * steps)])
     zc = np.repeat(k, counts)
     spacing = np.repeat(np.concatenate([steps, steps[-1:]]), counts)
+    radius = 0.5 * float(np.ptp(np.concatenate([x, y])))  # the disc's (bounding) radius
+    rho = radius * np.sqrt(rng.uniform(0.0, 1.0, x.size))
+    phi = rng.uniform(0.0, 2.0 * np.pi, x.size)
+    sx, sy = rho * np.cos(phi), rho * np.sin(phi)
     return {
         "centre": {"x": x, "y": y, "z": zc, "r": r},
         "diameter": {"x": x, "y": y, "z": np.repeat(k2, counts), "r": r},
         "base": {"x": x, "y": y, "z": zc + r, "r": r},
         "jitter": {"x": x, "y": y, "z": zc + rng.uniform(-0.5, 0.5, zc.size) * spacing,
                    "r": r},
+        "spread": {"x": x, "y": y, "z": zc + rng.uniform(-1.0, 1.0, zc.size) * r, "r": r},
+        "shuffle": {"x": sx, "y": sy, "z": zc, "r": r},
     }
 
 

@@ -106,9 +106,26 @@ def test_shipped_studies_are_valid() -> None:
     names = {p.stem: load_study(p) for p in root.glob("*.toml")}
     assert set(names) >= {"demo", "paper", "grid_spacing", "mu"}
     paper = names["paper"]
-    assert paper.realizations == 15 and paper.shape == (5, 15)
-    assert paper.fixed["diameter"] == 100 and paper.fixed["eps"] == 0.4
-    assert paper.fixed["mu"] == 0.8
+    assert paper.realizations == 15 and paper.shape == (4, 15)
+    assert paper.fixed["diameter"] == 100 and paper.fixed["mu"] == 0.8
+    assert paper.fixed["eps"] == paper.fixed["dz"] == 1.0
+    assert dict(paper.analysis) == {"connectivity": 6, "min_void_voxels": 1}
+    # Its levels are Table 1's (Chiarelli, Dawson & Garcia, Granular Matter 2015) ...
+    table1 = {0.092: 33_865, 0.112: 40_516, 0.153: 53_282, 0.222: 72_937, 0.452: 124_941}
+    assert set(paper.sweep["air_voids"]) <= set(table1)
+    # ... and its grid holds as many sample points as Table 1's N void points / air voids
+    # say the paper analysed (2.76 to 3.68 x 10^5).
+    from isa_data.generator.sampling import grid_axes, section_mask
+    from isa_data.params import ISAParams
+
+    fixed = {k: v for k, v in paper.fixed.items() if k != "air_voids"}
+    p = ISAParams.from_dict(fixed)
+    z, y, x = grid_axes(p)
+    points = z.size * int(section_mask(p, y, x).sum())
+    implied = [n / a for a, n in table1.items()]
+    assert min(implied) <= points <= max(implied)
+    grid = names["grid_spacing"]
+    assert grid.same_samples_across == ("eps",) and grid.keep_voxels
     eps = names["grid_spacing"].sweep["eps"]
     assert min(eps) == pytest.approx(0.004 * 100) and max(eps) == pytest.approx(0.013 * 100)
     assert len(names["mu"].sweep["mu"]) >= 3
