@@ -101,11 +101,14 @@ def main() -> int:
     ap.add_argument("--fine", type=float, default=0.0,
                     help="fine grid step (mm) for the grid-free S2 excess; 0: skip")
     ap.add_argument("--lags", default="0.2,0.4,0.6,0.8,1.0,1.3", help="S2 lags (mm)")
+    ap.add_argument("--wall", type=float, default=5.0,
+                    help="also measure inside the disc shrunk by this margin (mm): without "
+                         "the void ring that the packing leaves along the mantle; 0: skip")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     eps_list = [float(e) for e in args.eps.split(",")]
     rules = args.rules.split(",")
-    print("rule seed eps | air_voids delta_x delta_y delta_z z_excess")
+    print("rule seed eps | air_voids delta_x delta_y delta_z z_excess | inner: air_voids z_excess")
     for seed in (int(s) for s in args.seeds.split(",")):
         # Twice the height's margin: the "diameter" rule needs the stack twice as tall.
         build = ISAParams(diameter=args.diameter, height=2 * args.height + 24, mu=args.mu,
@@ -120,8 +123,19 @@ def main() -> int:
                 void, mask = field(parts, params, bottom)
                 d = directional_connections(void, mask)
                 dxy = 0.5 * (d[0] + d[1])
+                inner = ""
+                if args.wall > 0:
+                    _, y, x = grid_axes(params)
+                    rad = args.diameter / 2.0 - args.wall
+                    m2 = (x[None, :] ** 2 + y[:, None] ** 2) <= rad * rad
+                    mi = np.broadcast_to(m2, void.shape)
+                    vi = void & mi
+                    di = directional_connections(vi, mi)
+                    dxyi = 0.5 * (di[0] + di[1])
+                    inner = f" | {vi.sum() / mi.sum():.4f} {(di[2] - dxyi) / dxyi:+.4f}"
                 print(f"{rule} {seed} {eps:g} | {void.sum() / mask.sum():.4f} "
-                      f"{d[0]:.4f} {d[1]:.4f} {d[2]:.4f} {(d[2] - dxy) / dxy:+.4f}", flush=True)
+                      f"{d[0]:.4f} {d[1]:.4f} {d[2]:.4f} {(d[2] - dxy) / dxy:+.4f}{inner}",
+                      flush=True)
             if args.fine > 0:
                 params = ISAParams(diameter=args.diameter, height=args.height, eps=args.fine)
                 void, mask = field(parts, params, bottom)

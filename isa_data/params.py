@@ -30,6 +30,7 @@ _GROWTH = ("exact", "stepwise")
 _SHAPES = ("circle", "ellipse")
 _THIRD_AXES = ("minor", "major", "mean")
 _PACKINGS = ("stacked", "direct3d")
+_STACKING_RULES = ("centred", "resting")
 #: Smallest number of grid points across the sample that still resolves anything.
 _MIN_POINTS_ACROSS = 8
 
@@ -104,6 +105,15 @@ class ISAParams:
     target_void_ratio : float, optional
         Void ratio of the volume at which a ``direct3d`` packing stops, in (0, 1);
         default ``target_pvr``.
+    stacking_rule : {"centred", "resting"}
+        Where a plane's spheres lie relative to its height k_i (planes are stacked at
+        k_{i+1} = k_i + h_max_i (1 - mu) either way). ``"centred"`` (default, the
+        method file's reading): every sphere is centred on k_i. ``"resting"``: every
+        sphere rests on the level k_i (centre at k_i + r, same x, y and radius), as
+        particles laid on a surface; it takes the z excess of the directional
+        connections in the interior of dense samples from about 10-35 % to about 0
+        (NOTES-paper-config.md), and the sampled window starts 2 R above the first
+        plane instead of R.
 
     Examples
     --------
@@ -141,6 +151,7 @@ class ISAParams:
     third_axis: Literal["minor", "major", "mean"] = "minor"
     packing: Literal["stacked", "direct3d"] = "stacked"
     target_void_ratio: float | None = None
+    stacking_rule: Literal["centred", "resting"] = "centred"
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
@@ -154,7 +165,7 @@ class ISAParams:
                 f"ISAParams: growth = {self.growth!r} is not known; use one of {_GROWTH}."
             )
         for name, allowed in (("shape", _SHAPES), ("third_axis", _THIRD_AXES),
-                              ("packing", _PACKINGS)):
+                              ("packing", _PACKINGS), ("stacking_rule", _STACKING_RULES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(
                     f"ISAParams: {name} = {getattr(self, name)!r} is not known; "

@@ -67,3 +67,35 @@ def test_bad_seed_is_refused(params):
         build_stack(params, -1)
     with pytest.raises(ValueError, match="seed = 'a'"):
         build_stack(params, "a")  # type: ignore[arg-type]
+
+
+def test_resting_spheres_lie_on_their_planes_and_the_window_is_complete():
+    from isa_data.generator.generate import generate, stack_particles
+
+    p = ISAParams(diameter=12, height=5, eps=0.4, mu=0.6, stacking_rule="resting")
+    stack = build_stack(p, 3)
+    centred = build_stack(p.replace(stacking_rule="centred"), 3)
+    # The rule moves spheres, not planes: same planes, same heights.
+    np.testing.assert_array_equal(stack.heights, centred.heights)
+    parts = stack_particles(stack)
+    plane_z = stack.heights[parts["plane"]] - stack.window_bottom
+    np.testing.assert_allclose(parts["z"] - parts["r"], plane_z, rtol=0, atol=1e-12)
+    # No plane below the first (k < 0) could reach the window: resting spheres of a
+    # plane at k end at k + 2 r <= k + 2 R < 2 R, the window's bottom ...
+    assert stack.window_bottom == 2 * stack.r_max
+    # ... and the top of the window lies below the last plane, so planes above it
+    # (whose spheres start at their k) could not reach it either.
+    assert stack.heights[-1] >= stack.window_bottom + p.height
+    ds = generate(p, 3, threads=1)
+    assert "2 r_max" in ds.attrs["sampled_window"]
+    again = generate(p, 3, threads=2)
+    np.testing.assert_array_equal(ds["void"].values, again["void"].values)
+    assert not np.array_equal(ds["void"].values, generate(p.replace(
+        stacking_rule="centred"), 3, threads=1)["void"].values)
+
+
+def test_stacking_rule_is_validated_and_defaults_to_centred():
+    assert ISAParams().stacking_rule == "centred"
+    assert ISAParams.field_names()[-1] == "stacking_rule"
+    with pytest.raises(ValueError, match="stacking_rule = 'floating' is not known"):
+        ISAParams(stacking_rule="floating")  # type: ignore[arg-type]

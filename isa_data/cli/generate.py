@@ -38,6 +38,8 @@ PARAM_OPTIONS: dict[str, tuple[Any, str]] = {
     "packing": (str, "stacked (ISA planes, default) or direct3d (growth in the volume)"),
     "target_void_ratio": (float, "void ratio at which a direct3d packing stops, 0-1 "
                                  "(default target_pvr)"),
+    "stacking_rule": (str, "centred (spheres centred on their plane, default) or resting "
+                           "(spheres resting on it)"),
 }
 
 

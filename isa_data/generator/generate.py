@@ -13,7 +13,7 @@ from .._version import __version__
 from ..params import ISAParams
 from ..schema import annotate, voxel_dataset
 from .sampling import grid_axes, sample_spheres, section_mask
-from .stacking import Stack, as_seed_sequence, build_stack
+from .stacking import Stack, as_seed_sequence, build_stack, particle_heights
 
 __all__ = ["generate", "seed_attrs", "stack_particles"]
 
@@ -23,11 +23,11 @@ Progress = Callable[[str, int, int], None]
 def stack_particles(stack: Stack) -> dict[str, np.ndarray]:
     """Every sphere of a stack as flat arrays; z measured from the window bottom (mm)."""
     counts = [p.r.size for p in stack.planes]
-    z_planes = stack.heights - stack.window_bottom
+    z = particle_heights(stack.heights, [p.r for p in stack.planes], stack.rule)
     return {
         "x": np.concatenate([p.x for p in stack.planes]),
         "y": np.concatenate([p.y for p in stack.planes]),
-        "z": np.repeat(z_planes, counts),
+        "z": z - stack.window_bottom,
         "r": np.concatenate([p.r for p in stack.planes]),
         "plane": np.repeat(np.arange(len(counts), dtype=np.int32), counts),
         "generation": np.concatenate([p.generation for p in stack.planes]),
@@ -127,7 +127,10 @@ def generate(
         **seed_attrs(seed),
         "isa_data_version": __version__,
         "history": f"isa-data {__version__}: isa_data.generate",
-        "sampled_window": "[r_max, r_max + height] of the stack; z from its bottom",
+        "sampled_window": (
+            "[2 r_max, 2 r_max + height] of the stack (spheres resting on their planes); "
+            "z from its bottom" if stack.rule == "resting"
+            else "[r_max, r_max + height] of the stack; z from its bottom"),
     }
     ds = voxel_dataset(field, mask, z=z, y=y, x=x, attrs=attrs, trusted=True)
     per_slice = mask2d.sum()

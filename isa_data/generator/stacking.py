@@ -12,6 +12,13 @@ k_0 = 0 until k_last >= height + 2 R and samples the window [R, R + height] of t
 stack, which is complete everywhere. Heights in the Dataset are measured from the
 bottom of that window.
 
+Where a plane's spheres lie (``ISAParams.stacking_rule``). ``"centred"``: every sphere
+is centred on its plane's height k_i (the method file's reading). ``"resting"``: every
+sphere rests on the level k_i, its centre at k_i + r. Resting spheres of a plane reach
+from k_i to k_i + 2 R, so a point at z is covered only by planes from z - 2 R to z: the
+same stack (top plane at least height + 2 R above the first) is then complete over the
+window [2 R, 2 R + height], which is the one sampled.
+
 Random streams. Plane k is packed with the stream of
 ``SeedSequence(entropy, spawn_key=spawn_key + (k,))`` of the sample's seed sequence,
 so every plane is independent of every other and of how many threads pack them.
@@ -29,7 +36,7 @@ import numpy as np
 from ..params import ISAParams
 from .packing import PlaneArrays, pack_plane_arrays
 
-__all__ = ["Stack", "as_seed_sequence", "build_stack", "plane_seed"]
+__all__ = ["Stack", "as_seed_sequence", "build_stack", "particle_heights", "plane_seed"]
 
 Progress = Callable[[str, int, int], None]
 
@@ -59,11 +66,41 @@ class Stack:
     planes: list[PlaneArrays]
     heights: np.ndarray
     r_max: float
+    rule: str = "centred"
 
     @property
     def window_bottom(self) -> float:
         """Height of the bottom of the sampled window in stack coordinates, mm."""
-        return self.r_max
+        return 2.0 * self.r_max if self.rule == "resting" else self.r_max
+
+
+def particle_heights(plane_heights: np.ndarray, vertical: list[np.ndarray],
+                     rule: str = "centred") -> np.ndarray:
+    """Height of every particle's centre, planes in order (stack coordinates, mm).
+
+    Parameters
+    ----------
+    plane_heights : ndarray, shape (n_planes,)
+        k_i of each plane.
+    vertical : list of ndarray
+        Vertical semi-axes of each plane's particles (the radii of spheres).
+    rule : {"centred", "resting"}
+        ``"centred"``: centres on k_i; ``"resting"``: lowest points on k_i.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> particle_heights(np.array([0.0, 1.0]), [np.array([0.5]), np.array([2.0, 0.1])],
+    ...                  "resting").tolist()
+    [0.5, 3.0, 1.1]
+    """
+    if rule not in ("centred", "resting"):
+        raise ValueError(f"stacking rule {rule!r} is not known; use 'centred' or 'resting'.")
+    counts = [v.size for v in vertical]
+    z = np.repeat(np.asarray(plane_heights, dtype=np.float64), counts)
+    if rule == "resting" and z.size:
+        z = z + np.concatenate(vertical)
+    return z
 
 
 def _heights(planes: list[PlaneArrays], mu: float) -> np.ndarray:
@@ -125,4 +162,5 @@ def build_stack(
         if pool is not None:
             pool.shutdown()
     planes = planes[:n_done]
-    return Stack(planes, _heights(planes, params.mu), max(p.h_max for p in planes))
+    return Stack(planes, _heights(planes, params.mu), max(p.h_max for p in planes),
+                 params.stacking_rule)
