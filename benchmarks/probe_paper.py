@@ -93,19 +93,26 @@ def main() -> int:
     ap.add_argument("--height", default="40", help="window heights (mm), comma separated")
     ap.add_argument("--diameter", type=float, default=100.0)
     ap.add_argument("--mu", type=float, default=0.8)
+    ap.add_argument("--stacking-rule", default="centred", help="centred or resting")
+    ap.add_argument("--wall", type=float, default=0.0,
+                    help="also the z excess and air voids inside the disc shrunk by this "
+                         "margin (mm), without the void ring along the mantle; 0: skip")
     ap.add_argument("--min-voxels", default="1",
                     help="smallest voids in the Weibull fit, comma separated (first: main)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     mins = tuple(int(m) for m in args.min_voxels.split(","))
     columns = COLUMNS + tuple(f"{k}_m{m}" for m in mins[1:] for k in ("beta", "theta", "n_fit"))
+    if args.wall > 0:
+        columns += ("inner_air_voids", "inner_z_excess", "inner_percolates")
     grids = [tuple(float(v) for v in g.split(":")) for g in args.grids.split(",")]
     heights = [float(h) for h in args.height.split(",")]
     print("pvr seed eps dz H | " + " ".join(columns) + " | h_max_mean planes")
     for pvr in (float(p) for p in args.pvr.split(",")):
         for seed in (int(s) for s in args.seeds.split(",")):
             base = ISAParams(diameter=args.diameter, height=max(heights), mu=args.mu,
-                             target_pvr=pvr, eps=grids[0][0], dz=grids[0][1])
+                             target_pvr=pvr, eps=grids[0][0], dz=grids[0][1],
+                             stacking_rule=args.stacking_rule)
             stack = build_stack(base, seed, threads=2)
             parts = stack_particles(stack)
             h_mean = float(np.mean([p.h_max for p in stack.planes]))
@@ -114,6 +121,15 @@ def main() -> int:
                     params = base.replace(height=height, eps=eps, dz=dz)
                     void, mask = sample_field(parts, params)
                     m = measure(void, mask, (dz, eps, eps), mins)
+                    if args.wall > 0:
+                        _, y, x = grid_axes(params)
+                        rad = args.diameter / 2.0 - args.wall
+                        inner = np.broadcast_to((x[None, :] ** 2 + y[:, None] ** 2) <= rad**2,
+                                                void.shape)
+                        mi = measure(void & inner, inner, (dz, eps, eps), (1,))
+                        m["inner_air_voids"] = mi["air_voids"]
+                        m["inner_z_excess"] = mi["z_excess"]
+                        m["inner_percolates"] = mi["percolates"]
                     vals = " ".join(_fmt(m[c]) for c in columns)
                     print(f"{pvr:.2f} {seed} {eps:g} {dz:g} {height:g} | {vals} | "
                           f"{h_mean:.2f} {len(stack.planes)}", flush=True)
