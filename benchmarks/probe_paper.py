@@ -31,7 +31,6 @@ from isa_data.analysis.coordination import coordination, directional_connections
 from isa_data.analysis.lattice import lattice_counts  # noqa: E402
 from isa_data.analysis.voids import voids  # noqa: E402
 from isa_data.analysis.weibull import fit_weibull  # noqa: E402
-from isa_data.generator.generate import stack_particles  # noqa: E402
 from isa_data.generator.sampling import grid_axes, sample_spheres, section_mask  # noqa: E402
 from isa_data.generator.stacking import build_stack  # noqa: E402
 from isa_data.params import ISAParams  # noqa: E402
@@ -114,7 +113,8 @@ def main() -> int:
                              target_pvr=pvr, eps=grids[0][0], dz=grids[0][1],
                              stacking_rule=args.stacking_rule)
             stack = build_stack(base, seed, threads=2)
-            parts = stack_particles(stack)
+            table = stack.particles()
+            parts = {"x": table.x, "y": table.y, "z": table.z, "r": table.a}
             h_mean = float(np.mean([p.h_max for p in stack.planes]))
             for height in heights:
                 for eps, dz in grids:

@@ -38,8 +38,10 @@ PARAM_OPTIONS: dict[str, tuple[Any, str]] = {
     "packing": (str, "stacked (ISA planes, default) or direct3d (growth in the volume)"),
     "target_void_ratio": (float, "void ratio at which a direct3d packing stops, 0-1 "
                                  "(default target_pvr)"),
-    "stacking_rule": (str, "centred (spheres centred on their plane, default) or resting "
-                           "(spheres resting on it)"),
+    "window": (str, "sampled window: complete (the complete stack, default) or stack (the "
+                    "whole stack, floating end layers included: the bathtub profile)"),
+    "stacking_rule": (str, "centred (particles centred on their plane, default) or resting "
+                           "(particles resting on it)"),
 }
 
 

@@ -1,23 +1,46 @@
 """Step 2 of the ISA method: stack independently packed planes into a 3D particle set.
 
 See ``ISA-METHOD.md`` section 2. Plane i+1 lies at k_{i+1} = k_i + h_max_i (1 - mu),
-with h_max_i the largest radius of plane i, and every circle becomes a sphere of the
-same centre and radius.
+with h_max_i the largest vertical semi-axis of plane i (its largest radius for
+circles), and every circle becomes a sphere of the same centre and radius, every
+ellipse an ellipsoid of the same centre and in-plane axes and the plane's stated
+vertical semi-axis ``c``. The result is one :class:`~isa_data.generator.particles.Particles`
+table (:meth:`Stack.particles`).
 
-The sampled window. The first and last layers of a stack hold spheres floating
-below or above the solid. With R the largest radius of the whole stack, a point at
-height z can only be covered by spheres of planes within R of it; so the stack is
-complete at z once planes exist from z - R to z + R. isa-data stacks planes from
-k_0 = 0 until k_last >= height + 2 R and samples the window [R, R + height] of the
-stack, which is complete everywhere. Heights in the Dataset are measured from the
-bottom of that window.
+The sampled window. The first and last layers of a stack hold particles floating
+below or above the solid. With R the largest vertical semi-axis of the whole stack, a
+point at height z can only be covered by particles of planes within R of it; so the
+stack is complete at z once planes exist from z - R to z + R. isa-data stacks planes
+from k_0 = 0 until k_last >= height + 2 R, and samples (``window``):
 
-Where a plane's spheres lie (``ISAParams.stacking_rule``). ``"centred"``: every sphere
-is centred on its plane's height k_i (the method file's reading). ``"resting"``: every
-sphere rests on the level k_i, its centre at k_i + r. Resting spheres of a plane reach
-from k_i to k_i + 2 R, so a point at z is covered only by planes from z - 2 R to z: the
-same stack (top plane at least height + 2 R above the first) is then complete over the
-window [2 R, 2 R + height], which is the one sampled.
+- ``"complete"`` (default): the window [R, R + height], complete everywhere, the
+  window for measurements;
+- ``"stack"``: the whole stack, from the lowest particle bottom to the highest
+  particle top (min of k_i - h_max_i to max of k_i + h_max_i), with the floating
+  layers at both ends, so that a vertical profile shows how the air voids rise
+  towards the ends (the paper's bathtub, its Fig. 4).
+
+Why the particles' extent and not the first and last planes: the floating layers
+the paper discards are the particles of the outer planes, and every particle of the
+stack lies whole inside this window, so it is the stack the method built before its
+ends are cut, and its profile shows the whole passage from no matter to the complete
+material. A window from the first to the last plane would cut the floating layers
+through their middle, at heights that mean nothing in the method (the outer planes'
+centres), and show only part of the rise.
+
+The same planes make both windows, and the stack window's grid extends the complete
+window's lattice of z, so its slices at the complete window's heights sample the
+same points. Heights in the Dataset are measured from the bottom of the sampled
+window (the lowest particle bottom for ``"stack"``).
+
+Where a plane's particles lie (``ISAParams.stacking_rule``). ``"centred"``: every
+particle is centred on its plane's height k_i (the method file's reading). ``"resting"``:
+every particle rests on the level k_i, its centre at k_i + c (c: its vertical
+semi-axis, the radius of a sphere). Resting particles of a plane reach from k_i to
+k_i + 2 c, so a point at z is covered only by planes from z - 2 R to z: the same stack
+(top plane at least height + 2 R above the first) is then complete over [2 R, 2 R +
+height], the complete window of this rule; the stack window runs from the first plane
+(the lowest particle bottom) to the highest particle top.
 
 Random streams. Plane k is packed with the stream of
 ``SeedSequence(entropy, spawn_key=spawn_key + (k,))`` of the sample's seed sequence,
@@ -33,10 +56,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import ISAParams
+from ..params import ISAParams, PackingParams, StackingParams
 from .packing import PlaneArrays, pack_plane_arrays
+from .particles import Particles
 
-__all__ = ["Stack", "as_seed_sequence", "build_stack", "particle_heights", "plane_seed"]
+__all__ = ["Stack", "as_seed_sequence", "build_stack", "particle_heights", "plane_packer",
+           "plane_seed"]
 
 Progress = Callable[[str, int, int], None]
 
@@ -59,19 +84,86 @@ def plane_seed(seq: np.random.SeedSequence, k: int) -> np.random.SeedSequence:
                                   pool_size=seq.pool_size)
 
 
+def plane_packer(
+    params: PackingParams | ISAParams,
+) -> Callable[[PackingParams, np.random.Generator], PlaneArrays]:
+    """The 2D packer of ``params.shape``: circles here, ellipses in
+    :mod:`isa_data.generator.ellipses` (imported only when asked for)."""
+    if params.shape == "circle":
+        return pack_plane_arrays
+    try:
+        from .ellipses import pack_ellipse_plane_arrays
+    except ImportError:
+        raise ValueError(
+            f"ISAParams: shape = {params.shape!r} needs the ellipse packer "
+            "(isa_data.generator.ellipses), which this version does not have; use "
+            "shape = 'circle'."
+        ) from None
+    return pack_ellipse_plane_arrays
+
+
 @dataclass(frozen=True, slots=True)
 class Stack:
-    """Packed planes and where they lie (heights from the bottom of the stack, mm)."""
+    """Packed planes and where they lie (heights from the bottom of the stack, mm).
+
+    ``r_max`` is the largest vertical semi-axis of every plane (the largest radius
+    for circles): the margin that makes the window [r_max, r_max + height] complete.
+    """
 
     planes: list[PlaneArrays]
     heights: np.ndarray
     r_max: float
+    #: ``ISAParams.stacking_rule``: particles centred on their plane or resting on it.
     rule: str = "centred"
 
     @property
     def window_bottom(self) -> float:
-        """Height of the bottom of the sampled window in stack coordinates, mm."""
+        """Height of the bottom of the complete window in stack coordinates, mm
+        (``r_max``; ``2 r_max`` for particles resting on their planes)."""
         return 2.0 * self.r_max if self.rule == "resting" else self.r_max
+
+    def window(self, params: StackingParams) -> tuple[float, float]:
+        """(bottom, top) of the sampled window in stack coordinates, mm.
+
+        ``[r_max, r_max + height]`` for ``window = "complete"``; for ``"stack"``, the
+        lowest particle bottom and the highest particle top.
+        """
+        if params.window == "stack":
+            c_max = np.array([p.h_max for p in self.planes])
+            if self.rule == "resting":
+                return float(np.min(self.heights)), float(np.max(self.heights + 2.0 * c_max))
+            return (float(np.min(self.heights - c_max)), float(np.max(self.heights + c_max)))
+        return self.window_bottom, self.window_bottom + params.height
+
+    def particles(self, bottom: float | None = None) -> Particles:
+        """Every particle of the stack as one table, z measured from ``bottom``.
+
+        Parameters
+        ----------
+        bottom : float, optional
+            Height in stack coordinates that becomes z = 0, mm; default
+            :attr:`window_bottom`.
+
+        Returns
+        -------
+        Particles
+            Planes in order, each plane's particles in packing order; ``plane`` is
+            the plane's index in the stack.
+        """
+        bottom = self.window_bottom if bottom is None else bottom
+        counts = [len(p) for p in self.planes]
+
+        def cat(name: str) -> np.ndarray:
+            return np.concatenate([getattr(p, name) for p in self.planes])
+
+        z = particle_heights(self.heights, [p.c for p in self.planes], self.rule) - bottom
+        plane = np.repeat(np.arange(len(counts), dtype=np.int32), counts)
+        if all(p.a is p.b and p.a is p.c for p in self.planes):  # circles: one radius array
+            r = cat("a")
+            return Particles.spheres(cat("x"), cat("y"), z, r, plane=plane,
+                                     generation=cat("generation"))
+        return Particles(x=cat("x"), y=cat("y"), z=z, a=cat("a"), b=cat("b"), c=cat("c"),
+                         angle=cat("angle"), plane=plane, generation=cat("generation"))
 
 
 def particle_heights(plane_heights: np.ndarray, vertical: list[np.ndarray],
@@ -83,7 +175,7 @@ def particle_heights(plane_heights: np.ndarray, vertical: list[np.ndarray],
     plane_heights : ndarray, shape (n_planes,)
         k_i of each plane.
     vertical : list of ndarray
-        Vertical semi-axes of each plane's particles (the radii of spheres).
+        Vertical semi-axes c of each plane's particles (the radii of spheres).
     rule : {"centred", "resting"}
         ``"centred"``: centres on k_i; ``"resting"``: lowest points on k_i.
 
@@ -110,7 +202,7 @@ def _heights(planes: list[PlaneArrays], mu: float) -> np.ndarray:
     return h
 
 
-def _complete(planes: list[PlaneArrays], params: ISAParams) -> int | None:
+def _complete(planes: list[PlaneArrays], params: StackingParams) -> int | None:
     """Number of planes of the shortest prefix that covers the window, or None."""
     top = 0.0
     rmax = 0.0
@@ -134,22 +226,26 @@ def build_stack(
 
     Planes are packed in batches on ``threads`` threads (the packing kernels release
     the GIL); the result is the shortest complete prefix, the same for any thread count.
+    Each plane's packer (:func:`plane_packer`) gets ``params.packing_params``; the
+    stacking reads ``params.stacking_params``.
     """
     seq = as_seed_sequence(seed)
     planes: list[PlaneArrays] = []
+    packing, stacking = params.packing_params, params.stacking_params
+    packer = plane_packer(packing)
 
     def pack(k: int) -> PlaneArrays:
-        return pack_plane_arrays(params, np.random.default_rng(plane_seed(seq, k)))
+        return packer(packing, np.random.default_rng(plane_seed(seq, k)))
 
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
         estimate = 0
-        while (n_done := _complete(planes, params)) is None:
+        while (n_done := _complete(planes, stacking)) is None:
             if planes:
                 mean_h = float(np.mean([p.h_max for p in planes]))
                 rmax = max(p.h_max for p in planes)
-                step = max(mean_h * (1.0 - params.mu), 1e-9)
-                estimate = math.ceil((params.height + 2.0 * rmax) / step) + 1
+                step = max(mean_h * (1.0 - stacking.mu), 1e-9)
+                estimate = math.ceil((stacking.height + 2.0 * rmax) / step) + 1
             batch = max(threads, min(max(estimate - len(planes), 1), 4 * threads))
             if not planes:
                 batch = threads
@@ -162,5 +258,5 @@ def build_stack(
         if pool is not None:
             pool.shutdown()
     planes = planes[:n_done]
-    return Stack(planes, _heights(planes, params.mu), max(p.h_max for p in planes),
-                 params.stacking_rule)
+    return Stack(planes, _heights(planes, stacking.mu), max(p.h_max for p in planes),
+                 stacking.stacking_rule)
