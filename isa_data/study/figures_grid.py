@@ -34,6 +34,7 @@ Hooking it into ``isa-data study figures`` (:mod:`isa_data.study.figures`)::
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -203,7 +204,9 @@ def grid_dependence(values: np.ndarray) -> dict[str, Any]:
     (7.071, False, 5.0)
     """
     v = np.asarray(values, dtype=np.float64)
-    with np.errstate(invalid="ignore", divide="ignore"), _quiet():
+    # An all-NaN grid (no member done there) has no mean: NaN, without a warning.
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(v, axis=1)
         std = np.array([_std(row) for row in v])
         within = _mean([_std(col) for col in v.T])
@@ -225,18 +228,6 @@ def _std(x: np.ndarray) -> float:
 def _mean(xs: list[float]) -> float:
     ok = [x for x in xs if math.isfinite(x)]
     return float(np.mean(ok)) if ok else math.nan
-
-
-class _quiet:
-    def __enter__(self) -> None:
-        import warnings
-
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
-        warnings.simplefilter("ignore", RuntimeWarning)
-
-    def __exit__(self, *exc: object) -> None:
-        self._w.__exit__(*exc)
 
 
 _CACHE: dict[tuple[str, tuple[float, ...]], xr.Dataset] = {}
