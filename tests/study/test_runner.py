@@ -16,6 +16,7 @@ import pytest
 from standin import failing_member, recording_member, standin_member
 from study_helpers import TINY_FIXED, assert_same_member, tiny_study_text, write_study
 
+from isa_data import ISAParams
 from isa_data.cli import main
 from isa_data.io import open_sample
 from isa_data.study import load_study, run_study, study_status
@@ -240,13 +241,21 @@ def test_progress_redraws_on_a_terminal_and_writes_lines_to_a_log() -> None:
 
 
 def test_analysis_options_reach_every_member_and_the_record(tmp_path: Path) -> None:
-    """[analysis] options go to analyse in each worker (processes: the pipeline pickles),
-    to the member command, and into study.json (changing them is a new definition)."""
+    """[analysis] options go to analyse in each worker (the pipeline pickles, for
+    process and distributed workers), to the member command, and into study.json
+    (changing them is a new definition)."""
+    import pickle
+
+    from isa_data.study.runner import member_task
+
     body = tiny_study_text(realizations=1) + "[analysis]\nconnectivity = 6\nmin_void_voxels = 2\n"
     path = write_study(tmp_path, body)
-    r = run_study(path, scheduler="processes", workers=2, progress=False)
+    r = run_study(path, workers=1, progress=False)
     assert not r.failed, r.failed
     s = load_study(path)
+    m0 = s.member((0, 0))
+    task = pickle.loads(pickle.dumps(member_task(s, m0, ISAParams.from_dict(s.base_params(m0)))))
+    assert task.member_fn.keywords == {"analysis": {"connectivity": 6, "min_void_voxels": 2}}
     for m in s.members():
         ds = open_sample(s.member_path(m))
         options = json.loads(ds.attrs["analysis_options"])
@@ -258,6 +267,9 @@ def test_analysis_options_reach_every_member_and_the_record(tmp_path: Path) -> N
     assert_same_member(s.member_path(s.member((1, 0))), out)
     record = json.loads((s.output / "study.json").read_text())
     assert record["analysis"] == {"connectivity": 6, "min_void_voxels": 2}
+    from isa_data.study.archive import resolve_study
+
+    assert dict(resolve_study(s.output).analysis) == record["analysis"]  # from its folder
     write_study(tmp_path, tiny_study_text(realizations=1) + "[analysis]\nconnectivity = 18\n")
     with pytest.raises(ValueError, match="changed: analysis"):
         run_study(path, workers=1, progress=False)
