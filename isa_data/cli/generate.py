@@ -40,6 +40,8 @@ PARAM_OPTIONS: dict[str, tuple[Any, str]] = {
                                  "(default target_pvr)"),
     "window": (str, "sampled window: complete (the complete stack, default) or stack (the "
                     "whole stack, floating end layers included: the bathtub profile)"),
+    "stacking_rule": (str, "centred (particles centred on their plane, default) or resting "
+                           "(particles resting on it)"),
 }
 
 
