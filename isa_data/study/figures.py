@@ -39,6 +39,7 @@ from matplotlib.figure import Figure
 from ..io import atomic_path
 from .archive import aggregate, open_member, open_study, resolve_study
 from .definition import AIR_VOIDS, Study, sweep_dim
+from .figures_grid import fig_grid_dependence, table_grid_dependence
 from .figures_shapes import fig_aspect_ratio
 
 __all__ = ["MissingQuantity", "NotApplicable", "levels", "write_figures"]
@@ -683,6 +684,7 @@ FIGURES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], Figure]] = {
     "calibration": fig_calibration,
     "sweep_anisotropy": fig_sweep_anisotropy,
     "shapes_aspect_ratio": fig_aspect_ratio,
+    "grid_dependence": fig_grid_dependence,
 }
 
 
@@ -801,6 +803,7 @@ TABLES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], list[dict[str, Any]]
     "table_weibull": table_weibull,
     "table_same_samples": table_same_samples,
     "paper_comparison": table_paper_comparison,
+    "table_grid_dependence": table_grid_dependence,
 }
 
 
@@ -926,7 +929,10 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
               "table_same_samples": "Air voids of each realization (one stack) at every "
                                     "swept value, with mean and s.d. across them",
               "paper_comparison": "The paper's numbers (Granular Matter 2015) beside this "
-                                  "study's"}
+                                  "study's",
+              "table_grid_dependence": "Every measure at each grid step (same stacks): mean "
+                                       "and s.d. over stacks, spread within a stack across "
+                                       "grids, verdict"}
     for name, fn in TABLES.items():
         try:
             rows = fn(ds, agg, study)
