@@ -296,17 +296,22 @@ def fig_cn_histogram(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     norm = hist / hist.sum(cn_dim)
     stats = aggregate(xr.Dataset({"h": norm})).compute()
     pick = _two_levels(agg, study)
+    # The members' neighbourhood (the paper study counts 6, the default 26): C_n cannot
+    # exceed it, so the bars stop there and the axis says which it is.
+    nbrs = int(hist.attrs.get("connectivity", 26))
+    keep = hist[cn_dim].values <= nbrs
+    stats = stats.isel({cn_dim: keep})
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    cn = hist[cn_dim].values
+    cn = hist[cn_dim].values[keep]
     width = 0.8 / len(pick)
     for j, (level, c) in enumerate(zip(pick, _colors(len(pick)), strict=True)):
         mean = stats["h_mean"].sel(level.select).values
         std = np.nan_to_num(stats["h_std"].sel(level.select).values)
         ax.bar(cn + (j - (len(pick) - 1) / 2) * width, mean, width, yerr=std, color=c,
                capsize=2, label=level.label + _measured_av(agg, level), alpha=0.85)
-    ax.set_xlabel("void coordination number C$_n$ (void neighbours of 26)")
+    ax.set_xlabel(f"void coordination number C$_n$ (void neighbours of {nbrs})")
     ax.set_ylabel("fraction of void points")
-    ax.set_xticks(cn[::2])
+    ax.set_xticks(cn[:: 2 if nbrs > 6 else 1])
     shown = len(pick)
     total = len(levels(study))
     which = "" if shown == total else f"; {shown} of the {total} levels shown"

@@ -254,3 +254,18 @@ def test_profiles_on_offset_grids_are_averaged_over_realizations() -> None:
                       .expand_dims(target_pvr=[0.2]).assign_coords(realization=[0, 1])})
     zz, mean, _ = F._level_profile(one, aggregate(one), level)
     np.testing.assert_allclose(mean, 0.2 + 0.01 * z)
+
+
+def test_cn_histogram_follows_the_members_neighbourhood(study) -> None:
+    s, ds, agg = study
+    six = ds.copy()
+    six["cn_histogram"] = ds["cn_histogram"].copy()
+    six["cn_histogram"].attrs["connectivity"] = 6
+    for data, nbrs in ((ds, 26), (six, 6)):
+        fig = F.fig_cn_histogram(data, agg, s)
+        ax = fig.axes[0]
+        assert ax.get_xlabel().endswith(f"of {nbrs})")
+        bars = ax.patches
+        levels_shown = len(ax.get_legend().get_texts())
+        assert len(bars) == levels_shown * (nbrs + 1)
+        plt.close(fig)
