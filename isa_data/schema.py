@@ -88,6 +88,16 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "matter_distance_mean": ("mm", "mean distance of matter points to the nearest void"),
     "matter_distance_max": ("mm", "largest distance of a matter point to the nearest void"),
     "matter_distance_histogram": ("1", "fraction of matter points in each distance bin"),
+    # --- continuous measures from the particles (isa_data.analysis.continuous)
+    "continuous_air_voids": ("1", "void volume fraction of the window, from the particles"),
+    "continuous_air_voids_se": ("1", "standard error of continuous_air_voids"),
+    "continuous_surface_area": (
+        "mm2", "particle surface inside the window covered by no particle"),
+    "continuous_surface_area_se": ("mm2", "standard error of continuous_surface_area"),
+    "continuous_specific_surface": (
+        "mm-1", "continuous void surface area per window volume"),
+    "continuous_surface_per_void_volume": (
+        "mm-1", "continuous void surface area per void volume"),
     # --- CT import (isa_data.ct) adds its names below
     # The import itself adds no variable beyond the core fields; its comparison table
     # (isa_data.ct.compare) has one row per sample:

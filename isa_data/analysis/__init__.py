@@ -11,6 +11,7 @@ neighbours outside the field or outside the mask count as non-void; the outer bo
 of the sample is not void surface; the window volume is the mask volume.
 """
 
+from .continuous import CONTINUOUS_VARIABLES, continuous_measures
 from .coordination import Coordination, coordination, delta_anisotropy, directional_connections
 from .dataset import analyse
 from .distance import MatterDistance, matter_distance
@@ -21,6 +22,7 @@ from .voids import Voids, label_voids, void_table, voids
 from .weibull import WeibullFit, fit_weibull
 
 __all__ = [
+    "CONTINUOUS_VARIABLES",
     "Coordination",
     "LatticeCounts",
     "MatterDistance",
@@ -31,6 +33,7 @@ __all__ = [
     "air_voids",
     "air_voids_profile",
     "analyse",
+    "continuous_measures",
     "coordination",
     "crofton_weights",
     "delta_anisotropy",

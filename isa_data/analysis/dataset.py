@@ -70,6 +70,7 @@ def analyse(
     radial_bin_mm: float = 2.0,
     distance_bin_mm: float | None = None,
     min_void_voxels: int = 1,
+    continuous: bool = True,
     threads: int | None = None,
 ) -> xr.Dataset:
     """Analyse a sample's void structure; return the Dataset with every result added.
@@ -89,6 +90,11 @@ def analyse(
     min_void_voxels : int
         Voids with fewer points are left out of the per-void table and the Weibull fit
         (default 1: keep all, as the paper).
+    continuous : bool
+        Also add the grid-free measures from the particle table when the Dataset
+        carries one (:func:`isa_data.analysis.continuous.continuous_measures`:
+        ``continuous_air_voids``, ``continuous_surface_area``, ...; default True).
+        Recorded in ``analysis_options``.
     threads : int, optional
         Worker threads (default: all usable CPUs).
 
@@ -232,9 +238,28 @@ def analyse(
     out = ds.copy(deep=False)
     out = out.drop_vars([v for v in ANALYSIS_VARIABLES if v in out.variables])
     out = out.assign_coords(new.coords).assign(new.data_vars)
+    out = _add_continuous(out, ds, continuous, options, threads)
     out.attrs = dict(ds.attrs)
     out.attrs["analysis_options"] = json.dumps(options)
     for name in ANALYSIS_VARIABLES:
         out[name].attrs.pop("units", None)
         out[name].attrs.pop("long_name", None)
     return schema.annotate(out)
+
+
+def _add_continuous(out: xr.Dataset, ds: xr.Dataset, continuous: bool, options: dict,
+                    threads: int | None) -> xr.Dataset:
+    """The grid-free measures from the particles, when asked for and available."""
+    from .continuous import CONTINUOUS_VARIABLES, continuous_measures, has_particles
+
+    if not isinstance(continuous, bool):
+        raise ValueError(f"continuous = {continuous!r} must be True or False.")
+    out = out.drop_vars([v for v in CONTINUOUS_VARIABLES if v in out.variables])
+    added = continuous and has_particles(ds)
+    options["continuous"] = bool(continuous)
+    options["continuous_added"] = bool(added)
+    if added:
+        extra = continuous_measures(ds, threads=threads)
+        options["continuous_method"] = extra["continuous_air_voids"].attrs["method"]
+        out = out.assign(extra.data_vars)
+    return out

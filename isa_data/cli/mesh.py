@@ -36,6 +36,26 @@ def parse_crop(text: str) -> dict[str, list[float]]:
     return {"cylinder": vals}
 
 
+def choose_source(args: argparse.Namespace, ds) -> str:
+    """``--from``: "auto" meshes the particles when the file has a particle table and
+    the output is a plain surface (no crop, coarsen, keep or decimation: those work on
+    voxels), else the voxels."""
+    from ..analysis.continuous import has_particles
+    from ..mesh.surface import SURFACE_FORMATS
+
+    choice = getattr(args, "source", "auto")
+    if choice != "auto":
+        if choice == "particles" and not has_particles(ds):
+            raise ValueError(
+                f"--from particles: {args.sample} has no particle table (saved without "
+                "particles, or a CT scan); use --from voxels."
+            )
+        return choice
+    fmt = (args.format or args.output.rsplit(".", 1)[-1]).lower()
+    plain = not (args.crop or args.coarsen != 1 or args.keep or args.decimate is not None)
+    return "particles" if has_particles(ds) and fmt in SURFACE_FORMATS and plain else "voxels"
+
+
 def run(args: argparse.Namespace) -> int:
     from ..mesh import export_mesh
 
@@ -53,7 +73,10 @@ def run(args: argparse.Namespace) -> int:
         from ..mesh.select import parse_keep
 
         parse_keep(args.keep)
+    if args.refine < 1:
+        raise ValueError(f"--refine must be an integer >= 1; got {args.refine}.")
     ds = open_sample(args.sample)
+    source = choose_source(args, ds)
     out = export_mesh(
         ds,
         args.output,
@@ -64,9 +87,11 @@ def run(args: argparse.Namespace) -> int:
         keep=args.keep,
         smooth=args.smooth,
         decimate_to=args.decimate,
+        source=source,
+        refine=args.refine,
         **crop,
     )
-    print(f"wrote {out} ({out.stat().st_size / 2**20:.2f} MiB)")
+    print(f"wrote {out} ({out.stat().st_size / 2**20:.2f} MiB, from the {source})")
     return 0
 
 
@@ -105,6 +130,19 @@ def register(subparsers) -> None:
         "--keep",
         metavar="WHICH",
         help="keep only 'percolating' voids (bottom to top) or 'largest:N' voids",
+    )
+    p.add_argument(
+        "--from",
+        dest="source",
+        choices=("auto", "particles", "voxels"),
+        default="auto",
+        help="build the surface from the particle table (exact sphere surfaces on a grid "
+        "--refine times finer) or from the voxels; auto: particles when the file has them "
+        "and the output is a plain surface, else voxels",
+    )
+    p.add_argument(
+        "--refine", type=int, default=2, metavar="N",
+        help="--from particles: grid N times finer than the sample's (default 2)",
     )
     p.add_argument("--smooth", type=int, default=0, metavar="N", help="Taubin smoothing iterations")
     p.add_argument(

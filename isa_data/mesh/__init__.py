@@ -1,6 +1,8 @@
 """Meshes of a sample's phases for FEM and CFD, the voxel field for ParaView, and a virtual core.
 
 * :func:`surface_mesh` -> :class:`TriangleMesh` (closed marching-cubes surface in mm),
+* :func:`particle_surface_mesh` / :func:`particle_surface`: the same from the particle
+  table, on a finer grid with the vertices on the exact sphere surfaces,
   :func:`write_surface` to STL, PLY or OBJ;
 * :func:`voxel_mesh` -> hexahedral :class:`meshio.Mesh`, :func:`write_volume` to .vtu / .msh;
 * :func:`write_vti` / :func:`read_vti`: the voxel field as VTK image data;
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 from .export import FORMATS, export_mesh, prepare
 from .image import phase_codes, read_vti, write_vti
+from .particles import particle_surface, particle_surface_mesh
 from .render import render_core
 from .select import PHASES, coarsen, crop, keep_voids, phase_field, void_labels
 from .surface import (
@@ -34,6 +37,8 @@ __all__ = [
     "crop",
     "export_mesh",
     "keep_voids",
+    "particle_surface",
+    "particle_surface_mesh",
     "phase_codes",
     "phase_field",
     "prepare",

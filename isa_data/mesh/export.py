@@ -53,6 +53,8 @@ def export_mesh(
     keep: str | None = None,
     smooth: int = 0,
     decimate_to: float | None = None,
+    source: str = "voxels",
+    refine: int = 2,
 ) -> Path:
     """Mesh one phase of a sample and write it; every option is checked before any work.
 
@@ -71,6 +73,13 @@ def export_mesh(
         :func:`~isa_data.mesh.keep_voids`.
     smooth, decimate_to
         Surface formats only: Taubin iterations and fraction of triangles kept.
+    source : {"voxels", "particles"}
+        ``"voxels"``: mesh the sample's voxel field (default). ``"particles"``: build
+        the surface from the particle table on a grid ``refine`` times finer, with the
+        vertices on the exact sphere surfaces (:func:`isa_data.mesh.particle_surface_mesh`);
+        surface formats only, without crop, coarsen, keep or decimation.
+    refine : int
+        Grid refinement of ``source="particles"`` (default 2).
 
     Returns
     -------
@@ -95,6 +104,26 @@ def export_mesh(
         raise ValueError(
             f"decimate must be in (0, 1] (fraction of triangles kept); got {decimate_to}."
         )
+    if source not in ("voxels", "particles"):
+        raise ValueError(f"source = {source!r} is not known; choose 'voxels' or 'particles'.")
+    if source == "particles":
+        from .particles import particle_surface_mesh
+
+        voxel_only = {
+            "a crop": box is not None or cylinder is not None,
+            "coarsening": coarsen_by != 1,
+            "keep": keep is not None,
+            "decimation": decimate_to is not None,
+        }
+        used = [name for name, on in voxel_only.items() if on]
+        if fmt not in SURFACE_FORMATS or used:
+            what = f"format {fmt}" if fmt not in SURFACE_FORMATS else ", ".join(used)
+            raise ValueError(
+                f"meshes from particles are surfaces (stl, ply, obj) without crop, coarsen, "
+                f"keep or decimation; {what} needs the voxels (--from voxels)."
+            )
+        mesh = particle_surface_mesh(ds, phase, refine=refine, smooth=smooth)
+        return write_surface(mesh, path, fmt)
     ds = prepare(
         ds, box=box, cylinder=cylinder, coarsen_by=coarsen_by, coarsen_rule=coarsen_rule, keep=keep
     )
