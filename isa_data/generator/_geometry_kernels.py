@@ -233,10 +233,12 @@ def _exposed_angle(  # pragma: no cover - compiled
         dx = px[j] - xi
         dy = py[j] - yi
         d = math.sqrt(dx * dx + dy * dy)
-        if d >= rho + rhoj or d + rhoj <= rho:
-            continue  # the slices do not cross, or j's slice lies inside the circle
+        if d >= rho + rhoj:
+            continue  # the slices do not meet
         if d + rho <= rhoj:
-            return 0.0  # the whole latitude circle is inside sphere j
+            return 0.0  # the whole latitude circle is inside sphere j (closed ball)
+        if d + rhoj <= rho:
+            continue  # j's slice lies inside the circle without reaching it
         cosa = (rho * rho + d * d - rhoj * rhoj) / (2.0 * rho * d)
         half = math.acos(min(1.0, max(-1.0, cosa)))
         n = _push_arc(s, e, n, math.atan2(dy, dx), half)
