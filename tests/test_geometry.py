@@ -128,7 +128,8 @@ def test_particles_outside_the_window_change_nothing():
 def test_lens_area_any_pair(r1, r2, t, theta, phi):
     # centre distance strictly between |r1 - r2| and r1 + r2: a proper lens
     d = abs(r1 - r2) + t * (r1 + r2 - abs(r1 - r2))
-    u = np.array([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)])
+    st_ = math.sin(theta)
+    u = np.array([st_ * math.cos(phi), st_ * math.sin(phi), math.cos(theta)])
     c1 = np.array([0.0, 0.0, 3.0]) - 0.5 * d * u
     c2 = c1 + d * u
     h1, h2 = lens(r1, r2, d)

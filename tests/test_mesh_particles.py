@@ -1,0 +1,162 @@
+"""Specification of isa_data.mesh.particles: closed surfaces built from the particle table.
+
+Truth: closed forms for resolved shapes (one sphere, a lens, a sphere cut by the window,
+an empty disc window), the invariant that every vertex lies on a sphere surface or on
+the window boundary, and the continuous void volume of isa_data.generator.geometry.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import isa_data
+from isa_data import io
+from isa_data.cli import main
+from isa_data.generator.geometry import Window, void_fraction
+from isa_data.generator.particles import Particles
+from isa_data.mesh import particle_surface, particle_surface_mesh, surface_mesh
+from isa_data.mesh.particles import particle_grid
+
+BOX = Window.rectangle(5.0, 5.0, 5.0)
+
+
+def spheres(rows):
+    a = np.asarray(rows, dtype=float).reshape(-1, 4)
+    return Particles.spheres(a[:, 0], a[:, 1], a[:, 2], a[:, 3])
+
+
+def cap_volume(r, h):
+    return math.pi * h * h * (3 * r - h) / 3
+
+
+def test_grid_reaches_beyond_the_window():
+    z, _, x = particle_grid(Window.disc(3.0, 2.0), 0.4)
+    assert x[0] < -1.5 < x[1] and x[-2] < 1.5 < x[-1]
+    assert z[0] < 0 < z[1] and z[-2] < 2.0 < z[-1]
+    assert np.allclose(np.diff(x), 0.4)
+    with pytest.raises(ValueError, match="spacing"):
+        particle_grid(BOX, 0.0)
+
+
+@pytest.mark.parametrize("phase", ["matter", "void"])
+def test_one_sphere_volume_and_area(phase):
+    # Vertices lie on the sphere, so the triangles are chords: the volume falls short
+    # by about 0.47 (h / r)^2 (measured: 1.9 % at r = 5 h, 0.5 % at r = 10 h).
+    r = 1.4
+    m = particle_surface(spheres([0.1, -0.2, 2.4, r]), BOX, phase=phase, spacing=0.14)
+    assert m.is_closed()
+    ball = 4 / 3 * math.pi * r**3
+    truth = ball if phase == "matter" else BOX.volume - ball
+    assert m.volume == pytest.approx(truth, rel=0.01)
+    if phase == "matter":
+        assert m.area == pytest.approx(4 * math.pi * r * r, rel=0.01)
+
+
+def test_lens_and_cut_sphere_volumes():
+    r1, r2, d = 1.2, 0.9, 1.3
+    d1 = (d * d + r1 * r1 - r2 * r2) / (2 * d)
+    h1, h2 = r1 - d1, r2 - (d - d1)
+    union = 4 / 3 * math.pi * (r1**3 + r2**3) - cap_volume(r1, h1) - cap_volume(r2, h2)
+    p = spheres([[-0.5, -0.3, 2.5, r1], [-0.5 + d * 0.6, -0.3 + d * 0.8, 2.5, r2]])
+    m = particle_surface(p, BOX, phase="matter", spacing=0.1)
+    assert m.is_closed() and m.volume == pytest.approx(union, rel=0.01)
+    # cut by the window top: only the part inside is matter
+    cut = particle_surface(spheres([0, 0, 5.0 - 0.4, 1.0]), BOX, phase="matter", spacing=0.1)
+    assert cut.is_closed()
+    assert cut.volume == pytest.approx(4 / 3 * math.pi - cap_volume(1.0, 0.6), rel=0.01)
+
+
+def test_empty_disc_window_is_the_cylinder():
+    w = Window.disc(6.0, 2.0)
+    m = particle_surface(spheres([0, 0, 50.0, 1.0]), w, phase="void", spacing=0.25)
+    assert m.is_closed()
+    # Crossings on the mantle and the faces are exact; marching cubes still chamfers
+    # the two rims (a sliver of about h^2 / 8 per unit length) and the polygon's chords.
+    assert m.volume == pytest.approx(w.volume, rel=0.01)
+    assert m.volume < w.volume
+    with pytest.raises(ValueError, match="matter phase has no point"):
+        particle_surface(spheres([0, 0, 50.0, 1.0]), w, phase="matter", spacing=0.25)
+
+
+def test_vertices_lie_on_spheres_or_the_window():
+    rng = np.random.default_rng(4)
+    rows = np.column_stack([
+        rng.uniform(-2, 2, 25), rng.uniform(-2, 2, 25), rng.uniform(0, 5, 25),
+        rng.uniform(0.3, 1.0, 25),
+    ])
+    p = spheres(rows)
+    for phase in ("void", "matter"):
+        m = particle_surface(p, BOX, phase=phase, spacing=0.25, threads=2)
+        v = m.vertices
+        gap = np.abs(np.linalg.norm(v[:, None, :] - p.centres[None], axis=2) - p.a).min(axis=1)
+        wall = np.minimum.reduce([2.5 - np.abs(v[:, 0]), 2.5 - np.abs(v[:, 1]),
+                                  v[:, 2], 5.0 - v[:, 2]])
+        assert np.all(np.minimum(gap, np.abs(wall)) < 1e-9)
+        assert m.is_closed()
+    same = particle_surface(p, BOX, phase="void", spacing=0.25, threads=1)
+    assert np.array_equal(same.vertices, particle_surface(p, BOX, spacing=0.25).vertices)
+
+
+def test_resolved_random_spheres_volume_within_one_percent():
+    """Overlapping spheres some 8 grid steps across: the void volume is the continuous one."""
+    rng = np.random.default_rng(8)
+    rows = np.column_stack([
+        rng.uniform(-2.5, 2.5, 12), rng.uniform(-2.5, 2.5, 12), rng.uniform(0, 5, 12),
+        rng.uniform(0.8, 1.4, 12),
+    ])
+    p = spheres(rows)
+    f = void_fraction(p, BOX, line_spacing=0.02)
+    m = particle_surface(p, BOX, phase="void", spacing=0.15)
+    assert m.is_closed()
+    assert m.volume == pytest.approx(f.void_volume, rel=0.01)
+
+
+def test_generated_sample_closer_than_the_voxel_surface():
+    """On an ISA sample the voids thinner than the finer grid are still missed (see the
+    module notes): the particle surface encloses far closer to the continuous void than
+    the voxel one, and closer still on a finer grid."""
+    ds = isa_data.generate(isa_data.ISAParams(diameter=14, height=5, eps=0.4), seed=3)
+    f = void_fraction(Particles.from_variables(ds), Window.from_attrs(ds.attrs),
+                      line_spacing=0.05)
+    voxel = surface_mesh(ds, "void")
+    two = particle_surface_mesh(ds, "void")
+    four = particle_surface_mesh(ds, "void", refine=4)
+    assert two.is_closed() and four.is_closed()
+    err = [abs(m.volume / f.void_volume - 1) for m in (voxel, two, four)]
+    assert err[2] < err[1] < err[0]
+    assert err[2] < 0.05
+
+
+def test_ellipsoids_and_bad_input_are_refused():
+    e = Particles(x=[0.0], y=[0.0], z=[2.0], a=[1.0], b=[0.5], c=[0.5], angle=[0.0],
+                  plane=[-1], generation=[-1])
+    with pytest.raises(ValueError, match="ellipsoids"):
+        particle_surface(e, BOX)
+    with pytest.raises(ValueError, match="phase"):
+        particle_surface(spheres([0, 0, 2, 1.0]), BOX, phase="air")
+    with pytest.raises(ValueError, match="Particles"):
+        particle_surface(np.zeros(4), BOX)
+
+
+def test_cli_from_particles_or_voxels(tmp_path, capsys):
+    ds = isa_data.generate(isa_data.ISAParams(diameter=8, height=3, eps=0.5), seed=1)
+    path = io.save(ds, tmp_path / "s.nc")
+    assert main(["mesh", str(path), "-o", str(tmp_path / "a.stl")]) == 0
+    assert "from the particles" in capsys.readouterr().out
+    assert main(["mesh", str(path), "-o", str(tmp_path / "b.stl"), "--crop", "cyl:0,0,3"]) == 0
+    assert "from the voxels" in capsys.readouterr().out
+    assert main(["mesh", str(path), "-o", str(tmp_path / "c.vtu")]) == 0
+    assert "from the voxels" in capsys.readouterr().out
+    assert main(["mesh", str(path), "-o", str(tmp_path / "d.stl"), "--from", "voxels"]) == 0
+    assert "from the voxels" in capsys.readouterr().out
+    assert main(["mesh", str(path), "-o", str(tmp_path / "e.vtu"), "--from", "particles"]) != 0
+    assert "needs the voxels" in capsys.readouterr().err
+    bare = io.save(ds.drop_vars([v for v in ds.variables if str(v).startswith("particle_")]),
+                   tmp_path / "bare.nc")
+    assert main(["mesh", str(bare), "-o", str(tmp_path / "f.stl")]) == 0
+    assert "from the voxels" in capsys.readouterr().out
+    assert main(["mesh", str(bare), "-o", str(tmp_path / "g.stl"), "--from", "particles"]) != 0
+    assert "no particle table" in capsys.readouterr().err
