@@ -34,9 +34,11 @@ def cap_volume(r, h):
 
 def test_grid_reaches_beyond_the_window():
     z, _, x = particle_grid(Window.disc(3.0, 2.0), 0.4)
-    assert x[0] < -1.5 < x[1] and x[-2] < 1.5 < x[-1]
-    assert z[0] < 0 < z[1] and z[-2] < 2.0 < z[-1]
-    assert np.allclose(np.diff(x), 0.4)
+    assert x[0] < -1.5 < x[1] and x[-2] < 1.5 < x[-1]  # the mantle between points
+    assert z[0] < 0 and z[1] == 0.0 and z[-2] == 2.0 and z[-1] > 2.0  # points on the faces
+    assert np.allclose(np.diff(x), 0.4) and np.allclose(np.diff(z), 0.4)
+    _, y, x = particle_grid(Window.rectangle(1.0, 2.2, 1.0), 0.5)
+    assert (x[1], x[-2], y[1], y[-2]) == (-0.5, 0.5, -1.1, 1.1)
     with pytest.raises(ValueError, match="spacing"):
         particle_grid(BOX, 0.0)
 
@@ -115,9 +117,10 @@ def test_resolved_random_spheres_volume_within_one_percent():
 
 
 def test_generated_sample_closer_than_the_voxel_surface():
-    """On an ISA sample the voids thinner than the finer grid are still missed (see the
-    module notes): the particle surface encloses far closer to the continuous void than
-    the voxel one, and closer still on a finer grid."""
+    """On an ISA core the voids thinner than the finer grid (wedges at the contacts of
+    touching spheres, and along the mantle) are still missed: the error falls as h^2,
+    and the particle surface encloses far closer to the continuous void than the voxel
+    one (measured here: voxel -37 %, refine 2 -7.8 %, refine 4 -2.0 %)."""
     ds = isa_data.generate(isa_data.ISAParams(diameter=14, height=5, eps=0.4), seed=3)
     f = void_fraction(Particles.from_variables(ds), Window.from_attrs(ds.attrs),
                       line_spacing=0.05)
@@ -127,7 +130,22 @@ def test_generated_sample_closer_than_the_voxel_surface():
     assert two.is_closed() and four.is_closed()
     err = [abs(m.volume / f.void_volume - 1) for m in (voxel, two, four)]
     assert err[2] < err[1] < err[0]
-    assert err[2] < 0.05
+    assert err[2] < 0.03
+
+
+def test_generated_box_void_volume_within_one_percent_at_refine_4():
+    """A rectangular ISA sample (faces on grid planes, no mantle): the void and matter
+    surfaces share their interface, and at four times the voxel resolution the void
+    volume is the continuous one within 1 % (measured: -2.3 % at refine 2)."""
+    prm = isa_data.ISAParams(domain="rectangle", width=12, length=12, height=6, eps=0.4)
+    ds = isa_data.generate(prm, seed=3)
+    f = void_fraction(Particles.from_variables(ds), Window.from_attrs(ds.attrs),
+                      line_spacing=0.05)
+    void = particle_surface_mesh(ds, "void", refine=4)
+    matter = particle_surface_mesh(ds, "matter", refine=4)
+    assert void.is_closed() and matter.is_closed()
+    assert void.volume == pytest.approx(f.void_volume, rel=0.01)
+    assert void.volume + matter.volume == pytest.approx(f.window_volume, rel=1e-9)
 
 
 def test_ellipsoids_and_bad_input_are_refused():

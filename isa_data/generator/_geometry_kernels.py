@@ -427,18 +427,25 @@ def place_vertices(  # pragma: no cover - compiled
     lo, hi, verts, field, g_origin, g_step, phase_void, start, items, px, py, pz, pr,
     c_origin, cs, nc, height, kind, hx, hy,
 ):
-    """Move each midpoint vertex [lo, hi) of a binary marching-cubes surface to the exact
-    crossing of the phase boundary along its lattice edge.
+    """Move each midpoint vertex [lo, hi) of a binary marching-cubes surface along its
+    lattice edge to where the phase boundary crosses it.
 
     ``field`` is the phase on the grid (x, y, z) = g_origin + index * g_step (arrays in
-    (z, y, x) index order; points off the grid are not phase). The walk starts at the
-    edge's phase end: for the void phase it stops at the first sphere entered or where
-    the window ends; for matter, where the union of spheres (or the window) ends. The
-    result lies on the edge whatever the rounding, so the surface stays closed.
+    (z, y, x) index order; points off the grid are not phase). From the edge's phase
+    end, the vertex is put at the phase's exact length on the edge (inside the window):
+    for an edge crossed once that is the exact crossing; for an edge crossed several
+    times (a thin void or a small sphere between grid points) it keeps the void length
+    of the edge, and the void and matter surfaces share the vertex. The result lies on
+    the edge whatever the rounding, so the surface stays closed.
     Cells must be at least as large as an edge: the cells of its two ends then hold
     every sphere that meets it.
     """
     nz, ny, nx = field.shape
+    most = 1
+    for c in range(start.shape[0] - 1):
+        most = max(most, start[c + 1] - start[c])
+    bs = np.empty(2 * most, np.float64)
+    be = np.empty(2 * most, np.float64)
     for v in range(lo, hi):
         # The crossing axis is the one where the vertex sits at a half-integer index.
         axis = 0
@@ -476,31 +483,22 @@ def place_vertices(  # pragma: no cover - compiled
         q2 = p2 + (sign * length if axis == 2 else 0.0)
         c1 = _cell_of(q0, q1, q2, c_origin, cs, nc)
         ncell = 1 if c1 == c0 else 2
-        if phase_void:
-            for side in range(ncell):
-                c = c0 if side == 0 else c1
-                for u in range(start[c], start[c + 1]):
-                    s = items[u]
-                    tin, tout = _segment_ball(p0, p1, p2, axis, sign, px[s], py[s], pz[s], pr[s])
-                    if tout >= 0.0 and tin < t:
-                        t = max(tin, 0.0)
-        else:
-            # union exit: advance past every ball that holds the current point
-            cur = 0.0
-            moved = True
-            while moved and cur < t:
-                moved = False
-                for side in range(ncell):
-                    c = c0 if side == 0 else c1
-                    for u in range(start[c], start[c + 1]):
-                        s = items[u]
-                        tin, tout = _segment_ball(
-                            p0, p1, p2, axis, sign, px[s], py[s], pz[s], pr[s]
-                        )
-                        if tin <= cur and tout > cur:
-                            cur = tout
-                            moved = True
-            t = min(cur, t)
+        # Matter length of the edge's part inside the window, as an exact union of
+        # the balls' chords: the vertex goes where it keeps the edge's void length.
+        n = 0
+        for side in range(ncell):
+            c = c0 if side == 0 else c1
+            for u in range(start[c], start[c + 1]):
+                s = items[u]
+                tin, tout = _segment_ball(p0, p1, p2, axis, sign, px[s], py[s], pz[s], pr[s])
+                lo_t = max(tin, 0.0)
+                hi_t = min(tout, t)
+                if hi_t > lo_t:
+                    bs[n] = lo_t
+                    be[n] = hi_t
+                    n += 1
+        cov = _union_length(bs, be, n)
+        t = max(t - cov, 0.0) if phase_void else min(cov, t)
         base = p0 if axis == 0 else (p1 if axis == 1 else p2)
         verts[v, axis] = base + sign * t
 

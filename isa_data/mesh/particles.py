@@ -2,19 +2,31 @@
 
 The voxel surface of a sample lies half a grid step outside the void points, with
 chamfers, and misses every void thinner than the grid: on the default sample it
-encloses 20 % less than the void it came from. Here the phase (void or matter of the
-window) is decided exactly at the points of a grid finer than the sample's (default
-twice as fine), the package's binary marching cubes gives the closed, consistently
-oriented topology (:func:`isa_data.mesh.surface_from_field`), and each vertex is then
-moved from its edge midpoint to the exact crossing of the phase boundary along that
-edge: the first sphere surface (or the window boundary) met walking from the edge's
-phase end. Moving vertices along their edges keeps the surface closed; the enclosed
-volume is that of the continuous geometry up to the chord error of the triangles and
-the features smaller than the finer grid (tested: within 1 % of
-:func:`isa_data.generator.geometry.void_fraction`).
+encloses a fifth less than the void it came from. Here:
 
-Spheres only for now (the exact crossing along an edge is written for balls);
-ellipsoid tables are refused with a clear error.
+1. the phase (void or matter of the window) is decided exactly at the points of a grid
+   finer than the sample's (default twice as fine), with points exactly on the flat
+   faces of the window (:func:`particle_grid`);
+2. the package's binary marching cubes (:func:`isa_data.mesh.surface_from_field`)
+   gives the closed, consistently oriented topology, with void corners that touch only
+   diagonally joined (the thin void wedges at the contacts of touching spheres stay
+   connected instead of falling apart into bubbles: see :func:`_void_joined`);
+3. each vertex is moved along its lattice edge from the midpoint to the exact crossing
+   of the sphere surface or of the window boundary (for an edge crossed several times,
+   to the point that keeps the edge's void length). Vertices only move along their
+   edges, so the surface stays closed; the void and matter surfaces share their
+   interface.
+
+What is left is second order in the grid step h: the chords of the triangles (about
+0.47 (h/r)^2 of a sphere's volume) and the voids thinner than h between grid points.
+Measured against :func:`isa_data.generator.geometry.void_fraction`: within 1 % for
+resolved spheres; on ISA samples -2.3 % (refine 2) and -0.5 % (refine 4) in a box;
+on a disc core the thin wedges along the mantle add to it (default 100 x 60 mm core:
+-2.7 % at refine 2; a 14 mm core: -7.8 %, -2.0 % at refine 4), where the voxel surface
+gives -20 to -37 %.
+
+Spheres only for now (the crossing along an edge is written for balls); ellipsoid
+tables are refused with a clear error.
 """
 
 from __future__ import annotations
@@ -31,27 +43,39 @@ __all__ = ["particle_grid", "particle_surface", "particle_surface_mesh"]
 
 
 def particle_grid(window: Window, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Grid axes (z, y, x), mm, of spacing ``spacing`` reaching just beyond the window.
+    """Grid axes (z, y, x), mm, of step about ``spacing``, one point beyond the window.
 
-    ``floor(L / spacing) + 2`` points centred on the window along each side L, so the
-    outermost points lie outside it: every window boundary falls between grid points
-    and is met by lattice edges, whose crossings are then placed exactly.
+    Along the flat sides of the window (always z; x and y for a rectangle) the step is
+    ``L / ceil(L / spacing)``, so that points lie exactly on both faces: the surface
+    then meets a face without the chamfer marching cubes cuts where a boundary falls
+    between points (there the triangles of the outer layer are flat, of zero volume).
+    Across a disc the step is ``spacing``, centred, and the mantle falls between points.
 
     Examples
     --------
-    >>> z, y, x = particle_grid(Window.rectangle(1.0, 1.0, 1.0), 0.5)
-    >>> x.tolist(), z.tolist()
-    [[-0.75, -0.25, 0.25, 0.75], [-0.25, 0.25, 0.75, 1.25]]
+    >>> z, y, x = particle_grid(Window.rectangle(1.0, 1.0, 1.0), 0.4)
+    >>> [round(v, 4) for v in x], [round(v, 4) for v in z]
+    ([-0.8333, -0.5, -0.1667, 0.1667, 0.5, 0.8333], [-0.3333, 0.0, 0.3333, 0.6667, 1.0, 1.3333])
     """
     if not np.isfinite(spacing) or spacing <= 0:
         raise ValueError(f"spacing = {spacing!r} must be a positive length in mm.")
     hx, hy = window.half_sides
 
-    def axis(length: float) -> np.ndarray:
+    def faces(lo: float, length: float) -> np.ndarray:
+        n = max(1, int(math.ceil(length / spacing - 1e-9)))
+        step = length / n
+        out = lo + np.arange(-1, n + 2) * step
+        out[1], out[-2] = lo, lo + length  # exactly on the faces
+        return out
+
+    def centred(length: float) -> np.ndarray:
         n = int(math.floor(length / spacing + 1e-9)) + 2
         return (np.arange(n) - (n - 1) / 2.0) * spacing
 
-    return window.height / 2.0 + axis(window.height), axis(2 * hy), axis(2 * hx)
+    z = faces(0.0, window.height)
+    if window.kind == "disc":
+        return z, centred(2 * hy), centred(2 * hx)
+    return z, faces(-hy, 2 * hy), faces(-hx, 2 * hx)
 
 
 def particle_surface(
@@ -129,9 +153,12 @@ def particle_surface(
     field[~inside_z] = False
     if not field.any():
         raise ValueError(f"the {phase} phase has no point on the {h} mm grid; nothing to mesh.")
-    mesh = surface_from_field(
-        field, spacing_zyx=(h, h, h), origin_zyx=(z[0], y[0], x[0]), threads=threads
-    )
+    step = (z[2] - z[1], y[2] - y[1], x[2] - x[1])
+    grid = {"spacing_zyx": step, "origin_zyx": (z[0], y[0], x[0]), "threads": threads}
+    if phase == "matter":
+        mesh = surface_from_field(field, **grid)
+    else:
+        mesh = _void_joined(field, (x, y, z), grid)
     # Cell list of the spheres for the crossings: cells no smaller than an edge, so that
     # the cells of an edge's two ends hold every sphere that meets it.
     r = p.a
@@ -145,7 +172,7 @@ def particle_surface(
     start, items = _gk.cell_lists_3d(p.x, p.y, p.z, r, c_lo, cs, nc)
     verts = mesh.vertices
     g_origin = np.array([x[0], y[0], z[0]])
-    g_step = np.array([h, h, h])
+    g_step = np.array(step[::-1])
     run_slabs(
         lambda a, b: _gk.place_vertices(
             a, b, verts, field, g_origin, g_step, phase == "void", start, items,
@@ -154,6 +181,34 @@ def particle_surface(
         verts.shape[0], threads,
     )
     return mesh
+
+
+def _void_joined(void: np.ndarray, axes, grid) -> TriangleMesh:
+    """Surface of the void with void corners touching diagonally joined, not separated.
+
+    The package's marching cubes separates phase corners that touch only diagonally.
+    For the void of a packing that is the wrong way round: the void between two
+    touching spheres is a wedge thinner than any grid near the contact, and its points
+    meet only diagonally; separated, each becomes a small closed bubble and the wedge
+    loses most of its volume. Meshing the complement (matter and the outside of the
+    window) with the same rule joins them. The complement's surface has one more piece,
+    around the grid's outer layer (all outside the window), which is dropped; the
+    orientation is then flipped so that the normals point out of the void. Matter and
+    void surfaces then share the same interface, with opposite orientation.
+    """
+    comp = np.logical_not(void)
+    mesh = surface_from_field(comp, **grid)
+    del comp
+    v, f = mesh.vertices, mesh.faces
+    tol = 1e-6 * grid["spacing_zyx"][0]
+    outer = np.zeros(v.shape[0], bool)
+    for a, ax in enumerate(axes):  # vertices half a step beyond the outermost points
+        outer |= (v[:, a] < ax[0] - tol) | (v[:, a] > ax[-1] + tol)
+    keep_face = ~outer[f].any(axis=1)
+    new_index = np.cumsum(~outer) - 1
+    faces = new_index[f[keep_face]].astype(f.dtype)
+    faces[:, [1, 2]] = faces[:, [2, 1]]  # outward from the void
+    return TriangleMesh(np.ascontiguousarray(v[~outer]), np.ascontiguousarray(faces))
 
 
 def particle_surface_mesh(
