@@ -54,7 +54,8 @@ def main() -> None:
                 prev = diff
             if vox != "air_voids" and len(args.eps) >= 2:
                 a, b = (float(rows[e][vox]) for e in args.eps[-2:])
-                print(f"    Richardson 2 S({args.eps[-1]:g}) - S({args.eps[-2]:g}) = {2 * b - a:.5f}")
+                e1, e0 = args.eps[-1], args.eps[-2]
+                print(f"    Richardson 2 S({e1:g}) - S({e0:g}) = {2 * b - a:.5f}")
 
 
 if __name__ == "__main__":
