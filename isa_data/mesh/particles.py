@@ -54,7 +54,7 @@ def particle_grid(window: Window, spacing: float) -> tuple[np.ndarray, np.ndarra
     Examples
     --------
     >>> z, y, x = particle_grid(Window.rectangle(1.0, 1.0, 1.0), 0.4)
-    >>> [round(v, 4) for v in x], [round(v, 4) for v in z]
+    >>> np.round(x, 4).tolist(), np.round(z, 4).tolist()
     ([-0.8333, -0.5, -0.1667, 0.1667, 0.5, 0.8333], [-0.3333, 0.0, 0.3333, 0.6667, 1.0, 1.3333])
     """
     if not np.isfinite(spacing) or spacing <= 0:
