@@ -262,7 +262,8 @@ def test_analyse_adds_them_when_particles_are_there(small_params):
     import json
 
     ds = isa_data.generate(small_params, seed=1)
-    out = isa_data.analyse(ds)
+    assert "continuous_air_voids" not in isa_data.analyse(ds)  # off by default (cost)
+    out = isa_data.analyse(ds, continuous=True)
     opts = json.loads(out.attrs["analysis_options"])
     assert opts["continuous"] and opts["continuous_added"]
     assert 0 < float(out.continuous_air_voids) < 1
@@ -271,10 +272,11 @@ def test_analyse_adds_them_when_particles_are_there(small_params):
     assert json.loads(off.attrs["analysis_options"])["continuous_added"] is False
     # a sample without particles (a study file or a CT scan) is analysed as before
     bare = ds.drop_vars([v for v in ds.variables if str(v).startswith("particle_")])
-    plain = isa_data.analyse(bare)
+    plain = isa_data.analyse(bare, continuous=True)
     assert "continuous_air_voids" not in plain
+    assert json.loads(plain.attrs["analysis_options"])["continuous_added"] is False
     # analysing an analysed sample replaces, not duplicates
-    again = isa_data.analyse(out)
+    again = isa_data.analyse(out, continuous=True)
     assert float(again.continuous_air_voids) == float(out.continuous_air_voids)
     with pytest.raises(ValueError, match="continuous"):
         isa_data.analyse(ds, continuous="yes")
@@ -285,8 +287,8 @@ def test_voxel_measures_approach_the_continuous_values():
     """Same stack at eps 0.4 and 0.2 (the stack does not depend on eps): the voxel
     air voids and Crofton surface move towards the grid-free values as eps falls."""
     base = isa_data.ISAParams(diameter=20, height=8, eps=0.4)
-    coarse = isa_data.analyse(isa_data.generate(base, seed=1))
-    fine = isa_data.analyse(isa_data.generate(base.replace(eps=0.2), seed=1))
+    coarse = isa_data.analyse(isa_data.generate(base, seed=1), continuous=True)
+    fine = isa_data.analyse(isa_data.generate(base.replace(eps=0.2), seed=1), continuous=True)
     cs = float(coarse.continuous_specific_surface)
     assert float(fine.continuous_specific_surface) == cs  # the same particles
     err = [abs(float(d.specific_surface) - cs) for d in (coarse, fine)]
@@ -295,3 +297,14 @@ def test_voxel_measures_approach_the_continuous_values():
     av = float(coarse.continuous_air_voids)
     av_err = [abs(float(d.air_voids) - av) for d in (coarse, fine)]
     assert av_err[1] < av_err[0]
+
+
+def test_cli_analyse_continuous(tmp_path, small_params, capsys):
+    from isa_data import io
+    from isa_data.cli import main
+
+    path = io.save(isa_data.generate(small_params, seed=1), tmp_path / "s.nc")
+    assert main(["analyse", str(path)]) == 0
+    assert "from the particles" not in capsys.readouterr().out
+    assert main(["analyse", str(path), "--continuous"]) == 0
+    assert "specific surface from the particles" in capsys.readouterr().out

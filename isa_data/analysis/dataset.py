@@ -70,7 +70,7 @@ def analyse(
     radial_bin_mm: float = 2.0,
     distance_bin_mm: float | None = None,
     min_void_voxels: int = 1,
-    continuous: bool = True,
+    continuous: bool = False,
     threads: int | None = None,
 ) -> xr.Dataset:
     """Analyse a sample's void structure; return the Dataset with every result added.
@@ -93,8 +93,9 @@ def analyse(
     continuous : bool
         Also add the grid-free measures from the particle table when the Dataset
         carries one (:func:`isa_data.analysis.continuous.continuous_measures`:
-        ``continuous_air_voids``, ``continuous_surface_area``, ...; default True).
-        Recorded in ``analysis_options``.
+        ``continuous_air_voids``, ``continuous_surface_area``, ...). Default False:
+        on the default sample they cost about 2 s of CPU, 2.5 times the whole voxel
+        analysis (0.8 s). Recorded in ``analysis_options``.
     threads : int, optional
         Worker threads (default: all usable CPUs).
 

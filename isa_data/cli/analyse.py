@@ -25,6 +25,9 @@ _ROWS: tuple[tuple[str, str, str], ...] = (
     ("surface_per_void_volume", "surface per void volume", "{:.4g}"),
     ("matter_distance_mean", "mean matter distance", "{:.4g}"),
     ("matter_distance_max", "max matter distance", "{:.4g}"),
+    ("continuous_air_voids", "air voids from the particles (no grid)", "{:.4%}"),
+    ("continuous_specific_surface", "specific surface from the particles", "{:.4g}"),
+    ("continuous_surface_per_void_volume", "surface per void volume, particles", "{:.4g}"),
 )
 
 
@@ -75,6 +78,7 @@ def _run(args: argparse.Namespace) -> int:
         radial_bin_mm=args.radial_bin,
         distance_bin_mm=args.distance_bin,
         min_void_voxels=args.min_void_voxels,
+        continuous=args.continuous,
         threads=args.threads,
     )
     seconds = time.perf_counter() - start
@@ -121,6 +125,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=1,
         help="leave smaller voids out of the void table and Weibull fit (default 1: keep all)",
+    )
+    p.add_argument(
+        "--continuous",
+        action="store_true",
+        help="also measure air voids and void surface from the particle table, with no grid "
+        "(generated samples with particles; about 2 s of CPU on the default sample)",
     )
     p.add_argument("--threads", type=int, default=None, help="worker threads (default: all CPUs)")
     p.set_defaults(func=_run)
