@@ -7,7 +7,7 @@ Printed next to the alternatives measured in the same run:
 * the voxel analysis at eps 0.1 mm that a user would otherwise run to approach the
   surface (generation at eps 0.1 + ``isa_data.analyse``; ``--no-voxel`` skips it);
 * a plain numpy/scipy Monte Carlo of the void fraction (uniform points, cKDTree of the
-  sphere centres): its time for 10^6 points and, from its rate, the time it would need
+  sphere centres): its time for 10^5 points and, from its rate, the time it would need
   for the standard error of ours (marked "extrapolated").
 
 Run: ``PYTHONPATH=$PWD python benchmarks/bench_continuous.py [--repeat 3] [--no-voxel]``
@@ -47,8 +47,8 @@ def numpy_mc(p: Particles, w: Window, n: int, seed: int = 0):
     rmax = float(r.max())
     inside = 0
     total = 0
-    for _ in range(max(1, n // 200_000)):
-        q = rng.uniform([-rad, -rad, 0], [rad, rad, w.height], (200_000, 3))
+    for _ in range(max(1, n // 50_000)):
+        q = rng.uniform([-rad, -rad, 0], [rad, rad, w.height], (50_000, 3))
         q = q[q[:, 0] ** 2 + q[:, 1] ** 2 <= rad * rad]
         hits = np.zeros(q.shape[0], bool)
         for i, lst in enumerate(tree.query_ball_point(q, rmax)):
@@ -87,7 +87,7 @@ def main() -> None:
           f"{float(an.specific_surface):.4f} mm-1")
 
     p, w = Particles.from_variables(ds), Window.from_attrs(ds.attrs)
-    t_mc, (f, f_se, npts) = best(lambda: numpy_mc(p, w, 1_000_000), 1)
+    t_mc, (f, f_se, npts) = best(lambda: numpy_mc(p, w, 100_000), 1)
     need = t_mc * (f_se / av_se) ** 2
     print(f"numpy/scipy Monte Carlo, {npts:,} points: {t_mc:.2f} s, void fraction {f:.5f} +- "
           f"{f_se:.1e}; for +- {av_se:.1e} it would need {need:.0f} s (extrapolated): "
