@@ -7,8 +7,8 @@ Three jobs, each exact in one dimension and quadrature in the others:
 * exposed area of spheres: by Archimedes' theorem the area of a sphere is uniform in
   height (dA = r dphi dz), so at a height z the exposed part of the latitude circle is
   an exact union of arcs, and z is sampled by a randomly shifted midpoint rule;
-* the first crossing of the particle surface (or the window) along a segment, for the
-  vertices of meshes.
+* where the particle surface (or the window) crosses a lattice edge, for the vertices
+  of meshes: the phase's exact length on the edge, measured from its phase end.
 
 Kernels fill disjoint index ranges [lo, hi) so that threads never share an output.
 """

@@ -426,8 +426,24 @@ def continuous_geometry(
 ) -> ContinuousGeometry:
     """Void fraction, void surface area and both specific surfaces of a window.
 
-    Standard errors of the ratios are propagated to first order (the two estimates use
-    independent random streams).
+    Parameters
+    ----------
+    particles : Particles
+        Spheres (the surface needs spheres; see :func:`void_surface_area`).
+    window : Window
+        The sampled window.
+    line_spacing, surface_step : float
+        Quadrature spacings of :func:`void_fraction` and :func:`void_surface_area`, mm.
+    seed : int
+        Seed of the random shifts of both.
+    threads : int, optional
+        Worker threads.
+
+    Returns
+    -------
+    ContinuousGeometry
+        Standard errors of the ratios are propagated to first order (the two estimates
+        use independent random streams).
 
     Examples
     --------
