@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from ..io import open_sample
-
 
 def _numbers(text: str, what: str) -> list[float]:
     try:
@@ -75,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
         parse_keep(args.keep)
     if args.refine < 1:
         raise ValueError(f"--refine must be an integer >= 1; got {args.refine}.")
+    from ..io import open_sample
+
     ds = open_sample(args.sample)
     source = choose_source(args, ds)
     out = export_mesh(

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from ..io import NETCDF_LOCK, open_sample
+from ..io import NETCDF_LOCK, SampleFileError, open_sample
 from ..params import ISAParams
 from .definition import AIR_VOIDS, Study, load_study, study_from_dict, sweep_dim
 
@@ -49,7 +49,9 @@ def resolve_study(source: Study | str | Path) -> Study:
                 f"{path} is not a study output folder (no study.json); give the study's "
                 "TOML file or the folder a run wrote."
             )
-        data = json.loads(record.read_text())
+        from .runner import _read_definition
+
+        data = _read_definition(record)
         tables = {
             "study": {
                 k: data[k]
@@ -66,9 +68,29 @@ def resolve_study(source: Study | str | Path) -> Study:
 
 
 def open_member(source: Study | str | Path, index: tuple[int, ...]) -> xr.Dataset:
-    """One member of a study, loaded in full (voxel field included if it was kept)."""
+    """One member of a study, loaded in full (voxel field included if it was kept).
+
+    Raises SampleFileError, one line naming the file, if the member file is corrupt
+    (as :func:`open_study` does): a member without its completion stamp is not done.
+    """
+    from ..io import verify_sample
+
     study = resolve_study(source)
-    return open_sample(study.member_path(study.member(index)))
+    member = study.member(index)
+    path = study.member_path(member)
+    try:
+        verify_sample(path)
+        return open_sample(path)
+    except SampleFileError as exc:
+        raise _corrupt_member(study, member.name, exc) from None
+
+
+def _corrupt_member(study: Study, name: str, exc: SampleFileError) -> SampleFileError:
+    return SampleFileError(
+        f"member {name} of study {study.name!r} is corrupt: {exc}; run 'isa-data study run' "
+        "on the study again to regenerate it ('isa-data study status' lists every corrupt "
+        "member)."
+    )
 
 
 #: Per-void tables: of these only ``void_lambda`` is kept (the Weibull figures need it);
@@ -98,11 +120,11 @@ def _drop_unshared(ds: xr.Dataset) -> xr.Dataset:
 
 def _check_archive(study: Study) -> None:
     """Refuse to label an archive with a definition that did not write it."""
-    from .runner import _definition_record
+    from .runner import _definition_record, _read_definition
 
     record = study.output / "study.json"
     if record.is_file():
-        old = json.loads(record.read_text())
+        old = _read_definition(record)
         new = _definition_record(study)
         diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         if diff and diff != ["realizations"]:
@@ -121,9 +143,33 @@ def _read_shared(path: Path) -> tuple[xr.Dataset, dict[str, Any]]:
     (segmentation fault, reproducible in the figure tests). The analysed quantities are
     small (the voxel field is never read), and the combined result is dask-backed.
     """
-    with NETCDF_LOCK, xr.open_dataset(path, engine="netcdf4") as raw:
-        attrs = dict(raw.attrs)
-        ds = _drop_unshared(raw).load()
+    from ..io import (
+        COMPLETION_STAMP,
+        _check_isa_version,
+        _check_shapes,
+        _check_values,
+        _parse_stamp,
+        _unreadable,
+    )
+
+    with NETCDF_LOCK:
+        try:
+            raw = xr.open_dataset(path, engine="netcdf4")
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise SampleFileError(_unreadable(path, exc)) from None
+        with raw:
+            attrs = dict(raw.attrs)
+            # The same test as study status: a member without its stamp is not done.
+            _check_isa_version(path, attrs)
+            stamp = _parse_stamp(path, attrs)
+            _check_shapes(path, stamp, {str(n): v.shape for n, v in raw.variables.items()})
+            try:
+                ds = _drop_unshared(raw).load()
+            except (OSError, ValueError, RuntimeError) as exc:
+                raise SampleFileError(f"{path} is damaged (truncated?): {exc}") from None
+            _check_values(path, stamp, {n: raw.variables[n] for n in ds.variables
+                                        if n in raw.variables})
+    attrs.pop(COMPLETION_STAMP, None)
     return ds, attrs
 
 
@@ -148,6 +194,9 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
     ------
     FileNotFoundError
         If no member is done yet.
+    SampleFileError
+        If a member file is corrupt (truncated, empty, without its completion stamp, or
+        with values that differ from their checksums): one line naming the file.
     """
     study = resolve_study(source)
     _check_archive(study)
@@ -157,7 +206,10 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
         path = study.member_path(m)
         if not path.is_file():
             continue
-        ds, member_attrs = _read_shared(path)
+        try:
+            ds, member_attrs = _read_shared(path)
+        except SampleFileError as exc:
+            raise _corrupt_member(study, m.name, exc) from None
         for d in ds.dims:  # dims without coordinates (e.g. void) get integer positions
             if d not in ds.coords:
                 ds = ds.assign_coords({d: np.arange(ds.sizes[d])})
@@ -172,7 +224,13 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
         ds.attrs = {}
         pieces.append(ds)
         if "isa_params" in member_attrs:
-            pvr[m.point] = ISAParams.from_json(member_attrs["isa_params"]).target_pvr
+            try:
+                pvr[m.point] = ISAParams.from_json(member_attrs["isa_params"]).target_pvr
+            except ValueError as exc:
+                raise SampleFileError(
+                    f"{path}: its isa_params attribute is not a parameter record ({exc}); "
+                    f"delete the file and run the study again to regenerate member {m.name}."
+                ) from None
     if not pieces:
         raise FileNotFoundError(
             f"study {study.name!r} has no completed member in {study.members_dir}; run it "
