@@ -239,6 +239,14 @@ def test_window_from_the_dataset(small_params):
     assert (w.kind, w.diameter, w.height) == ("disc", 16.0, 6.0)
     with pytest.raises(ValueError, match="isa_params"):
         Window.from_attrs({})
+    # the whole stack, ends included: the window is [0, hi - lo] and holds every particle
+    ds = isa_data.generate(small_params.replace(window="stack"), seed=1)
+    w = Window.from_attrs(ds.attrs)
+    p = Particles.from_variables(ds)
+    assert w.height == pytest.approx(float((p.z + p.c).max()))
+    assert float((p.z - p.c).min()) == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(ValueError, match="sampled_window"):
+        Window.from_attrs({"isa_params": ds.attrs["isa_params"]})
 
 
 # ----------------------------------------------------------------------- labelled layer

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -105,7 +106,11 @@ class Window:
 
     @classmethod
     def from_attrs(cls, attrs: Mapping[str, Any]) -> Window:
-        """The window of a sample Dataset, from its ``isa_params`` attribute."""
+        """The window of a sample Dataset, from its ``isa_params`` attribute.
+
+        The complete window is the cross-section x [0, height]; a sample of
+        ``window = "stack"`` (ends of the stack kept) is read from ``sampled_window``.
+        """
         text = attrs.get("isa_params")
         if text is None:
             raise ValueError(
@@ -113,9 +118,21 @@ class Window:
                 "pass window=Window.disc(...) or Window.rectangle(...)."
             )
         data = json.loads(text)
+        height = data.get("height", 60.0)
+        if data.get("window", "complete") == "stack":
+            # The whole stack, ends included: [lo, hi] of the stack, z from lo.
+            text = attrs.get("sampled_window", "")
+            found = re.search(r"\[([-+0-9.eE]+), ([-+0-9.eE]+)\] mm", text)
+            if found is None:
+                raise ValueError(
+                    "the sample's window is the whole stack but its 'sampled_window' "
+                    "attribute does not give it; pass window=Window.disc(...) or "
+                    "Window.rectangle(...)."
+                )
+            height = float(found.group(2)) - float(found.group(1))
         if data.get("domain", "disc") == "disc":
-            return cls.disc(data.get("diameter", 100.0), data.get("height", 60.0))
-        return cls.rectangle(data["width"], data["length"], data.get("height", 60.0))
+            return cls.disc(data.get("diameter", 100.0), height)
+        return cls.rectangle(data["width"], data["length"], height)
 
     @property
     def area(self) -> float:
