@@ -148,15 +148,40 @@ def test_generated_box_void_volume_within_one_percent_at_refine_4():
     assert void.volume + matter.volume == pytest.approx(f.window_volume, rel=1e-9)
 
 
-def test_ellipsoids_and_bad_input_are_refused():
-    e = Particles(x=[0.0], y=[0.0], z=[2.0], a=[1.0], b=[0.5], c=[0.5], angle=[0.0],
-                  plane=[-1], generation=[-1])
-    with pytest.raises(ValueError, match="ellipsoids"):
-        particle_surface(e, BOX)
+def ellipsoids(rows):
+    a = np.asarray(rows, dtype=float).reshape(-1, 7)
+    none = np.full(a.shape[0], -1)
+    return Particles(x=a[:, 0], y=a[:, 1], z=a[:, 2], a=a[:, 3], b=a[:, 4], c=a[:, 5],
+                     angle=a[:, 6], plane=none, generation=none)
+
+
+def test_ellipsoid_volume_and_vertices_on_it():
+    a, b, c, ang = 1.8, 1.2, 1.0, 0.6
+    e = ellipsoids([0.2, -0.1, 2.5, a, b, c, ang])
+    m = particle_surface(e, BOX, phase="matter", spacing=0.1)
+    assert m.is_closed()
+    assert m.volume == pytest.approx(4 / 3 * math.pi * a * b * c, rel=0.01)
+    d = m.vertices - np.array([0.2, -0.1, 2.5])
+    u = (d[:, 0] * math.cos(ang) + d[:, 1] * math.sin(ang)) / a
+    v = (-d[:, 0] * math.sin(ang) + d[:, 1] * math.cos(ang)) / b
+    assert np.allclose(u * u + v * v + (d[:, 2] / c) ** 2, 1.0, atol=1e-9)
+    # two overlapping ellipsoids: void and matter surfaces share their interface
+    two = ellipsoids([[0.2, -0.1, 2.5, a, b, c, ang], [-0.9, 0.8, 2.0, 1.1, 0.7, 0.9, 2.0]])
+    f = void_fraction(two, BOX, line_spacing=0.02)
+    void = particle_surface(two, BOX, phase="void", spacing=0.1)
+    matter = particle_surface(two, BOX, phase="matter", spacing=0.1)
+    assert void.is_closed() and matter.is_closed()
+    assert void.volume + matter.volume == pytest.approx(BOX.volume, rel=1e-9)
+    assert BOX.volume - matter.volume == pytest.approx(f.void_volume, rel=0.01)
+
+
+def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="phase"):
         particle_surface(spheres([0, 0, 2, 1.0]), BOX, phase="air")
     with pytest.raises(ValueError, match="Particles"):
         particle_surface(np.zeros(4), BOX)
+    with pytest.raises(ValueError, match="spacing"):
+        particle_surface(spheres([0, 0, 2, 1.0]), BOX, spacing=-1.0)
 
 
 def test_cli_from_particles_or_voxels(tmp_path, capsys):

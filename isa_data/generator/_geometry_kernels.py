@@ -424,8 +424,8 @@ def _cell_of(x, y, z, c_origin, cs, nc):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def place_vertices(  # pragma: no cover - compiled
-    lo, hi, verts, field, g_origin, g_step, phase_void, start, items, px, py, pz, pr,
-    c_origin, cs, nc, height, kind, hx, hy,
+    lo, hi, verts, field, g_origin, g_step, phase_void, start, items, px, py, pz,
+    pa, pb, pc, pcos, psin, spherical, c_origin, cs, nc, height, kind, hx, hy,
 ):
     """Move each midpoint vertex [lo, hi) of a binary marching-cubes surface along its
     lattice edge to where the phase boundary crosses it.
@@ -438,7 +438,9 @@ def place_vertices(  # pragma: no cover - compiled
     of the edge, and the void and matter surfaces share the vertex. The result lies on
     the edge whatever the rounding, so the surface stays closed.
     Cells must be at least as large as an edge: the cells of its two ends then hold
-    every sphere that meets it.
+    every particle that meets it. Spheres (``spherical``: radius ``pa``) or ellipsoids
+    (semi-axes ``pa``, ``pb`` turned by the angle of cos ``pcos``, sin ``psin`` about z,
+    and ``pc`` along z).
     """
     nz, ny, nx = field.shape
     most = 1
@@ -490,7 +492,13 @@ def place_vertices(  # pragma: no cover - compiled
             c = c0 if side == 0 else c1
             for u in range(start[c], start[c + 1]):
                 s = items[u]
-                tin, tout = _segment_ball(p0, p1, p2, axis, sign, px[s], py[s], pz[s], pr[s])
+                if spherical:
+                    tin, tout = _segment_ball(p0, p1, p2, axis, sign, px[s], py[s], pz[s], pa[s])
+                else:
+                    tin, tout = _segment_ellipsoid(
+                        p0, p1, p2, axis, sign, px[s], py[s], pz[s], pa[s], pb[s], pc[s],
+                        pcos[s], psin[s],
+                    )
                 lo_t = max(tin, 0.0)
                 hi_t = min(tout, t)
                 if hi_t > lo_t:
@@ -516,3 +524,33 @@ def _segment_ball(p0, p1, p2, axis, sign, cx, cy, cz, r):  # pragma: no cover - 
         return 1.0, -1.0
     sq = math.sqrt(w)
     return -along - sq, -along + sq
+
+
+@njit(cache=True, nogil=True)
+def _segment_ellipsoid(  # pragma: no cover - compiled
+    p0, p1, p2, axis, sign, cx, cy, cz, a, b, c, ct, st
+):
+    """(t_in, t_out) where the ray p + t sign e_axis meets the ellipsoid, or (1, -1).
+
+    In the ellipsoid's frame (turned by the angle about z, scaled by 1/a, 1/b, 1/c) the
+    ray meets the unit ball: a quadratic in t.
+    """
+    dx = p0 - cx
+    dy = p1 - cy
+    u = (dx * ct + dy * st) / a
+    v = (-dx * st + dy * ct) / b
+    w = (p2 - cz) / c
+    if axis == 0:
+        du, dv, dw = sign * ct / a, -sign * st / b, 0.0
+    elif axis == 1:
+        du, dv, dw = sign * st / a, sign * ct / b, 0.0
+    else:
+        du, dv, dw = 0.0, 0.0, sign / c
+    qa = du * du + dv * dv + dw * dw
+    qb = u * du + v * dv + w * dw
+    qc = u * u + v * v + w * w - 1.0
+    disc = qb * qb - qa * qc
+    if disc < 0.0:
+        return 1.0, -1.0
+    sq = math.sqrt(disc)
+    return (-qb - sq) / qa, (-qb + sq) / qa

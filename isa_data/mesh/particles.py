@@ -25,8 +25,9 @@ on a disc core the thin wedges along the mantle add to it (default 100 x 60 mm c
 -2.7 % at refine 2; a 14 mm core: -7.8 %, -2.0 % at refine 4), where the voxel surface
 gives -20 to -37 %.
 
-Spheres only for now (the crossing along an edge is written for balls); ellipsoid
-tables are refused with a clear error.
+Spheres and ellipsoids: the crossing along an edge is a quadratic in the particle's
+frame, and the phase at the grid points comes from the generator's own exact test
+(:func:`isa_data.generator.sampling.sample_particles`).
 """
 
 from __future__ import annotations
@@ -86,12 +87,12 @@ def particle_surface(
     spacing: float = 0.2,
     threads: int | None = None,
 ) -> TriangleMesh:
-    """Closed surface of the void (or matter) of a window, from a table of spheres.
+    """Closed surface of the void (or matter) of a window, from a particle table.
 
     Parameters
     ----------
     particles : Particles
-        Spheres, z from the window bottom (mm).
+        Spheres or ellipsoids, z from the window bottom (mm).
     window : Window
         The sample window; the phase is cut by its boundary (the surface is closed
         there, as the voxel surface is).
@@ -119,7 +120,7 @@ def particle_surface(
     """
     from .._threads import resolve_threads, run_slabs
     from ..generator import _geometry_kernels as _gk
-    from ..generator.sampling import sample_spheres
+    from ..generator.sampling import sample_particles
 
     if not isinstance(particles, Particles):
         raise ValueError(
@@ -130,16 +131,11 @@ def particle_surface(
         raise ValueError(f"window must be a Window; got {type(window).__name__}.")
     if phase not in ("void", "matter"):
         raise ValueError(f"phase = {phase!r} is not known; choose 'void' or 'matter'.")
-    if not particles.is_spherical:
-        raise ValueError(
-            "meshes from particles need spheres; this table holds ellipsoids. Mesh the "
-            "voxels instead (--from voxels)."
-        )
     threads = resolve_threads(threads)
     z, y, x = particle_grid(window, float(spacing))
     h = float(spacing)
     p = _in_window(particles, window)
-    matter = sample_spheres(z, y, x, p.centres, p.a, threads=threads)
+    matter = sample_particles(z, y, x, p, threads=threads)
     hx, hy = window.half_sides
     if window.kind == "disc":
         section = x[None, :] ** 2 + y[:, None] ** 2 <= hx * hx
@@ -161,7 +157,7 @@ def particle_surface(
         mesh = _void_joined(field, (x, y, z), grid)
     # Cell list of the spheres for the crossings: cells no smaller than an edge, so that
     # the cells of an edge's two ends hold every sphere that meets it.
-    r = p.a
+    r = p.bounding_radius
     cs = max(1.0, 2.0 * h)
     if len(p):
         c_lo = np.array([(p.x - r).min(), (p.y - r).min(), (p.z - r).min()])
@@ -171,12 +167,14 @@ def particle_surface(
     nc = np.maximum(np.ceil((c_hi - c_lo) / cs).astype(np.int64), 1)
     start, items = _gk.cell_lists_3d(p.x, p.y, p.z, r, c_lo, cs, nc)
     verts = mesh.vertices
+    cos, sin = np.cos(p.angle), np.sin(p.angle)
     g_origin = np.array([x[0], y[0], z[0]])
     g_step = np.array(step[::-1])
     run_slabs(
         lambda a, b: _gk.place_vertices(
             a, b, verts, field, g_origin, g_step, phase == "void", start, items,
-            p.x, p.y, p.z, r, c_lo, cs, nc, window.height, window.code, hx, hy,
+            p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical,
+            c_lo, cs, nc, window.height, window.code, hx, hy,
         ),
         verts.shape[0], threads,
     )
