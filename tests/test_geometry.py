@@ -217,6 +217,12 @@ def test_ellipsoid_volume_and_surface_refused():
     assert close(f.void_volume, BOX.volume - 4 / 3 * math.pi * a * b * c, f.void_volume_se)
     with pytest.raises(ValueError, match="ellipsoids"):
         void_surface_area(p, BOX)
+    # the combined measures keep the void fraction and say that the surface is missing
+    with pytest.warns(UserWarning, match="ellipsoids"):
+        out = continuous_measures(p, BOX)
+    assert float(out.continuous_air_voids) == pytest.approx(f.value, abs=5 * f.standard_error)
+    assert np.isnan(float(out.continuous_surface_area))
+    assert out.continuous_surface_area.attrs["surface"].startswith("not measured")
 
 
 def test_bad_input_is_named():

@@ -446,7 +446,7 @@ def continuous_geometry(
     Parameters
     ----------
     particles : Particles
-        Spheres (the surface needs spheres; see :func:`void_surface_area`).
+        Spheres, or ellipsoids (void fraction only; see :func:`void_surface_area`).
     window : Window
         The sampled window.
     line_spacing, surface_step : float
@@ -460,7 +460,8 @@ def continuous_geometry(
     -------
     ContinuousGeometry
         Standard errors of the ratios are propagated to first order (the two estimates
-        use independent random streams).
+        use independent random streams). For a table of ellipsoids the surface values
+        are NaN, with a warning and ``options["surface"]`` saying so.
 
     Examples
     --------
@@ -471,7 +472,19 @@ def continuous_geometry(
     0.1963
     """
     vf = void_fraction(particles, window, line_spacing=line_spacing, seed=seed, threads=threads)
-    sa = void_surface_area(particles, window, step=surface_step, seed=seed, threads=threads)
+    surface_note = "measured"
+    if particles.is_spherical:
+        sa = void_surface_area(particles, window, step=surface_step, seed=seed, threads=threads)
+    else:
+        import warnings
+
+        surface_note = "not measured: the table holds ellipsoids (the method needs spheres)"
+        warnings.warn(
+            "continuous_geometry: the particle table holds ellipsoids, whose void surface is "
+            "not measured; the surface values are NaN (the void fraction is exact).",
+            stacklevel=2,
+        )
+        sa = SurfaceArea(math.nan, math.nan)
     wv = vf.window_volume
     vv, vv_se = vf.void_volume, vf.void_volume_se
     if vv > 0:
@@ -486,6 +499,7 @@ def continuous_geometry(
         "line_spacing_mm": float(line_spacing),
         "surface_step_mm": float(surface_step),
         "seed": int(seed),
+        "surface": surface_note,
         **window.to_attrs(),
     }
     return ContinuousGeometry(
