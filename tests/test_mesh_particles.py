@@ -175,6 +175,14 @@ def test_ellipsoid_volume_and_vertices_on_it():
     assert BOX.volume - matter.volume == pytest.approx(f.void_volume, rel=0.01)
 
 
+def test_memory_is_checked_before_any_work(monkeypatch):
+    from isa_data import params
+
+    monkeypatch.setattr(params, "_available_memory", lambda: 10_000)
+    with pytest.raises(ValueError, match="smaller --refine"):
+        particle_surface(spheres([0, 0, 2, 1.0]), BOX, spacing=0.2)
+
+
 def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="phase"):
         particle_surface(spheres([0, 0, 2, 1.0]), BOX, phase="air")

@@ -134,6 +134,7 @@ def particle_surface(
     threads = resolve_threads(threads)
     z, y, x = particle_grid(window, float(spacing))
     h = float(spacing)
+    _check_memory(z.size * y.size * x.size, h)
     p = _in_window(particles, window)
     matter = sample_particles(z, y, x, p, threads=threads)
     hx, hy = window.half_sides
@@ -179,6 +180,25 @@ def particle_surface(
         verts.shape[0], threads,
     )
     return mesh
+
+
+#: Peak bytes per fine-grid point: phase fields and the marching cubes' edge numbers
+#: (15), and the mesh itself (measured: +1.63 GiB for the 76 M points of the default
+#: sample at refine 2).
+_BYTES_PER_POINT = 24
+
+
+def _check_memory(points: int, spacing: float) -> None:
+    from .. import params
+
+    need = points * _BYTES_PER_POINT
+    available = params._available_memory()
+    if need > available:
+        raise ValueError(
+            f"a particle mesh on a {spacing:g} mm grid ({points:,} points) needs about "
+            f"{need / 2**30:.1f} GiB but {available / 2**30:.1f} GiB is available; use a "
+            "coarser grid (a smaller --refine) or a smaller sample."
+        )
 
 
 def _void_joined(void: np.ndarray, axes, grid) -> TriangleMesh:
