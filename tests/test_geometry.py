@@ -209,20 +209,75 @@ def test_seed_and_threads_give_identical_values(small_params):
         a.surface_area_se, c.surface_area_se)
 
 
-def test_ellipsoid_volume_and_surface_refused():
+def ellipsoids(rows):
+    a = np.asarray(rows, dtype=float).reshape(-1, 7)
+    none = np.full(a.shape[0], -1)
+    return Particles(x=a[:, 0], y=a[:, 1], z=a[:, 2], a=a[:, 3], b=a[:, 4], c=a[:, 5],
+                     angle=a[:, 6], plane=none, generation=none)
+
+
+def test_one_ellipsoid_volume_and_area():
+    from scipy.special import elliprg
+
     a, b, c = 1.4, 0.8, 0.6
-    p = Particles(x=[0.2], y=[-0.1], z=[3.0], a=[a], b=[b], c=[c], angle=[0.7],
-                  plane=[-1], generation=[-1])
+    p = ellipsoids([0.2, -0.1, 3.0, a, b, c, 0.7])
     f = void_fraction(p, BOX, line_spacing=0.05)
     assert close(f.void_volume, BOX.volume - 4 / 3 * math.pi * a * b * c, f.void_volume_se)
-    with pytest.raises(ValueError, match="ellipsoids"):
-        void_surface_area(p, BOX)
-    # the combined measures keep the void fraction and say that the surface is missing
-    with pytest.warns(UserWarning, match="ellipsoids"):
-        out = continuous_measures(p, BOX)
-    assert float(out.continuous_air_voids) == pytest.approx(f.value, abs=5 * f.standard_error)
-    assert np.isnan(float(out.continuous_surface_area))
-    assert out.continuous_surface_area.attrs["surface"].startswith("not measured")
+    s = void_surface_area(p, BOX)
+    exact = 4 * math.pi * a * b * c * elliprg(a**-2, b**-2, c**-2)  # Carlson's R_G
+    assert close(s.area, exact, s.standard_error, rel=1e-4)
+    # a sphere given as an ellipsoid table row (a = b = c) measures as a sphere
+    sph = ellipsoids([[0.2, -0.1, 3.0, 1.0, 1.0, 1.0, 0.0], [0, 0, 3.0, a, b, c, 0.3]])
+    assert not sph.is_spherical
+    assert void_surface_area(sph.select([0]), BOX).area == pytest.approx(4 * math.pi)
+
+
+def brute_force_ellipsoids(p: Particles, window: Window, n: int, seed: int):
+    """Plain numpy: area-weighted random points on each ellipsoid, tested against all."""
+    rng = np.random.default_rng(seed)
+    hx, hy = window.half_sides
+    ct, st = np.cos(p.angle), np.sin(p.angle)
+
+    def inside(q, j):
+        d = q - p.centres[j]
+        u = (d[:, 0] * ct[j] + d[:, 1] * st[j]) / p.a[j]
+        v = (-d[:, 0] * st[j] + d[:, 1] * ct[j]) / p.b[j]
+        return u * u + v * v + (d[:, 2] / p.c[j]) ** 2 <= 1
+
+    area, var = 0.0, 0.0
+    for i in range(len(p)):
+        s = rng.normal(size=(n, 3))
+        s /= np.linalg.norm(s, axis=1)[:, None]
+        e = s * [p.a[i], p.b[i], p.c[i]]
+        q = p.centres[i] + np.column_stack(
+            [e[:, 0] * ct[i] - e[:, 1] * st[i], e[:, 0] * st[i] + e[:, 1] * ct[i], e[:, 2]])
+        ok = (q[:, 2] >= 0) & (q[:, 2] <= window.height)
+        ok &= (np.abs(q[:, 0]) <= hx) & (np.abs(q[:, 1]) <= hy)
+        for j in range(len(p)):
+            if j != i:
+                ok &= ~inside(q, j)
+        w = 4 * math.pi * p.a[i] * p.b[i] * p.c[i] * np.sqrt(
+            ((s / [p.a[i], p.b[i], p.c[i]]) ** 2).sum(1))
+        g = w * ok
+        area += g.mean()
+        var += g.var() / n
+    return area, math.sqrt(var)
+
+
+def test_ellipsoids_against_brute_force():
+    rng = np.random.default_rng(11)
+    n = 10
+    rows = np.column_stack([
+        rng.uniform(-2.5, 2.5, n), rng.uniform(-2.5, 2.5, n), rng.uniform(-0.3, 6.3, n),
+        rng.uniform(0.8, 1.3, n), rng.uniform(0.4, 0.8, n), rng.uniform(0.3, 0.9, n),
+        rng.uniform(0, math.pi, n),
+    ])
+    p = ellipsoids(rows)
+    ref, ref_se = brute_force_ellipsoids(p, BOX, 40_000, seed=2)
+    s = void_surface_area(p, BOX, step=0.05)
+    assert abs(s.area - ref) <= 5 * math.hypot(ref_se, s.standard_error)
+    g = continuous_measures(p, BOX)  # the labelled layer takes ellipsoids too
+    assert float(g.continuous_surface_area) > 0
 
 
 def test_bad_input_is_named():

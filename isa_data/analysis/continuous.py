@@ -114,7 +114,6 @@ def continuous_measures(
         threads=threads,
     )
     common = {"method": g.options["method"], "seed": int(seed), **window.to_attrs()}
-    surf_note = {"surface": g.options["surface"]}
     vol = {"line_spacing_mm": float(line_spacing)}
     surf = {"surface_step_mm": float(surface_step)}
     out = xr.Dataset(
@@ -125,7 +124,7 @@ def continuous_measures(
             "continuous_air_voids_se": ((), g.air_voids_se, common),
             "continuous_surface_area": (
                 (), g.surface_area,
-                {**common, **surf, **surf_note, "standard_error": g.surface_area_se},
+                {**common, **surf, "standard_error": g.surface_area_se},
             ),
             "continuous_surface_area_se": ((), g.surface_area_se, common),
             "continuous_specific_surface": (

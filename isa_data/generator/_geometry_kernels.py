@@ -340,23 +340,27 @@ def exposed_areas(  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def neighbour_counts(  # pragma: no cover - compiled
-    lo, hi, start, items, px, py, pz, pr, origin, cs, nc, out
+    lo, hi, start, items, px, py, pz, pr, origin, cs, nc, out, tie
 ):
     """out[i] = number of spheres j != i whose ball overlaps ball i (i in [lo, hi))."""
-    _neighbours(lo, hi, start, items, px, py, pz, pr, origin, cs, nc, out, out, False)
+    _neighbours(lo, hi, start, items, px, py, pz, pr, origin, cs, nc, out, out, False, tie)
 
 
 @njit(cache=True, nogil=True)
 def neighbour_fill(  # pragma: no cover - compiled
-    lo, hi, start, items, px, py, pz, pr, origin, cs, nc, nb_start, nbr
+    lo, hi, start, items, px, py, pz, pr, origin, cs, nc, nb_start, nbr, tie
 ):
-    """Write the neighbours of spheres [lo, hi) into nbr from nb_start[i] (same order)."""
-    _neighbours(lo, hi, start, items, px, py, pz, pr, origin, cs, nc, nb_start, nbr, True)
+    """Write the neighbours of spheres [lo, hi) into nbr from nb_start[i] (same order).
+
+    ``tie``: of two identical spheres only the earlier sees the later (their shared
+    surface counts once); off for bounding spheres of ellipsoids, which may differ.
+    """
+    _neighbours(lo, hi, start, items, px, py, pz, pr, origin, cs, nc, nb_start, nbr, True, tie)
 
 
 @njit(cache=True, nogil=True)
 def _neighbours(  # pragma: no cover - compiled
-    lo, hi, start, items, px, py, pz, pr, origin, cs, nc, counts_or_start, nbr, fill
+    lo, hi, start, items, px, py, pz, pr, origin, cs, nc, counts_or_start, nbr, fill, tie
 ):
     n = px.shape[0]
     seen = np.full(n, -1, np.int64)
@@ -388,7 +392,7 @@ def _neighbours(  # pragma: no cover - compiled
                             continue
                         # Two identical spheres would hide each other: the later one
                         # is ignored by the earlier, so their shared surface counts once.
-                        if dx == 0.0 and dy == 0.0 and dz == 0.0 and pr[p] == r and p > i:
+                        if tie and dx == 0.0 and dy == 0.0 and dz == 0.0 and pr[p] == r and p > i:
                             continue
                         if fill:
                             nbr[w] = p
@@ -554,3 +558,58 @@ def _segment_ellipsoid(  # pragma: no cover - compiled
         return 1.0, -1.0
     sq = math.sqrt(disc)
     return (-qb - sq) / qa, (-qb + sq) / qa
+
+
+@njit(cache=True, nogil=True)
+def _inside_ellipsoid(x, y, z, cx, cy, cz, a, b, c, ct, st):  # pragma: no cover - compiled
+    dx = x - cx
+    dy = y - cy
+    u = (dx * ct + dy * st) / a
+    v = (-dx * st + dy * ct) / b
+    w = (z - cz) / c
+    return u * u + v * v + w * w <= 1.0
+
+
+@njit(cache=True, nogil=True)
+def exposed_ellipsoid_areas(  # pragma: no cover - compiled
+    lo, hi, nb_start, nbr, px, py, pz, pa, pb, pc, pcos, psin, rot, level, fib, fib_start,
+    height, kind, hx, hy, out,
+):
+    """Exposed area of ellipsoids [lo, hi), two replicates (out[i, 0], out[i, 1]).
+
+    The ellipsoid is the image of the unit sphere under s -> R (a s0, b s1, c s2); its
+    area element is abc |(s0/a, s1/b, s2/c)| times the sphere's. Replicate q takes the
+    points of a Fibonacci lattice (rows fib[fib_start[L]:fib_start[L + 1]] for the
+    ellipsoid's size level L) turned by the random rotation rot[i, q] (3 x 3): each
+    point is then uniform on the sphere, so the weighted mean is an unbiased estimate
+    of the exposed area. Covered: inside a neighbour (closed), or outside the window.
+    """
+    for i in range(lo, hi):
+        a, b, c = pa[i], pb[i], pc[i]
+        ct, st = pcos[i], psin[i]
+        k0 = fib_start[level[i]]
+        k1 = fib_start[level[i] + 1]
+        for q in range(2):
+            total = 0.0
+            for k in range(k0, k1):
+                f0, f1, f2 = fib[k, 0], fib[k, 1], fib[k, 2]
+                s0 = rot[i, q, 0, 0] * f0 + rot[i, q, 0, 1] * f1 + rot[i, q, 0, 2] * f2
+                s1 = rot[i, q, 1, 0] * f0 + rot[i, q, 1, 1] * f1 + rot[i, q, 1, 2] * f2
+                s2 = rot[i, q, 2, 0] * f0 + rot[i, q, 2, 1] * f1 + rot[i, q, 2, 2] * f2
+                ex = a * s0
+                ey = b * s1
+                x = px[i] + ex * ct - ey * st
+                y = py[i] + ex * st + ey * ct
+                z = pz[i] + c * s2
+                if z < 0.0 or z > height or not _inside_section(x, y, kind, hx, hy):
+                    continue
+                covered = False
+                for t in range(nb_start[i], nb_start[i + 1]):
+                    j = nbr[t]
+                    if _inside_ellipsoid(x, y, z, px[j], py[j], pz[j], pa[j], pb[j], pc[j],
+                                         pcos[j], psin[j]):
+                        covered = True
+                        break
+                if not covered:
+                    total += math.sqrt((s0 / a) ** 2 + (s1 / b) ** 2 + (s2 / c) ** 2)
+            out[i, q] = 4.0 * math.pi * a * b * c * total / (k1 - k0)

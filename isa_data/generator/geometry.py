@@ -18,8 +18,9 @@ to (``ISA-METHOD.md`` section 4; issue 10 item 4):
   latitude circle is an exact union of arcs (each overlapping sphere, and the outside
   of the cross-section, covers one arc). Height is integrated by a midpoint rule with
   a random shift, two replicates per sphere: unbiased, with a standard error from the
-  replicates. Spheres only: an ellipsoid has no such parametrisation, and rather than
-  return a quietly worse estimate :func:`void_surface_area` refuses ellipsoids.
+  replicates. Ellipsoids have no such parametrisation: their surface is the image of
+  a Fibonacci lattice on the unit sphere, turned by a random rotation per replicate and
+  weighted by the area element, with every point tested against its neighbours.
 * :func:`continuous_geometry`: both, with the specific surface per window volume and
   per void volume.
 
@@ -328,10 +329,12 @@ def void_fraction(
 
 # ---------------------------------------------------------------------- surface
 def _sphere_neighbours(p: Particles, threads: int, cell_size: float | None):
-    """CSR lists of overlapping spheres (i's list: nbr[start[i]:start[i + 1]])."""
+    """CSR lists of overlapping spheres (i's list: nbr[start[i]:start[i + 1]]); for
+    ellipsoids, of overlapping bounding spheres (a superset of the overlapping ones)."""
     from . import _geometry_kernels as _k
 
-    r = p.a
+    tie = p.is_spherical
+    r = p.bounding_radius
     if cell_size is None:
         # Cells about the size of the typical large sphere: small ones touch few cells,
         # large ones do not sweep a crowd of small cells.
@@ -344,7 +347,8 @@ def _sphere_neighbours(p: Particles, threads: int, cell_size: float | None):
     n = len(p)
     counts = np.zeros(n, np.int64)
     run_slabs(
-        lambda a, b: _k.neighbour_counts(a, b, start, items, p.x, p.y, p.z, r, lo, cs, nc, counts),
+        lambda a, b: _k.neighbour_counts(
+            a, b, start, items, p.x, p.y, p.z, r, lo, cs, nc, counts, tie),
         n, threads,
     )
     nb_start = np.zeros(n + 1, np.int64)
@@ -352,7 +356,7 @@ def _sphere_neighbours(p: Particles, threads: int, cell_size: float | None):
     nbr = np.empty(int(nb_start[-1]), np.int32)
     run_slabs(
         lambda a, b: _k.neighbour_fill(
-            a, b, start, items, p.x, p.y, p.z, r, lo, cs, nc, nb_start, nbr
+            a, b, start, items, p.x, p.y, p.z, r, lo, cs, nc, nb_start, nbr, tie
         ),
         n, threads,
     )
@@ -368,17 +372,23 @@ def void_surface_area(
     seed: int = 0,
     threads: int | None = None,
 ) -> SurfaceArea:
-    """Area of sphere surface inside the window that no other sphere covers, mm^2.
+    """Area of particle surface inside the window that no other particle covers, mm^2.
+
+    Spheres: exact arcs at each height (Archimedes), heights by a shifted midpoint rule.
+    Ellipsoids: the image of a Fibonacci lattice on the unit sphere, turned at random,
+    weighted by the area element abc |(s0/a, s1/b, s2/c)| (about ``(area / step^2)``
+    points, at least 16, rounded up to 16 * 2^L, two replicates).
 
     Parameters
     ----------
     particles : Particles
-        Spheres (z from the window bottom, mm). Ellipsoids are refused (ValueError).
+        Spheres or ellipsoids (z from the window bottom, mm).
     window : Window
         The sampled window; its boundary is not void surface.
     step : float
         Height step of the quadrature of each replicate, mm (default 0.2); each sphere
-        gets at least ``min_points`` heights per replicate.
+        gets at least ``min_points`` heights per replicate. For ellipsoids, the spacing
+        of the surface points.
     min_points : int
         Fewest heights per sphere and replicate (default 2).
     seed : int
@@ -401,12 +411,6 @@ def void_surface_area(
     from . import _geometry_kernels as _k
 
     _check_inputs(particles, window)
-    if not particles.is_spherical:
-        raise ValueError(
-            "void_surface_area: the table holds ellipsoids; the exact-arc method needs "
-            "spheres, and ellipsoid surfaces are not measured yet. Use void_fraction, or "
-            "the voxel surface (isa_data.analysis.surface_area)."
-        )
     step = _positive("step", step)
     if isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1:
         raise ValueError(f"min_points = {min_points!r} must be a whole number >= 1.")
@@ -416,9 +420,14 @@ def void_surface_area(
     if n == 0:
         return SurfaceArea(0.0, 0.0)
     nb_start, nbr = _sphere_neighbours(p, threads, None)
-    shifts = _rng(seed, 1).random((n, 2))
     out = np.zeros((n, 2))
     hx, hy = window.half_sides
+    if not p.is_spherical:
+        _ellipsoid_areas(p, window, nb_start, nbr, step, seed, threads, out)
+        area = float(out.sum() / 2.0)
+        se = math.sqrt(float(np.sum((out[:, 0] - out[:, 1]) ** 2) / 4.0))
+        return SurfaceArea(area, se)
+    shifts = _rng(seed, 1).random((n, 2))
     run_slabs(
         lambda a, b: _k.exposed_areas(
             a, b, nb_start, nbr, p.x, p.y, p.z, p.a, shifts, step, min_points,
@@ -429,6 +438,63 @@ def void_surface_area(
     area = float(out.sum() / 2.0)
     se = math.sqrt(float(np.sum((out[:, 0] - out[:, 1]) ** 2) / 4.0))
     return SurfaceArea(area, se)
+
+
+_FIB_MIN, _FIB_LEVELS = 16, 9  # lattices of 16, 32, ..., 4096 points
+
+
+def _fibonacci_lattices() -> tuple[np.ndarray, np.ndarray]:
+    """Fibonacci lattices of 16 * 2^L points on the unit sphere, stacked, with offsets."""
+    golden = math.pi * (3.0 - math.sqrt(5.0))
+    rows, start = [], [0]
+    for level in range(_FIB_LEVELS):
+        m = _FIB_MIN << level
+        k = np.arange(m)
+        z = 1.0 - (2.0 * k + 1.0) / m
+        rho = np.sqrt(1.0 - z * z)
+        rows.append(np.column_stack([rho * np.cos(golden * k), rho * np.sin(golden * k), z]))
+        start.append(start[-1] + m)
+    return np.ascontiguousarray(np.vstack(rows)), np.asarray(start, np.int64)
+
+
+def _random_rotations(rng: np.random.Generator, n: int) -> np.ndarray:
+    """(n, 2, 3, 3) rotations uniform on SO(3) (unit quaternions from Gaussians)."""
+    q = rng.normal(size=(n, 2, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = (q[..., i] for i in range(4))
+    r = np.empty((n, 2, 3, 3))
+    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    r[..., 0, 1] = 2 * (x * y - z * w)
+    r[..., 0, 2] = 2 * (x * z + y * w)
+    r[..., 1, 0] = 2 * (x * y + z * w)
+    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    r[..., 1, 2] = 2 * (y * z - x * w)
+    r[..., 2, 0] = 2 * (x * z - y * w)
+    r[..., 2, 1] = 2 * (y * z + x * w)
+    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+def _ellipsoid_areas(p, window, nb_start, nbr, step, seed, threads, out) -> None:
+    """Exposed ellipsoid areas by randomly turned Fibonacci lattices (see the kernel)."""
+    from . import _geometry_kernels as _k
+
+    a, b, c = p.a, p.b, p.c
+    e = 1.6  # Knud Thomsen's approximation of the area: enough to choose point counts
+    approx = 4 * math.pi * (((a * b) ** e + (a * c) ** e + (b * c) ** e) / 3) ** (1 / e)
+    want = approx / (step * step)
+    level = np.clip(np.ceil(np.log2(np.maximum(want, 1.0) / _FIB_MIN)), 0, _FIB_LEVELS - 1)
+    fib, fib_start = _fibonacci_lattices()
+    rot = _random_rotations(_rng(seed, 2), len(p))
+    hx, hy = window.half_sides
+    cos, sin = np.cos(p.angle), np.sin(p.angle)
+    run_slabs(
+        lambda lo, hi: _k.exposed_ellipsoid_areas(
+            lo, hi, nb_start, nbr, p.x, p.y, p.z, a, b, c, cos, sin, rot,
+            level.astype(np.int64), fib, fib_start, window.height, window.code, hx, hy, out,
+        ),
+        len(p), threads,
+    )
 
 
 # ---------------------------------------------------------------------- together
@@ -446,7 +512,7 @@ def continuous_geometry(
     Parameters
     ----------
     particles : Particles
-        Spheres, or ellipsoids (void fraction only; see :func:`void_surface_area`).
+        Spheres or ellipsoids.
     window : Window
         The sampled window.
     line_spacing, surface_step : float
@@ -460,8 +526,7 @@ def continuous_geometry(
     -------
     ContinuousGeometry
         Standard errors of the ratios are propagated to first order (the two estimates
-        use independent random streams). For a table of ellipsoids the surface values
-        are NaN, with a warning and ``options["surface"]`` saying so.
+        use independent random streams).
 
     Examples
     --------
@@ -472,19 +537,7 @@ def continuous_geometry(
     0.1963
     """
     vf = void_fraction(particles, window, line_spacing=line_spacing, seed=seed, threads=threads)
-    surface_note = "measured"
-    if particles.is_spherical:
-        sa = void_surface_area(particles, window, step=surface_step, seed=seed, threads=threads)
-    else:
-        import warnings
-
-        surface_note = "not measured: the table holds ellipsoids (the method needs spheres)"
-        warnings.warn(
-            "continuous_geometry: the particle table holds ellipsoids, whose void surface is "
-            "not measured; the surface values are NaN (the void fraction is exact).",
-            stacklevel=2,
-        )
-        sa = SurfaceArea(math.nan, math.nan)
+    sa = void_surface_area(particles, window, step=surface_step, seed=seed, threads=threads)
     wv = vf.window_volume
     vv, vv_se = vf.void_volume, vf.void_volume_se
     if vv > 0:
@@ -499,7 +552,6 @@ def continuous_geometry(
         "line_spacing_mm": float(line_spacing),
         "surface_step_mm": float(surface_step),
         "seed": int(seed),
-        "surface": surface_note,
         **window.to_attrs(),
     }
     return ContinuousGeometry(
