@@ -528,6 +528,14 @@ def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
         if stamp is not None:
             _check_shapes(path, stamp, {str(n): v.shape for n, v in ds.variables.items()})
         if chunks is None:
+            # The header's sizes, before a byte of data is read (issue 12 item 5).
+            from ._memory import load_refusal
+
+            slice_mask = "mask" in ds.variables and (
+                ds["mask"].attrs.get(_MASK_SLICE) == _MASK_SLICE_TEXT)
+            refusal = load_refusal(ds, str(path), expanded=("mask",) if slice_mask else ())
+            if refusal is not None:
+                raise SampleFileError(refusal)
             try:
                 ds.load()
             except (OSError, ValueError, RuntimeError) as exc:

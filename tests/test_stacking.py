@@ -133,3 +133,43 @@ def test_ellipse_shape_without_its_packer_is_refused_clearly():
         from isa_data.generator.ellipses import pack_ellipse_plane_arrays
 
         assert stacking.plane_packer(params) is pack_ellipse_plane_arrays
+
+
+def test_resting_spheres_lie_on_their_planes_and_the_window_is_complete():
+    from isa_data.generator.generate import generate
+
+    p = ISAParams(diameter=12, height=5, eps=0.4, mu=0.6, stacking_rule="resting")
+    stack = build_stack(p, 3)
+    centred = build_stack(p.replace(stacking_rule="centred"), 3)
+    # The rule moves particles, not planes: same planes, same heights.
+    np.testing.assert_array_equal(stack.heights, centred.heights)
+    parts = stack.particles()
+    plane_z = stack.heights[parts.plane] - stack.window_bottom
+    np.testing.assert_allclose(parts.z - parts.c, plane_z, rtol=0, atol=1e-12)
+    # No plane below the first (k < 0) could reach the window: resting spheres of a
+    # plane at k end at k + 2 r <= k + 2 R < 2 R, the window's bottom ...
+    assert stack.window_bottom == 2 * stack.r_max
+    lo, hi = stack.window(p.stacking_params)
+    assert (lo, hi) == (2 * stack.r_max, 2 * stack.r_max + p.height)
+    # ... and the top of the window lies below the last plane, so planes above it
+    # (whose spheres start at their k) could not reach it either.
+    assert stack.heights[-1] >= hi
+    # The stack window holds every particle whole, from the first plane up.
+    lo_s, hi_s = stack.window(p.replace(window="stack").stacking_params)
+    assert lo_s == 0.0 and hi_s == pytest.approx(float(np.max(parts.z + parts.c)) + lo)
+    ds = generate(p, 3, threads=1)
+    assert "2 r_max" in ds.attrs["sampled_window"]
+    again = generate(p, 3, threads=2)
+    np.testing.assert_array_equal(ds["void"].values, again["void"].values)
+    assert not np.array_equal(ds["void"].values, generate(p.replace(
+        stacking_rule="centred"), 3, threads=1)["void"].values)
+    whole = generate(p.replace(window="stack"), 3, threads=1)
+    assert whole.sizes["z"] > ds.sizes["z"]
+
+
+def test_stacking_rule_is_validated_and_defaults_to_centred():
+    assert ISAParams().stacking_rule == "centred"
+    assert ISAParams.field_names()[-1] == "stacking_rule"
+    assert ISAParams(stacking_rule="resting").stacking_params.stacking_rule == "resting"
+    with pytest.raises(ValueError, match="stacking_rule = 'floating' is not known"):
+        ISAParams(stacking_rule="floating")  # type: ignore[arg-type]

@@ -19,7 +19,7 @@ from .lattice import LatticeCounts, lattice_counts
 from .porosity import RadialProfile, air_voids, air_voids_profile, mask_centroid, radial_air_voids
 from .surface import Surface, crofton_weights, face_count_area, surface_area
 from .voids import Voids, label_voids, void_table, voids
-from .weibull import WeibullFit, fit_weibull
+from .weibull import WeibullFit, WeibullTest, fit_weibull, weibull_gof
 
 __all__ = [
     "CONTINUOUS_VARIABLES",
@@ -30,6 +30,7 @@ __all__ = [
     "Surface",
     "Voids",
     "WeibullFit",
+    "WeibullTest",
     "air_voids",
     "air_voids_profile",
     "analyse",
@@ -48,4 +49,5 @@ __all__ = [
     "surface_area",
     "void_table",
     "voids",
+    "weibull_gof",
 ]

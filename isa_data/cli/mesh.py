@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def _numbers(text: str, what: str) -> list[float]:
@@ -74,9 +75,15 @@ def run(args: argparse.Namespace) -> int:
     if args.refine < 1:
         raise ValueError(f"--refine must be an integer >= 1; got {args.refine}.")
     from ..io import open_sample
+    from ..mesh.surface import check_smooth
+    from ._output import check_output_file
+    from .progress import StageProgress
 
+    check_smooth(args.smooth, force=args.force)
+    check_output_file(args.output)
     ds = open_sample(args.sample)
     source = choose_source(args, ds)
+    progress = StageProgress(sys.stderr) if args.smooth else None
     out = export_mesh(
         ds,
         args.output,
@@ -89,8 +96,12 @@ def run(args: argparse.Namespace) -> int:
         decimate_to=args.decimate,
         source=source,
         refine=args.refine,
+        force=args.force,
+        progress=progress,
         **crop,
     )
+    if progress is not None:
+        progress.close()
     print(f"wrote {out} ({out.stat().st_size / 2**20:.2f} MiB, from the {source})")
     return 0
 
@@ -144,7 +155,11 @@ def register(subparsers) -> None:
         "--refine", type=int, default=2, metavar="N",
         help="--from particles: grid N times finer than the sample's (default 2)",
     )
-    p.add_argument("--smooth", type=int, default=0, metavar="N", help="Taubin smoothing iterations")
+    p.add_argument("--smooth", type=int, default=0, metavar="N",
+                   help="Taubin smoothing iterations (10-50 are plenty; at most 1000 without "
+                   "--force)")
+    p.add_argument("--force", action="store_true",
+                   help="accept more smoothing iterations than the limit")
     p.add_argument(
         "--decimate", type=float, default=None, metavar="F", help="keep fraction F of the triangles"
     )

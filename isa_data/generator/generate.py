@@ -59,21 +59,27 @@ class _Packed:
 
 #: The complete window's attribute, unchanged since the first schema.
 _COMPLETE_TEXT = "[r_max, r_max + height] of the stack; z from its bottom"
+#: The complete window of particles resting on their planes (stacking_rule).
+_RESTING_TEXT = ("[2 r_max, 2 r_max + height] of the stack (particles resting on their "
+                 "planes); z from its bottom")
 
 
-def _stacked(params: ISAParams, seed: Seed, threads: int, progress: Progress | None) -> _Packed:
-    stack = build_stack(params, seed, threads=threads, progress=progress)
+def _stacked(params: ISAParams, seed: Seed, threads: int, progress: Progress | None, *,
+             force: bool = False) -> _Packed:
+    stack = build_stack(params, seed, threads=threads, progress=progress, force=force)
     lo, hi = stack.window(params.stacking_params)
     if params.window == "complete":
+        text = _COMPLETE_TEXT if stack.rule == "centred" else _RESTING_TEXT
         return _Packed(stack.particles(bottom=lo), grid_axes(params.sampling_params)[0],
-                       _COMPLETE_TEXT, stack, lo)
-    z = window_z(params.sampling_params, shift=stack.r_max - lo, length=hi - lo)
+                       text, stack, lo)
+    z = window_z(params.sampling_params, shift=stack.window_bottom - lo, length=hi - lo)
     text = (f"stack: [lowest particle bottom, highest particle top] = [{lo!r}, {hi!r}] mm "
             "of the stack, floating first and last layers included; z from its bottom")
     return _Packed(stack.particles(bottom=lo), z, text, stack, lo)
 
 
-def _direct3d(params: ISAParams, seed: Seed, threads: int, progress: Progress | None) -> _Packed:
+def _direct3d(params: ISAParams, seed: Seed, threads: int, progress: Progress | None, *,
+              force: bool = False) -> _Packed:  # force: the stacking's limits only
     if importlib.util.find_spec(f"{__package__}.direct3d") is None:
         raise ValueError(
             "ISAParams: packing = 'direct3d' needs the direct 3D packer "
@@ -97,6 +103,7 @@ def generate(
     *,
     threads: int | None = None,
     progress: Progress | None = None,
+    force: bool = False,
 ) -> xr.Dataset:
     """Generate one ISA virtual sample.
 
@@ -117,6 +124,9 @@ def generate(
         Threads for packing and sampling (default: all CPUs).
     progress : callable, optional
         Called as ``progress(stage, done, total)`` during long work.
+    force : bool
+        Run even if the work estimated from the parameters (planes, particles, a
+        target PVR where packing stalls) is above the limits of :mod:`isa_data.params`.
 
     Returns
     -------
@@ -132,6 +142,8 @@ def generate(
     ValueError
         If the grid would not fit in the available memory, the seed is invalid, or
         the shape or packing asked for has no packer in this version.
+    WorkLimitError
+        If the estimated work is absurd (see ``force``); a ValueError.
 
     Examples
     --------
@@ -145,9 +157,10 @@ def generate(
     params = ISAParams() if params is None else params
     if not isinstance(params, ISAParams):
         raise ValueError(f"params must be an ISAParams, got {type(params).__name__}.")
+    params.check_work(force=force)
     params.check_fits_memory()
     threads = resolve_threads(threads)
-    packed = _PACKERS[params.packing](params, seed, threads, progress)
+    packed = _PACKERS[params.packing](params, seed, threads, progress, force=force)
     z = packed.z
     if params.window != "complete":
         params.replace(height=float(z[-1] - z[0]) + params.dz_mm).check_fits_memory()

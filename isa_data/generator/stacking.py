@@ -33,6 +33,15 @@ window's lattice of z, so its slices at the complete window's heights sample the
 same points. Heights in the Dataset are measured from the bottom of the sampled
 window (the lowest particle bottom for ``"stack"``).
 
+Where a plane's particles lie (``ISAParams.stacking_rule``). ``"centred"``: every
+particle is centred on its plane's height k_i (the method file's reading). ``"resting"``:
+every particle rests on the level k_i, its centre at k_i + c (c: its vertical
+semi-axis, the radius of a sphere). Resting particles of a plane reach from k_i to
+k_i + 2 c, so a point at z is covered only by planes from z - 2 R to z: the same stack
+(top plane at least height + 2 R above the first) is then complete over [2 R, 2 R +
+height], the complete window of this rule; the stack window runs from the first plane
+(the lowest particle bottom) to the highest particle top.
+
 Random streams. Plane k is packed with the stream of
 ``SeedSequence(entropy, spawn_key=spawn_key + (k,))`` of the sample's seed sequence,
 so every plane is independent of every other and of how many threads pack them.
@@ -41,17 +50,26 @@ so every plane is independent of every other and of how many threads pack them.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import ISAParams, PackingParams, StackingParams
-from .packing import PlaneArrays, pack_plane_arrays
+from ..params import (
+    MAX_PARTICLES,
+    MAX_PLANES,
+    ISAParams,
+    PackingParams,
+    StackingParams,
+    WorkLimitError,
+)
+from .packing import PackingWarning, PlaneArrays, pack_plane_arrays
 from .particles import Particles
 
-__all__ = ["Stack", "as_seed_sequence", "build_stack", "plane_packer", "plane_seed"]
+__all__ = ["Stack", "as_seed_sequence", "build_stack", "particle_heights", "plane_packer",
+           "plane_seed"]
 
 Progress = Callable[[str, int, int], None]
 
@@ -103,11 +121,14 @@ class Stack:
     planes: list[PlaneArrays]
     heights: np.ndarray
     r_max: float
+    #: ``ISAParams.stacking_rule``: particles centred on their plane or resting on it.
+    rule: str = "centred"
 
     @property
     def window_bottom(self) -> float:
-        """Height of the bottom of the complete window in stack coordinates, mm."""
-        return self.r_max
+        """Height of the bottom of the complete window in stack coordinates, mm
+        (``r_max``; ``2 r_max`` for particles resting on their planes)."""
+        return 2.0 * self.r_max if self.rule == "resting" else self.r_max
 
     def window(self, params: StackingParams) -> tuple[float, float]:
         """(bottom, top) of the sampled window in stack coordinates, mm.
@@ -117,8 +138,10 @@ class Stack:
         """
         if params.window == "stack":
             c_max = np.array([p.h_max for p in self.planes])
+            if self.rule == "resting":
+                return float(np.min(self.heights)), float(np.max(self.heights + 2.0 * c_max))
             return (float(np.min(self.heights - c_max)), float(np.max(self.heights + c_max)))
-        return self.r_max, self.r_max + params.height
+        return self.window_bottom, self.window_bottom + params.height
 
     def particles(self, bottom: float | None = None) -> Particles:
         """Every particle of the stack as one table, z measured from ``bottom``.
@@ -141,7 +164,7 @@ class Stack:
         def cat(name: str) -> np.ndarray:
             return np.concatenate([getattr(p, name) for p in self.planes])
 
-        z = np.repeat(self.heights - bottom, counts)
+        z = particle_heights(self.heights, [p.c for p in self.planes], self.rule) - bottom
         plane = np.repeat(np.arange(len(counts), dtype=np.int32), counts)
         if all(p.a is p.b and p.a is p.c for p in self.planes):  # circles: one radius array
             r = cat("a")
@@ -149,6 +172,35 @@ class Stack:
                                      generation=cat("generation"))
         return Particles(x=cat("x"), y=cat("y"), z=z, a=cat("a"), b=cat("b"), c=cat("c"),
                          angle=cat("angle"), plane=plane, generation=cat("generation"))
+
+
+def particle_heights(plane_heights: np.ndarray, vertical: list[np.ndarray],
+                     rule: str = "centred") -> np.ndarray:
+    """Height of every particle's centre, planes in order (stack coordinates, mm).
+
+    Parameters
+    ----------
+    plane_heights : ndarray, shape (n_planes,)
+        k_i of each plane.
+    vertical : list of ndarray
+        Vertical semi-axes c of each plane's particles (the radii of spheres).
+    rule : {"centred", "resting"}
+        ``"centred"``: centres on k_i; ``"resting"``: lowest points on k_i.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> particle_heights(np.array([0.0, 1.0]), [np.array([0.5]), np.array([2.0, 0.1])],
+    ...                  "resting").tolist()
+    [0.5, 3.0, 1.1]
+    """
+    if rule not in ("centred", "resting"):
+        raise ValueError(f"stacking rule {rule!r} is not known; use 'centred' or 'resting'.")
+    counts = [v.size for v in vertical]
+    z = np.repeat(np.asarray(plane_heights, dtype=np.float64), counts)
+    if rule == "resting" and z.size:
+        z = z + np.concatenate(vertical)
+    return z
 
 
 def _heights(planes: list[PlaneArrays], mu: float) -> np.ndarray:
@@ -171,47 +223,91 @@ def _complete(planes: list[PlaneArrays], params: StackingParams) -> int | None:
     return None
 
 
+def estimate_planes(planes: list[PlaneArrays], params: StackingParams) -> int:
+    """Planes the whole stack will need, from the planes packed so far (at least one)."""
+    mean_h = float(np.mean([p.h_max for p in planes]))
+    rmax = max(p.h_max for p in planes)
+    step = max(mean_h * (1.0 - params.mu), 1e-300)
+    return max(math.ceil((params.height + 2.0 * rmax) / step) + 1, len(planes))
+
+
+def _check_estimate(planes: list[PlaneArrays], estimate: int) -> None:
+    """Refuse a stack whose planes or particles, estimated from its first planes, are absurd."""
+    per_plane = float(np.mean([len(p) for p in planes]))
+    particles = per_plane * estimate
+    if estimate > MAX_PLANES or particles > MAX_PARTICLES:
+        raise WorkLimitError(
+            f"the stack would need about {estimate:,} planes of about {per_plane:,.0f} "
+            f"particles ({particles:,.0f} particles; limits {MAX_PLANES:,} planes, "
+            f"{MAX_PARTICLES:,} particles), estimated from its first {len(planes)} planes; "
+            "use a smaller mu, height or sample, or pass force=True (CLI --force)."
+        )
+
+
+def _warn_short_planes(planes: list[PlaneArrays], params: ISAParams) -> None:
+    """One warning for the whole stack, not one per plane, if planes stopped short."""
+    short = [p.pvr for p in planes if not p.reached_target]
+    if short:
+        warnings.warn(
+            f"{len(short)} of {len(planes)} planes stopped before the target planar void "
+            f"ratio {params.target_pvr} (no new seed found room); they reached "
+            f"{min(short):.4f} to {max(short):.4f}.",
+            PackingWarning,
+            stacklevel=3,
+        )
+
+
 def build_stack(
     params: ISAParams,
     seed: int | np.random.SeedSequence,
     *,
     threads: int = 1,
     progress: Progress | None = None,
+    force: bool = False,
 ) -> Stack:
     """Pack and stack planes until the sampled window is complete.
 
     Planes are packed in batches on ``threads`` threads (the packing kernels release
     the GIL); the result is the shortest complete prefix, the same for any thread count.
     Each plane's packer (:func:`plane_packer`) gets ``params.packing_params``; the
-    stacking reads ``params.stacking_params``.
+    stacking reads ``params.stacking_params``. After each batch the planes and
+    particles of the whole stack are estimated from the planes so far; above the limits
+    of :mod:`isa_data.params` the stack is refused (WorkLimitError) unless ``force``.
+    Planes that stop short of the target PVR give one PackingWarning for the stack.
     """
+    params.check_work(force=force)
     seq = as_seed_sequence(seed)
     planes: list[PlaneArrays] = []
     packing, stacking = params.packing_params, params.stacking_params
     packer = plane_packer(packing)
 
     def pack(k: int) -> PlaneArrays:
-        return packer(packing, np.random.default_rng(plane_seed(seq, k)))
+        rng = np.random.default_rng(plane_seed(seq, k))
+        if packer is pack_plane_arrays:  # one warning for the stack, not one per plane
+            return pack_plane_arrays(packing, rng, warn=False)
+        return packer(packing, rng)
 
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
         estimate = 0
         while (n_done := _complete(planes, stacking)) is None:
-            if planes:
-                mean_h = float(np.mean([p.h_max for p in planes]))
-                rmax = max(p.h_max for p in planes)
-                step = max(mean_h * (1.0 - stacking.mu), 1e-9)
-                estimate = math.ceil((stacking.height + 2.0 * rmax) / step) + 1
             batch = max(threads, min(max(estimate - len(planes), 1), 4 * threads))
             if not planes:
                 batch = threads
             ks = range(len(planes), len(planes) + batch)
             new = list(pool.map(pack, ks)) if pool else [pack(k) for k in ks]
             planes.extend(new)
+            estimate = estimate_planes(planes, stacking)
+            if not force:
+                _check_estimate(planes, estimate)
             if progress is not None:
-                progress("packing", len(planes), max(estimate, len(planes)))
+                progress("packing", len(planes), estimate)
     finally:
         if pool is not None:
             pool.shutdown()
     planes = planes[:n_done]
-    return Stack(planes, _heights(planes, stacking.mu), max(p.h_max for p in planes))
+    if progress is not None:
+        progress("packing", len(planes), len(planes))
+    _warn_short_planes(planes, params)
+    return Stack(planes, _heights(planes, stacking.mu), max(p.h_max for p in planes),
+                 stacking.stacking_rule)

@@ -23,6 +23,12 @@ A study is the ISA flow mapped over a parameter grid. Its definition file reads:
     tolerance = 0.005        # allowed |mean air voids - requested| (fraction, 0.005 = 0.5 pp)
     max_rounds = 8
 
+    [analysis]               # options of isa_data.analyse for every member (default: none)
+    connectivity = 6         # neighbourhood of C_n: 6, 18 or 26
+    min_void_voxels = 1      # smallest void in the per-void table and the Weibull fit
+    radial_bin_mm = 2.0
+    distance_bin_mm = 0.5
+
 ``air_voids`` (the 3D air void content, a fraction) may be swept or fixed instead of
 ``target_pvr``: the study then calibrates ``target_pvr`` per parameter set (see
 :mod:`isa_data.study.calibrate`). Members are the cartesian product of the sweep lists
@@ -42,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..params import ISAParams
+from ..params import ISAParams, WorkLimitError
 
 __all__ = ["AIR_VOIDS", "Member", "Study", "load_study"]
 
@@ -62,8 +68,14 @@ _STUDY_KEYS = {
     "same_samples_across": list,
 }
 _CALIBRATION_KEYS = {"realizations": int, "tolerance": float, "max_rounds": int}
-_TABLES = ("study", "fixed", "sweep", "calibration")
+#: Options of :func:`isa_data.analyse` a study may set (passed to it as keywords).
+ANALYSIS_KEYS = {"connectivity": int, "min_void_voxels": int, "radial_bin_mm": float,
+                 "distance_bin_mm": float}
+_TABLES = ("study", "fixed", "sweep", "calibration", "analysis")
 DEFAULT_REALIZATIONS = 15
+#: Members a study may have unless forced: the paper's study has 75, a large one
+#: thousands; 10^9 would make even ``study status`` (one file check each) run for hours.
+MAX_MEMBERS = 100_000
 
 
 @dataclass(frozen=True)
@@ -113,6 +125,8 @@ class Study:
     keep_voxels: bool = True
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
     same_samples_across: tuple[str, ...] = ()
+    #: Keyword options of :func:`isa_data.analyse` for every member (``[analysis]``).
+    analysis: Mapping[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ layout
     @property
@@ -194,7 +208,9 @@ def sweep_dim(name: str) -> str:
     return AIR_VOIDS_DIM if name == AIR_VOIDS else name
 
 
-def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
+def load_study(
+    path: str | Path, *, output: str | Path | None = None, force: bool = False
+) -> Study:
     """Read and validate a study definition file.
 
     Parameters
@@ -204,6 +220,9 @@ def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
     output : path-like, optional
         Override of the output folder (default: ``[study] output`` relative to the
         file, or ``runs/<name>`` beside it).
+    force : bool
+        Accept more than :data:`MAX_MEMBERS` members, and sweep points whose estimated
+        work is above the limits of :meth:`ISAParams.check_work`.
 
     Raises
     ------
@@ -211,7 +230,8 @@ def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
         If there is no such file.
     ValueError
         If the file is not valid TOML or a key is unknown, of the wrong type, out of
-        range or contradicts another; the message names the file and the key.
+        range or contradicts another; the message names the file and the key. A
+        WorkLimitError (a ValueError) if the study is too large (see ``force``).
 
     Examples
     --------
@@ -235,11 +255,15 @@ def load_study(path: str | Path, *, output: str | Path | None = None) -> Study:
             f"{path}: nested too deeply to be a study definition (tables [study], [fixed], "
             "[sweep] of name = value lines are expected)."
         ) from None
-    return study_from_dict(data, source=path, output=output)
+    return study_from_dict(data, source=path, output=output, force=force)
 
 
 def study_from_dict(
-    data: Mapping[str, Any], *, source: Path | None = None, output: str | Path | None = None
+    data: Mapping[str, Any],
+    *,
+    source: Path | None = None,
+    output: str | Path | None = None,
+    force: bool = False,
 ) -> Study:
     """Validate a parsed definition (the TOML tables as a dict); see :func:`load_study`."""
     where = str(source) if source is not None else "study definition"
@@ -290,6 +314,8 @@ def study_from_dict(
     if settings.max_rounds < 1:
         raise fail("[calibration] max_rounds", "out of range; allowed >= 1.")
 
+    analysis = _analysis_options(tables["analysis"], fail)
+
     known = (*ISAParams.field_names(), AIR_VOIDS)
     fixed = tables["fixed"]
     for key in fixed:
@@ -337,13 +363,23 @@ def study_from_dict(
                 f"{n!r} changes the packing itself, so its members cannot be the same samples.",
             )
 
-    # Every sweep point must give valid ISAParams (air_voids replaced by a valid PVR).
+    # Counted before anything iterates over the members (validation, status, runs).
+    points = math.prod(len(v) for v in sweep.values())
+    if points * realizations > MAX_MEMBERS and not force:
+        shape = " x ".join([*(str(len(v)) for v in sweep.values()), str(realizations)])
+        raise WorkLimitError(
+            f"{where}: the study has {points * realizations:,} members ({shape} "
+            f"realizations), above the limit of {MAX_MEMBERS:,}; sweep fewer values or "
+            "realizations, or pass force=True (CLI --force) to accept it."
+        )
+    # Every sweep point must give valid ISAParams (air_voids replaced by a valid PVR),
+    # whose work is not absurd.
     for combo in itertools.product(*sweep.values()):
         values = dict(zip(sweep, combo, strict=True))
         params = {**fixed, **values}
         params.pop(AIR_VOIDS, None)
         try:
-            ISAParams.from_dict(params)
+            ISAParams.from_dict(params).check_work(force=force)
         except ValueError as exc:
             point = ", ".join(f"{k} = {v!r}" for k, v in values.items()) or "[fixed]"
             raise fail(f"parameters at {point}", str(exc)) from None
@@ -359,7 +395,24 @@ def study_from_dict(
         keep_voxels=study.get("keep_voxels", True),
         calibration=settings,
         same_samples_across=tuple(shared),
+        analysis=analysis,
     )
+
+
+def _analysis_options(table: Mapping[str, Any], fail: Any) -> dict[str, Any]:
+    """The ``[analysis]`` table, validated: known keys, right types, values in range."""
+    _check_keys(table, ANALYSIS_KEYS, "analysis", fail)
+    out = {k: (float(v) if ANALYSIS_KEYS[k] is float else v) for k, v in table.items()}
+    if "connectivity" in out and out["connectivity"] not in (6, 18, 26):
+        raise fail("[analysis] connectivity",
+                   f"{out['connectivity']} is not a lattice connectivity; use 6, 18 or 26.")
+    if out.get("min_void_voxels", 1) < 1:
+        raise fail("[analysis] min_void_voxels",
+                   f"{out['min_void_voxels']} is out of range; allowed >= 1.")
+    for key in ("radial_bin_mm", "distance_bin_mm"):
+        if key in out and not (math.isfinite(out[key]) and out[key] > 0):
+            raise fail(f"[analysis] {key}", f"{out[key]} is out of range; allowed > 0 (mm).")
+    return out
 
 
 def _check_keys(table: Mapping[str, Any], spec: Mapping[str, type], name: str, fail: Any) -> None:

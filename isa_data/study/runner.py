@@ -37,7 +37,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,8 +57,9 @@ from ..io import (
     verify_sample,
 )
 from ..params import ISAParams
-from .calibrate import Calibration, calibrate, measure_air_voids
+from .calibrate import Calibration, calibrate, is_cached, measure_air_voids
 from .definition import AIR_VOIDS, Member, Study, load_study
+from .scheduler import check_scheduler
 from .seeds import member_seed, seed_attrs
 
 __all__ = [
@@ -69,6 +70,7 @@ __all__ = [
     "default_member_fn",
     "member_params",
     "run_study",
+    "study_member_fn",
     "study_status",
     "write_member",
 ]
@@ -84,13 +86,26 @@ MEMBER_COMPLEVEL = 1
 
 # ---------------------------------------------------------------------- the member pipeline
 def default_member_fn(
-    params: ISAParams, seed: np.random.SeedSequence, threads: int | None = None
+    params: ISAParams,
+    seed: np.random.SeedSequence,
+    threads: int | None = None,
+    *,
+    analysis: Mapping[str, Any] | None = None,
 ) -> xr.Dataset:
-    """Generate one sample and analyse it: the product's member pipeline."""
+    """Generate one sample and analyse it (with the study's ``[analysis]`` options):
+    the product's member pipeline."""
     from ..analysis import analyse
     from ..generator.generate import generate
 
-    return analyse(generate(params, seed, threads=threads), threads=threads)
+    return analyse(generate(params, seed, threads=threads), threads=threads,
+                   **dict(analysis or {}))
+
+
+def study_member_fn(study: Study) -> MemberFn:
+    """The default member pipeline with the study's analysis options (picklable)."""
+    if not study.analysis:
+        return default_member_fn
+    return functools.partial(default_member_fn, analysis=dict(study.analysis))
 
 
 def _is_particle_variable(name: str, var: xr.Variable) -> bool:
@@ -233,7 +248,11 @@ def member_params(
         params = ISAParams.from_json(params_json)
         levels = sorted({float(study.requested_air_voids(m)) for m in group})
         if log is not None:
-            log(f"calibrating target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
+            cached = is_cached(levels, params, realizations=study.calibration.realizations,
+                               tolerance=study.calibration.tolerance, seed=study.seed,
+                               cache=study.calibration_path)
+            verb = "calibration (cached) of" if cached else "calibrating"
+            log(f"{verb} target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
         cal = calibrate(
             levels,
             params,
@@ -286,7 +305,7 @@ def member_task(
         keep_particles=study.keep_particles,
         keep_voxels=study.keep_voxels,
         threads=threads,
-        member_fn=member_fn or default_member_fn,
+        member_fn=member_fn or study_member_fn(study),
     )
 
 
@@ -426,6 +445,8 @@ def _definition_record(study: Study) -> dict[str, Any]:
             "tolerance": study.calibration.tolerance,
             "max_rounds": study.calibration.max_rounds,
         },
+        # Only when given: archives of studies without [analysis] stay valid.
+        **({"analysis": dict(study.analysis)} if study.analysis else {}),
     }
 
 
@@ -770,6 +791,7 @@ def run_study(
             f"scheduler {scheduler!r} is not known; use threads, processes, synchronous "
             "or the address of a dask.distributed scheduler (tcp://HOST:PORT)."
         )
+    check_scheduler(scheduler)  # before the lock: a bad address fails in seconds, in one line
     start = time.perf_counter()
     if not allow_foreign_files:
         _check_foreign_files(study)  # before the lock file: a refused folder stays as it was

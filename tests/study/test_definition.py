@@ -61,6 +61,16 @@ def test_defaults(tmp_path: Path) -> None:
         ("[study]\nseed = 1\nsame_samples_across = [\"eps\"]\n",
          "[study] same_samples_across", "not a swept name"),
         ("[study\nseed = 1\n", "not valid TOML", ""),
+        ("[study]\nseed = 1\n[analysis]\nconectivity = 6\n", "[analysis] conectivity",
+         "unknown key"),
+        ("[study]\nseed = 1\n[analysis]\nconnectivity = 8\n", "[analysis] connectivity",
+         "use 6, 18 or 26"),
+        ('[study]\nseed = 1\n[analysis]\nconnectivity = "6"\n', "[analysis] connectivity",
+         "give a int"),
+        ("[study]\nseed = 1\n[analysis]\nmin_void_voxels = 0\n", "[analysis] min_void_voxels",
+         "out of range"),
+        ("[study]\nseed = 1\n[analysis]\nradial_bin_mm = -1.0\n", "[analysis] radial_bin_mm",
+         "out of range"),
     ],
 )
 def test_invalid_definitions_name_key_and_reason(
@@ -71,6 +81,16 @@ def test_invalid_definitions_name_key_and_reason(
         load_study(path)
     message = str(info.value)
     assert str(path) in message and key in message and reason in message
+
+
+def test_analysis_table_is_read_and_defaults_to_none(tmp_path: Path) -> None:
+    s = load_study(write_study(tmp_path, f"[study]\nseed = 1\n[fixed]\n{TINY_FIXED}"))
+    assert dict(s.analysis) == {}
+    s = load_study(write_study(
+        tmp_path, f"[study]\nseed = 1\n[fixed]\n{TINY_FIXED}[analysis]\nconnectivity = 6\n"
+        "min_void_voxels = 2\ndistance_bin_mm = 1\n"))
+    assert dict(s.analysis) == {"connectivity": 6, "min_void_voxels": 2, "distance_bin_mm": 1.0}
+    assert isinstance(s.analysis["distance_bin_mm"], float)
 
 
 def test_cli_invalid_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -86,9 +106,26 @@ def test_shipped_studies_are_valid() -> None:
     names = {p.stem: load_study(p) for p in root.glob("*.toml")}
     assert set(names) >= {"demo", "paper", "grid_spacing", "mu"}
     paper = names["paper"]
-    assert paper.realizations == 15 and paper.shape == (5, 15)
-    assert paper.fixed["diameter"] == 100 and paper.fixed["eps"] == 0.4
-    assert paper.fixed["mu"] == 0.8
+    assert paper.realizations == 15 and paper.shape == (4, 15)
+    assert paper.fixed["diameter"] == 100 and paper.fixed["mu"] == 0.8
+    assert paper.fixed["eps"] == paper.fixed["dz"] == 1.0
+    assert dict(paper.analysis) == {"connectivity": 6, "min_void_voxels": 1}
+    # Its levels are Table 1's (Chiarelli, Dawson & Garcia, Granular Matter 2015) ...
+    table1 = {0.092: 33_865, 0.112: 40_516, 0.153: 53_282, 0.222: 72_937, 0.452: 124_941}
+    assert set(paper.sweep["air_voids"]) <= set(table1)
+    # ... and its grid holds as many sample points as Table 1's N void points / air voids
+    # say the paper analysed (2.76 to 3.68 x 10^5).
+    from isa_data.generator.sampling import grid_axes, section_mask
+    from isa_data.params import ISAParams
+
+    fixed = {k: v for k, v in paper.fixed.items() if k != "air_voids"}
+    p = ISAParams.from_dict(fixed)
+    z, y, x = grid_axes(p)
+    points = z.size * int(section_mask(p, y, x).sum())
+    implied = [n / a for a, n in table1.items()]
+    assert min(implied) <= points <= max(implied)
+    grid = names["grid_spacing"]
+    assert grid.same_samples_across == ("eps",) and grid.keep_voxels
     eps = names["grid_spacing"].sweep["eps"]
     assert min(eps) == pytest.approx(0.004 * 100) and max(eps) == pytest.approx(0.013 * 100)
     assert len(names["mu"].sweep["mu"]) >= 3
