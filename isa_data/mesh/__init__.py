@@ -1,6 +1,8 @@
 """Meshes of a sample's phases for FEM and CFD, the voxel field for ParaView, and a virtual core.
 
 * :func:`surface_mesh` -> :class:`TriangleMesh` (closed marching-cubes surface in mm),
+* :func:`particle_surface_mesh` / :func:`particle_surface`: the same from the particle
+  table, on a finer grid with the vertices on the exact sphere surfaces,
   :func:`write_surface` to STL, PLY or OBJ;
 * :func:`voxel_mesh` -> hexahedral :class:`meshio.Mesh`, :func:`write_volume` to .vtu / .msh;
 * :func:`write_vti` / :func:`read_vti`: the voxel field as VTK image data;
@@ -22,6 +24,7 @@ _LAZY: dict[str, str] = {
     "PHASES": "select", "PHASE_CODES": "volume", "TriangleMesh": "surface",
     "coarsen": "select", "crop": "select", "export_mesh": "export",
     "keep_voids": "select", "phase_codes": "image", "phase_field": "select",
+    "particle_surface": "particles", "particle_surface_mesh": "particles",
     "prepare": "export", "read_vti": "image", "reduced_surface_from_field": "surface",
     "render_core": "render", "surface_from_field": "surface", "surface_mesh": "surface",
     "taubin_smooth": "surface", "void_labels": "select", "voxel_mesh": "volume",
@@ -31,6 +34,7 @@ _LAZY: dict[str, str] = {
 if TYPE_CHECKING:
     from .export import export_mesh, prepare
     from .image import phase_codes, read_vti, write_vti
+    from .particles import particle_surface, particle_surface_mesh
     from .render import render_core
     from .select import PHASES, coarsen, crop, keep_voids, phase_field, void_labels
     from .surface import (
@@ -54,6 +58,8 @@ __all__ = [
     "crop",
     "export_mesh",
     "keep_voids",
+    "particle_surface",
+    "particle_surface_mesh",
     "phase_codes",
     "phase_field",
     "prepare",

@@ -1,0 +1,283 @@
+"""Closed surfaces of a generated sample built from its particles, not from its voxels.
+
+The voxel surface of a sample lies half a grid step outside the void points, with
+chamfers, and misses every void thinner than the grid: on the default sample it
+encloses a fifth less than the void it came from. Here:
+
+1. the phase (void or matter of the window) is decided exactly at the points of a grid
+   finer than the sample's (default twice as fine), with points exactly on the flat
+   faces of the window (:func:`particle_grid`);
+2. the package's binary marching cubes (:func:`isa_data.mesh.surface_from_field`)
+   gives the closed, consistently oriented topology, with void corners that touch only
+   diagonally joined (the thin void wedges at the contacts of touching spheres stay
+   connected instead of falling apart into bubbles: see :func:`_void_joined`);
+3. each vertex is moved along its lattice edge from the midpoint to the exact crossing
+   of the sphere surface or of the window boundary (for an edge crossed several times,
+   to the point that keeps the edge's void length). Vertices only move along their
+   edges, so the surface stays closed; the void and matter surfaces share their
+   interface.
+
+What is left is second order in the grid step h: the chords of the triangles (about
+0.47 (h/r)^2 of a sphere's volume) and the voids thinner than h between grid points.
+Measured against :func:`isa_data.generator.geometry.void_fraction`: within 1 % for
+resolved spheres; on ISA samples -2.3 % (refine 2) and -0.5 % (refine 4) in a box;
+on a disc core the thin wedges along the mantle add to it (default 100 x 60 mm core:
+-2.7 % at refine 2; a 14 mm core: -7.8 %, -2.0 % at refine 4), where the voxel surface
+gives -20 to -37 %.
+
+Spheres and ellipsoids: the crossing along an edge is a quadratic in the particle's
+frame, and the phase at the grid points comes from the generator's own exact test
+(:func:`isa_data.generator.sampling.sample_particles`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..generator.geometry import Window, _in_window
+from ..generator.particles import Particles
+from .surface import TriangleMesh, surface_from_field, taubin_smooth
+
+__all__ = ["particle_grid", "particle_surface", "particle_surface_mesh"]
+
+
+def particle_grid(window: Window, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grid axes (z, y, x), mm, of step about ``spacing``, one point beyond the window.
+
+    Along the flat sides of the window (always z; x and y for a rectangle) the step is
+    ``L / ceil(L / spacing)``, so that points lie exactly on both faces: the surface
+    then meets a face without the chamfer marching cubes cuts where a boundary falls
+    between points (there the triangles of the outer layer are flat, of zero volume).
+    Across a disc the step is ``spacing``, centred, and the mantle falls between points.
+
+    Examples
+    --------
+    >>> z, y, x = particle_grid(Window.rectangle(1.0, 1.0, 1.0), 0.4)
+    >>> np.round(x, 4).tolist(), np.round(z, 4).tolist()
+    ([-0.8333, -0.5, -0.1667, 0.1667, 0.5, 0.8333], [-0.3333, 0.0, 0.3333, 0.6667, 1.0, 1.3333])
+    """
+    if not np.isfinite(spacing) or spacing <= 0:
+        raise ValueError(f"spacing = {spacing!r} must be a positive length in mm.")
+    hx, hy = window.half_sides
+
+    def faces(lo: float, length: float) -> np.ndarray:
+        n = max(1, int(math.ceil(length / spacing - 1e-9)))
+        step = length / n
+        out = lo + np.arange(-1, n + 2) * step
+        out[1], out[-2] = lo, lo + length  # exactly on the faces
+        return out
+
+    def centred(length: float) -> np.ndarray:
+        n = int(math.floor(length / spacing + 1e-9)) + 2
+        return (np.arange(n) - (n - 1) / 2.0) * spacing
+
+    z = faces(0.0, window.height)
+    if window.kind == "disc":
+        return z, centred(2 * hy), centred(2 * hx)
+    return z, faces(-hy, 2 * hy), faces(-hx, 2 * hx)
+
+
+def particle_surface(
+    particles: Particles,
+    window: Window,
+    *,
+    phase: str = "void",
+    spacing: float = 0.2,
+    threads: int | None = None,
+) -> TriangleMesh:
+    """Closed surface of the void (or matter) of a window, from a particle table.
+
+    Parameters
+    ----------
+    particles : Particles
+        Spheres or ellipsoids, z from the window bottom (mm).
+    window : Window
+        The sample window; the phase is cut by its boundary (the surface is closed
+        there, as the voxel surface is).
+    phase : {"void", "matter"}
+        ``"void"``: window outside every sphere; ``"matter"``: window inside some sphere.
+    spacing : float
+        Grid step of the phase decision and of the triangles, mm (default 0.2: twice
+        the resolution of the default eps = 0.4 mm).
+    threads : int, optional
+        Worker threads (default: all CPUs); the mesh does not depend on it.
+
+    Returns
+    -------
+    TriangleMesh
+        Closed, outward-oriented surface, vertices (x, y, z) in mm.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from isa_data.generator.particles import Particles
+    >>> p = Particles.spheres(np.zeros(1), np.zeros(1), np.full(1, 2.0), np.full(1, 1.5))
+    >>> m = particle_surface(p, Window.rectangle(4.0, 4.0, 4.0), phase="matter")
+    >>> m.is_closed(), abs(m.volume / (4 / 3 * np.pi * 1.5**3) - 1) < 0.01
+    (True, True)
+    """
+    from .._threads import resolve_threads, run_slabs
+    from ..generator import _geometry_kernels as _gk
+    from ..generator.sampling import sample_particles
+
+    if not isinstance(particles, Particles):
+        raise ValueError(
+            f"particles must be a Particles table; got {type(particles).__name__} "
+            "(use Particles.from_variables(ds))."
+        )
+    if not isinstance(window, Window):
+        raise ValueError(f"window must be a Window; got {type(window).__name__}.")
+    if phase not in ("void", "matter"):
+        raise ValueError(f"phase = {phase!r} is not known; choose 'void' or 'matter'.")
+    threads = resolve_threads(threads)
+    z, y, x = particle_grid(window, float(spacing))
+    h = float(spacing)
+    _check_memory(z.size * y.size * x.size, h)
+    p = _in_window(particles, window)
+    matter = sample_particles(z, y, x, p, threads=threads)
+    hx, hy = window.half_sides
+    if window.kind == "disc":
+        section = x[None, :] ** 2 + y[:, None] ** 2 <= hx * hx
+    else:
+        section = (np.abs(x)[None, :] <= hx) & (np.abs(y)[:, None] <= hy)
+    inside_z = (z >= 0.0) & (z <= window.height)
+    if phase == "void":
+        np.logical_not(matter, out=matter)  # in place: one field of the fine grid
+    field = matter
+    field &= section[None, :, :]
+    field[~inside_z] = False
+    if not field.any():
+        raise ValueError(f"the {phase} phase has no point on the {h} mm grid; nothing to mesh.")
+    step = (z[2] - z[1], y[2] - y[1], x[2] - x[1])
+    grid = {"spacing_zyx": step, "origin_zyx": (z[0], y[0], x[0]), "threads": threads}
+    if phase == "matter":
+        mesh = surface_from_field(field, **grid)
+    else:
+        mesh = _void_joined(field, (x, y, z), grid)
+    # Cell list of the spheres for the crossings: cells no smaller than an edge, so that
+    # the cells of an edge's two ends hold every sphere that meets it.
+    r = p.bounding_radius
+    cs = max(1.0, 2.0 * h)
+    if len(p):
+        c_lo = np.array([(p.x - r).min(), (p.y - r).min(), (p.z - r).min()])
+        c_hi = np.array([(p.x + r).max(), (p.y + r).max(), (p.z + r).max()])
+    else:
+        c_lo, c_hi = np.zeros(3), np.ones(3)
+    nc = np.maximum(np.ceil((c_hi - c_lo) / cs).astype(np.int64), 1)
+    start, items = _gk.cell_lists_3d(p.x, p.y, p.z, r, c_lo, cs, nc)
+    verts = mesh.vertices
+    cos, sin = np.cos(p.angle), np.sin(p.angle)
+    g_origin = np.array([x[0], y[0], z[0]])
+    g_step = np.array(step[::-1])
+    run_slabs(
+        lambda a, b: _gk.place_vertices(
+            a, b, verts, field, g_origin, g_step, phase == "void", start, items,
+            p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical,
+            c_lo, cs, nc, window.height, window.code, hx, hy,
+        ),
+        verts.shape[0], threads,
+    )
+    return mesh
+
+
+#: Peak bytes per fine-grid point: phase fields and the marching cubes' edge numbers
+#: (15), and the mesh itself (measured: +1.63 GiB for the 76 M points of the default
+#: sample at refine 2).
+_BYTES_PER_POINT = 24
+
+
+def _check_memory(points: int, spacing: float) -> None:
+    from .. import params
+
+    need = points * _BYTES_PER_POINT
+    available = params._available_memory()
+    if need > available:
+        raise ValueError(
+            f"a particle mesh on a {spacing:g} mm grid ({points:,} points) needs about "
+            f"{need / 2**30:.1f} GiB but {available / 2**30:.1f} GiB is available; use a "
+            "coarser grid (a smaller --refine) or a smaller sample."
+        )
+
+
+def _void_joined(void: np.ndarray, axes, grid) -> TriangleMesh:
+    """Surface of the void with void corners touching diagonally joined, not separated.
+
+    The package's marching cubes separates phase corners that touch only diagonally.
+    For the void of a packing that is the wrong way round: the void between two
+    touching spheres is a wedge thinner than any grid near the contact, and its points
+    meet only diagonally; separated, each becomes a small closed bubble and the wedge
+    loses most of its volume. Meshing the complement (matter and the outside of the
+    window) with the same rule joins them. The complement's surface has one more piece,
+    around the grid's outer layer (all outside the window), which is dropped; the
+    orientation is then flipped so that the normals point out of the void. Matter and
+    void surfaces then share the same interface, with opposite orientation.
+    """
+    comp = np.logical_not(void)
+    mesh = surface_from_field(comp, **grid)
+    del comp
+    v, f = mesh.vertices, mesh.faces
+    tol = 1e-6 * grid["spacing_zyx"][0]
+    outer = np.zeros(v.shape[0], bool)
+    for a, ax in enumerate(axes):  # vertices half a step beyond the outermost points
+        outer |= (v[:, a] < ax[0] - tol) | (v[:, a] > ax[-1] + tol)
+    keep_face = ~outer[f].any(axis=1)
+    new_index = np.cumsum(~outer) - 1
+    faces = new_index[f[keep_face]].astype(f.dtype)
+    faces[:, [1, 2]] = faces[:, [2, 1]]  # outward from the void
+    return TriangleMesh(np.ascontiguousarray(v[~outer]), np.ascontiguousarray(faces))
+
+
+def particle_surface_mesh(
+    ds,
+    phase: str = "void",
+    *,
+    refine: int = 2,
+    spacing: float | None = None,
+    smooth: int = 0,
+    threads: int | None = None,
+) -> TriangleMesh:
+    """Closed surface of one phase of a generated sample, from its particle table.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A generated sample with its particle table (``particle_x/y/z/r``) and
+        ``isa_params`` (the window).
+    phase : {"void", "matter"}
+        Phase to mesh.
+    refine : int
+        The mesh grid is ``refine`` times finer than the sample's horizontal grid
+        (default 2). Ignored when ``spacing`` is given.
+    spacing : float, optional
+        Grid step of the mesh, mm.
+    smooth : int
+        Taubin smoothing iterations after the exact placement (default 0; the
+        vertices already lie on the surface, so smoothing is rarely wanted).
+    threads : int, optional
+        Worker threads.
+
+    Returns
+    -------
+    TriangleMesh
+
+    Examples
+    --------
+    >>> import isa_data
+    >>> ds = isa_data.generate(isa_data.ISAParams(diameter=8, height=3, eps=0.5), seed=1)
+    >>> m = particle_surface_mesh(ds, "void")
+    >>> m.is_closed()
+    True
+    """
+    particles = Particles.from_variables(ds)
+    window = Window.from_attrs(ds.attrs)
+    if spacing is None:
+        if isinstance(refine, bool) or not isinstance(refine, int) or refine < 1:
+            raise ValueError(f"refine = {refine!r} must be a whole number >= 1.")
+        if ds.sizes.get("x", 0) < 2:
+            raise ValueError("the sample's grid has one point across; give spacing= in mm.")
+        eps = float(abs(ds["x"].values[1] - ds["x"].values[0]))
+        spacing = eps / refine
+    mesh = particle_surface(particles, window, phase=phase, spacing=float(spacing), threads=threads)
+    return taubin_smooth(mesh, smooth)
