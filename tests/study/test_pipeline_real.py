@@ -40,6 +40,11 @@ def test_real_study_end_to_end(tmp_path: Path) -> None:
         assert abs(m - level) <= 0.005 + 3 * sd / np.sqrt(2) + 1e-9
     messages: list[str] = []
     written = {p.stem for p in write_figures(s, tmp_path / "fig", log=messages.append)}
-    assert set(FIGURES) <= written, messages
-    assert set(TABLES) - {"table_same_samples"} <= written, messages  # shares no samples
-    assert not messages, messages
+    # Drawn only when their quantity is swept or samples are shared across a grid step.
+    conditional = {"shapes_aspect_ratio", "grid_dependence", "packing",
+                   "table_same_samples", "table_grid_dependence"}
+    assert set(FIGURES) - conditional <= written, messages
+    assert set(TABLES) - conditional <= written, messages
+    skipped = {m.split(":")[1].strip() for m in messages}
+    assert skipped <= conditional, messages
+    assert set(FIGURES) | set(TABLES) - {"table_same_samples"} <= written | skipped  # reported
