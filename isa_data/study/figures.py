@@ -858,8 +858,8 @@ def iter_figures(
             yield name, fn(ds, agg, study), None
         except MissingQuantity as exc:
             yield name, None, str(exc)
-        except NotApplicable:
-            continue
+        except NotApplicable as exc:
+            yield name, None, f"does not apply to this study ({exc})"
 
 
 def _render_core() -> Callable[..., Any] | None:
@@ -874,11 +874,12 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
                   *, log: Callable[[str], None] | None = None) -> list[Path]:
     """Write every figure (PNG, 150 dpi) and table (CSV + Markdown) of a study.
 
-    Figures or tables whose quantities the members lack are not written; each is
-    reported through ``log`` (default: stderr) with the reason, never skipped silently;
-    those that do not fit the study's design (:class:`NotApplicable`: a plot against the
-    swept parameter for a 2-D or non-numeric sweep, the same-samples table without
-    ``same_samples_across``) are not made and not reported.
+    Figures or tables that are not made are reported through ``log`` (default:
+    stderr) with the reason, never skipped silently: those whose quantities the members
+    lack, and those that do not fit the study's design (:class:`NotApplicable`: a plot
+    against the swept parameter for a 2-D or non-numeric sweep, the aspect-ratio figure
+    without an aspect-ratio sweep, the same-samples table without
+    ``same_samples_across``).
 
     Returns
     -------
@@ -944,7 +945,8 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
         except MissingQuantity as exc:
             log(f"not written: {name}: {exc}")
             continue
-        except NotApplicable:
+        except NotApplicable as exc:
+            log(f"not written: {name}: does not apply to this study ({exc})")
             continue
         notes: list[str] = []
         nan = "nan"

@@ -85,7 +85,8 @@ def test_missing_voxels(tmp_path: Path) -> None:
 
 def test_write_figures_once_registered(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Registered in figures.FIGURES (the integrator's one-line hook), the figure is
-    written for an aspect-ratio sweep and silently left out for any other study."""
+    written for an aspect-ratio sweep and, for any other study, left out with a line
+    saying why."""
     # Only this figure (and no table), so that the test does not draw all the others.
     monkeypatch.setattr(F, "FIGURES", {"shapes_aspect_ratio": fig_aspect_ratio})
     monkeypatch.setattr(F, "TABLES", {})
@@ -101,4 +102,6 @@ def test_write_figures_once_registered(tmp_path: Path, monkeypatch: pytest.Monke
     logged.clear()
     written = F.write_figures(s, tmp_path / "b" / "fig", log=logged.append)
     assert written == [] and not (tmp_path / "b" / "fig" / "shapes_aspect_ratio.png").exists()
-    assert not any("shapes_aspect_ratio" in m for m in logged)
+    assert [m for m in logged if "shapes_aspect_ratio" in m] == [
+        m for m in logged if m.startswith("not written: shapes_aspect_ratio: does not apply")]
+    assert any("shapes_aspect_ratio" in m for m in logged)
