@@ -1,0 +1,489 @@
+"""numba kernels of the direct 3D touch-and-stop packing (private; see
+:mod:`isa_data.generator.direct3d`).
+
+The 3D counterpart of :mod:`isa_data.generator._packing_kernels`, with the same model
+and the same index design. Geometry: the volume has the bounding box
+[-hx, hx] x [-hy, hy] x [0, h] (z measured from the bottom of the sample volume);
+``disc`` selects the cylinder of radius hx, else the box. Spheres live in flat
+arrays X, Y, Z, R. Two uniform 3D grids register each sphere by its centre (linked
+lists ``heads``/``nxt``, one ``nxt`` for both): a fine grid for the many small
+spheres and a coarse one for the few large ones. Queries search cubic shells of
+cells outwards and stop once no unvisited sphere can beat the best value found:
+after shell k every unvisited centre is farther than k * cs from the query point, so
+its gap is at least k * cs - (largest radius in that grid). A grid is the tuple
+(heads, cs, gnx, gny, gnz).
+
+Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
+their rows can run on disjoint ranges in threads (they release the GIL); results
+never depend on how the ranges are cut.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_JIT = {"nogil": True, "cache": True}
+
+_SPHERE = 4.0 * math.pi / 3.0
+
+
+@njit(**_JIT)
+def boundary_gap(px, py, pz, hx, hy, h, disc):
+    """Largest radius of a sphere at (px, py, pz) that stays inside the volume."""
+    if disc:
+        g = hx - math.sqrt(px * px + py * py)
+    else:
+        g = min(hx - abs(px), hy - abs(py))
+    return min(g, pz, h - pz)
+
+
+@njit(**_JIT)
+def _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz):
+    ix = min(max(int((px + hx) / cs), 0), gnx - 1)
+    iy = min(max(int((py + hy) / cs), 0), gny - 1)
+    iz = min(max(int(pz / cs), 0), gnz - 1)
+    return ix, iy, iz
+
+
+@njit(**_JIT)
+def empty_grid(hx, hy, h, cs):
+    """A grid of cell size ``cs`` over the bounding box, with no particle in it."""
+    gnx = max(1, math.ceil(2.0 * hx / cs))
+    gny = max(1, math.ceil(2.0 * hy / cs))
+    gnz = max(1, math.ceil(h / cs))
+    return np.full(gnx * gny * gnz, -1, dtype=np.int64), cs, gnx, gny, gnz
+
+
+@njit(**_JIT)
+def _grid_insert(grid, nxt, i, px, py, pz, hx, hy):
+    heads, cs, gnx, gny, gnz = grid
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    c = (iz * gny + iy) * gnx + ix
+    nxt[i] = heads[c]
+    heads[c] = i
+
+
+@njit(**_JIT)
+def _grid_remove(grid, nxt, i, px, py, pz, hx, hy):
+    heads, cs, gnx, gny, gnz = grid
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    c = (iz * gny + iy) * gnx + ix
+    if heads[c] == i:
+        heads[c] = nxt[i]
+        return
+    p = heads[c]
+    while nxt[p] != i:
+        p = nxt[p]
+    nxt[p] = nxt[i]
+
+
+@njit(**_JIT)
+def _scan_cell(p, px, py, pz, X, Y, Z, R, use_r, nxt, lo, hi, exclude, best):
+    """min(best, gaps of the particles of one cell's list starting at ``p``)."""
+    while p >= 0:
+        if lo <= p < hi and p != exclude:
+            dx = X[p] - px
+            dy = Y[p] - py
+            dz = Z[p] - pz
+            g = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if use_r:
+                g -= R[p]
+            if g < best:
+                best = g
+        p = nxt[p]
+    return best
+
+
+@njit(**_JIT)
+def _grid_min_gap(px, py, pz, X, Y, Z, R, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax,
+                  best, stop_below):
+    """min over the grid's particles lo <= j < hi, j != exclude of d(p, c_j) - R_j (or
+    d if not use_r); ``rmax`` bounds the radii in the grid.
+
+    Starts from ``best`` (values above it are not wanted) and returns as soon as the
+    minimum drops below ``stop_below`` (an overlap test needs no exact minimum).
+    """
+    heads, cs, gnx, gny, gnz = grid
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    k = 0
+    while True:
+        for cz in range(max(iz - k, 0), min(iz + k, gnz - 1) + 1):
+            face_z = cz == iz - k or cz == iz + k
+            for cy in range(max(iy - k, 0), min(iy + k, gny - 1) + 1):
+                base = (cz * gny + cy) * gnx
+                if face_z or cy == iy - k or cy == iy + k:
+                    # A face of the shell: the whole row of cells.
+                    for cx in range(max(ix - k, 0), min(ix + k, gnx - 1) + 1):
+                        best = _scan_cell(heads[base + cx], px, py, pz, X, Y, Z, R, use_r,
+                                          nxt, lo, hi, exclude, best)
+                else:
+                    # Inside the shell's span in y and z: only its two x ends.
+                    if ix - k >= 0:
+                        best = _scan_cell(heads[base + ix - k], px, py, pz, X, Y, Z, R,
+                                          use_r, nxt, lo, hi, exclude, best)
+                    if ix + k <= gnx - 1:
+                        best = _scan_cell(heads[base + ix + k], px, py, pz, X, Y, Z, R,
+                                          use_r, nxt, lo, hi, exclude, best)
+                if best < stop_below:
+                    return best
+        if k * cs - rmax >= best:
+            return best
+        if (ix - k <= 0 and iy - k <= 0 and iz - k <= 0 and ix + k >= gnx - 1
+                and iy + k >= gny - 1 and iz + k >= gnz - 1):
+            return best
+        k += 1
+
+
+@njit(**_JIT)
+def _min_gap(px, py, pz, X, Y, Z, R, small, large, nxt, lo, hi, hx, hy, rmax_small,
+             rmax_large, best, stop_below):
+    """min over particles lo <= j < hi of d(p, c_j) - R_j, both grids (see _grid_min_gap).
+
+    ``rmax_large`` is 0 while the coarse grid is empty. The few large spheres hold
+    most of the matter, so they go first: most overlap tests end there.
+    """
+    if rmax_large > 0.0:
+        best = _grid_min_gap(px, py, pz, X, Y, Z, R, True, large, nxt, lo, hi, -1, hx, hy,
+                             rmax_large, best, stop_below)
+        if best < stop_below:
+            return best
+    return _grid_min_gap(px, py, pz, X, Y, Z, R, True, small, nxt, lo, hi, -1, hx, hy,
+                         rmax_small, best, stop_below)
+
+
+@njit(**_JIT)
+def regrid(X, Y, Z, R, n, threshold, small, large, nxt, hx, hy):
+    """Register particles 0 <= i < n anew: those larger than ``threshold`` in the
+    coarse grid, the others in the fine one (both grids' heads must be empty).
+    Returns the largest radius in each grid (0 for an empty grid)."""
+    rmax_small = 0.0
+    rmax_large = 0.0
+    for i in range(n):
+        if R[i] > threshold:
+            _grid_insert(large, nxt, i, X[i], Y[i], Z[i], hx, hy)
+            rmax_large = max(rmax_large, R[i])
+        else:
+            _grid_insert(small, nxt, i, X[i], Y[i], Z[i], hx, hy)
+            rmax_small = max(rmax_small, R[i])
+    return rmax_small, rmax_large
+
+
+@njit(**_JIT)
+def promote(X, Y, Z, R, lo, hi, threshold, small, large, nxt, hx, hy):
+    """Move the spheres of generation [lo, hi) larger than ``threshold`` from the fine
+    grid to the coarse one (a generation's radii are final once it has grown).
+    Returns the largest radius in each grid among those of [lo, hi)."""
+    rmax_small = 0.0
+    rmax_large = 0.0
+    for i in range(lo, hi):
+        if R[i] > threshold:
+            _grid_remove(small, nxt, i, X[i], Y[i], Z[i], hx, hy)
+            _grid_insert(large, nxt, i, X[i], Y[i], Z[i], hx, hy)
+            rmax_large = max(rmax_large, R[i])
+        else:
+            rmax_small = max(rmax_small, R[i])
+    return rmax_small, rmax_large
+
+
+@njit(**_JIT)
+def screen_candidates(cand, c_lo, c_hi, ok, X, Y, Z, R, n, small, large, nxt, margin, hx,
+                      hy, h, disc, rmax_small, rmax_large):
+    """ok[c] for candidates c_lo <= c < c_hi: does a sphere of radius ``margin`` at the
+    candidate (uniforms in [0, 1)^3 mapped to the bounding box) fit inside the volume
+    and clear of the n particles already placed?
+
+    Independent per candidate, so threads may screen disjoint ranges; the seeds of
+    the generation being placed are checked against each other by
+    :func:`accept_seeds`, in candidate order.
+    """
+    for c in range(c_lo, c_hi):
+        px = -hx + 2.0 * hx * cand[c, 0]
+        py = -hy + 2.0 * hy * cand[c, 1]
+        pz = h * cand[c, 2]
+        ok[c] = False
+        if boundary_gap(px, py, pz, hx, hy, h, disc) < margin:
+            continue
+        if n > 0:
+            # Only "is any gap below margin?" matters: starting from best = margin, the
+            # shell search stops after (margin + rmax) / cs shells.
+            g = _min_gap(px, py, pz, X, Y, Z, R, small, large, nxt, 0, n, hx, hy,
+                         rmax_small, rmax_large, margin, margin)
+            if g < margin:
+                continue
+        ok[c] = True
+
+
+@njit(**_JIT)
+def accept_seeds(cand, ok, n_cand, X, Y, Z, R, n, mates, mnxt, n_want, r0, margin, hx, hy,
+                 h):
+    """Accept screened candidates in order, each one only if it also clears the seeds
+    accepted before it (radius r0, gap at least ``margin``), until ``n_want`` are in.
+
+    ``mates`` is an empty grid for the new seeds (local indices). The result is the
+    same as testing every candidate in order against everything, which is the 2D
+    packer's rule. Returns (new particle count, candidates consumed).
+    """
+    placed = 0
+    used = 0
+    start = n
+    for c in range(n_cand):
+        if placed == n_want:
+            break
+        used += 1
+        if not ok[c]:
+            continue
+        px = -hx + 2.0 * hx * cand[c, 0]
+        py = -hy + 2.0 * hy * cand[c, 1]
+        pz = h * cand[c, 2]
+        if placed > 0:
+            g = _grid_min_gap(px, py, pz, X[start:], Y[start:], Z[start:], R[start:], True,
+                              mates, mnxt, 0, placed, -1, hx, hy, r0, margin, margin)
+            if g < margin:
+                continue
+        X[n] = px
+        Y[n] = py
+        Z[n] = pz
+        R[n] = r0
+        _grid_insert(mates, mnxt, placed, px, py, pz, hx, hy)
+        n += 1
+        placed += 1
+    return n, used
+
+
+@njit(**_JIT)
+def insert_range(X, Y, Z, lo, hi, grid, nxt, hx, hy):
+    """Register particles [lo, hi) in ``grid``."""
+    for i in range(lo, hi):
+        _grid_insert(grid, nxt, i, X[i], Y[i], Z[i], hx, hy)
+
+
+@njit(**_JIT)
+def mates_grid(X, Y, Z, lo, hi, hx, hy, h):
+    """A grid of the generation [lo, hi) alone (local indices), about one per cell."""
+    n_g = hi - lo
+    cs = (8.0 * hx * hy * h / max(n_g, 1)) ** (1.0 / 3.0)
+    grid = empty_grid(hx, hy, h, cs)
+    mnxt = np.empty(max(n_g, 1), dtype=np.int64)
+    for a in range(n_g):
+        _grid_insert(grid, mnxt, a, X[lo + a], Y[lo + a], Z[lo + a], hx, hy)
+    return grid, mnxt
+
+
+@njit(**_JIT)
+def static_limits(a_lo, a_hi, s, sp, X, Y, Z, R, lo, hi, small, large, nxt, mates, mnxt, hx,
+                  hy, h, disc, r_max, rmax_small, rmax_large):
+    """s[a], sp[a] for members a_lo <= a < a_hi of the generation [lo, hi).
+
+    s[a]: largest radius sphere lo + a may reach given r_max, the walls and every
+    sphere of earlier generations (those no longer grow). A sphere also never exceeds
+    the distance to its nearest generation mate: sp = min(s, nearest mate). The
+    mates are searched in their own grid: a few thousand among many fixed spheres.
+    """
+    n_g = hi - lo
+    Xg, Yg, Zg, Rg = X[lo:hi], Y[lo:hi], Z[lo:hi], R[lo:hi]
+    for a in range(a_lo, a_hi):
+        i = lo + a
+        v = min(r_max, boundary_gap(X[i], Y[i], Z[i], hx, hy, h, disc))
+        if lo > 0:
+            v = min(v, _min_gap(X[i], Y[i], Z[i], X, Y, Z, R, small, large, nxt, 0, lo, hx,
+                                hy, rmax_small, rmax_large, v, -np.inf))
+        s[a] = v
+        nn = _grid_min_gap(Xg[a], Yg[a], Zg[a], Xg, Yg, Zg, Rg, False, mates, mnxt, 0, n_g, a,
+                           hx, hy, 0.0, v, -np.inf)
+        sp[a] = min(v, nn)
+
+
+@njit(**_JIT)
+def _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, count_only,
+                offsets, nb, nd):
+    """Mates b of a (a_lo <= a < a_hi) that may ever touch it: d_ab < sp_a + sp_b + slack.
+
+    With ``count_only`` writes offsets[a + 1] = their number; else fills nb (absolute
+    indices) and nd (distances) from offsets[a], in the mates grid's order.
+    """
+    heads, cs, gnx, gny, gnz = mates
+    for a in range(a_lo, a_hi):
+        xa = X[lo + a]
+        ya = Y[lo + a]
+        za = Z[lo + a]
+        reach = sp[a] + sp_max + slack
+        ix, iy, iz = _cell_of(xa, ya, za, hx, hy, cs, gnx, gny, gnz)
+        kmax = int(reach / cs) + 1
+        m = 0 if count_only else offsets[a]
+        for cz in range(max(iz - kmax, 0), min(iz + kmax, gnz - 1) + 1):
+            for cy in range(max(iy - kmax, 0), min(iy + kmax, gny - 1) + 1):
+                for cx in range(max(ix - kmax, 0), min(ix + kmax, gnx - 1) + 1):
+                    b = heads[(cz * gny + cy) * gnx + cx]
+                    while b >= 0:
+                        if b != a:
+                            dx = X[lo + b] - xa
+                            dy = Y[lo + b] - ya
+                            dz = Z[lo + b] - za
+                            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                            if d < sp[a] + sp[b] + slack:
+                                if not count_only:
+                                    nb[m] = lo + b
+                                    nd[m] = d
+                                m += 1
+                        b = mnxt[b]
+        if count_only:
+            offsets[a + 1] = m
+
+
+@njit(**_JIT)
+def count_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets):
+    """offsets[a + 1] = number of possible contacts of mate a (see _mate_pairs)."""
+    dummy_i = np.empty(0, dtype=np.int64)
+    dummy_f = np.empty(0)
+    _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, True,
+                offsets, dummy_i, dummy_f)
+
+
+@njit(**_JIT)
+def fill_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets, nb,
+               nd):
+    """Fill the CSR rows of mates a_lo <= a < a_hi (offsets already summed)."""
+    _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, False,
+                offsets, nb, nd)
+
+
+@njit(**_JIT)
+def _heap_push(keys, vals, size, key, val):
+    i = size
+    keys[i] = key
+    vals[i] = val
+    while i > 0:
+        parent = (i - 1) // 2
+        if keys[parent] <= keys[i]:
+            break
+        keys[parent], keys[i] = keys[i], keys[parent]
+        vals[parent], vals[i] = vals[i], vals[parent]
+        i = parent
+    return size + 1
+
+
+@njit(**_JIT)
+def _heap_pop(keys, vals, size):
+    key = keys[0]
+    val = vals[0]
+    size -= 1
+    keys[0] = keys[size]
+    vals[0] = vals[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        child = left
+        if left + 1 < size and keys[left + 1] < keys[left]:
+            child = left + 1
+        if keys[i] <= keys[child]:
+            break
+        keys[child], keys[i] = keys[i], keys[child]
+        vals[child], vals[i] = vals[i], vals[child]
+        i = child
+    return key, val, size
+
+
+@njit(**_JIT)
+def _next_contact(a, lo, s, offsets, nb, nd, growing, R):
+    """Radius at which growing sphere lo + a stops, given its mates' current state."""
+    v = s[a]
+    for q in range(offsets[a], offsets[a + 1]):
+        j = nb[q]
+        if growing[j - lo]:
+            c = 0.5 * nd[q]
+        else:
+            c = nd[q] - R[j]
+        if c < v:
+            v = c
+    return v
+
+
+@njit(**_JIT)
+def grow_exact(R, lo, hi, s, offsets, nb, nd, volume, volume_stop):
+    """Grow generation [lo, hi) in the continuous limit dr -> 0.
+
+    All growing spheres share one radius; a sphere stops at its first contact (wall,
+    r_max, an earlier sphere: in ``s``; a mate: at d/2 if both grow, at d - r_j if the
+    mate has stopped). Contacts are processed as events in radius order. If the
+    matter volume reaches ``volume_stop`` between two events, the common radius is
+    solved for exactly and everything stops. Returns (matter volume, reached target).
+    """
+    n_g = hi - lo
+    r0 = R[lo]
+    growing = np.ones(n_g, dtype=np.bool_)
+    e = np.empty(n_g)
+    cap = n_g + offsets[n_g] + 1
+    keys = np.empty(cap)
+    vals = np.empty(cap, dtype=np.int64)
+    size = 0
+    for a in range(n_g):
+        e[a] = _next_contact(a, lo, s, offsets, nb, nd, growing, R)
+        size = _heap_push(keys, vals, size, e[a], a)
+    n_grow = n_g
+    fixed = volume - n_g * _SPHERE * r0 * r0 * r0
+    r_now = r0
+    while size > 0:
+        key, a, size = _heap_pop(keys, vals, size)
+        if not growing[a] or key != e[a]:
+            continue
+        if fixed + n_grow * _SPHERE * key * key * key >= volume_stop:
+            r_star = (max(volume_stop - fixed, 0.0) / (n_grow * _SPHERE)) ** (1.0 / 3.0)
+            r_star = max(r_star, r_now)
+            for b in range(n_g):
+                if growing[b]:
+                    R[lo + b] = r_star
+            return fixed + n_grow * _SPHERE * r_star * r_star * r_star, True
+        r_now = key
+        R[lo + a] = key
+        growing[a] = False
+        n_grow -= 1
+        fixed += _SPHERE * key * key * key
+        for q in range(offsets[a], offsets[a + 1]):
+            b = nb[q] - lo
+            if growing[b]:
+                v = max(_next_contact(b, lo, s, offsets, nb, nd, growing, R), r_now)
+                if v != e[b]:
+                    e[b] = v
+                    size = _heap_push(keys, vals, size, v, b)
+    return fixed, False
+
+
+@njit(**_JIT)
+def grow_stepwise(R, lo, hi, s, offsets, nb, nd, dr, volume, volume_stop):
+    """Grow generation [lo, hi) with the paper's sequential sweeps of fixed step dr.
+
+    In each sweep the growing spheres are visited in order; a sphere takes the step
+    r -> r + dr if it stays within its static limit (r_max, walls, earlier spheres)
+    and touches no mate (seeing the radii its predecessors reached in this sweep),
+    else it stops for good. The void ratio is checked after every sweep.
+    Returns (matter volume, reached the target).
+    """
+    n_g = hi - lo
+    growing = np.ones(n_g, dtype=np.bool_)
+    n_grow = n_g
+    while n_grow > 0:
+        for a in range(n_g):
+            if not growing[a]:
+                continue
+            i = lo + a
+            nr = R[i] + dr
+            ok = nr <= s[a]
+            if ok:
+                for q in range(offsets[a], offsets[a + 1]):
+                    if nr + R[nb[q]] > nd[q]:
+                        ok = False
+                        break
+            if ok:
+                volume += _SPHERE * (nr * nr * nr - R[i] * R[i] * R[i])
+                R[i] = nr
+            else:
+                growing[a] = False
+                n_grow -= 1
+        if volume >= volume_stop:
+            return volume, True
+    return volume, False

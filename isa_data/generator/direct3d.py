@@ -1,0 +1,400 @@
+"""A direct 3D touch-and-stop packing: spheres grown in the sample volume itself.
+
+The ISA papers suggest, and do not build, the 3D counterpart of their 2D packing
+(``ISA-METHOD.md`` sections 1 and 2): spheres grown by touch-and-stop in the volume,
+which gives an isotropic material where the stacked planes give a cross-anisotropic
+one. This module is that packing, with the 2D packer's model carried over rule by rule
+(:mod:`isa_data.generator.packing`):
+
+- The volume is the sample itself: a cylinder of ``diameter`` x ``height`` for
+  ``domain = "disc"``, a ``width`` x ``length`` x ``height`` box for ``"rectangle"``;
+  x, y from the axis, z from the bottom of the volume. Spheres stop at its walls, so
+  the sample has the wall layer of a real core on every face and no floating layers.
+- Every generation is seeded in void space: candidates uniform in the bounding box,
+  kept where a sphere of radius r0 + dr fits inside the volume and overlaps nothing
+  (including the seeds kept before it in the same generation). Only the newest
+  generation grows.
+- Growth ``"exact"`` is the continuous limit dr -> 0: all growing spheres of a
+  generation share one radius, contacts (wall, r_max, an earlier sphere, a mate) are
+  events in radius order. ``"stepwise"`` is the paper's rule: sequential sweeps of
+  step dr, a sphere seeing the radii its predecessors reached in the same sweep.
+- The packing stops as soon as its void ratio VR = 1 - (sum 4/3 pi r^3) / V reaches
+  the target (``target_void_ratio``, default ``target_pvr``), even in the middle of a
+  generation (the exact rule solves for the common radius at which it is reached).
+
+Seed numbers in 3D. The author's schedule is given per 100 x 100 mm plane: 500 first
+seeds (0.05 mm^-2), then 200 / 400 / 600 (0.02 / 0.04 / 0.06 mm^-2) while the planar
+void ratio is above 0.45 / 0.35 / below. Two things carry over to a volume:
+
+- The *void ratio bounds* stay as they are. By Delesse's principle the area fraction
+  of a random plane section of an isotropic structure equals its volume fraction, so
+  a volume at void ratio p is, plane by plane, at the filling stage of a 2D packing at
+  PVR p.
+- The *densities* are converted so that the seeds have the same mean distance to
+  their nearest neighbour as in the plane: that distance sets how far the first
+  seeds grow (each one until it meets its nearest mate or a sphere grown before), so
+  particles of the direct packing come out the size of the stacked ones and the two
+  packings compare at equal particle size. For Poisson points the mean
+  nearest-neighbour distance is 1 / (2 sqrt(n_A)) in a plane and
+  Gamma(4/3) (4 pi n_V / 3)^(-1/3) in space; equal distances give
+  n_V = (6 Gamma(4/3)^3 / pi) n_A^(3/2) = 1.360 n_A^(3/2), i.e. 0.0152 / 0.0038 /
+  0.0109 / 0.0200 seeds per mm^3 (1,901 first seeds in a 50 mm cube, then 481 /
+  1,360 / 2,498). ``n_first`` and ``schedule``, when given, are seed counts for the
+  whole volume and are used as they are.
+
+Random stream. The packing draws every number from ``numpy.random.default_rng`` of
+the seed's ``SeedSequence``, in one order that does not depend on ``threads``: the
+threads only screen candidate seeds against the spheres already placed and compute
+per-sphere limits, each writing its own rows, so the packing is bit-identical for any
+thread count.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+
+from .._threads import map_slabs, resolve_threads
+from ..params import AUTHOR_AREA, AUTHOR_FIRST_DENSITY, AUTHOR_SCHEDULE, ISAParams
+from .particles import Particles
+
+__all__ = [
+    "NEAREST_NEIGHBOUR_FACTOR",
+    "first_seeds_3d",
+    "pack_direct3d",
+    "seed_schedule_3d",
+    "target_void_ratio",
+    "void_ratio",
+    "volume",
+]
+
+Progress = Callable[[str, int, int], None]
+
+#: n_V = NEAREST_NEIGHBOUR_FACTOR * n_A^(3/2): the 3D seed density whose Poisson mean
+#: nearest-neighbour distance equals that of the 2D density n_A (see the module text).
+NEAREST_NEIGHBOUR_FACTOR = 6.0 * math.gamma(4.0 / 3.0) ** 3 / math.pi
+
+#: Candidate centres tried per wanted seed before a generation gives up (as in 2D).
+_TRIES_PER_SEED = 2000
+#: The spatial index, as in 2D (measured with benchmarks/bench_direct3d.py): fine cells
+#: hold about _OCCUPANCY small spheres, spheres larger than _LARGE_RADIUS fine cells
+#: live in a coarse grid of _LARGE_CELL x the base cell, and the fine grid is rebuilt
+#: when its ideal cell has shrunk below _REGRID x its current cell.
+_OCCUPANCY = 1.0
+_LARGE_RADIUS = 1.0
+_LARGE_CELL = 4.0
+_REGRID = 0.7
+#: Work items per thread-parallel kernel call below which one thread does it all.
+_MIN_PARALLEL = 2048
+
+
+def volume(params: ISAParams) -> float:
+    """Volume of the sample (cylinder or box), mm^3."""
+    return params.area * params.height
+
+
+def target_void_ratio(params: ISAParams) -> float:
+    """The 3D void ratio at which the packing stops (``target_void_ratio`` or ``target_pvr``)."""
+    return params.target_pvr if params.target_void_ratio is None else params.target_void_ratio
+
+
+def _seeds_in_volume(density_2d: float, params: ISAParams) -> int:
+    return max(1, round(NEAREST_NEIGHBOUR_FACTOR * density_2d**1.5 * volume(params)))
+
+
+def first_seeds_3d(params: ISAParams) -> int:
+    """Seeds of the first generation in the volume (``n_first``, or the author's density
+    carried over to 3D: see the module text).
+
+    Examples
+    --------
+    >>> from isa_data import ISAParams
+    >>> first_seeds_3d(ISAParams(domain="rectangle", width=50, length=50, height=50))
+    1901
+    """
+    if params.n_first is not None:
+        return params.n_first
+    return _seeds_in_volume(AUTHOR_FIRST_DENSITY, params)
+
+
+def seed_schedule_3d(params: ISAParams) -> tuple[tuple[float, int], ...]:
+    """Rows (void ratio lower bound, seeds) of later generations in the volume.
+
+    ``schedule`` if given, else the author's rows with the same bounds and the
+    densities carried over to 3D (see the module text).
+
+    Examples
+    --------
+    >>> from isa_data import ISAParams
+    >>> seed_schedule_3d(ISAParams(domain="rectangle", width=50, length=50, height=50))
+    ((0.45, 481), (0.35, 1360), (0.0, 2498))
+    """
+    if params.schedule is not None:
+        return params.schedule
+    return tuple((bound, _seeds_in_volume(n / AUTHOR_AREA, params))
+                 for bound, n in AUTHOR_SCHEDULE)
+
+
+def _seeds_for(schedule: tuple[tuple[float, int], ...], vr: float) -> int:
+    for bound, n in schedule:
+        if vr > bound:
+            return n
+    return schedule[-1][1]
+
+
+def void_ratio(particles: Particles, params: ISAParams) -> float:
+    """Void ratio of the volume from the particles' volumes: 1 - sum(V_i) / V.
+
+    Exact for a direct 3D packing, whose particles do not overlap and lie inside.
+    """
+    return 1.0 - float(np.sum(particles.volume())) / volume(params)
+
+
+def _check(params: ISAParams) -> None:
+    if not isinstance(params, ISAParams):
+        raise ValueError(f"params must be an ISAParams, got {type(params).__name__}.")
+    if params.shape != "circle":
+        raise ValueError(
+            f"ISAParams: shape = {params.shape!r} with packing = 'direct3d' is not available: "
+            "the direct 3D packing grows spheres only (no ellipsoid contact in 3D yet); use "
+            "shape = 'circle', or packing = 'stacked' for ellipsoids."
+        )
+    if 2.0 * (params.r0 + params.dr) >= params.height:
+        raise ValueError(
+            f"ISAParams: r0 + dr = {params.r0 + params.dr} mm leaves no room in a volume "
+            f"{params.height} mm high; allowed r0 + dr < {params.height / 2} mm."
+        )
+
+
+class _Volume:
+    """The spheres of one volume being packed, with their spatial index.
+
+    A thin owner of the arrays the numba kernels work on, as the 2D packer's
+    PlaneState: spheres are appended in order, so a generation is the index range
+    [lo, n); the index decides speed only, never a result.
+    """
+
+    def __init__(self, params: ISAParams, first: int, threads: int) -> None:
+        from . import _direct3d_kernels as k
+
+        self.k = k
+        self.params = params
+        self.threads = threads
+        sx, sy = params.extent
+        self.hx, self.hy, self.h = sx / 2.0, sy / 2.0, params.height
+        self.disc = params.domain == "disc"
+        self.volume = volume(params)
+        self.min_cell = 2.0 * (params.r0 + params.dr)
+        self.base = max((self.volume / (12.0 * first)) ** (1.0 / 3.0), self.min_cell)
+        self.large = k.empty_grid(self.hx, self.hy, self.h, _LARGE_CELL * self.base)
+        self._set_small_cell(self.base)
+        capacity = max(1024, 16 * first)
+        self.x, self.y, self.z, self.r = (np.empty(capacity) for _ in range(4))
+        self.nxt = np.empty(capacity, dtype=np.int64)
+        self.n = 0
+        self.n_large = 0
+        self.rmax_small = 0.0
+        self.rmax_large = 0.0
+
+    def _set_small_cell(self, cs: float) -> None:
+        self.small = self.k.empty_grid(self.hx, self.hy, self.h, cs)
+        self.threshold = max(_LARGE_RADIUS * cs, self.params.r0 + self.params.dr)
+
+    def _map(self, func: Callable[[int, int], None], n: int) -> None:
+        """func(lo, hi) over range(n), on threads when there is enough work."""
+        threads = self.threads if n >= _MIN_PARALLEL else 1
+        map_slabs(func, n, threads, 4 * threads if threads > 1 else 1)
+
+    def _reserve(self, extra: int) -> None:
+        if self.n + extra > self.x.size:
+            cap = max(2 * self.x.size, self.n + extra)
+            self.x, self.y, self.z, self.r, self.nxt = (
+                np.resize(a, cap) for a in (self.x, self.y, self.z, self.r, self.nxt))
+
+    def place_seeds(self, cand: np.ndarray, want: int) -> int:
+        """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3); return how
+        many candidates were used (the 2D rule: in order, each against everything)."""
+        k, p = self.k, self.params
+        self._reserve(want)
+        margin = p.r0 + p.dr
+        ok = np.empty(cand.shape[0], dtype=np.bool_)
+        x, y, z, r, n = self.x, self.y, self.z, self.r, self.n
+        rs, rl = self.rmax_small, self.rmax_large
+        self._map(lambda lo, hi: k.screen_candidates(
+            cand, lo, hi, ok, x, y, z, r, n, self.small, self.large, self.nxt, margin,
+            self.hx, self.hy, self.h, self.disc, rs, rl), cand.shape[0])
+        mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
+        mnxt = np.empty(max(want, 1), dtype=np.int64)
+        new_n, used = k.accept_seeds(cand, ok, cand.shape[0], x, y, z, r, n, mates, mnxt,
+                                     want, p.r0, margin, self.hx, self.hy, self.h)
+        k.insert_range(x, y, z, n, new_n, self.small, self.nxt, self.hx, self.hy)
+        self.rmax_small = max(self.rmax_small, p.r0)
+        self.n = new_n
+        return used
+
+    def _limits(self, lo: int, slack: float):
+        """Static limits and CSR candidate contacts of generation [lo, n)."""
+        k, p = self.k, self.params
+        hi = self.n
+        n_g = hi - lo
+        x, y, z, r = self.x, self.y, self.z, self.r
+        mates, mnxt = k.mates_grid(x, y, z, lo, hi, self.hx, self.hy, self.h)
+        s = np.empty(n_g)
+        sp = np.empty(n_g)
+        rs, rl = self.rmax_small, self.rmax_large
+        self._map(lambda a, b: k.static_limits(
+            a, b, s, sp, x, y, z, r, lo, hi, self.small, self.large, self.nxt, mates, mnxt,
+            self.hx, self.hy, self.h, self.disc, p.r_max, rs, rl), n_g)
+        sp_max = float(sp.max()) if n_g else 0.0
+        offsets = np.zeros(n_g + 1, dtype=np.int64)
+        self._map(lambda a, b: k.count_pairs(a, b, sp, sp_max, slack, x, y, z, lo, mates,
+                                             mnxt, self.hx, self.hy, offsets), n_g)
+        np.cumsum(offsets, out=offsets)
+        nb = np.empty(offsets[-1], dtype=np.int64)
+        nd = np.empty(offsets[-1])
+        self._map(lambda a, b: k.fill_pairs(a, b, sp, sp_max, slack, x, y, z, lo, mates,
+                                            mnxt, self.hx, self.hy, offsets, nb, nd), n_g)
+        return s, offsets, nb, nd
+
+    def grow(self, lo: int, vol: float, vol_stop: float) -> tuple[float, bool]:
+        """Grow the generation [lo, n) by the parameters' rule; (matter volume, reached)."""
+        k, p = self.k, self.params
+        if p.growth == "exact":
+            s, offsets, nb, nd = self._limits(lo, 0.0)
+            vol, reached = k.grow_exact(self.r, lo, self.n, s, offsets, nb, nd, vol, vol_stop)
+        else:
+            s, offsets, nb, nd = self._limits(lo, p.dr)
+            vol, reached = k.grow_stepwise(self.r, lo, self.n, s, offsets, nb, nd, p.dr, vol,
+                                           vol_stop)
+        self._adapt_index(lo)
+        return vol, reached
+
+    def _adapt_index(self, lo: int) -> None:
+        """File the grown generation [lo, n): promote its large spheres, or rebuild
+        both grids when the small spheres have become dense."""
+        k = self.k
+        n_small = self.n - self.n_large
+        ideal = max((_OCCUPANCY * self.volume / max(n_small, 1)) ** (1.0 / 3.0), self.min_cell)
+        if ideal < _REGRID * self.small[1]:
+            self._set_small_cell(ideal)
+            self.large[0].fill(-1)
+            self.rmax_small, self.rmax_large = k.regrid(
+                self.x, self.y, self.z, self.r, self.n, self.threshold, self.small,
+                self.large, self.nxt, self.hx, self.hy)
+            self.n_large = int(np.count_nonzero(self.r[:self.n] > self.threshold))
+            return
+        rs, rl = k.promote(self.x, self.y, self.z, self.r, lo, self.n, self.threshold,
+                           self.small, self.large, self.nxt, self.hx, self.hy)
+        self.rmax_small = max(self.rmax_small, rs)
+        self.rmax_large = max(self.rmax_large, rl)
+        self.n_large += int(np.count_nonzero(self.r[lo:self.n] > self.threshold))
+
+
+def pack_direct3d(
+    params: ISAParams,
+    seed: int | np.random.SeedSequence,
+    *,
+    threads: int = 1,
+    progress: Progress | None = None,
+) -> Particles:
+    """Pack spheres by touch-and-stop growth in the sample volume itself.
+
+    Parameters
+    ----------
+    params : ISAParams
+        Volume (``domain``: a cylinder of ``diameter`` or a ``width`` x ``length`` box,
+        ``height`` high), ``r0``, ``dr``, ``r_max``, ``growth``, seed numbers
+        (``n_first``, ``schedule``: counts for the whole volume; default the author's
+        densities carried over to 3D, see :mod:`isa_data.generator.direct3d`) and the
+        target 3D void ratio (``target_void_ratio``, default ``target_pvr``).
+    seed : int or numpy.random.SeedSequence
+        Seed of the packing's random stream.
+    threads : int
+        Threads for screening seeds and computing limits (default 1). The result does
+        not depend on it.
+    progress : callable, optional
+        Called as ``progress("packing", done, 1000)`` after each generation, ``done``
+        the per mille of the matter volume to reach.
+
+    Returns
+    -------
+    Particles
+        Spheres (``plane`` = -1, ``generation`` from 0); x, y from the axis of the
+        volume, z from its bottom, mm.
+
+    Raises
+    ------
+    ValueError
+        If ``shape`` is not ``"circle"`` (ellipsoids are not packed in 3D), or the
+        volume leaves no room for a seed.
+
+    Warns
+    -----
+    PackingWarning
+        If no new seed finds room before the target is reached; the packing then
+        stops at the void ratio it reached.
+
+    Examples
+    --------
+    >>> from isa_data import ISAParams
+    >>> p = ISAParams(domain="rectangle", width=8, length=8, height=8, target_pvr=0.5)
+    >>> spheres = pack_direct3d(p, seed=1)
+    >>> bool(abs(void_ratio(spheres, p) - 0.5) < 1e-9)
+    True
+    """
+    from .packing import PackingWarning
+    from .stacking import as_seed_sequence
+
+    _check(params)
+    threads = resolve_threads(threads)
+    rng = np.random.default_rng(as_seed_sequence(seed))
+    target = target_void_ratio(params)
+    first = first_seeds_3d(params)
+    schedule = seed_schedule_3d(params)
+    vol_domain = volume(params)
+    vol_stop = (1.0 - target) * vol_domain
+    seed_vol = 4.0 / 3.0 * math.pi * params.r0**3
+    pack = _Volume(params, first, threads)
+    generations: list[int] = []
+    vol = 0.0
+    while True:
+        vr = 1.0 - vol / vol_domain
+        if vr <= target:
+            break
+        want = first if not generations else _seeds_for(schedule, vr)
+        # Seeds start with volume 4/3 pi r0^3: never let them alone cross the target.
+        want = min(want, math.floor((vol_stop - vol) / seed_vol))
+        if want <= 0:  # within one seed's volume of the target: as close as it gets
+            break
+        start = pack.n
+        tries = 0
+        max_tries = _TRIES_PER_SEED * want
+        while pack.n - start < want and tries < max_tries:
+            missing = want - (pack.n - start)
+            batch = int(min(max(4 * missing / max(vr, 0.02), 256), max_tries - tries))
+            tries += pack.place_seeds(rng.random((batch, 3)), missing)
+        if pack.n == start:
+            warnings.warn(
+                f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
+                f"{target}: no seed found room in {tries} tries (generation "
+                f"{len(generations)}).",
+                PackingWarning,
+                stacklevel=2,
+            )
+            break
+        generations.append(start)
+        vol += (pack.n - start) * seed_vol
+        vol, reached = pack.grow(start, vol, vol_stop)
+        if progress is not None:
+            progress("packing", min(round(1000 * vol / vol_stop), 1000), 1000)
+        if reached:
+            break
+    n = pack.n
+    gen = np.zeros(n, dtype=np.int32)
+    for g, start in enumerate(generations):
+        gen[start:] = g
+    return Particles.spheres(pack.x[:n].copy(), pack.y[:n].copy(), pack.z[:n].copy(),
+                             pack.r[:n].copy(), generation=gen)
