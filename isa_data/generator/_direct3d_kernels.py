@@ -6,11 +6,12 @@ and the same index design. Geometry: the volume has the bounding box
 [-hx, hx] x [-hy, hy] x [0, h] (z measured from the bottom of the sample volume);
 ``disc`` selects the cylinder of radius hx, else the box. Spheres live in flat
 arrays X, Y, Z, R. Two uniform 3D grids register each sphere by its centre (linked
-lists ``heads``/``nxt``, one ``nxt`` for both): a fine grid for the many small
-spheres and a coarse one for the few large ones. Queries search cubic shells of
-cells outwards and stop once no unvisited sphere can beat the best value found:
-after shell k every unvisited centre is farther than k * cs from the query point, so
-its gap is at least k * cs - (largest radius in that grid). A grid is the tuple
+lists ``heads``/``nxt``): where the 2D packer has a fine and a coarse grid, this one
+has a grid per size class (levels, below), since 3D packings hold millions of spheres
+over two orders of magnitude of radius. Queries search cubic shells of cells outwards
+and stop once no unvisited sphere can beat the best value found: after shell k every
+unvisited centre is farther than k * cs from the query point, so its gap is at least
+k * cs - (largest radius in that grid). A one-level grid is the tuple
 (heads, cs, gnx, gny, gnz).
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
@@ -67,20 +68,6 @@ def _grid_insert(grid, nxt, i, px, py, pz, hx, hy):
 
 
 @njit(**_JIT)
-def _grid_remove(grid, nxt, i, px, py, pz, hx, hy):
-    heads, cs, gnx, gny, gnz = grid
-    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
-    c = (iz * gny + iy) * gnx + ix
-    if heads[c] == i:
-        heads[c] = nxt[i]
-        return
-    p = heads[c]
-    while nxt[p] != i:
-        p = nxt[p]
-    nxt[p] = nxt[i]
-
-
-@njit(**_JIT)
 def _scan_cell(p, px, py, pz, X, Y, Z, R, use_r, nxt, lo, hi, exclude, best):
     """min(best, gaps of the particles of one cell's list starting at ``p``)."""
     while p >= 0:
@@ -98,35 +85,66 @@ def _scan_cell(p, px, py, pz, X, Y, Z, R, use_r, nxt, lo, hi, exclude, best):
 
 
 @njit(**_JIT)
-def _grid_min_gap(px, py, pz, X, Y, Z, R, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax,
-                  best, stop_below):
-    """min over the grid's particles lo <= j < hi, j != exclude of d(p, c_j) - R_j (or
-    d if not use_r); ``rmax`` bounds the radii in the grid.
+def _axis_gap(p, lo, cs):
+    """Distance from coordinate p to the cell [lo, lo + cs] along one axis."""
+    if p < lo:
+        return lo - p
+    if p > lo + cs:
+        return p - lo - cs
+    return 0.0
 
-    Starts from ``best`` (values above it are not wanted) and returns as soon as the
-    minimum drops below ``stop_below`` (an overlap test needs no exact minimum).
+
+@njit(**_JIT)
+def _heads_min_gap(px, py, pz, X, Y, Z, R, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo,
+                   hi, exclude, hx, hy, rmax, best, stop_below):
+    """min over the particles lo <= j < hi, j != exclude of one grid (cells
+    heads[base:]) of d(p, c_j) - R_j (or d if not use_r); ``rmax`` bounds their radii.
+
+    Cubic shells of cells outwards from p's cell; a cell (or a slab of them) whose
+    nearest point is ``best + rmax`` or farther cannot improve ``best`` and is
+    skipped; after shell k every unvisited centre is farther than k * cs. Starts from
+    ``best`` (values above it are not wanted) and returns as soon as the minimum drops
+    below ``stop_below`` (an overlap test needs no exact minimum).
     """
-    heads, cs, gnx, gny, gnz = grid
     ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
     k = 0
     while True:
         for cz in range(max(iz - k, 0), min(iz + k, gnz - 1) + 1):
+            gz = _axis_gap(pz, cz * cs, cs)
+            reach = best + rmax
+            if gz >= reach:
+                continue
             face_z = cz == iz - k or cz == iz + k
             for cy in range(max(iy - k, 0), min(iy + k, gny - 1) + 1):
-                base = (cz * gny + cy) * gnx
+                gy = _axis_gap(py, -hy + cy * cs, cs)
+                reach = best + rmax
+                gzy = gz * gz + gy * gy
+                if gzy >= reach * reach:
+                    continue
+                row = base + (cz * gny + cy) * gnx
                 if face_z or cy == iy - k or cy == iy + k:
                     # A face of the shell: the whole row of cells.
                     for cx in range(max(ix - k, 0), min(ix + k, gnx - 1) + 1):
-                        best = _scan_cell(heads[base + cx], px, py, pz, X, Y, Z, R, use_r,
-                                          nxt, lo, hi, exclude, best)
+                        p = heads[row + cx]
+                        if p < 0:
+                            continue
+                        gx = _axis_gap(px, -hx + cx * cs, cs)
+                        reach = best + rmax
+                        if gzy + gx * gx < reach * reach:
+                            best = _scan_cell(p, px, py, pz, X, Y, Z, R, use_r, nxt, lo, hi,
+                                              exclude, best)
                 else:
                     # Inside the shell's span in y and z: only its two x ends.
-                    if ix - k >= 0:
-                        best = _scan_cell(heads[base + ix - k], px, py, pz, X, Y, Z, R,
-                                          use_r, nxt, lo, hi, exclude, best)
-                    if ix + k <= gnx - 1:
-                        best = _scan_cell(heads[base + ix + k], px, py, pz, X, Y, Z, R,
-                                          use_r, nxt, lo, hi, exclude, best)
+                    for cx in (ix - k, ix + k):
+                        if 0 <= cx < gnx:
+                            p = heads[row + cx]
+                            if p < 0:
+                                continue
+                            gx = _axis_gap(px, -hx + cx * cs, cs)
+                            reach = best + rmax
+                            if gzy + gx * gx < reach * reach:
+                                best = _scan_cell(p, px, py, pz, X, Y, Z, R, use_r, nxt, lo,
+                                                  hi, exclude, best)
                 if best < stop_below:
                     return best
         if k * cs - rmax >= best:
@@ -138,59 +156,166 @@ def _grid_min_gap(px, py, pz, X, Y, Z, R, use_r, grid, nxt, lo, hi, exclude, hx,
 
 
 @njit(**_JIT)
-def _min_gap(px, py, pz, X, Y, Z, R, small, large, nxt, lo, hi, hx, hy, rmax_small,
-             rmax_large, best, stop_below):
-    """min over particles lo <= j < hi of d(p, c_j) - R_j, both grids (see _grid_min_gap).
+def _grid_min_gap(px, py, pz, X, Y, Z, R, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax,
+                  best, stop_below):
+    """:func:`_heads_min_gap` on a one-level grid tuple."""
+    heads, cs, gnx, gny, gnz = grid
+    return _heads_min_gap(px, py, pz, X, Y, Z, R, use_r, heads, 0, cs, gnx, gny, gnz, nxt, lo,
+                          hi, exclude, hx, hy, rmax, best, stop_below)
 
-    ``rmax_large`` is 0 while the coarse grid is empty. The few large spheres hold
-    most of the matter, so they go first: most overlap tests end there.
+
+# ---------------------------------------------------------------------- the level index
+# The spheres of one packing span two orders of magnitude in radius (0.02 to 5 mm), and
+# millions of them are small. One grid per size class: level L has cells of
+# c_0 * 2^L and holds the spheres with c_(L-1) < 2 r <= c_L (the top level also the
+# larger ones), so that a query in level L reaches at most a couple of cells beyond
+# its own whichever the sizes (a query of reach d visits about (2 d / c + 2)^3
+# cells). An index is the tuple (heads, offsets, dims, cs, rmax):
+# the cells of every level in one array, level L's at heads[offsets[L]:offsets[L+1]],
+# its shape dims[L] = (gnx, gny, gnz), cell cs[L] and the largest radius it holds
+# rmax[L] (0 while empty). ``lev[i]`` records the level particle i is filed in.
+
+
+@njit(**_JIT)
+def new_index(hx, hy, h, c0, n_levels):
+    """An empty level index of ``n_levels`` levels, the finest of cell ``c0``."""
+    cs = np.empty(n_levels)
+    dims = np.empty((n_levels, 3), dtype=np.int64)
+    offsets = np.zeros(n_levels + 1, dtype=np.int64)
+    for L in range(n_levels):
+        c = c0 * 2.0**L
+        cs[L] = c
+        dims[L, 0] = max(1, math.ceil(2.0 * hx / c))
+        dims[L, 1] = max(1, math.ceil(2.0 * hy / c))
+        dims[L, 2] = max(1, math.ceil(h / c))
+        offsets[L + 1] = offsets[L] + dims[L, 0] * dims[L, 1] * dims[L, 2]
+    heads = np.full(offsets[n_levels], -1, dtype=np.int64)
+    return heads, offsets, dims, cs, np.zeros(n_levels)
+
+
+@njit(**_JIT)
+def _level_for(r, cs):
+    """The level of a sphere of radius r: the first whose cells are 2 r or wider."""
+    L = 0
+    while L < cs.size - 1 and cs[L] < 2.0 * r:
+        L += 1
+    return L
+
+
+@njit(**_JIT)
+def _cell_index(index, L, px, py, pz, hx, hy):
+    offsets, dims, cs = index[1], index[2], index[3]
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs[L], dims[L, 0], dims[L, 1], dims[L, 2])
+    return offsets[L] + (iz * dims[L, 1] + iy) * dims[L, 0] + ix
+
+
+@njit(**_JIT)
+def _index_insert(index, nxt, lev, i, L, px, py, pz, r, hx, hy):
+    heads = index[0]
+    c = _cell_index(index, L, px, py, pz, hx, hy)
+    nxt[i] = heads[c]
+    heads[c] = i
+    lev[i] = L
+    index[4][L] = max(index[4][L], r)
+
+
+@njit(**_JIT)
+def _index_remove(index, nxt, lev, i, px, py, pz, hx, hy):
+    heads = index[0]
+    c = _cell_index(index, lev[i], px, py, pz, hx, hy)
+    if heads[c] == i:
+        heads[c] = nxt[i]
+        return
+    p = heads[c]
+    while nxt[p] != i:
+        p = nxt[p]
+    nxt[p] = nxt[i]
+
+
+@njit(**_JIT)
+def _any_within(px, py, pz, X, Y, Z, R, index, nxt, lo, hi, hx, hy, margin):
+    """Is any particle lo <= j < hi closer than ``margin`` to p: d(p, c_j) - R_j < margin?
+
+    The overlap test of seeding: a fixed reach, so each level visits only the box of
+    cells within margin + rmax of p (coarse levels first: most candidates that fail
+    lie in a large sphere).
     """
-    if rmax_large > 0.0:
-        best = _grid_min_gap(px, py, pz, X, Y, Z, R, True, large, nxt, lo, hi, -1, hx, hy,
-                             rmax_large, best, stop_below)
+    heads, offsets, dims, cs, rmax = index
+    for L in range(cs.size - 1, -1, -1):
+        if rmax[L] <= 0.0:
+            continue
+        c = cs[L]
+        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+        reach = margin + rmax[L]
+        x0 = max(int((px - reach + hx) / c), 0)
+        x1 = min(int((px + reach + hx) / c), gnx - 1)
+        y0 = max(int((py - reach + hy) / c), 0)
+        y1 = min(int((py + reach + hy) / c), gny - 1)
+        z0 = max(int((pz - reach) / c), 0)
+        z1 = min(int((pz + reach) / c), gnz - 1)
+        base = offsets[L]
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                row = base + (cz * gny + cy) * gnx
+                for cx in range(x0, x1 + 1):
+                    p = heads[row + cx]
+                    while p >= 0:
+                        if lo <= p < hi:
+                            dx = X[p] - px
+                            dy = Y[p] - py
+                            dz = Z[p] - pz
+                            # The gap as every other test computes it, d - R: the
+                            # same rounding whichever test rejects a candidate.
+                            if math.sqrt(dx * dx + dy * dy + dz * dz) - R[p] < margin:
+                                return True
+                        p = nxt[p]
+    return False
+
+
+@njit(**_JIT)
+def _min_gap(px, py, pz, X, Y, Z, R, index, nxt, lo, hi, hx, hy, best, stop_below):
+    """min over particles lo <= j < hi of d(p, c_j) - R_j, every level (coarse first:
+    the few large spheres hold most of the matter, so most overlap tests end there,
+    and a small ``best`` found early prunes the fine levels)."""
+    heads, offsets, dims, cs, rmax = index
+    for L in range(cs.size - 1, -1, -1):
+        if rmax[L] <= 0.0:
+            continue
+        best = _heads_min_gap(px, py, pz, X, Y, Z, R, True, heads, offsets[L], cs[L],
+                              dims[L, 0], dims[L, 1], dims[L, 2], nxt, lo, hi, -1, hx, hy,
+                              rmax[L], best, stop_below)
         if best < stop_below:
             return best
-    return _grid_min_gap(px, py, pz, X, Y, Z, R, True, small, nxt, lo, hi, -1, hx, hy,
-                         rmax_small, best, stop_below)
+    return best
 
 
 @njit(**_JIT)
-def regrid(X, Y, Z, R, n, threshold, small, large, nxt, hx, hy):
-    """Register particles 0 <= i < n anew: those larger than ``threshold`` in the
-    coarse grid, the others in the fine one (both grids' heads must be empty).
-    Returns the largest radius in each grid (0 for an empty grid)."""
-    rmax_small = 0.0
-    rmax_large = 0.0
-    for i in range(n):
-        if R[i] > threshold:
-            _grid_insert(large, nxt, i, X[i], Y[i], Z[i], hx, hy)
-            rmax_large = max(rmax_large, R[i])
-        else:
-            _grid_insert(small, nxt, i, X[i], Y[i], Z[i], hx, hy)
-            rmax_small = max(rmax_small, R[i])
-    return rmax_small, rmax_large
-
-
-@njit(**_JIT)
-def promote(X, Y, Z, R, lo, hi, threshold, small, large, nxt, hx, hy):
-    """Move the spheres of generation [lo, hi) larger than ``threshold`` from the fine
-    grid to the coarse one (a generation's radii are final once it has grown).
-    Returns the largest radius in each grid among those of [lo, hi)."""
-    rmax_small = 0.0
-    rmax_large = 0.0
+def refile(X, Y, Z, R, lo, hi, index, nxt, lev, hx, hy):
+    """File the grown generation [lo, hi) in the level of its final radius (its seeds
+    were filed in level 0 with radius r0; a generation's radii are final once grown)."""
+    cs = index[3]
+    rmax = index[4]
     for i in range(lo, hi):
-        if R[i] > threshold:
-            _grid_remove(small, nxt, i, X[i], Y[i], Z[i], hx, hy)
-            _grid_insert(large, nxt, i, X[i], Y[i], Z[i], hx, hy)
-            rmax_large = max(rmax_large, R[i])
+        L = _level_for(R[i], cs)
+        if L != lev[i]:
+            _index_remove(index, nxt, lev, i, X[i], Y[i], Z[i], hx, hy)
+            _index_insert(index, nxt, lev, i, L, X[i], Y[i], Z[i], R[i], hx, hy)
         else:
-            rmax_small = max(rmax_small, R[i])
-    return rmax_small, rmax_large
+            rmax[L] = max(rmax[L], R[i])
 
 
 @njit(**_JIT)
-def screen_candidates(cand, c_lo, c_hi, ok, X, Y, Z, R, n, small, large, nxt, margin, hx,
-                      hy, h, disc, rmax_small, rmax_large):
+def file_all(X, Y, Z, R, n, index, nxt, lev, hx, hy):
+    """File particles 0 <= i < n in an empty index, each in the level of its radius."""
+    cs = index[3]
+    for i in range(n):
+        _index_insert(index, nxt, lev, i, _level_for(R[i], cs), X[i], Y[i], Z[i], R[i], hx,
+                      hy)
+
+
+@njit(**_JIT)
+def screen_candidates(cand, c_lo, c_hi, ok, X, Y, Z, R, n, index, nxt, margin, hx, hy, h,
+                      disc):
     """ok[c] for candidates c_lo <= c < c_hi: does a sphere of radius ``margin`` at the
     candidate (uniforms in [0, 1)^3 mapped to the bounding box) fit inside the volume
     and clear of the n particles already placed?
@@ -206,21 +331,17 @@ def screen_candidates(cand, c_lo, c_hi, ok, X, Y, Z, R, n, small, large, nxt, ma
         ok[c] = False
         if boundary_gap(px, py, pz, hx, hy, h, disc) < margin:
             continue
-        if n > 0:
-            # Only "is any gap below margin?" matters: starting from best = margin, the
-            # shell search stops after (margin + rmax) / cs shells.
-            g = _min_gap(px, py, pz, X, Y, Z, R, small, large, nxt, 0, n, hx, hy,
-                         rmax_small, rmax_large, margin, margin)
-            if g < margin:
-                continue
+        if n > 0 and _any_within(px, py, pz, X, Y, Z, R, index, nxt, 0, n, hx, hy, margin):
+            continue
         ok[c] = True
 
 
 @njit(**_JIT)
-def accept_seeds(cand, ok, n_cand, X, Y, Z, R, n, mates, mnxt, n_want, r0, margin, hx, hy,
-                 h):
+def accept_seeds(cand, ok, n_cand, X, Y, Z, R, n, index, nxt, lev, mates, mnxt, n_want, r0,
+                 margin, hx, hy, h):
     """Accept screened candidates in order, each one only if it also clears the seeds
-    accepted before it (radius r0, gap at least ``margin``), until ``n_want`` are in.
+    accepted before it (radius r0, gap at least ``margin``), until ``n_want`` are in;
+    file them in level 0 of the index.
 
     ``mates`` is an empty grid for the new seeds (local indices). The result is the
     same as testing every candidate in order against everything, which is the 2D
@@ -250,14 +371,9 @@ def accept_seeds(cand, ok, n_cand, X, Y, Z, R, n, mates, mnxt, n_want, r0, margi
         _grid_insert(mates, mnxt, placed, px, py, pz, hx, hy)
         n += 1
         placed += 1
+    for i in range(start, n):
+        _index_insert(index, nxt, lev, i, 0, X[i], Y[i], Z[i], r0, hx, hy)
     return n, used
-
-
-@njit(**_JIT)
-def insert_range(X, Y, Z, lo, hi, grid, nxt, hx, hy):
-    """Register particles [lo, hi) in ``grid``."""
-    for i in range(lo, hi):
-        _grid_insert(grid, nxt, i, X[i], Y[i], Z[i], hx, hy)
 
 
 @njit(**_JIT)
@@ -273,27 +389,28 @@ def mates_grid(X, Y, Z, lo, hi, hx, hy, h):
 
 
 @njit(**_JIT)
-def static_limits(a_lo, a_hi, s, sp, X, Y, Z, R, lo, hi, small, large, nxt, mates, mnxt, hx,
-                  hy, h, disc, r_max, rmax_small, rmax_large):
-    """s[a], sp[a] for members a_lo <= a < a_hi of the generation [lo, hi).
+def static_limits(a_lo, a_hi, s, X, Y, Z, R, lo, hi, index, nxt, mates, mnxt, hx, hy, h, disc,
+                  r_max):
+    """s[a] for members a_lo <= a < a_hi of the generation [lo, hi).
 
-    s[a]: largest radius sphere lo + a may reach given r_max, the walls and every
-    sphere of earlier generations (those no longer grow). A sphere also never exceeds
-    the distance to its nearest generation mate: sp = min(s, nearest mate). The
-    mates are searched in their own grid: a few thousand among many fixed spheres.
+    s[a] = min(L_a, nn_a): L_a, the largest radius sphere lo + a may reach given
+    r_max, the walls and every sphere of earlier generations (those no longer grow),
+    and nn_a, the distance to its nearest generation mate b. Capping L_a at nn_a
+    changes no contact: when L_a > nn_a the pair (a, b) is a candidate contact
+    (nn_a < s_a + s_b) and b stops a before nn_a (at d/2, or at d - r_b > 0 away),
+    in both growth rules; and nn_a, found first among the few mates (in their own
+    grid), bounds the search of the many fixed spheres.
     """
     n_g = hi - lo
     Xg, Yg, Zg, Rg = X[lo:hi], Y[lo:hi], Z[lo:hi], R[lo:hi]
     for a in range(a_lo, a_hi):
         i = lo + a
         v = min(r_max, boundary_gap(X[i], Y[i], Z[i], hx, hy, h, disc))
+        v = _grid_min_gap(Xg[a], Yg[a], Zg[a], Xg, Yg, Zg, Rg, False, mates, mnxt, 0, n_g, a,
+                          hx, hy, 0.0, v, -np.inf)
         if lo > 0:
-            v = min(v, _min_gap(X[i], Y[i], Z[i], X, Y, Z, R, small, large, nxt, 0, lo, hx,
-                                hy, rmax_small, rmax_large, v, -np.inf))
+            v = _min_gap(X[i], Y[i], Z[i], X, Y, Z, R, index, nxt, 0, lo, hx, hy, v, -np.inf)
         s[a] = v
-        nn = _grid_min_gap(Xg[a], Yg[a], Zg[a], Xg, Yg, Zg, Rg, False, mates, mnxt, 0, n_g, a,
-                           hx, hy, 0.0, v, -np.inf)
-        sp[a] = min(v, nn)
 
 
 @njit(**_JIT)

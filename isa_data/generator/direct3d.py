@@ -79,13 +79,14 @@ NEAREST_NEIGHBOUR_FACTOR = 6.0 * math.gamma(4.0 / 3.0) ** 3 / math.pi
 
 #: Candidate centres tried per wanted seed before a generation gives up (as in 2D).
 _TRIES_PER_SEED = 2000
-#: The spatial index, as in 2D (measured with benchmarks/bench_direct3d.py): fine cells
-#: hold about _OCCUPANCY small spheres, spheres larger than _LARGE_RADIUS fine cells
-#: live in a coarse grid of _LARGE_CELL x the base cell, and the fine grid is rebuilt
-#: when its ideal cell has shrunk below _REGRID x its current cell.
-_OCCUPANCY = 1.0
-_LARGE_RADIUS = 1.0
-_LARGE_CELL = 4.0
+#: The level index (see :mod:`isa_data.generator._direct3d_kernels`): the finest cells
+#: are _FINE_CELL x the mean spacing of the spheres placed so far, never below
+#: 2 (r0 + dr) nor so small that the finest level would have more than _MAX_CELLS
+#: cells; levels double up to the largest radius possible in the volume. The index
+#: is rebuilt when its ideal finest cell has shrunk below _REGRID x the current one.
+#: Measured with benchmarks/bench_direct3d.py.
+_FINE_CELL = 1.2
+_MAX_CELLS = 1 << 22
 _REGRID = 0.7
 #: Work items per thread-parallel kernel call below which one thread does it all.
 _MIN_PARALLEL = 2048
@@ -187,21 +188,25 @@ class _Volume:
         self.hx, self.hy, self.h = sx / 2.0, sy / 2.0, params.height
         self.disc = params.domain == "disc"
         self.volume = volume(params)
-        self.min_cell = 2.0 * (params.r0 + params.dr)
-        self.base = max((self.volume / (12.0 * first)) ** (1.0 / 3.0), self.min_cell)
-        self.large = k.empty_grid(self.hx, self.hy, self.h, _LARGE_CELL * self.base)
-        self._set_small_cell(self.base)
+        self.base = (self.volume / first) ** (1.0 / 3.0)
+        self._build_index(first)
         capacity = max(1024, 16 * first)
         self.x, self.y, self.z, self.r = (np.empty(capacity) for _ in range(4))
         self.nxt = np.empty(capacity, dtype=np.int64)
+        self.lev = np.empty(capacity, dtype=np.int64)
         self.n = 0
-        self.n_large = 0
-        self.rmax_small = 0.0
-        self.rmax_large = 0.0
 
-    def _set_small_cell(self, cs: float) -> None:
-        self.small = self.k.empty_grid(self.hx, self.hy, self.h, cs)
-        self.threshold = max(_LARGE_RADIUS * cs, self.params.r0 + self.params.dr)
+    def _ideal_cell(self, n: int) -> float:
+        p = self.params
+        return max(_FINE_CELL * (self.volume / max(n, 1)) ** (1.0 / 3.0),
+                   2.0 * (p.r0 + p.dr), (self.volume / _MAX_CELLS) ** (1.0 / 3.0))
+
+    def _build_index(self, n_expected: int) -> None:
+        """A new empty index sized for ``n_expected`` spheres."""
+        c0 = self._ideal_cell(n_expected)
+        largest = min(self.params.r_max, self.hx, self.hy, self.h / 2.0)
+        n_levels = 1 + max(0, math.ceil(math.log2(max(largest / c0, 1.0))))
+        self.index = self.k.new_index(self.hx, self.hy, self.h, c0, n_levels)
 
     def _map(self, func: Callable[[int, int], None], n: int) -> None:
         """func(lo, hi) over range(n), on threads when there is enough work."""
@@ -211,8 +216,9 @@ class _Volume:
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:
             cap = max(2 * self.x.size, self.n + extra)
-            self.x, self.y, self.z, self.r, self.nxt = (
-                np.resize(a, cap) for a in (self.x, self.y, self.z, self.r, self.nxt))
+            self.x, self.y, self.z, self.r, self.nxt, self.lev = (
+                np.resize(a, cap) for a in (self.x, self.y, self.z, self.r, self.nxt,
+                                            self.lev))
 
     def place_seeds(self, cand: np.ndarray, want: int) -> int:
         """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3); return how
@@ -222,17 +228,14 @@ class _Volume:
         margin = p.r0 + p.dr
         ok = np.empty(cand.shape[0], dtype=np.bool_)
         x, y, z, r, n = self.x, self.y, self.z, self.r, self.n
-        rs, rl = self.rmax_small, self.rmax_large
         self._map(lambda lo, hi: k.screen_candidates(
-            cand, lo, hi, ok, x, y, z, r, n, self.small, self.large, self.nxt, margin,
-            self.hx, self.hy, self.h, self.disc, rs, rl), cand.shape[0])
+            cand, lo, hi, ok, x, y, z, r, n, self.index, self.nxt, margin, self.hx, self.hy,
+            self.h, self.disc), cand.shape[0])
         mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
         mnxt = np.empty(max(want, 1), dtype=np.int64)
-        new_n, used = k.accept_seeds(cand, ok, cand.shape[0], x, y, z, r, n, mates, mnxt,
-                                     want, p.r0, margin, self.hx, self.hy, self.h)
-        k.insert_range(x, y, z, n, new_n, self.small, self.nxt, self.hx, self.hy)
-        self.rmax_small = max(self.rmax_small, p.r0)
-        self.n = new_n
+        self.n, used = k.accept_seeds(cand, ok, cand.shape[0], x, y, z, r, n, self.index,
+                                      self.nxt, self.lev, mates, mnxt, want, p.r0, margin,
+                                      self.hx, self.hy, self.h)
         return used
 
     def _limits(self, lo: int, slack: float):
@@ -243,11 +246,10 @@ class _Volume:
         x, y, z, r = self.x, self.y, self.z, self.r
         mates, mnxt = k.mates_grid(x, y, z, lo, hi, self.hx, self.hy, self.h)
         s = np.empty(n_g)
-        sp = np.empty(n_g)
-        rs, rl = self.rmax_small, self.rmax_large
         self._map(lambda a, b: k.static_limits(
-            a, b, s, sp, x, y, z, r, lo, hi, self.small, self.large, self.nxt, mates, mnxt,
-            self.hx, self.hy, self.h, self.disc, p.r_max, rs, rl), n_g)
+            a, b, s, x, y, z, r, lo, hi, self.index, self.nxt, mates, mnxt, self.hx,
+            self.hy, self.h, self.disc, p.r_max), n_g)
+        sp = s
         sp_max = float(sp.max()) if n_g else 0.0
         offsets = np.zeros(n_g + 1, dtype=np.int64)
         self._map(lambda a, b: k.count_pairs(a, b, sp, sp_max, slack, x, y, z, lo, mates,
@@ -269,28 +271,14 @@ class _Volume:
             s, offsets, nb, nd = self._limits(lo, p.dr)
             vol, reached = k.grow_stepwise(self.r, lo, self.n, s, offsets, nb, nd, p.dr, vol,
                                            vol_stop)
-        self._adapt_index(lo)
+        if self._ideal_cell(self.n) < _REGRID * self.index[3][0]:
+            self._build_index(self.n)
+            k.file_all(self.x, self.y, self.z, self.r, self.n, self.index, self.nxt, self.lev,
+                       self.hx, self.hy)
+        else:
+            k.refile(self.x, self.y, self.z, self.r, lo, self.n, self.index, self.nxt,
+                     self.lev, self.hx, self.hy)
         return vol, reached
-
-    def _adapt_index(self, lo: int) -> None:
-        """File the grown generation [lo, n): promote its large spheres, or rebuild
-        both grids when the small spheres have become dense."""
-        k = self.k
-        n_small = self.n - self.n_large
-        ideal = max((_OCCUPANCY * self.volume / max(n_small, 1)) ** (1.0 / 3.0), self.min_cell)
-        if ideal < _REGRID * self.small[1]:
-            self._set_small_cell(ideal)
-            self.large[0].fill(-1)
-            self.rmax_small, self.rmax_large = k.regrid(
-                self.x, self.y, self.z, self.r, self.n, self.threshold, self.small,
-                self.large, self.nxt, self.hx, self.hy)
-            self.n_large = int(np.count_nonzero(self.r[:self.n] > self.threshold))
-            return
-        rs, rl = k.promote(self.x, self.y, self.z, self.r, lo, self.n, self.threshold,
-                           self.small, self.large, self.nxt, self.hx, self.hy)
-        self.rmax_small = max(self.rmax_small, rs)
-        self.rmax_large = max(self.rmax_large, rl)
-        self.n_large += int(np.count_nonzero(self.r[lo:self.n] > self.threshold))
 
 
 def pack_direct3d(
@@ -360,6 +348,7 @@ def pack_direct3d(
     pack = _Volume(params, first, threads)
     generations: list[int] = []
     vol = 0.0
+    accept = 1.0  # acceptance rate of the last batch of candidates
     while True:
         vr = 1.0 - vol / vol_domain
         if vr <= target:
@@ -374,8 +363,13 @@ def pack_direct3d(
         max_tries = _TRIES_PER_SEED * want
         while pack.n - start < want and tries < max_tries:
             missing = want - (pack.n - start)
-            batch = int(min(max(4 * missing / max(vr, 0.02), 256), max_tries - tries))
-            tries += pack.place_seeds(rng.random((batch, 3)), missing)
+            # Screening a candidate costs a search of the index: draw about as many as
+            # the last acceptance rate says are needed, a quarter more.
+            batch = int(min(max(1.25 * missing / max(accept, 1e-3), 16), max_tries - tries))
+            before = pack.n
+            used = pack.place_seeds(rng.random((batch, 3)), missing)
+            tries += used
+            accept = max((pack.n - before) / used, 1e-3)
         if pack.n == start:
             warnings.warn(
                 f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
