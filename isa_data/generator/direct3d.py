@@ -54,10 +54,11 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from .._threads import map_slabs, resolve_threads
+from .._threads import resolve_threads, slabs
 from ..params import AUTHOR_AREA, AUTHOR_FIRST_DENSITY, AUTHOR_SCHEDULE, ISAParams
 from .particles import Particles
 
@@ -178,12 +179,14 @@ class _Volume:
     [lo, n); the index decides speed only, never a result.
     """
 
-    def __init__(self, params: ISAParams, first: int, threads: int) -> None:
+    def __init__(self, params: ISAParams, first: int, threads: int,
+                 pool: ThreadPoolExecutor | None) -> None:
         from . import _direct3d_kernels as k
 
         self.k = k
         self.params = params
         self.threads = threads
+        self.pool = pool
         sx, sy = params.extent
         self.hx, self.hy, self.h = sx / 2.0, sy / 2.0, params.height
         self.disc = params.domain == "disc"
@@ -209,9 +212,12 @@ class _Volume:
         self.index = self.k.new_index(self.hx, self.hy, self.h, c0, n_levels)
 
     def _map(self, func: Callable[[int, int], None], n: int) -> None:
-        """func(lo, hi) over range(n), on threads when there is enough work."""
-        threads = self.threads if n >= _MIN_PARALLEL else 1
-        map_slabs(func, n, threads, 4 * threads if threads > 1 else 1)
+        """func(lo, hi) over range(n), on the pool's threads when there is enough work
+        (each call writes only its own rows: the result does not depend on the cut)."""
+        if self.pool is None or n < _MIN_PARALLEL:
+            func(0, n)
+            return
+        list(self.pool.map(lambda piece: func(*piece), slabs(n, 4 * self.threads)))
 
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:
@@ -345,47 +351,52 @@ def pack_direct3d(
     vol_domain = volume(params)
     vol_stop = (1.0 - target) * vol_domain
     seed_vol = 4.0 / 3.0 * math.pi * params.r0**3
-    pack = _Volume(params, first, threads)
-    generations: list[int] = []
-    vol = 0.0
-    accept = 1.0  # acceptance rate of the last batch of candidates
-    while True:
-        vr = 1.0 - vol / vol_domain
-        if vr <= target:
-            break
-        want = first if not generations else _seeds_for(schedule, vr)
-        # Seeds start with volume 4/3 pi r0^3: never let them alone cross the target.
-        want = min(want, math.floor((vol_stop - vol) / seed_vol))
-        if want <= 0:  # within one seed's volume of the target: as close as it gets
-            break
-        start = pack.n
-        tries = 0
-        max_tries = _TRIES_PER_SEED * want
-        while pack.n - start < want and tries < max_tries:
-            missing = want - (pack.n - start)
-            # Screening a candidate costs a search of the index: draw about as many as
-            # the last acceptance rate says are needed, a quarter more.
-            batch = int(min(max(1.25 * missing / max(accept, 1e-3), 16), max_tries - tries))
-            before = pack.n
-            used = pack.place_seeds(rng.random((batch, 3)), missing)
-            tries += used
-            accept = max((pack.n - before) / used, 1e-3)
-        if pack.n == start:
-            warnings.warn(
-                f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
-                f"{target}: no seed found room in {tries} tries (generation "
-                f"{len(generations)}).",
-                PackingWarning,
-                stacklevel=2,
-            )
-            break
-        generations.append(start)
-        vol += (pack.n - start) * seed_vol
-        vol, reached = pack.grow(start, vol, vol_stop)
-        if progress is not None:
-            progress("packing", min(round(1000 * vol / vol_stop), 1000), 1000)
-        if reached:
-            break
+    pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
+    try:
+        pack = _Volume(params, first, threads, pool)
+        generations: list[int] = []
+        vol = 0.0
+        accept = 1.0  # acceptance rate of the last batch of candidates
+        while True:
+            vr = 1.0 - vol / vol_domain
+            if vr <= target:
+                break
+            want = first if not generations else _seeds_for(schedule, vr)
+            # Seeds start with volume 4/3 pi r0^3: never let them alone cross the target.
+            want = min(want, math.floor((vol_stop - vol) / seed_vol))
+            if want <= 0:  # within one seed's volume of the target: as close as it gets
+                break
+            start = pack.n
+            tries = 0
+            max_tries = _TRIES_PER_SEED * want
+            while pack.n - start < want and tries < max_tries:
+                missing = want - (pack.n - start)
+                # Screening a candidate costs a search of the index: draw about as many as
+                # the last acceptance rate says are needed, a quarter more.
+                batch = int(min(max(1.25 * missing / max(accept, 1e-3), 16), max_tries - tries))
+                before = pack.n
+                used = pack.place_seeds(rng.random((batch, 3)), missing)
+                tries += used
+                accept = max((pack.n - before) / used, 1e-3)
+            if pack.n == start:
+                warnings.warn(
+                    f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
+                    f"{target}: no seed found room in {tries} tries (generation "
+                    f"{len(generations)}).",
+                    PackingWarning,
+                    stacklevel=2,
+                )
+                break
+            generations.append(start)
+            vol += (pack.n - start) * seed_vol
+            vol, reached = pack.grow(start, vol, vol_stop)
+            if progress is not None:
+                progress("packing", min(round(1000 * vol / vol_stop), 1000), 1000)
+            if reached:
+                break
+    finally:
+        if pool is not None:
+            pool.shutdown()
     n = pack.n
     gen = np.zeros(n, dtype=np.int32)
     for g, start in enumerate(generations):

@@ -1,0 +1,218 @@
+"""Direct 3D touch-and-stop packing: geometry, target, reproducibility, the reference,
+isotropy of the sampled voids."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import reference_direct3d
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial import cKDTree
+
+from isa_data import ISAParams, PackingWarning
+from isa_data.analysis import directional_connections
+from isa_data.generator import direct3d
+from isa_data.generator.direct3d import (
+    NEAREST_NEIGHBOUR_FACTOR,
+    first_seeds_3d,
+    pack_direct3d,
+    seed_schedule_3d,
+    void_ratio,
+)
+from isa_data.generator.sampling import grid_axes, sample_spheres, section_mask
+
+TOL = 1e-9  # round-off allowed in contact tests, mm
+
+
+def box(side=8.0, **kw):
+    return ISAParams(domain="rectangle", width=side, length=side, height=side, **kw)
+
+
+def check_packing(p, params):
+    """Exact pairwise check: no two spheres overlap, every sphere inside the volume."""
+    c, r = p.centres, p.r
+    hx, hy = (s / 2.0 for s in params.extent)
+    if params.domain == "disc":
+        side = hx - np.hypot(c[:, 0], c[:, 1])
+    else:
+        side = np.minimum(hx - np.abs(c[:, 0]), hy - np.abs(c[:, 1]))
+    wall = np.minimum(side, np.minimum(c[:, 2], params.height - c[:, 2]))
+    assert (wall - r).min() >= -TOL, "a sphere leaves the volume"
+    # Every pair closer than 2 r_max (all that could overlap), each checked exactly.
+    i, j = cKDTree(c).query_pairs(2.0 * r.max() + TOL, output_type="ndarray").T
+    gap = np.sqrt(((c[i] - c[j]) ** 2).sum(axis=1)) - r[i] - r[j]
+    assert gap.size == 0 or gap.min() >= -TOL, "two spheres overlap"
+    assert r.min() >= params.r0 and r.max() <= params.r_max + TOL
+    assert np.all(np.diff(p.generation) >= 0)
+    assert np.all(p.plane == -1)
+
+
+@pytest.mark.parametrize("growth", ["exact", "stepwise"])
+@pytest.mark.parametrize("domain", ["disc", "rectangle"])
+def test_packing_geometry_and_target(domain, growth):
+    params = ISAParams(domain=domain, diameter=7, width=7, length=6, height=6, growth=growth,
+                       dr=0.02, target_pvr=0.55)
+    p = pack_direct3d(params, 5)
+    check_packing(p, params)
+    vr = void_ratio(p, params)
+    if growth == "exact":  # the stop is solved exactly between two events
+        assert vr == pytest.approx(0.55, abs=1e-9)
+    else:  # checked after each sweep: at most one sweep past the target
+        assert 0.54 < vr <= 0.55
+    assert p.generation.max() >= 2  # several generations were needed
+
+
+def test_target_void_ratio_overrides_target_pvr():
+    params = box(target_pvr=0.3, target_void_ratio=0.6)
+    assert void_ratio(pack_direct3d(params, 1), params) == pytest.approx(0.6, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(domain="rectangle", width=6, length=5, height=4, target_pvr=0.55),
+        dict(domain="disc", diameter=6, height=5, target_pvr=0.6),
+        dict(domain="rectangle", width=5, length=5, height=5, target_pvr=0.7,
+             growth="stepwise", dr=0.02),
+        dict(domain="rectangle", width=5, length=5, height=5, target_pvr=0.6, r_max=0.5),
+    ],
+)
+def test_identical_to_the_numpy_reference(kw):
+    params = ISAParams(**kw)
+    c, r, g = reference_direct3d.pack_direct3d(params, 3)
+    p = pack_direct3d(params, 3)
+    assert len(p) == r.size > 100
+    np.testing.assert_array_equal(p.r, r)
+    np.testing.assert_array_equal(p.centres, c)
+    np.testing.assert_array_equal(p.generation, g)
+
+
+def test_bit_identical_whatever_the_threads(monkeypatch):
+    # Work every kernel on threads even for this small case.
+    monkeypatch.setattr(direct3d, "_MIN_PARALLEL", 1)
+    params = box(8, target_pvr=0.55)
+    runs = [pack_direct3d(params, 7, threads=t) for t in (1, 2, 3)]
+    for other in runs[1:]:
+        for name in ("x", "y", "z", "r", "generation"):
+            np.testing.assert_array_equal(getattr(other, name), getattr(runs[0], name))
+    seq = pack_direct3d(params, np.random.SeedSequence(7))
+    np.testing.assert_array_equal(seq.r, runs[0].r)
+    assert not np.array_equal(pack_direct3d(params, 8).r[:50], runs[0].r[:50])
+
+
+@pytest.mark.parametrize("fine, regrid", [(0.3, 0.9), (4.0, 0.2)])
+def test_the_index_never_changes_a_packing(monkeypatch, fine, regrid):
+    params = box(9, target_pvr=0.5)
+    before = pack_direct3d(params, 2)
+    monkeypatch.setattr(direct3d, "_FINE_CELL", fine)
+    monkeypatch.setattr(direct3d, "_REGRID", regrid)
+    np.testing.assert_array_equal(pack_direct3d(params, 2).r, before.r)
+
+
+def test_exact_growth_touches_and_stops():
+    """Every first-generation sphere stops on contact: with a wall, a mate or r_max."""
+    params = box(8, target_pvr=0.7, n_first=40)  # the first generation grows in full
+    p = pack_direct3d(params, 4)
+    first = p.select(p.generation == 0)
+    c, r = first.centres, first.r
+    d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(axis=2)) - r[:, None] - r[None]
+    np.fill_diagonal(d, np.inf)
+    wall = np.minimum(4 - np.abs(c[:, :2]).max(axis=1), np.minimum(c[:, 2], 8 - c[:, 2])) - r
+    assert np.all(np.minimum(d.min(axis=1), wall) < 1e-9)
+
+
+def test_r_max_caps_growth():
+    params = box(8, target_pvr=0.7, r_max=0.6)
+    p = pack_direct3d(params, 1)
+    check_packing(p, params)
+    assert p.r.max() == pytest.approx(0.6)
+
+
+def test_no_room_stops_with_a_warning():
+    params = box(3, target_pvr=0.01, r0=0.4, dr=0.3, eps=0.3)
+    with pytest.warns(PackingWarning, match="no seed found room"):
+        p = pack_direct3d(params, 1)
+    check_packing(p, params)
+    assert void_ratio(p, params) > 0.01
+
+
+def test_refuses_ellipsoids_and_bad_input():
+    with pytest.raises(ValueError, match="shape = 'ellipse' with packing = 'direct3d'"):
+        pack_direct3d(box(shape="ellipse", aspect_ratio=2.0), 1)
+    with pytest.raises(ValueError, match="leaves no room in a volume"):
+        pack_direct3d(ISAParams(diameter=10, height=0.03, dz=0.01, eps=0.4), 1)
+    with pytest.raises(ValueError, match="seed"):
+        pack_direct3d(box(), -1)
+    with pytest.raises(ValueError, match="threads"):
+        pack_direct3d(box(), 1, threads=0)
+
+
+def test_progress_reports_the_filled_fraction():
+    calls = []
+    pack_direct3d(box(6, target_pvr=0.6), 1, progress=lambda *a: calls.append(a))
+    assert calls and all(stage == "packing" and total == 1000 for stage, _, total in calls)
+    assert calls[-1][1] == 1000
+    assert [c[1] for c in calls] == sorted(c[1] for c in calls)
+
+
+def test_seed_numbers_carry_the_2d_spacing_over():
+    """The 3D density has the 2D density's Poisson mean nearest-neighbour distance."""
+    rng = np.random.default_rng(0)
+    n_a = 0.05
+    n_v = NEAREST_NEIGHBOUR_FACTOR * n_a**1.5
+    assert 1 / (2 * math.sqrt(n_a)) == pytest.approx(
+        math.gamma(4 / 3) * (4 * math.pi * n_v / 3) ** (-1 / 3))
+    # And by simulation, away from the edges of the boxes.
+    pts = rng.random((rng.poisson(n_v * 100.0**3), 3)) * 100.0
+    inner = np.all((pts > 15) & (pts < 85), axis=1)
+    nn3 = cKDTree(pts).query(pts[inner], k=2)[0][:, 1].mean()
+    pts2 = rng.random((rng.poisson(n_a * 500.0**2), 2)) * 500.0
+    inner2 = np.all((pts2 > 30) & (pts2 < 470), axis=1)
+    nn2 = cKDTree(pts2).query(pts2[inner2], k=2)[0][:, 1].mean()
+    assert nn3 == pytest.approx(1 / (2 * math.sqrt(n_a)), rel=0.02)
+    assert nn2 == pytest.approx(1 / (2 * math.sqrt(n_a)), rel=0.02)
+    params = box(50)
+    assert first_seeds_3d(params) == round(n_v * 50**3)
+    assert [b for b, _ in seed_schedule_3d(params)] == [0.45, 0.35, 0.0]
+    given_ = box(10, n_first=7, schedule=((0.5, 3), (0.0, 5)))
+    assert first_seeds_3d(given_) == 7 and seed_schedule_3d(given_) == ((0.5, 3), (0.0, 5))
+
+
+def test_sampled_voids_are_isotropic():
+    """delta_z within 1 % of delta_x and delta_y (three 16 mm cubes pooled; single 50 mm
+    cubes: see benchmarks/bench_direct3d.py), and x, y within 1 % of each other."""
+    params = box(16, target_pvr=0.45, eps=0.4)
+    z, y, x = grid_axes(params)
+    mask = np.broadcast_to(section_mask(params, y, x), params.grid_shape)
+    pairs = np.zeros(3)
+    for seed in (1, 2, 3):
+        p = pack_direct3d(params, seed)
+        void = ~sample_spheres(z, y, x, p.centres, p.r)
+        pairs += directional_connections(void, mask) * void.sum()
+    dx, dy, dz = pairs
+    assert abs(dz / (0.5 * (dx + dy)) - 1) < 0.01
+    assert abs(dx / dy - 1) < 0.01
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    domain=st.sampled_from(["disc", "rectangle"]),
+    sides=st.tuples(*(st.floats(2.0, 5.0) for _ in range(3))),
+    target=st.floats(0.5, 0.9),
+    r_max=st.floats(0.2, 5.0),
+    growth=st.sampled_from(["exact", "stepwise"]),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_any_packing_is_valid(domain, sides, target, r_max, growth, seed):
+    params = ISAParams(domain=domain, diameter=sides[0], width=sides[0], length=sides[1],
+                       height=sides[2], target_pvr=target, r_max=r_max, growth=growth,
+                       dr=0.05, eps=0.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PackingWarning)
+        p = pack_direct3d(params, seed)
+    check_packing(p, params)
+    assert void_ratio(p, params) >= target - 0.02
