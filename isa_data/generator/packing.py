@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from ..params import ISAParams
+from ..params import ISAParams, PackingParams
 from . import _packing_kernels as _k
 
 __all__ = ["PackingWarning", "PlaneArrays", "PlaneState", "pack_plane", "pack_plane_arrays"]
@@ -32,28 +32,86 @@ class PackingWarning(UserWarning):
 
 @dataclass(frozen=True, slots=True)
 class PlaneArrays:
-    """One packed plane as plain arrays (mm)."""
+    """One packed plane as plain arrays (mm, radians): what every 2D packer returns.
+
+    Each particle of the plane is an ellipse of semi-axes ``a`` >= ``b`` with its major
+    axis turned by ``angle`` (counter-clockwise from x), and ``c`` is the vertical
+    semi-axis of the ellipsoid it becomes in 3D. A circle has a = b = c = r, angle 0.
+
+    Parameters
+    ----------
+    x, y : numpy.ndarray
+        Centres, mm.
+    a, b : numpy.ndarray
+        In-plane semi-axes, mm (``a`` along ``angle``).
+    angle : numpy.ndarray
+        Direction of the ``a`` axis, radians.
+    c : numpy.ndarray
+        Vertical semi-axis of the 3D particle, mm.
+    generation : numpy.ndarray of int32
+        Generation of each particle (0 = first).
+    pvr : float
+        Planar void ratio reached.
+    n_generations : int
+        Generations seeded.
+    reached_target : bool
+        Whether the plane reached its target void ratio.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = PlaneArrays.circles(np.zeros(2), np.ones(2), np.array([1.0, 2.0]),
+    ...                         np.zeros(2, np.int32), 0.3, 1, True)
+    >>> p.h_max, p.r.tolist(), p.is_circular
+    (2.0, [1.0, 2.0], True)
+    """
 
     x: np.ndarray
     y: np.ndarray
-    r: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    angle: np.ndarray
+    c: np.ndarray
     generation: np.ndarray
     pvr: float
     n_generations: int
     reached_target: bool
 
+    @classmethod
+    def circles(cls, x: np.ndarray, y: np.ndarray, r: np.ndarray, generation: np.ndarray,
+                pvr: float, n_generations: int, reached_target: bool) -> PlaneArrays:
+        """A plane of circles of radii ``r`` (a = b = c = r, angle 0)."""
+        return cls(x, y, r, r, np.zeros(r.size), r, generation, pvr, n_generations,
+                   reached_target)
+
+    def __len__(self) -> int:
+        return int(self.x.size)
+
+    @property
+    def is_circular(self) -> bool:
+        """True when every particle is a circle that becomes a sphere (a = b = c)."""
+        return bool(np.array_equal(self.a, self.b) and np.array_equal(self.a, self.c))
+
+    @property
+    def r(self) -> np.ndarray:
+        """Radii of a plane of circles; ValueError if the plane holds ellipses."""
+        if not self.is_circular:
+            raise ValueError("PlaneArrays.r: the plane holds ellipses; use a, b and c.")
+        return self.a
+
     @property
     def h_max(self) -> float:
-        """Largest radius in the plane, mm."""
-        return float(self.r.max()) if self.r.size else 0.0
+        """Largest vertical semi-axis ``c`` of the plane, mm (the stacking step's h_max;
+        the largest radius for circles)."""
+        return float(self.c.max()) if self.c.size else 0.0
 
 
-def domain_geometry(params: ISAParams) -> tuple[float, float, bool]:
+def domain_geometry(params: PackingParams | ISAParams) -> tuple[float, float, bool]:
     sx, sy = params.extent
     return sx / 2.0, sy / 2.0, params.domain == "disc"
 
 
-def cell_size(params: ISAParams) -> float:
+def cell_size(params: PackingParams | ISAParams) -> float:
     """About the spacing of the first generation's grown circles, mm; the scale of the
     packing's spatial index."""
     return max(math.sqrt(params.area / (12.0 * params.first_seeds)), 2.0 * (params.r0 + params.dr))
@@ -81,7 +139,7 @@ class PlaneState:
     :mod:`isa_data.generator._packing_kernels`). The index decides speed only, never a result.
     """
 
-    def __init__(self, params: ISAParams, capacity: int = 1024) -> None:
+    def __init__(self, params: PackingParams | ISAParams, capacity: int = 1024) -> None:
         self.params = params
         self.hx, self.hy, self.disc = domain_geometry(params)
         self.base = cell_size(params)
@@ -152,13 +210,14 @@ class PlaneState:
         return area, reached
 
 
-def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArrays:
-    """Pack one plane; the arrays-only core of :func:`pack_plane`.
+def pack_plane_arrays(params: PackingParams | ISAParams, rng: np.random.Generator) -> PlaneArrays:
+    """Pack one plane of circles; the arrays-only core of :func:`pack_plane`.
 
     Parameters
     ----------
-    params : ISAParams
-        Domain, seeds, growth rule and target void ratio.
+    params : PackingParams or ISAParams
+        Domain, seeds, growth rule and target void ratio (``ISAParams.packing_params``;
+        a whole ISAParams reads the same fields).
     rng : numpy.random.Generator
         Source of every random number the plane uses.
     """
@@ -207,12 +266,12 @@ def pack_plane_arrays(params: ISAParams, rng: np.random.Generator) -> PlaneArray
     r_out = plane.r[:n].copy()
     # Sum the area again from the radii: the running sum only steered the stop.
     pvr = 1.0 - float(np.sum(math.pi * r_out**2)) / area_domain
-    return PlaneArrays(plane.x[:n].copy(), plane.y[:n].copy(), r_out, gen, pvr,
-                       len(generations), reached)
+    return PlaneArrays.circles(plane.x[:n].copy(), plane.y[:n].copy(), r_out, gen, pvr,
+                               len(generations), reached)
 
 
 def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.Dataset:
-    """Pack one plane of circles by touch-and-stop growth.
+    """Pack one plane of circles (or ellipses) by touch-and-stop growth.
 
     Parameters
     ----------
@@ -224,9 +283,10 @@ def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.
     Returns
     -------
     xarray.Dataset
-        Dim ``circle`` with ``x``, ``y``, ``r`` (mm) and ``generation``; attrs
-        ``pvr`` (achieved planar void ratio), ``n_generations`` and
-        ``reached_target``.
+        Dim ``circle`` with ``x``, ``y``, ``r`` (mm) and ``generation``; for
+        ``shape = "ellipse"`` (the ellipse packer), dim ``ellipse`` with ``x``, ``y``,
+        ``a``, ``b``, ``angle``, ``c`` and ``generation``. Attrs ``pvr`` (achieved
+        planar void ratio), ``n_generations`` and ``reached_target``.
 
     Warns
     -----
@@ -241,15 +301,29 @@ def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.
     >>> bool(abs(plane.attrs["pvr"] - 0.5) < 1e-6)
     True
     """
+    from .stacking import plane_packer  # stacking imports this module
+
     rng = np.random.default_rng(seed)
-    p = pack_plane_arrays(params, rng)
-    attrs_mm = {"units": "mm"}
+    p = plane_packer(params)(params.packing_params, rng)
+    mm = {"units": "mm"}
+    if params.shape == "circle":
+        dim = "circle"
+        shape_vars = {"r": (dim, p.r, {**mm, "long_name": "circle radius"})}
+    else:
+        dim = "ellipse"
+        shape_vars = {
+            "a": (dim, p.a, {**mm, "long_name": "major semi-axis"}),
+            "b": (dim, p.b, {**mm, "long_name": "minor semi-axis"}),
+            "angle": (dim, p.angle, {"units": "rad",
+                                     "long_name": "direction of a, counter-clockwise from x"}),
+            "c": (dim, p.c, {**mm, "long_name": "vertical semi-axis of the 3D particle"}),
+        }
     return xr.Dataset(
         {
-            "x": ("circle", p.x, {**attrs_mm, "long_name": "circle centre x"}),
-            "y": ("circle", p.y, {**attrs_mm, "long_name": "circle centre y"}),
-            "r": ("circle", p.r, {**attrs_mm, "long_name": "circle radius"}),
-            "generation": ("circle", p.generation,
+            "x": (dim, p.x, {**mm, "long_name": f"{dim} centre x"}),
+            "y": (dim, p.y, {**mm, "long_name": f"{dim} centre y"}),
+            **shape_vars,
+            "generation": (dim, p.generation,
                            {"units": "1", "long_name": "generation (0 = first)"}),
         },
         attrs={
