@@ -216,3 +216,41 @@ def test_any_packing_is_valid(domain, sides, target, r_max, growth, seed):
         p = pack_direct3d(params, seed)
     check_packing(p, params)
     assert void_ratio(p, params) >= target - 0.02
+
+
+# ---------------------------------------------------------------------- through generate()
+@pytest.mark.parametrize("domain", ["rectangle", "disc"])
+def test_generate_samples_the_direct_packing(domain, tmp_path):
+    import isa_data
+    from isa_data.generator.particles import Particles
+    from isa_data.generator.sampling import sample_particles
+
+    params = ISAParams(domain=domain, diameter=10, width=10, length=8, height=6, eps=0.4,
+                       packing="direct3d", target_void_ratio=0.45)
+    ds = isa_data.generate(params, seed=4, threads=1)
+    parts = pack_direct3d(params, 4)
+    np.testing.assert_array_equal(ds.particle_r.values, parts.r)
+    np.testing.assert_array_equal(ds.particle_z.values, parts.z)  # from the volume's bottom
+    assert not any(str(v).startswith("plane_") for v in ds.variables)
+    assert ds.attrs["sampled_window"].startswith("[0, height] of the packed volume")
+    matter = sample_particles(ds.z.values, ds.y.values, ds.x.values,
+                              Particles.from_variables(ds), threads=1)
+    np.testing.assert_array_equal(ds.void.values, ~matter & ds.mask.values)
+    # The grid stays eps / 2 inside the walls, where the wall layer is the most void:
+    # the sampled air voids lie a little below the volume's void ratio.
+    assert 0.35 < float(ds.air_voids) < 0.45
+    xr_identical = isa_data.generate(params, seed=4, threads=2)
+    assert ds.identical(xr_identical)
+    isa_data.save(ds, tmp_path / "d3.nc")
+    back = isa_data.open_sample(tmp_path / "d3.nc")
+    np.testing.assert_array_equal(back.void.values, ds.void.values)
+    analysed = isa_data.analyse(back)
+    assert np.all(np.isfinite(analysed.delta.values))
+
+
+def test_generate_refuses_direct3d_ellipsoids():
+    import isa_data
+
+    with pytest.raises(ValueError, match="packing = 'direct3d' is not available"):
+        isa_data.generate(ISAParams(diameter=10, height=4, packing="direct3d",
+                                    shape="ellipse", aspect_ratio=2.0), seed=1)
