@@ -115,7 +115,7 @@ def fig_packing(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
                       label=(_label(sel) or "members") if i == 0 else None)
     for ax in (ax_d, ax_a):
         ax.set_xticks(pos, packings)
-        ax.set_xlabel("packing")
+        ax.set_xlabel("packing (stacked planes or direct 3D)")
         ax.grid(alpha=0.3)
     ax_d.set_ylabel("void-void pairs per void point along the axis")
     ax_d.set_title("directional connections (mean ± 1 s.d.; equal: isotropic)", fontsize=9)

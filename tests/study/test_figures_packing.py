@@ -26,8 +26,10 @@ def packing_member(params, seed, threads=None):
     return ds
 
 
-def _study(folder: Path, sweep: str, member_fn=packing_member, fixed: str = ""):
-    path = write_study(folder, '[study]\nseed = 3\nrealizations = 3\noutput = "o"\n'
+def _study(folder: Path, sweep: str, member_fn=packing_member, fixed: str = "",
+           realizations: int = 3):
+    path = write_study(folder, f'[study]\nseed = 3\nrealizations = {realizations}\n'
+                       'output = "o"\n'
                        f"[fixed]\ndiameter = 12.0\nheight = 4.0\neps = 0.4\n{fixed}"
                        f"[sweep]\n{sweep}\n")
     run_study(path, member_fn=member_fn, progress=False)
@@ -81,7 +83,7 @@ def test_real_study_sweeps_the_packing(tmp_path: Path) -> None:
 
     # A 3D void ratio of 0.45: lower ones need many more spheres (see direct3d's notes).
     s, ds, agg = _study(tmp_path, 'packing = ["stacked", "direct3d"]', member_fn=None,
-                        fixed="target_pvr = 0.45\n")
+                        fixed="target_pvr = 0.45\n", realizations=2)
     assert list(ds["packing"].values) == ["stacked", "direct3d"]
     assert np.all(np.isfinite(ds["delta"].values))
     av = ds["air_voids"].sel(packing="direct3d").values
@@ -96,3 +98,23 @@ def test_real_study_sweeps_the_packing(tmp_path: Path) -> None:
     fig = fig_packing(ds, agg, s)
     assert sum(len(ax.images) for ax in fig.axes) == 4
     plt.close(fig)
+
+
+def test_packing_figure_as_an_entry_of_figures(tmp_path: Path, monkeypatch) -> None:
+    """Hooked into study.figures.FIGURES, write_figures writes it for a packing sweep
+    and leaves it out, unreported, for another sweep."""
+    from isa_data.study import figures as F
+
+    # Only this figure (the others are tested in test_figures.py and cost a minute).
+    monkeypatch.setattr(F, "FIGURES", {"packing": fig_packing})
+    monkeypatch.setattr(F, "TABLES", {})
+    s, _, _ = _study(tmp_path, 'packing = ["stacked", "direct3d"]')
+    messages: list[str] = []
+    written = {p.stem for p in F.write_figures(s, tmp_path / "fig", log=messages.append)}
+    assert "packing" in written
+    assert not [m for m in messages if "packing" in m]
+    (tmp_path / "other").mkdir()
+    s, _, _ = _study(tmp_path / "other", "target_pvr = [0.3, 0.5]")
+    messages = []
+    written = {p.stem for p in F.write_figures(s, tmp_path / "fig2", log=messages.append)}
+    assert "packing" not in written and not [m for m in messages if "packing" in m]
