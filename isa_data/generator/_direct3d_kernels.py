@@ -274,11 +274,14 @@ def _any_within(px, py, pz, X, Y, Z, R, index, nxt, lo, hi, hx, hy, margin):
 
 @njit(**_JIT)
 def _min_gap(px, py, pz, X, Y, Z, R, index, nxt, lo, hi, hx, hy, best, stop_below):
-    """min over particles lo <= j < hi of d(p, c_j) - R_j, every level (coarse first:
-    the few large spheres hold most of the matter, so most overlap tests end there,
-    and a small ``best`` found early prunes the fine levels)."""
+    """min over particles lo <= j < hi of d(p, c_j) - R_j, every level.
+
+    Fine levels first: a seed lies in void, and its nearest surface is most often a
+    small sphere close by; the small ``best`` found there bounds the search of the
+    coarse levels to a few cells.
+    """
     heads, offsets, dims, cs, rmax = index
-    for L in range(cs.size - 1, -1, -1):
+    for L in range(cs.size):
         if rmax[L] <= 0.0:
             continue
         best = _heads_min_gap(px, py, pz, X, Y, Z, R, True, heads, offsets[L], cs[L],
