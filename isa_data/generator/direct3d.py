@@ -42,6 +42,13 @@ void ratio is above 0.45 / 0.35 / below. Two things carry over to a volume:
   1,360 / 2,498). ``n_first`` and ``schedule``, when given, are seed counts for the
   whole volume and are used as they are.
 
+Cost. In 3D touch-and-stop fills space much less well than in a plane: the first
+generation fills about 15 % of a cube (34 % of the author's plane), and later
+generations land in ever finer pores, each adding little volume. The number of
+spheres, set by the model and proportional to the seed density, rises steeply as the
+target falls: about 6 million in a 50 mm cube at void ratio 0.35 (over a minute of CPU
+time), about 10^5 in a 40 mm cube at 0.50.
+
 Random stream. The packing draws every number from ``numpy.random.default_rng`` of
 the seed's ``SeedSequence``, in one order that does not depend on ``threads``: the
 threads only screen candidate seeds against the spheres already placed and compute
