@@ -254,3 +254,21 @@ def test_generate_refuses_direct3d_ellipsoids():
     with pytest.raises(ValueError, match="packing = 'direct3d' is not available"):
         isa_data.generate(ISAParams(diameter=10, height=4, packing="direct3d",
                                     shape="ellipse", aspect_ratio=2.0), seed=1)
+
+
+def test_cli_generates_a_direct_sample(tmp_path, capsys):
+    import isa_data
+    from isa_data.cli import main
+
+    out = tmp_path / "d3.nc"
+    args = ["generate", "--domain", "rectangle", "--width", "6", "--length", "6", "--height",
+            "6", "--eps", "0.4", "--packing", "direct3d", "--target-void-ratio", "0.5",
+            "--seed", "2", "--quiet", "-o", str(out)]
+    assert main(args) == 0
+    args.remove("--quiet")
+    assert main(args) == 0
+    assert "none (direct3d)" in capsys.readouterr().out
+    params = ISAParams(domain="rectangle", width=6, length=6, height=6, eps=0.4,
+                       packing="direct3d", target_void_ratio=0.5)
+    np.testing.assert_array_equal(isa_data.open_sample(out).void.values,
+                                  isa_data.generate(params, 2).void.values)

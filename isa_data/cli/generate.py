@@ -110,7 +110,8 @@ def run(args: argparse.Namespace) -> int:
         nz, ny, nx = params.grid_shape
         print(summary_table([
             ("air voids", f"{100 * float(ds.air_voids):.2f} %"),
-            ("planes", f"{ds.sizes['plane']}"),
+            # A direct 3D packing has no planes.
+            ("planes", f"{ds.sizes['plane']}" if "plane" in ds.sizes else "none (direct3d)"),
             ("particles", f"{ds.sizes['particle']:,}"),
             ("grid", f"{nz} x {ny} x {nx} (eps {params.eps} mm, dz {params.dz_mm} mm)"),
             ("time", f"{t_gen:.2f} s generate, {t_all:.2f} s with saving"),
