@@ -45,9 +45,10 @@ void ratio is above 0.45 / 0.35 / below. Two things carry over to a volume:
 Cost. In 3D touch-and-stop fills space much less well than in a plane: the first
 generation fills about 15 % of a cube (34 % of the author's plane), and later
 generations land in ever finer pores, each adding little volume. The number of
-spheres, set by the model and proportional to the seed density, rises steeply as the
-target falls: about 6 million in a 50 mm cube at void ratio 0.35 (over a minute of CPU
-time), about 10^5 in a 40 mm cube at 0.50.
+spheres rises steeply as the target falls: about 6 million in a 50 mm cube at void
+ratio 0.35 (over two minutes of CPU time), about 10^5 in a 40 mm cube at 0.50; coarser
+seeds barely change it (a 20 mm cube to 0.45: 44,049 spheres at the default
+densities, 43,773 at half of them).
 
 Random stream. The packing draws every number from ``numpy.random.default_rng`` of
 the seed's ``SeedSequence``, in one order that does not depend on ``threads``: the
