@@ -5,14 +5,16 @@ The 3D counterpart of :mod:`isa_data.generator._packing_kernels`, with the same 
 and the same index design. Geometry: the volume has the bounding box
 [-hx, hx] x [-hy, hy] x [0, h] (z measured from the bottom of the sample volume);
 ``disc`` selects the cylinder of radius hx, else the box. Spheres live in flat
-arrays X, Y, Z, R. Two uniform 3D grids register each sphere by its centre (linked
-lists ``heads``/``nxt``): where the 2D packer has a fine and a coarse grid, this one
-has a grid per size class (levels, below), since 3D packings hold millions of spheres
-over two orders of magnitude of radius. Queries search cubic shells of cells outwards
-and stop once no unvisited sphere can beat the best value found: after shell k every
-unvisited centre is farther than k * cs from the query point, so its gap is at least
-k * cs - (largest radius in that grid). A one-level grid is the tuple
-(heads, cs, gnx, gny, gnz).
+arrays X, Y, Z, R, and for the queries also as rows P[i] = (x, y, z, r), so that a
+neighbour's test reads one cache line (millions of spheres do not fit in cache; a
+row's radius is copied in when its generation is filed). Uniform 3D grids register
+each sphere by its centre (linked lists ``heads``/``nxt``): where the 2D packer has a
+fine and a coarse grid, this one has a grid per size class (levels, below), since 3D
+packings hold millions of spheres over two orders of magnitude of radius. Queries
+search cubic shells of cells outwards and stop once no unvisited sphere can beat the
+best value found: after shell k every unvisited centre is farther than k * cs from
+the query point, so its gap is at least k * cs - (largest radius in that grid). A
+one-level grid is the tuple (heads, cs, gnx, gny, gnz).
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results
@@ -68,16 +70,16 @@ def _grid_insert(grid, nxt, i, px, py, pz, hx, hy):
 
 
 @njit(**_JIT)
-def _scan_cell(p, px, py, pz, X, Y, Z, R, use_r, nxt, lo, hi, exclude, best):
+def _scan_cell(p, px, py, pz, P, use_r, nxt, lo, hi, exclude, best):
     """min(best, gaps of the particles of one cell's list starting at ``p``)."""
     while p >= 0:
         if lo <= p < hi and p != exclude:
-            dx = X[p] - px
-            dy = Y[p] - py
-            dz = Z[p] - pz
+            dx = P[p, 0] - px
+            dy = P[p, 1] - py
+            dz = P[p, 2] - pz
             g = math.sqrt(dx * dx + dy * dy + dz * dz)
             if use_r:
-                g -= R[p]
+                g -= P[p, 3]
             if g < best:
                 best = g
         p = nxt[p]
@@ -95,7 +97,7 @@ def _axis_gap(p, lo, cs):
 
 
 @njit(**_JIT)
-def _heads_min_gap(px, py, pz, X, Y, Z, R, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo,
+def _heads_min_gap(px, py, pz, P, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo,
                    hi, exclude, hx, hy, rmax, best, stop_below):
     """min over the particles lo <= j < hi, j != exclude of one grid (cells
     heads[base:]) of d(p, c_j) - R_j (or d if not use_r); ``rmax`` bounds their radii.
@@ -131,7 +133,7 @@ def _heads_min_gap(px, py, pz, X, Y, Z, R, use_r, heads, base, cs, gnx, gny, gnz
                         gx = _axis_gap(px, -hx + cx * cs, cs)
                         reach = best + rmax
                         if gzy + gx * gx < reach * reach:
-                            best = _scan_cell(p, px, py, pz, X, Y, Z, R, use_r, nxt, lo, hi,
+                            best = _scan_cell(p, px, py, pz, P, use_r, nxt, lo, hi,
                                               exclude, best)
                 else:
                     # Inside the shell's span in y and z: only its two x ends.
@@ -143,7 +145,7 @@ def _heads_min_gap(px, py, pz, X, Y, Z, R, use_r, heads, base, cs, gnx, gny, gnz
                             gx = _axis_gap(px, -hx + cx * cs, cs)
                             reach = best + rmax
                             if gzy + gx * gx < reach * reach:
-                                best = _scan_cell(p, px, py, pz, X, Y, Z, R, use_r, nxt, lo,
+                                best = _scan_cell(p, px, py, pz, P, use_r, nxt, lo,
                                                   hi, exclude, best)
                 if best < stop_below:
                     return best
@@ -156,11 +158,11 @@ def _heads_min_gap(px, py, pz, X, Y, Z, R, use_r, heads, base, cs, gnx, gny, gnz
 
 
 @njit(**_JIT)
-def _grid_min_gap(px, py, pz, X, Y, Z, R, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax,
+def _grid_min_gap(px, py, pz, P, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax,
                   best, stop_below):
     """:func:`_heads_min_gap` on a one-level grid tuple."""
     heads, cs, gnx, gny, gnz = grid
-    return _heads_min_gap(px, py, pz, X, Y, Z, R, use_r, heads, 0, cs, gnx, gny, gnz, nxt, lo,
+    return _heads_min_gap(px, py, pz, P, use_r, heads, 0, cs, gnx, gny, gnz, nxt, lo,
                           hi, exclude, hx, hy, rmax, best, stop_below)
 
 
@@ -233,7 +235,7 @@ def _index_remove(index, nxt, lev, i, px, py, pz, hx, hy):
 
 
 @njit(**_JIT)
-def _any_within(px, py, pz, X, Y, Z, R, index, nxt, lo, hi, hx, hy, margin):
+def _any_within(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin):
     """Is any particle lo <= j < hi closer than ``margin`` to p: d(p, c_j) - R_j < margin?
 
     The overlap test of seeding: a fixed reach, so each level visits only the box of
@@ -261,19 +263,19 @@ def _any_within(px, py, pz, X, Y, Z, R, index, nxt, lo, hi, hx, hy, margin):
                     p = heads[row + cx]
                     while p >= 0:
                         if lo <= p < hi:
-                            dx = X[p] - px
-                            dy = Y[p] - py
-                            dz = Z[p] - pz
+                            dx = P[p, 0] - px
+                            dy = P[p, 1] - py
+                            dz = P[p, 2] - pz
                             # The gap as every other test computes it, d - R: the
                             # same rounding whichever test rejects a candidate.
-                            if math.sqrt(dx * dx + dy * dy + dz * dz) - R[p] < margin:
+                            if math.sqrt(dx * dx + dy * dy + dz * dz) - P[p, 3] < margin:
                                 return True
                         p = nxt[p]
     return False
 
 
 @njit(**_JIT)
-def _min_gap(px, py, pz, X, Y, Z, R, index, nxt, lo, hi, hx, hy, best, stop_below):
+def _min_gap(px, py, pz, P, index, nxt, lo, hi, hx, hy, best, stop_below):
     """min over particles lo <= j < hi of d(p, c_j) - R_j, every level.
 
     Fine levels first: a seed lies in void, and its nearest surface is most often a
@@ -284,7 +286,7 @@ def _min_gap(px, py, pz, X, Y, Z, R, index, nxt, lo, hi, hx, hy, best, stop_belo
     for L in range(cs.size):
         if rmax[L] <= 0.0:
             continue
-        best = _heads_min_gap(px, py, pz, X, Y, Z, R, True, heads, offsets[L], cs[L],
+        best = _heads_min_gap(px, py, pz, P, True, heads, offsets[L], cs[L],
                               dims[L, 0], dims[L, 1], dims[L, 2], nxt, lo, hi, -1, hx, hy,
                               rmax[L], best, stop_below)
         if best < stop_below:
@@ -293,12 +295,14 @@ def _min_gap(px, py, pz, X, Y, Z, R, index, nxt, lo, hi, hx, hy, best, stop_belo
 
 
 @njit(**_JIT)
-def refile(X, Y, Z, R, lo, hi, index, nxt, lev, hx, hy):
+def refile(X, Y, Z, R, P, lo, hi, index, nxt, lev, hx, hy):
     """File the grown generation [lo, hi) in the level of its final radius (its seeds
-    were filed in level 0 with radius r0; a generation's radii are final once grown)."""
+    were filed in level 0 with radius r0; a generation's radii are final once grown),
+    and copy the radii into the query rows P."""
     cs = index[3]
     rmax = index[4]
     for i in range(lo, hi):
+        P[i, 3] = R[i]
         L = _level_for(R[i], cs)
         if L != lev[i]:
             _index_remove(index, nxt, lev, i, X[i], Y[i], Z[i], hx, hy)
@@ -308,16 +312,17 @@ def refile(X, Y, Z, R, lo, hi, index, nxt, lev, hx, hy):
 
 
 @njit(**_JIT)
-def file_all(X, Y, Z, R, n, index, nxt, lev, hx, hy):
+def file_all(X, Y, Z, R, P, n, index, nxt, lev, hx, hy):
     """File particles 0 <= i < n in an empty index, each in the level of its radius."""
     cs = index[3]
     for i in range(n):
+        P[i, 3] = R[i]
         _index_insert(index, nxt, lev, i, _level_for(R[i], cs), X[i], Y[i], Z[i], R[i], hx,
                       hy)
 
 
 @njit(**_JIT)
-def screen_candidates(cand, c_lo, c_hi, ok, X, Y, Z, R, n, index, nxt, margin, hx, hy, h,
+def screen_candidates(cand, c_lo, c_hi, ok, P, n, index, nxt, margin, hx, hy, h,
                       disc):
     """ok[c] for candidates c_lo <= c < c_hi: does a sphere of radius ``margin`` at the
     candidate (uniforms in [0, 1)^3 mapped to the bounding box) fit inside the volume
@@ -334,13 +339,13 @@ def screen_candidates(cand, c_lo, c_hi, ok, X, Y, Z, R, n, index, nxt, margin, h
         ok[c] = False
         if boundary_gap(px, py, pz, hx, hy, h, disc) < margin:
             continue
-        if n > 0 and _any_within(px, py, pz, X, Y, Z, R, index, nxt, 0, n, hx, hy, margin):
+        if n > 0 and _any_within(px, py, pz, P, index, nxt, 0, n, hx, hy, margin):
             continue
         ok[c] = True
 
 
 @njit(**_JIT)
-def accept_seeds(cand, ok, n_cand, X, Y, Z, R, n, index, nxt, lev, mates, mnxt, n_want, r0,
+def accept_seeds(cand, ok, n_cand, X, Y, Z, R, P, n, index, nxt, lev, mates, mnxt, n_want, r0,
                  margin, hx, hy, h):
     """Accept screened candidates in order, each one only if it also clears the seeds
     accepted before it (radius r0, gap at least ``margin``), until ``n_want`` are in;
@@ -363,14 +368,18 @@ def accept_seeds(cand, ok, n_cand, X, Y, Z, R, n, index, nxt, lev, mates, mnxt, 
         py = -hy + 2.0 * hy * cand[c, 1]
         pz = h * cand[c, 2]
         if placed > 0:
-            g = _grid_min_gap(px, py, pz, X[start:], Y[start:], Z[start:], R[start:], True,
-                              mates, mnxt, 0, placed, -1, hx, hy, r0, margin, margin)
+            g = _grid_min_gap(px, py, pz, P[start:], True, mates, mnxt, 0, placed, -1, hx, hy,
+                              r0, margin, margin)
             if g < margin:
                 continue
         X[n] = px
         Y[n] = py
         Z[n] = pz
         R[n] = r0
+        P[n, 0] = px
+        P[n, 1] = py
+        P[n, 2] = pz
+        P[n, 3] = r0
         _grid_insert(mates, mnxt, placed, px, py, pz, hx, hy)
         n += 1
         placed += 1
@@ -392,7 +401,7 @@ def mates_grid(X, Y, Z, lo, hi, hx, hy, h):
 
 
 @njit(**_JIT)
-def static_limits(a_lo, a_hi, s, X, Y, Z, R, lo, hi, index, nxt, mates, mnxt, hx, hy, h, disc,
+def static_limits(a_lo, a_hi, s, X, Y, Z, P, lo, hi, index, nxt, mates, mnxt, hx, hy, h, disc,
                   r_max):
     """s[a] for members a_lo <= a < a_hi of the generation [lo, hi).
 
@@ -405,14 +414,14 @@ def static_limits(a_lo, a_hi, s, X, Y, Z, R, lo, hi, index, nxt, mates, mnxt, hx
     grid), bounds the search of the many fixed spheres.
     """
     n_g = hi - lo
-    Xg, Yg, Zg, Rg = X[lo:hi], Y[lo:hi], Z[lo:hi], R[lo:hi]
+    Pg = P[lo:hi]
     for a in range(a_lo, a_hi):
         i = lo + a
         v = min(r_max, boundary_gap(X[i], Y[i], Z[i], hx, hy, h, disc))
-        v = _grid_min_gap(Xg[a], Yg[a], Zg[a], Xg, Yg, Zg, Rg, False, mates, mnxt, 0, n_g, a,
-                          hx, hy, 0.0, v, -np.inf)
+        v = _grid_min_gap(X[i], Y[i], Z[i], Pg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0, v,
+                          -np.inf)
         if lo > 0:
-            v = _min_gap(X[i], Y[i], Z[i], X, Y, Z, R, index, nxt, 0, lo, hx, hy, v, -np.inf)
+            v = _min_gap(X[i], Y[i], Z[i], P, index, nxt, 0, lo, hx, hy, v, -np.inf)
         s[a] = v
 
 

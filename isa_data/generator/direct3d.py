@@ -203,6 +203,7 @@ class _Volume:
         self._build_index(first)
         capacity = max(1024, 16 * first)
         self.x, self.y, self.z, self.r = (np.empty(capacity) for _ in range(4))
+        self.rows = np.empty((capacity, 4))  # (x, y, z, r) of each sphere, for the queries
         self.nxt = np.empty(capacity, dtype=np.int64)
         self.lev = np.empty(capacity, dtype=np.int64)
         self.n = 0
@@ -233,6 +234,9 @@ class _Volume:
             self.x, self.y, self.z, self.r, self.nxt, self.lev = (
                 np.resize(a, cap) for a in (self.x, self.y, self.z, self.r, self.nxt,
                                             self.lev))
+            rows = np.empty((cap, 4))
+            rows[:self.n] = self.rows[:self.n]
+            self.rows = rows
 
     def place_seeds(self, cand: np.ndarray, want: int) -> int:
         """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3); return how
@@ -241,13 +245,13 @@ class _Volume:
         self._reserve(want)
         margin = p.r0 + p.dr
         ok = np.empty(cand.shape[0], dtype=np.bool_)
-        x, y, z, r, n = self.x, self.y, self.z, self.r, self.n
+        x, y, z, r, rows, n = self.x, self.y, self.z, self.r, self.rows, self.n
         self._map(lambda lo, hi: k.screen_candidates(
-            cand, lo, hi, ok, x, y, z, r, n, self.index, self.nxt, margin, self.hx, self.hy,
+            cand, lo, hi, ok, rows, n, self.index, self.nxt, margin, self.hx, self.hy,
             self.h, self.disc), cand.shape[0])
         mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
         mnxt = np.empty(max(want, 1), dtype=np.int64)
-        self.n, used = k.accept_seeds(cand, ok, cand.shape[0], x, y, z, r, n, self.index,
+        self.n, used = k.accept_seeds(cand, ok, cand.shape[0], x, y, z, r, rows, n, self.index,
                                       self.nxt, self.lev, mates, mnxt, want, p.r0, margin,
                                       self.hx, self.hy, self.h)
         return used
@@ -257,11 +261,11 @@ class _Volume:
         k, p = self.k, self.params
         hi = self.n
         n_g = hi - lo
-        x, y, z, r = self.x, self.y, self.z, self.r
+        x, y, z = self.x, self.y, self.z
         mates, mnxt = k.mates_grid(x, y, z, lo, hi, self.hx, self.hy, self.h)
         s = np.empty(n_g)
         self._map(lambda a, b: k.static_limits(
-            a, b, s, x, y, z, r, lo, hi, self.index, self.nxt, mates, mnxt, self.hx,
+            a, b, s, x, y, z, self.rows, lo, hi, self.index, self.nxt, mates, mnxt, self.hx,
             self.hy, self.h, self.disc, p.r_max), n_g)
         sp = s
         sp_max = float(sp.max()) if n_g else 0.0
@@ -287,10 +291,10 @@ class _Volume:
                                            vol_stop)
         if self._ideal_cell(self.n) < _REGRID * self.index[3][0]:
             self._build_index(self.n)
-            k.file_all(self.x, self.y, self.z, self.r, self.n, self.index, self.nxt, self.lev,
-                       self.hx, self.hy)
+            k.file_all(self.x, self.y, self.z, self.r, self.rows, self.n, self.index,
+                       self.nxt, self.lev, self.hx, self.hy)
         else:
-            k.refile(self.x, self.y, self.z, self.r, lo, self.n, self.index, self.nxt,
+            k.refile(self.x, self.y, self.z, self.r, self.rows, lo, self.n, self.index, self.nxt,
                      self.lev, self.hx, self.hy)
         return vol, reached
 
