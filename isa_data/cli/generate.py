@@ -45,10 +45,16 @@ PARAM_OPTIONS: dict[str, tuple[Any, str]] = {
 
 def parse_schedule(text: str) -> tuple[tuple[float, int], ...]:
     """'0.45:200,0.35:400,0:600' -> ((0.45, 200), (0.35, 400), (0.0, 600))."""
+    def count(n: str) -> int:
+        value = float(n)  # '1e12' is a whole number too; its size is check_work's concern
+        if not value.is_integer():
+            raise ValueError(n)
+        return int(value)
+
     try:
         rows = [item.split(":") for item in text.split(",") if item.strip()]
-        return tuple((float(b), int(n)) for b, n in rows)
-    except ValueError:
+        return tuple((float(b), count(n)) for b, n in rows)
+    except (ValueError, OverflowError):
         raise ValueError(
             f"--schedule {text!r} is not valid; give 'pvr:seeds' pairs such as "
             "'0.45:200,0.35:400,0:600'."
@@ -87,20 +93,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="output NetCDF file (.nc)")
     p.add_argument("--threads", type=int, default=None, help="threads (default: all CPUs)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress, no summary")
+    p.add_argument("--force", action="store_true",
+                   help="run even if the estimated work (planes, particles) is above the limits")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..generator.generate import generate
     from ..io import save
+    from ._output import check_output_file
 
     params = params_from_args(args)
+    params.check_work(force=args.force)
     params.check_fits_memory()
-    if args.output.suffix.lower() not in (".nc", ".nc4", ".netcdf"):
-        raise ValueError(f"output {str(args.output)!r} should end in .nc (a NetCDF4 file).")
+    check_output_file(args.output, suffixes=(".nc", ".nc4", ".netcdf"))
     progress = None if args.quiet else StageProgress(sys.stderr)
     t0 = time.perf_counter()
-    ds = generate(params, args.seed, threads=args.threads, progress=progress)
+    ds = generate(params, args.seed, threads=args.threads, progress=progress, force=args.force)
     t_gen = time.perf_counter() - t0
     path = save(ds, args.output)
     t_all = time.perf_counter() - t0

@@ -210,7 +210,9 @@ class PlaneState:
         return area, reached
 
 
-def pack_plane_arrays(params: PackingParams | ISAParams, rng: np.random.Generator) -> PlaneArrays:
+def pack_plane_arrays(
+    params: PackingParams | ISAParams, rng: np.random.Generator, *, warn: bool = True
+) -> PlaneArrays:
     """Pack one plane of circles; the arrays-only core of :func:`pack_plane`.
 
     Parameters
@@ -220,6 +222,9 @@ def pack_plane_arrays(params: PackingParams | ISAParams, rng: np.random.Generato
         a whole ISAParams reads the same fields).
     rng : numpy.random.Generator
         Source of every random number the plane uses.
+    warn : bool
+        Warn (PackingWarning) if the plane stops short of its target; the stacking
+        passes False and warns once for the whole stack.
     """
     area_domain = params.area
     area_stop = (1.0 - params.target_pvr) * area_domain
@@ -246,6 +251,8 @@ def pack_plane_arrays(params: PackingParams | ISAParams, rng: np.random.Generato
             batch = int(min(max(4 * missing / max(pvr, 0.02), 256), max_tries - tries))
             tries += plane.place_seeds(rng.random((batch, 2)), missing)
         if plane.n == start:
+            if not warn:
+                break
             warnings.warn(
                 f"packing stopped at planar void ratio {pvr:.4f} before the target "
                 f"{params.target_pvr}: no seed found room in {tries} tries "

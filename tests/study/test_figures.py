@@ -8,12 +8,14 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+import xarray as xr
 from standin import standin_member
 from study_helpers import write_study
 
 from isa_data.cli import main
 from isa_data.study import aggregate, load_study, open_study, run_study
 from isa_data.study import figures as F
+from isa_data.study.paper import COLUMNS, paper_comparison
 
 TEXT = (
     '[study]\nseed = 9\nrealizations = 3\noutput = "o"\n'
@@ -31,7 +33,11 @@ def study(tmp_path_factory: pytest.TempPathFactory):
     return s, ds.compute(), aggregate(ds).compute()
 
 
-@pytest.mark.parametrize("name", [n for n in F.FIGURES if n != "calibration"])
+#: Figures drawn only for some studies (a calibration, a swept shape or packing).
+CONDITIONAL = {"calibration", "shapes_aspect_ratio"}
+
+
+@pytest.mark.parametrize("name", [n for n in F.FIGURES if n not in CONDITIONAL])
 def test_each_figure_has_labelled_axes_and_legend(study, name: str) -> None:
     s, ds, agg = study
     fig = F.FIGURES[name](ds, agg, s)
@@ -63,7 +69,7 @@ def test_write_figures_and_tables(study, tmp_path: Path) -> None:
     written = F.write_figures(s, tmp_path, log=messages.append)
     names = {p.name for p in written}
     for n in F.FIGURES:
-        if n != "calibration":
+        if n not in CONDITIONAL:
             assert f"{n}.png" in names
     assert any("calibration" in m for m in messages)  # reported, not silently skipped
     for p in written:
@@ -79,6 +85,15 @@ def test_write_figures_and_tables(study, tmp_path: Path) -> None:
     cn = list(csv.DictReader(open(tmp_path / "table_cn_mean.csv")))
     assert float(cn[1]["cn_mean"]) == pytest.approx(float(agg["cn_mean_mean"][1]))
     assert "| target_pvr |" in (tmp_path / "table_weibull.md").read_text()
+    # The paper comparison, with its source and matching rule above the table.
+    assert {"paper_comparison.md", "paper_comparison.csv"} <= names
+    md = (tmp_path / "paper_comparison.md").read_text()
+    assert "10.1007/s10035-015-0585-x" in md and "nearest in measured air voids" in md
+    rows = list(csv.DictReader(open(tmp_path / "paper_comparison.csv")))
+    assert tuple(rows[0]) == COLUMNS
+    assert len(rows) == len(paper_comparison(*study[1:], s))
+    assert {r["inside"] for r in rows} <= {"yes", "no", "n/a", "not reached",
+                                           "not in this study", "no data"}
 
 
 def test_cli_figures(study, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -158,3 +173,84 @@ def test_sweep_anisotropy_sorts_the_values_and_skips_words(tmp_path: Path) -> No
     with pytest.raises(F.NotApplicable, match="not numeric"):
         F.fig_sweep_anisotropy(ds, aggregate(ds).compute(), s)
     assert F.write_figures(s, words / "fig", log=lambda m: None)  # the others are written
+
+
+def _lambda_range(ds, s, level):
+    v = ds["void_lambda"].sel(level.select).isel(realization=0).values
+    v = v[np.isfinite(v) & (v > 0)]
+    return v.min(), v.max()
+
+
+def test_weibull_fits_are_drawn_only_over_the_range_of_the_data(study) -> None:
+    s, ds, agg = study
+    lv = F._weibull_levels(ds, agg, s)
+    fig8 = F.fig_weibull_probability(ds, agg, s)
+    fig9 = F.fig_weibull_cdf(ds, agg, s)
+    try:
+        fits = [line for line in fig8.axes[0].lines if line.get_linestyle() == "-"]
+        assert len(fits) == len(lv)
+        for line, level in zip(fits, lv, strict=True):
+            lo, hi = _lambda_range(ds, s, level)
+            x = line.get_xdata()
+            assert x.min() == pytest.approx(np.log(lo)) and x.max() == pytest.approx(np.log(hi))
+        # Fig 9: per level a step (the data) and a fitted curve with its band.
+        curves = fig9.axes[0].lines[1::2]
+        assert len(curves) == len(lv)
+        for line, level in zip(curves, lv, strict=True):
+            lo, hi = _lambda_range(ds, s, level)
+            x = line.get_xdata()
+            assert x.min() == pytest.approx(lo) and x.max() == pytest.approx(hi)
+        assert "range of the data" in fig9.axes[0].get_title()
+    finally:
+        plt.close(fig8)
+        plt.close(fig9)
+
+
+def _stack_window_member(params, seed, threads=None):
+    ds = standin_member(params, seed, threads)
+    ds.attrs["sampled_window"] = ("stack: [lowest particle bottom, highest particle top] = "
+                                  "[-4.35, 34.9] mm of the stack; z from its bottom")
+    return ds
+
+
+def test_vertical_profile_says_which_window_it_shows(study, tmp_path: Path) -> None:
+    s, ds, agg = study
+    assert F.sampled_window(s)[0] == "complete"  # members without the attribute
+    fig = F.fig_vertical_profile(ds, agg, s)
+    assert "complete window" in fig.axes[0].get_title()
+    plt.close(fig)
+    path = write_study(tmp_path, TEXT.replace("[fixed]\n", '[fixed]\nwindow = "stack"\n'))
+    run_study(path, member_fn=_stack_window_member, progress=False)
+    s2 = load_study(path)
+    name, text = F.sampled_window(s2)
+    assert name == "stack" and text.startswith("stack: [lowest particle bottom")
+    assert "34.9" not in text and "of the stack" in text  # one member's extent left out
+    d2 = open_study(s2).compute()
+    fig = F.fig_vertical_profile(d2, aggregate(d2).compute(), s2)
+    try:
+        assert "whole stack" in fig.axes[0].get_title()
+        assert "lowest particle bottom" in fig.axes[0].get_legend().get_title().get_text()
+    finally:
+        plt.close(fig)
+
+
+def test_profiles_on_offset_grids_are_averaged_over_realizations() -> None:
+    # Two realizations on z grids offset by half a step (as whole-stack windows are):
+    # the union of heights holds each value once; the level's curve must be the mean of
+    # the two interpolated profiles, not a zigzag between them.
+    z = np.arange(0.0, 10.0, 1.0)
+    a = xr.DataArray(0.1 + 0.01 * z, dims="z", coords={"z": z})
+    b = xr.DataArray(0.3 + 0.01 * (z + 0.5), dims="z", coords={"z": z + 0.5})
+    prof = xr.concat([a, b], "realization", join="outer").expand_dims(target_pvr=[0.2])
+    ds = xr.Dataset({"air_voids_profile": prof.assign_coords(realization=[0, 1])})
+    agg = aggregate(ds)
+    level = F.Level((0,), {"target_pvr": 0.2}, "x")
+    zz, mean, std = F._level_profile(ds, agg, level)
+    inside = (zz >= 0.5) & (zz <= 9.0)
+    np.testing.assert_allclose(mean[inside], 0.2 + 0.01 * zz[inside])  # (0.1 + 0.3) / 2 + ...
+    np.testing.assert_allclose(std[inside], np.std([0.1, 0.3], ddof=1))
+    # On one shared grid the aggregate itself is drawn.
+    one = xr.Dataset({"air_voids_profile": xr.concat([a, a + 0.2], "realization")
+                      .expand_dims(target_pvr=[0.2]).assign_coords(realization=[0, 1])})
+    zz, mean, _ = F._level_profile(one, aggregate(one), level)
+    np.testing.assert_allclose(mean, 0.2 + 0.01 * z)
