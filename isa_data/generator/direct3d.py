@@ -46,7 +46,7 @@ Cost. In 3D touch-and-stop fills space much less well than in a plane: the first
 generation fills about 15 % of a cube (34 % of the author's plane), and later
 generations land in ever finer pores, each adding little volume. The number of
 spheres rises steeply as the target falls: about 6 million in a 50 mm cube at void
-ratio 0.35 (over two minutes of CPU time), about 10^5 in a 40 mm cube at 0.50; coarser
+ratio 0.35 (about 100 s of CPU time), about 10^5 in a 40 mm cube at 0.50; coarser
 seeds barely change it (a 20 mm cube to 0.45: 44,049 spheres at the default
 densities, 43,773 at half of them).
 

@@ -5,7 +5,9 @@ packing (matplotlib, Agg backend; no display needed).
 :mod:`isa_data.study.figures` (the opened study, its computed aggregate, the
 :class:`~isa_data.study.definition.Study`) and raises
 :class:`~isa_data.study.figures.NotApplicable` when the study does not sweep
-``packing``, so that it can be one more entry of ``FIGURES``.
+``packing``, so that it can be one more entry of ``FIGURES``. The helpers and
+exceptions of :mod:`.figures` (and matplotlib) are imported when the figure is made, so
+that :mod:`.figures` can import this module at its top.
 
 Top row: the directional connections delta_x, delta_y, delta_z against the packing
 (mean +- one standard deviation over realizations, one series per point of the other
@@ -18,19 +20,15 @@ layers of stacked planes that the direct packing does not have.
 from __future__ import annotations
 
 import itertools
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only; never a display
-import matplotlib.pyplot as plt
 import numpy as np
-import xarray as xr
-from matplotlib.figure import Figure
 
-from .archive import open_member
-from .definition import Study, sweep_dim
-from .figures import MissingQuantity, NotApplicable
+if TYPE_CHECKING:
+    import xarray as xr
+    from matplotlib.figure import Figure
+
+    from .definition import Study
 
 __all__ = ["PACKING", "fig_packing"]
 
@@ -40,6 +38,8 @@ PACKING = "packing"
 
 def _others(study: Study) -> list[dict[str, Any]]:
     """Every combination of the other swept parameters, as {dim: value} selections."""
+    from .definition import sweep_dim
+
     names = [n for n in study.sweep if n != PACKING]
     combos = itertools.product(*(study.sweep[n] for n in names))
     return [{sweep_dim(n): v for n, v in zip(names, combo, strict=True)} for combo in combos]
@@ -52,6 +52,8 @@ def _label(sel: dict[str, Any]) -> str:
 
 def _first_member(study: Study, packing_pos: int) -> xr.Dataset | None:
     """Realization 0 of the first sweep point with this packing that holds voxels."""
+    from .archive import open_member
+
     names = list(study.sweep)
     ranges = [range(len(study.sweep[n])) if n != PACKING else [packing_pos] for n in names]
     for point in itertools.product(*ranges):
@@ -76,6 +78,9 @@ def fig_packing(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     MissingQuantity
         If the members hold no ``delta`` (not analysed).
     """
+    from .definition import sweep_dim
+    from .figures import MissingQuantity, NotApplicable, plt  # plt: Agg, set up there
+
     if PACKING not in study.sweep:
         raise NotApplicable("the study does not sweep packing")
     for name, where in (("delta_mean", agg), ("delta_std", agg), ("delta", ds)):
