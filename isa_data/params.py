@@ -40,6 +40,7 @@ _SHAPES = ("circle", "ellipse")
 _THIRD_AXES = ("minor", "major", "mean")
 _PACKINGS = ("stacked", "direct3d")
 _WINDOWS = ("complete", "stack")
+_STACKING_RULES = ("centred", "resting")
 #: Smallest number of grid points across the sample that still resolves anything.
 _MIN_POINTS_ACROSS = 8
 #: Largest length any parameter may have, mm (1 km): far beyond any lab sample, and
@@ -225,6 +226,15 @@ class ISAParams(_Section, _Seeds, _Grid):
         lowest particle bottom to its highest particle top, floating first and last
         layers included, so that the vertical profile shows the ends (the paper's
         bathtub); see :mod:`isa_data.generator.stacking`.
+    stacking_rule : {"centred", "resting"}
+        Where a plane's spheres lie relative to its height k_i (planes are stacked at
+        k_{i+1} = k_i + h_max_i (1 - mu) either way). ``"centred"`` (default, the
+        method file's reading): every sphere is centred on k_i. ``"resting"``: every
+        sphere rests on the level k_i (centre at k_i + r, same x, y and radius), as
+        particles laid on a surface; it takes the z excess of the directional
+        connections in the interior of dense samples from about 10-35 % to about 0
+        (NOTES-paper-config.md), and the sampled window starts 2 R above the first
+        plane instead of R.
 
     Examples
     --------
@@ -263,6 +273,7 @@ class ISAParams(_Section, _Seeds, _Grid):
     packing: Literal["stacked", "direct3d"] = "stacked"
     target_void_ratio: float | None = None
     window: Literal["complete", "stack"] = "complete"
+    stacking_rule: Literal["centred", "resting"] = "centred"
 
     # ------------------------------------------------------------------ validation
     def __post_init__(self) -> None:
@@ -276,7 +287,8 @@ class ISAParams(_Section, _Seeds, _Grid):
                 f"ISAParams: growth = {self.growth!r} is not known; use one of {_GROWTH}."
             )
         for name, allowed in (("shape", _SHAPES), ("third_axis", _THIRD_AXES),
-                              ("packing", _PACKINGS), ("window", _WINDOWS)):
+                              ("packing", _PACKINGS), ("window", _WINDOWS),
+                              ("stacking_rule", _STACKING_RULES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(
                     f"ISAParams: {name} = {getattr(self, name)!r} is not known; "
@@ -642,11 +654,13 @@ class PackingParams(_Section, _Seeds):
 
 @dataclass(frozen=True, slots=True)
 class StackingParams:
-    """What stacking planes reads: overlap, window height (mm) and window choice."""
+    """What stacking planes reads: overlap, window height (mm), window choice and where
+    a plane's particles lie on it (``stacking_rule``)."""
 
     mu: float
     height: float
     window: str
+    stacking_rule: str = "centred"
 
 
 @dataclass(frozen=True, slots=True)

@@ -59,6 +59,9 @@ class _Packed:
 
 #: The complete window's attribute, unchanged since the first schema.
 _COMPLETE_TEXT = "[r_max, r_max + height] of the stack; z from its bottom"
+#: The complete window of particles resting on their planes (stacking_rule).
+_RESTING_TEXT = ("[2 r_max, 2 r_max + height] of the stack (particles resting on their "
+                 "planes); z from its bottom")
 
 
 def _stacked(params: ISAParams, seed: Seed, threads: int, progress: Progress | None, *,
@@ -66,9 +69,10 @@ def _stacked(params: ISAParams, seed: Seed, threads: int, progress: Progress | N
     stack = build_stack(params, seed, threads=threads, progress=progress, force=force)
     lo, hi = stack.window(params.stacking_params)
     if params.window == "complete":
+        text = _COMPLETE_TEXT if stack.rule == "centred" else _RESTING_TEXT
         return _Packed(stack.particles(bottom=lo), grid_axes(params.sampling_params)[0],
-                       _COMPLETE_TEXT, stack, lo)
-    z = window_z(params.sampling_params, shift=stack.r_max - lo, length=hi - lo)
+                       text, stack, lo)
+    z = window_z(params.sampling_params, shift=stack.window_bottom - lo, length=hi - lo)
     text = (f"stack: [lowest particle bottom, highest particle top] = [{lo!r}, {hi!r}] mm "
             "of the stack, floating first and last layers included; z from its bottom")
     return _Packed(stack.particles(bottom=lo), z, text, stack, lo)

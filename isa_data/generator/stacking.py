@@ -33,6 +33,15 @@ window's lattice of z, so its slices at the complete window's heights sample the
 same points. Heights in the Dataset are measured from the bottom of the sampled
 window (the lowest particle bottom for ``"stack"``).
 
+Where a plane's particles lie (``ISAParams.stacking_rule``). ``"centred"``: every
+particle is centred on its plane's height k_i (the method file's reading). ``"resting"``:
+every particle rests on the level k_i, its centre at k_i + c (c: its vertical
+semi-axis, the radius of a sphere). Resting particles of a plane reach from k_i to
+k_i + 2 c, so a point at z is covered only by planes from z - 2 R to z: the same stack
+(top plane at least height + 2 R above the first) is then complete over [2 R, 2 R +
+height], the complete window of this rule; the stack window runs from the first plane
+(the lowest particle bottom) to the highest particle top.
+
 Random streams. Plane k is packed with the stream of
 ``SeedSequence(entropy, spawn_key=spawn_key + (k,))`` of the sample's seed sequence,
 so every plane is independent of every other and of how many threads pack them.
@@ -59,7 +68,8 @@ from ..params import (
 from .packing import PackingWarning, PlaneArrays, pack_plane_arrays
 from .particles import Particles
 
-__all__ = ["Stack", "as_seed_sequence", "build_stack", "plane_packer", "plane_seed"]
+__all__ = ["Stack", "as_seed_sequence", "build_stack", "particle_heights", "plane_packer",
+           "plane_seed"]
 
 Progress = Callable[[str, int, int], None]
 
@@ -111,11 +121,14 @@ class Stack:
     planes: list[PlaneArrays]
     heights: np.ndarray
     r_max: float
+    #: ``ISAParams.stacking_rule``: particles centred on their plane or resting on it.
+    rule: str = "centred"
 
     @property
     def window_bottom(self) -> float:
-        """Height of the bottom of the complete window in stack coordinates, mm."""
-        return self.r_max
+        """Height of the bottom of the complete window in stack coordinates, mm
+        (``r_max``; ``2 r_max`` for particles resting on their planes)."""
+        return 2.0 * self.r_max if self.rule == "resting" else self.r_max
 
     def window(self, params: StackingParams) -> tuple[float, float]:
         """(bottom, top) of the sampled window in stack coordinates, mm.
@@ -125,8 +138,10 @@ class Stack:
         """
         if params.window == "stack":
             c_max = np.array([p.h_max for p in self.planes])
+            if self.rule == "resting":
+                return float(np.min(self.heights)), float(np.max(self.heights + 2.0 * c_max))
             return (float(np.min(self.heights - c_max)), float(np.max(self.heights + c_max)))
-        return self.r_max, self.r_max + params.height
+        return self.window_bottom, self.window_bottom + params.height
 
     def particles(self, bottom: float | None = None) -> Particles:
         """Every particle of the stack as one table, z measured from ``bottom``.
@@ -149,7 +164,7 @@ class Stack:
         def cat(name: str) -> np.ndarray:
             return np.concatenate([getattr(p, name) for p in self.planes])
 
-        z = np.repeat(self.heights - bottom, counts)
+        z = particle_heights(self.heights, [p.c for p in self.planes], self.rule) - bottom
         plane = np.repeat(np.arange(len(counts), dtype=np.int32), counts)
         if all(p.a is p.b and p.a is p.c for p in self.planes):  # circles: one radius array
             r = cat("a")
@@ -157,6 +172,35 @@ class Stack:
                                      generation=cat("generation"))
         return Particles(x=cat("x"), y=cat("y"), z=z, a=cat("a"), b=cat("b"), c=cat("c"),
                          angle=cat("angle"), plane=plane, generation=cat("generation"))
+
+
+def particle_heights(plane_heights: np.ndarray, vertical: list[np.ndarray],
+                     rule: str = "centred") -> np.ndarray:
+    """Height of every particle's centre, planes in order (stack coordinates, mm).
+
+    Parameters
+    ----------
+    plane_heights : ndarray, shape (n_planes,)
+        k_i of each plane.
+    vertical : list of ndarray
+        Vertical semi-axes c of each plane's particles (the radii of spheres).
+    rule : {"centred", "resting"}
+        ``"centred"``: centres on k_i; ``"resting"``: lowest points on k_i.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> particle_heights(np.array([0.0, 1.0]), [np.array([0.5]), np.array([2.0, 0.1])],
+    ...                  "resting").tolist()
+    [0.5, 3.0, 1.1]
+    """
+    if rule not in ("centred", "resting"):
+        raise ValueError(f"stacking rule {rule!r} is not known; use 'centred' or 'resting'.")
+    counts = [v.size for v in vertical]
+    z = np.repeat(np.asarray(plane_heights, dtype=np.float64), counts)
+    if rule == "resting" and z.size:
+        z = z + np.concatenate(vertical)
+    return z
 
 
 def _heights(planes: list[PlaneArrays], mu: float) -> np.ndarray:
@@ -265,4 +309,5 @@ def build_stack(
     if progress is not None:
         progress("packing", len(planes), len(planes))
     _warn_short_planes(planes, params)
-    return Stack(planes, _heights(planes, stacking.mu), max(p.h_max for p in planes))
+    return Stack(planes, _heights(planes, stacking.mu), max(p.h_max for p in planes),
+                 stacking.stacking_rule)

@@ -39,6 +39,7 @@ from matplotlib.figure import Figure
 from ..io import atomic_path
 from .archive import aggregate, open_member, open_study, resolve_study
 from .definition import AIR_VOIDS, Study, sweep_dim
+from .figures_grid import fig_grid_dependence, table_grid_dependence
 from .figures_shapes import fig_aspect_ratio
 
 __all__ = ["MissingQuantity", "NotApplicable", "levels", "write_figures"]
@@ -295,17 +296,22 @@ def fig_cn_histogram(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     norm = hist / hist.sum(cn_dim)
     stats = aggregate(xr.Dataset({"h": norm})).compute()
     pick = _two_levels(agg, study)
+    # The members' neighbourhood (the paper study counts 6, the default 26): C_n cannot
+    # exceed it, so the bars stop there and the axis says which it is.
+    nbrs = int(hist.attrs.get("connectivity", 26))
+    keep = hist[cn_dim].values <= nbrs
+    stats = stats.isel({cn_dim: keep})
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    cn = hist[cn_dim].values
+    cn = hist[cn_dim].values[keep]
     width = 0.8 / len(pick)
     for j, (level, c) in enumerate(zip(pick, _colors(len(pick)), strict=True)):
         mean = stats["h_mean"].sel(level.select).values
         std = np.nan_to_num(stats["h_std"].sel(level.select).values)
         ax.bar(cn + (j - (len(pick) - 1) / 2) * width, mean, width, yerr=std, color=c,
                capsize=2, label=level.label + _measured_av(agg, level), alpha=0.85)
-    ax.set_xlabel("void coordination number C$_n$ (void neighbours of 26)")
+    ax.set_xlabel(f"void coordination number C$_n$ (void neighbours of {nbrs})")
     ax.set_ylabel("fraction of void points")
-    ax.set_xticks(cn[::2])
+    ax.set_xticks(cn[:: 2 if nbrs > 6 else 1])
     shown = len(pick)
     total = len(levels(study))
     which = "" if shown == total else f"; {shown} of the {total} levels shown"
@@ -683,6 +689,7 @@ FIGURES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], Figure]] = {
     "calibration": fig_calibration,
     "sweep_anisotropy": fig_sweep_anisotropy,
     "shapes_aspect_ratio": fig_aspect_ratio,
+    "grid_dependence": fig_grid_dependence,
 }
 
 
@@ -801,6 +808,7 @@ TABLES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], list[dict[str, Any]]
     "table_weibull": table_weibull,
     "table_same_samples": table_same_samples,
     "paper_comparison": table_paper_comparison,
+    "table_grid_dependence": table_grid_dependence,
 }
 
 
@@ -926,7 +934,10 @@ def write_figures(source: Study | str | Path, out: str | Path | None = None,
               "table_same_samples": "Air voids of each realization (one stack) at every "
                                     "swept value, with mean and s.d. across them",
               "paper_comparison": "The paper's numbers (Granular Matter 2015) beside this "
-                                  "study's"}
+                                  "study's",
+              "table_grid_dependence": "Every measure at each grid step (same stacks): mean "
+                                       "and s.d. over stacks, spread within a stack across "
+                                       "grids, verdict"}
     for name, fn in TABLES.items():
         try:
             rows = fn(ds, agg, study)
