@@ -10,10 +10,12 @@ Prints, in one run:
       ratio (a different model, the nearest peer);
   (c) the isotropy of the packed sample: the sphere table sampled at eps and
       delta_x, delta_y, delta_z with their relative differences (target: delta_z
-      within 1 % of delta_x and delta_y).
+      within 1 % of delta_x and delta_y), in the whole sample and in its central cube of
+      half the side (away from the walls, whose void layer follows their shape).
 
     python benchmarks/bench_direct3d.py [--side 50] [--target 0.35] [--threads 2]
                                         [--eps 0.4] [--rsa-radius 1.2] [--seed 1]
+                                        [--domain rectangle|disc] [--no-rsa]
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ def main() -> None:
                     help="radius of porespy's spheres, mm (default: 3 voxels at 0.4 mm)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-rsa", action="store_true", help="skip porespy")
+    ap.add_argument("--domain", default="rectangle",
+                    help="rectangle: a cube; disc: a cylinder of diameter = height = side")
     args = ap.parse_args()
 
     from isa_data import ISAParams
@@ -43,7 +47,7 @@ def main() -> None:
     from isa_data.generator.sampling import grid_axes, sample_particles, section_mask
 
     side = args.side
-    params = ISAParams(domain="rectangle", width=side, length=side, height=side,
+    params = ISAParams(domain=args.domain, diameter=side, width=side, length=side, height=side,
                        target_void_ratio=args.target, eps=args.eps, packing="direct3d")
     pack_direct3d(params.replace(width=6.0, length=6.0, height=6.0, target_void_ratio=0.6),
                   0, threads=args.threads)  # compile / load the kernels first
@@ -54,7 +58,8 @@ def main() -> None:
     parts = pack_direct3d(params, args.seed, threads=args.threads)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     rate = len(parts) / wall
-    print(f"(a) direct3d, {side:g} mm cube to void ratio {args.target}: {wall:.1f} s wall, "
+    shape = "cube" if args.domain == "rectangle" else "cylinder (diameter = height)"
+    print(f"(a) direct3d, {side:g} mm {shape} to void ratio {args.target}: {wall:.1f} s wall, "
           f"{cpu:.1f} s CPU, {args.threads} threads; {len(parts):,} spheres, "
           f"{int(parts.generation.max()) + 1} generations; void ratio "
           f"{void_ratio(parts, params):.6f}; {rate:,.0f} spheres/s (target: under 10 s)")
@@ -89,13 +94,20 @@ def main() -> None:
     z, y, x = grid_axes(params)
     void = ~sample_particles(z, y, x, parts, threads=args.threads)
     mask = np.broadcast_to(section_mask(params, y, x), void.shape)
+    void &= mask
     d = directional_connections(void, mask)
     xy, zxy = delta_anisotropy(d)
     print(f"(c) sampled at eps {args.eps} mm ({void.size:,} points, "
-          f"{time.perf_counter() - t0:.1f} s): air voids {void.mean():.4f}; delta x/y/z "
+          f"{time.perf_counter() - t0:.1f} s): air voids {void[mask].mean():.4f}; delta x/y/z "
           f"{d[0]:.4f} / {d[1]:.4f} / {d[2]:.4f}; z against x {100 * (d[2] / d[0] - 1):+.2f} %, "
           f"against y {100 * (d[2] / d[1] - 1):+.2f} %, (x - y) / xy {100 * xy:+.2f} %, "
           f"(z - xy) / xy {100 * zxy:+.2f} % (target: within 1 %)")
+    quarter = side / 4.0
+    inner = np.ix_(np.abs(z - side / 2.0) < quarter, np.abs(y) < quarter, np.abs(x) < quarter)
+    core = np.ascontiguousarray(void[inner])
+    dx, dy, dz = directional_connections(core, np.ones_like(core))
+    print(f"    central cube of side {side / 2:g} mm: z against x {100 * (dz / dx - 1):+.2f} %, "
+          f"against y {100 * (dz / dy - 1):+.2f} %, x against y {100 * (dx / dy - 1):+.2f} %")
     print(f"load average after: {os.getloadavg()}")
 
 

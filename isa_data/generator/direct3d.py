@@ -50,6 +50,13 @@ ratio 0.35 (about 100 s of CPU time), about 10^5 in a 40 mm cube at 0.50; coarse
 seeds barely change it (a 20 mm cube to 0.45: 44,049 spheres at the default
 densities, 43,773 at half of them).
 
+Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
+run along it. In a cube the six faces are alike and the sampled voids are isotropic
+(delta_z within 0.15 % of delta_x and delta_y on a 50 mm cube at void ratio 0.35). In
+a cylinder the side wall outweighs the caps (twice their area when the diameter equals
+the height), and over the whole sample delta_z comes out a few per cent above
+delta_x and delta_y (2.6 % for a 24 mm cylinder); its interior is isotropic.
+
 Random stream. The packing draws every number from ``numpy.random.default_rng`` of
 the seed's ``SeedSequence``, in one order that does not depend on ``threads``: the
 threads only screen candidate seeds against the spheres already placed and compute
