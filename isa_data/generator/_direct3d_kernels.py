@@ -1,0 +1,618 @@
+"""numba kernels of the direct 3D touch-and-stop packing (private; see
+:mod:`isa_data.generator.direct3d`).
+
+The 3D counterpart of :mod:`isa_data.generator._packing_kernels`, with the same model
+and the same index design. Geometry: the volume has the bounding box
+[-hx, hx] x [-hy, hy] x [0, h] (z measured from the bottom of the sample volume);
+``disc`` selects the cylinder of radius hx, else the box. Spheres live in flat
+arrays X, Y, Z, R, and for the queries also as rows P[i] = (x, y, z, r), so that a
+neighbour's test reads one cache line (millions of spheres do not fit in cache; a
+row's radius is copied in when its generation is filed). Uniform 3D grids register
+each sphere by its centre (linked lists ``heads``/``nxt``): where the 2D packer has a
+fine and a coarse grid, this one has a grid per size class (levels, below), since 3D
+packings hold millions of spheres over two orders of magnitude of radius. Queries
+search cubic shells of cells outwards and stop once no unvisited sphere can beat the
+best value found: after shell k every unvisited centre is farther than k * cs from
+the query point, so its gap is at least k * cs - (largest radius in that grid). A
+one-level grid is the tuple (heads, cs, gnx, gny, gnz).
+
+Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
+their rows can run on disjoint ranges in threads (they release the GIL); results
+never depend on how the ranges are cut.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_JIT = {"nogil": True, "cache": True}
+
+_SPHERE = 4.0 * math.pi / 3.0
+
+
+@njit(**_JIT)
+def boundary_gap(px, py, pz, hx, hy, h, disc):
+    """Largest radius of a sphere at (px, py, pz) that stays inside the volume."""
+    if disc:
+        g = hx - math.sqrt(px * px + py * py)
+    else:
+        g = min(hx - abs(px), hy - abs(py))
+    return min(g, pz, h - pz)
+
+
+@njit(**_JIT)
+def _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz):
+    ix = min(max(int((px + hx) / cs), 0), gnx - 1)
+    iy = min(max(int((py + hy) / cs), 0), gny - 1)
+    iz = min(max(int(pz / cs), 0), gnz - 1)
+    return ix, iy, iz
+
+
+@njit(**_JIT)
+def empty_grid(hx, hy, h, cs):
+    """A grid of cell size ``cs`` over the bounding box, with no particle in it."""
+    gnx = max(1, math.ceil(2.0 * hx / cs))
+    gny = max(1, math.ceil(2.0 * hy / cs))
+    gnz = max(1, math.ceil(h / cs))
+    return np.full(gnx * gny * gnz, -1, dtype=np.int64), cs, gnx, gny, gnz
+
+
+@njit(**_JIT)
+def _grid_insert(grid, nxt, i, px, py, pz, hx, hy):
+    heads, cs, gnx, gny, gnz = grid
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    c = (iz * gny + iy) * gnx + ix
+    nxt[i] = heads[c]
+    heads[c] = i
+
+
+@njit(**_JIT)
+def _scan_cell(p, px, py, pz, P, use_r, nxt, lo, hi, exclude, best):
+    """min(best, gaps of the particles of one cell's list starting at ``p``)."""
+    while p >= 0:
+        if lo <= p < hi and p != exclude:
+            dx = P[p, 0] - px
+            dy = P[p, 1] - py
+            dz = P[p, 2] - pz
+            g = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if use_r:
+                g -= P[p, 3]
+            if g < best:
+                best = g
+        p = nxt[p]
+    return best
+
+
+@njit(**_JIT)
+def _axis_gap(p, lo, cs):
+    """Distance from coordinate p to the cell [lo, lo + cs] along one axis."""
+    if p < lo:
+        return lo - p
+    if p > lo + cs:
+        return p - lo - cs
+    return 0.0
+
+
+@njit(**_JIT)
+def _heads_min_gap(px, py, pz, P, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo,
+                   hi, exclude, hx, hy, rmax, best, stop_below):
+    """min over the particles lo <= j < hi, j != exclude of one grid (cells
+    heads[base:]) of d(p, c_j) - R_j (or d if not use_r); ``rmax`` bounds their radii.
+
+    Cubic shells of cells outwards from p's cell; a cell (or a slab of them) whose
+    nearest point is ``best + rmax`` or farther cannot improve ``best`` and is
+    skipped; after shell k every unvisited centre is farther than k * cs. Starts from
+    ``best`` (values above it are not wanted) and returns as soon as the minimum drops
+    below ``stop_below`` (an overlap test needs no exact minimum).
+    """
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    k = 0
+    while True:
+        for cz in range(max(iz - k, 0), min(iz + k, gnz - 1) + 1):
+            gz = _axis_gap(pz, cz * cs, cs)
+            reach = best + rmax
+            if gz >= reach:
+                continue
+            face_z = cz == iz - k or cz == iz + k
+            for cy in range(max(iy - k, 0), min(iy + k, gny - 1) + 1):
+                gy = _axis_gap(py, -hy + cy * cs, cs)
+                reach = best + rmax
+                gzy = gz * gz + gy * gy
+                if gzy >= reach * reach:
+                    continue
+                row = base + (cz * gny + cy) * gnx
+                if face_z or cy == iy - k or cy == iy + k:
+                    # A face of the shell: the whole row of cells.
+                    for cx in range(max(ix - k, 0), min(ix + k, gnx - 1) + 1):
+                        p = heads[row + cx]
+                        if p < 0:
+                            continue
+                        gx = _axis_gap(px, -hx + cx * cs, cs)
+                        reach = best + rmax
+                        if gzy + gx * gx < reach * reach:
+                            best = _scan_cell(p, px, py, pz, P, use_r, nxt, lo, hi,
+                                              exclude, best)
+                else:
+                    # Inside the shell's span in y and z: only its two x ends.
+                    for cx in (ix - k, ix + k):
+                        if 0 <= cx < gnx:
+                            p = heads[row + cx]
+                            if p < 0:
+                                continue
+                            gx = _axis_gap(px, -hx + cx * cs, cs)
+                            reach = best + rmax
+                            if gzy + gx * gx < reach * reach:
+                                best = _scan_cell(p, px, py, pz, P, use_r, nxt, lo,
+                                                  hi, exclude, best)
+                if best < stop_below:
+                    return best
+        if k * cs - rmax >= best:
+            return best
+        if (ix - k <= 0 and iy - k <= 0 and iz - k <= 0 and ix + k >= gnx - 1
+                and iy + k >= gny - 1 and iz + k >= gnz - 1):
+            return best
+        k += 1
+
+
+@njit(**_JIT)
+def _grid_min_gap(px, py, pz, P, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax,
+                  best, stop_below):
+    """:func:`_heads_min_gap` on a one-level grid tuple."""
+    heads, cs, gnx, gny, gnz = grid
+    return _heads_min_gap(px, py, pz, P, use_r, heads, 0, cs, gnx, gny, gnz, nxt, lo,
+                          hi, exclude, hx, hy, rmax, best, stop_below)
+
+
+# ---------------------------------------------------------------------- the level index
+# The spheres of one packing span two orders of magnitude in radius (0.02 to 5 mm), and
+# millions of them are small. One grid per size class: level L has cells of
+# c_0 * 2^L and holds the spheres with c_(L-1) < 2 r <= c_L (the top level also the
+# larger ones), so that a query in level L reaches at most a couple of cells beyond
+# its own whichever the sizes (a query of reach d visits about (2 d / c + 2)^3
+# cells). An index is the tuple (heads, offsets, dims, cs, rmax):
+# the cells of every level in one array, level L's at heads[offsets[L]:offsets[L+1]],
+# its shape dims[L] = (gnx, gny, gnz), cell cs[L] and the largest radius it holds
+# rmax[L] (0 while empty). ``lev[i]`` records the level particle i is filed in.
+
+
+@njit(**_JIT)
+def new_index(hx, hy, h, c0, n_levels):
+    """An empty level index of ``n_levels`` levels, the finest of cell ``c0``."""
+    cs = np.empty(n_levels)
+    dims = np.empty((n_levels, 3), dtype=np.int64)
+    offsets = np.zeros(n_levels + 1, dtype=np.int64)
+    for L in range(n_levels):
+        c = c0 * 2.0**L
+        cs[L] = c
+        dims[L, 0] = max(1, math.ceil(2.0 * hx / c))
+        dims[L, 1] = max(1, math.ceil(2.0 * hy / c))
+        dims[L, 2] = max(1, math.ceil(h / c))
+        offsets[L + 1] = offsets[L] + dims[L, 0] * dims[L, 1] * dims[L, 2]
+    heads = np.full(offsets[n_levels], -1, dtype=np.int64)
+    return heads, offsets, dims, cs, np.zeros(n_levels)
+
+
+@njit(**_JIT)
+def _level_for(r, cs):
+    """The level of a sphere of radius r: the first whose cells are 2 r or wider."""
+    L = 0
+    while L < cs.size - 1 and cs[L] < 2.0 * r:
+        L += 1
+    return L
+
+
+@njit(**_JIT)
+def _cell_index(index, L, px, py, pz, hx, hy):
+    offsets, dims, cs = index[1], index[2], index[3]
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs[L], dims[L, 0], dims[L, 1], dims[L, 2])
+    return offsets[L] + (iz * dims[L, 1] + iy) * dims[L, 0] + ix
+
+
+@njit(**_JIT)
+def _index_insert(index, nxt, lev, i, L, px, py, pz, r, hx, hy):
+    heads = index[0]
+    c = _cell_index(index, L, px, py, pz, hx, hy)
+    nxt[i] = heads[c]
+    heads[c] = i
+    lev[i] = L
+    index[4][L] = max(index[4][L], r)
+
+
+@njit(**_JIT)
+def _index_remove(index, nxt, lev, i, px, py, pz, hx, hy):
+    heads = index[0]
+    c = _cell_index(index, lev[i], px, py, pz, hx, hy)
+    if heads[c] == i:
+        heads[c] = nxt[i]
+        return
+    p = heads[c]
+    while nxt[p] != i:
+        p = nxt[p]
+    nxt[p] = nxt[i]
+
+
+@njit(**_JIT)
+def _any_within(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin):
+    """Is any particle lo <= j < hi closer than ``margin`` to p: d(p, c_j) - R_j < margin?
+
+    The overlap test of seeding: a fixed reach, so each level visits only the box of
+    cells within margin + rmax of p (coarse levels first: most candidates that fail
+    lie in a large sphere).
+    """
+    heads, offsets, dims, cs, rmax = index
+    for L in range(cs.size - 1, -1, -1):
+        if rmax[L] <= 0.0:
+            continue
+        c = cs[L]
+        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+        reach = margin + rmax[L]
+        x0 = max(int((px - reach + hx) / c), 0)
+        x1 = min(int((px + reach + hx) / c), gnx - 1)
+        y0 = max(int((py - reach + hy) / c), 0)
+        y1 = min(int((py + reach + hy) / c), gny - 1)
+        z0 = max(int((pz - reach) / c), 0)
+        z1 = min(int((pz + reach) / c), gnz - 1)
+        base = offsets[L]
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                row = base + (cz * gny + cy) * gnx
+                for cx in range(x0, x1 + 1):
+                    p = heads[row + cx]
+                    while p >= 0:
+                        if lo <= p < hi:
+                            dx = P[p, 0] - px
+                            dy = P[p, 1] - py
+                            dz = P[p, 2] - pz
+                            # The gap as every other test computes it, d - R: the
+                            # same rounding whichever test rejects a candidate.
+                            if math.sqrt(dx * dx + dy * dy + dz * dz) - P[p, 3] < margin:
+                                return True
+                        p = nxt[p]
+    return False
+
+
+@njit(**_JIT)
+def _min_gap(px, py, pz, P, index, nxt, lo, hi, hx, hy, best, stop_below):
+    """min over particles lo <= j < hi of d(p, c_j) - R_j, every level.
+
+    Fine levels first: a seed lies in void, and its nearest surface is most often a
+    small sphere close by; the small ``best`` found there bounds the search of the
+    coarse levels to a few cells.
+    """
+    heads, offsets, dims, cs, rmax = index
+    for L in range(cs.size):
+        if rmax[L] <= 0.0:
+            continue
+        best = _heads_min_gap(px, py, pz, P, True, heads, offsets[L], cs[L],
+                              dims[L, 0], dims[L, 1], dims[L, 2], nxt, lo, hi, -1, hx, hy,
+                              rmax[L], best, stop_below)
+        if best < stop_below:
+            return best
+    return best
+
+
+@njit(**_JIT)
+def refile(X, Y, Z, R, P, lo, hi, index, nxt, lev, hx, hy):
+    """File the grown generation [lo, hi) in the level of its final radius (its seeds
+    were filed in level 0 with radius r0; a generation's radii are final once grown),
+    and copy the radii into the query rows P."""
+    cs = index[3]
+    rmax = index[4]
+    for i in range(lo, hi):
+        P[i, 3] = R[i]
+        L = _level_for(R[i], cs)
+        if L != lev[i]:
+            _index_remove(index, nxt, lev, i, X[i], Y[i], Z[i], hx, hy)
+            _index_insert(index, nxt, lev, i, L, X[i], Y[i], Z[i], R[i], hx, hy)
+        else:
+            rmax[L] = max(rmax[L], R[i])
+
+
+@njit(**_JIT)
+def file_all(X, Y, Z, R, P, n, index, nxt, lev, hx, hy):
+    """File particles 0 <= i < n in an empty index, each in the level of its radius."""
+    cs = index[3]
+    for i in range(n):
+        P[i, 3] = R[i]
+        _index_insert(index, nxt, lev, i, _level_for(R[i], cs), X[i], Y[i], Z[i], R[i], hx,
+                      hy)
+
+
+@njit(**_JIT)
+def screen_candidates(cand, c_lo, c_hi, ok, P, n, index, nxt, margin, hx, hy, h,
+                      disc):
+    """ok[c] for candidates c_lo <= c < c_hi: does a sphere of radius ``margin`` at the
+    candidate (uniforms in [0, 1)^3 mapped to the bounding box) fit inside the volume
+    and clear of the n particles already placed?
+
+    Independent per candidate, so threads may screen disjoint ranges; the seeds of
+    the generation being placed are checked against each other by
+    :func:`accept_seeds`, in candidate order.
+    """
+    for c in range(c_lo, c_hi):
+        px = -hx + 2.0 * hx * cand[c, 0]
+        py = -hy + 2.0 * hy * cand[c, 1]
+        pz = h * cand[c, 2]
+        ok[c] = False
+        if boundary_gap(px, py, pz, hx, hy, h, disc) < margin:
+            continue
+        if n > 0 and _any_within(px, py, pz, P, index, nxt, 0, n, hx, hy, margin):
+            continue
+        ok[c] = True
+
+
+@njit(**_JIT)
+def accept_seeds(cand, ok, n_cand, X, Y, Z, R, P, n, index, nxt, lev, mates, mnxt, n_want, r0,
+                 margin, hx, hy, h):
+    """Accept screened candidates in order, each one only if it also clears the seeds
+    accepted before it (radius r0, gap at least ``margin``), until ``n_want`` are in;
+    file them in level 0 of the index.
+
+    ``mates`` is an empty grid for the new seeds (local indices). The result is the
+    same as testing every candidate in order against everything, which is the 2D
+    packer's rule. Returns (new particle count, candidates consumed).
+    """
+    placed = 0
+    used = 0
+    start = n
+    for c in range(n_cand):
+        if placed == n_want:
+            break
+        used += 1
+        if not ok[c]:
+            continue
+        px = -hx + 2.0 * hx * cand[c, 0]
+        py = -hy + 2.0 * hy * cand[c, 1]
+        pz = h * cand[c, 2]
+        if placed > 0:
+            g = _grid_min_gap(px, py, pz, P[start:], True, mates, mnxt, 0, placed, -1, hx, hy,
+                              r0, margin, margin)
+            if g < margin:
+                continue
+        X[n] = px
+        Y[n] = py
+        Z[n] = pz
+        R[n] = r0
+        P[n, 0] = px
+        P[n, 1] = py
+        P[n, 2] = pz
+        P[n, 3] = r0
+        _grid_insert(mates, mnxt, placed, px, py, pz, hx, hy)
+        n += 1
+        placed += 1
+    for i in range(start, n):
+        _index_insert(index, nxt, lev, i, 0, X[i], Y[i], Z[i], r0, hx, hy)
+    return n, used
+
+
+@njit(**_JIT)
+def mates_grid(X, Y, Z, lo, hi, hx, hy, h):
+    """A grid of the generation [lo, hi) alone (local indices), about one per cell."""
+    n_g = hi - lo
+    cs = (8.0 * hx * hy * h / max(n_g, 1)) ** (1.0 / 3.0)
+    grid = empty_grid(hx, hy, h, cs)
+    mnxt = np.empty(max(n_g, 1), dtype=np.int64)
+    for a in range(n_g):
+        _grid_insert(grid, mnxt, a, X[lo + a], Y[lo + a], Z[lo + a], hx, hy)
+    return grid, mnxt
+
+
+@njit(**_JIT)
+def static_limits(a_lo, a_hi, s, X, Y, Z, P, lo, hi, index, nxt, mates, mnxt, hx, hy, h, disc,
+                  r_max):
+    """s[a] for members a_lo <= a < a_hi of the generation [lo, hi).
+
+    s[a] = min(L_a, nn_a): L_a, the largest radius sphere lo + a may reach given
+    r_max, the walls and every sphere of earlier generations (those no longer grow),
+    and nn_a, the distance to its nearest generation mate b. Capping L_a at nn_a
+    changes no contact: when L_a > nn_a the pair (a, b) is a candidate contact
+    (nn_a < s_a + s_b) and b stops a before nn_a (at d/2, or at d - r_b > 0 away),
+    in both growth rules; and nn_a, found first among the few mates (in their own
+    grid), bounds the search of the many fixed spheres.
+    """
+    n_g = hi - lo
+    Pg = P[lo:hi]
+    for a in range(a_lo, a_hi):
+        i = lo + a
+        v = min(r_max, boundary_gap(X[i], Y[i], Z[i], hx, hy, h, disc))
+        v = _grid_min_gap(X[i], Y[i], Z[i], Pg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0, v,
+                          -np.inf)
+        if lo > 0:
+            v = _min_gap(X[i], Y[i], Z[i], P, index, nxt, 0, lo, hx, hy, v, -np.inf)
+        s[a] = v
+
+
+@njit(**_JIT)
+def _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, count_only,
+                offsets, nb, nd):
+    """Mates b of a (a_lo <= a < a_hi) that may ever touch it: d_ab < sp_a + sp_b + slack.
+
+    With ``count_only`` writes offsets[a + 1] = their number; else fills nb (absolute
+    indices) and nd (distances) from offsets[a], in the mates grid's order.
+    """
+    heads, cs, gnx, gny, gnz = mates
+    for a in range(a_lo, a_hi):
+        xa = X[lo + a]
+        ya = Y[lo + a]
+        za = Z[lo + a]
+        reach = sp[a] + sp_max + slack
+        ix, iy, iz = _cell_of(xa, ya, za, hx, hy, cs, gnx, gny, gnz)
+        kmax = int(reach / cs) + 1
+        m = 0 if count_only else offsets[a]
+        for cz in range(max(iz - kmax, 0), min(iz + kmax, gnz - 1) + 1):
+            for cy in range(max(iy - kmax, 0), min(iy + kmax, gny - 1) + 1):
+                for cx in range(max(ix - kmax, 0), min(ix + kmax, gnx - 1) + 1):
+                    b = heads[(cz * gny + cy) * gnx + cx]
+                    while b >= 0:
+                        if b != a:
+                            dx = X[lo + b] - xa
+                            dy = Y[lo + b] - ya
+                            dz = Z[lo + b] - za
+                            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                            if d < sp[a] + sp[b] + slack:
+                                if not count_only:
+                                    nb[m] = lo + b
+                                    nd[m] = d
+                                m += 1
+                        b = mnxt[b]
+        if count_only:
+            offsets[a + 1] = m
+
+
+@njit(**_JIT)
+def count_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets):
+    """offsets[a + 1] = number of possible contacts of mate a (see _mate_pairs)."""
+    dummy_i = np.empty(0, dtype=np.int64)
+    dummy_f = np.empty(0)
+    _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, True,
+                offsets, dummy_i, dummy_f)
+
+
+@njit(**_JIT)
+def fill_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets, nb,
+               nd):
+    """Fill the CSR rows of mates a_lo <= a < a_hi (offsets already summed)."""
+    _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, False,
+                offsets, nb, nd)
+
+
+@njit(**_JIT)
+def _heap_push(keys, vals, size, key, val):
+    i = size
+    keys[i] = key
+    vals[i] = val
+    while i > 0:
+        parent = (i - 1) // 2
+        if keys[parent] <= keys[i]:
+            break
+        keys[parent], keys[i] = keys[i], keys[parent]
+        vals[parent], vals[i] = vals[i], vals[parent]
+        i = parent
+    return size + 1
+
+
+@njit(**_JIT)
+def _heap_pop(keys, vals, size):
+    key = keys[0]
+    val = vals[0]
+    size -= 1
+    keys[0] = keys[size]
+    vals[0] = vals[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        child = left
+        if left + 1 < size and keys[left + 1] < keys[left]:
+            child = left + 1
+        if keys[i] <= keys[child]:
+            break
+        keys[child], keys[i] = keys[i], keys[child]
+        vals[child], vals[i] = vals[i], vals[child]
+        i = child
+    return key, val, size
+
+
+@njit(**_JIT)
+def _next_contact(a, lo, s, offsets, nb, nd, growing, R):
+    """Radius at which growing sphere lo + a stops, given its mates' current state."""
+    v = s[a]
+    for q in range(offsets[a], offsets[a + 1]):
+        j = nb[q]
+        if growing[j - lo]:
+            c = 0.5 * nd[q]
+        else:
+            c = nd[q] - R[j]
+        if c < v:
+            v = c
+    return v
+
+
+@njit(**_JIT)
+def grow_exact(R, lo, hi, s, offsets, nb, nd, volume, volume_stop):
+    """Grow generation [lo, hi) in the continuous limit dr -> 0.
+
+    All growing spheres share one radius; a sphere stops at its first contact (wall,
+    r_max, an earlier sphere: in ``s``; a mate: at d/2 if both grow, at d - r_j if the
+    mate has stopped). Contacts are processed as events in radius order. If the
+    matter volume reaches ``volume_stop`` between two events, the common radius is
+    solved for exactly and everything stops. Returns (matter volume, reached target).
+    """
+    n_g = hi - lo
+    r0 = R[lo]
+    growing = np.ones(n_g, dtype=np.bool_)
+    e = np.empty(n_g)
+    cap = n_g + offsets[n_g] + 1
+    keys = np.empty(cap)
+    vals = np.empty(cap, dtype=np.int64)
+    size = 0
+    for a in range(n_g):
+        e[a] = _next_contact(a, lo, s, offsets, nb, nd, growing, R)
+        size = _heap_push(keys, vals, size, e[a], a)
+    n_grow = n_g
+    fixed = volume - n_g * _SPHERE * r0 * r0 * r0
+    r_now = r0
+    while size > 0:
+        key, a, size = _heap_pop(keys, vals, size)
+        if not growing[a] or key != e[a]:
+            continue
+        if fixed + n_grow * _SPHERE * key * key * key >= volume_stop:
+            r_star = (max(volume_stop - fixed, 0.0) / (n_grow * _SPHERE)) ** (1.0 / 3.0)
+            r_star = max(r_star, r_now)
+            for b in range(n_g):
+                if growing[b]:
+                    R[lo + b] = r_star
+            return fixed + n_grow * _SPHERE * r_star * r_star * r_star, True
+        r_now = key
+        R[lo + a] = key
+        growing[a] = False
+        n_grow -= 1
+        fixed += _SPHERE * key * key * key
+        for q in range(offsets[a], offsets[a + 1]):
+            b = nb[q] - lo
+            if growing[b]:
+                v = max(_next_contact(b, lo, s, offsets, nb, nd, growing, R), r_now)
+                if v != e[b]:
+                    e[b] = v
+                    size = _heap_push(keys, vals, size, v, b)
+    return fixed, False
+
+
+@njit(**_JIT)
+def grow_stepwise(R, lo, hi, s, offsets, nb, nd, dr, volume, volume_stop):
+    """Grow generation [lo, hi) with the paper's sequential sweeps of fixed step dr.
+
+    In each sweep the growing spheres are visited in order; a sphere takes the step
+    r -> r + dr if it stays within its static limit (r_max, walls, earlier spheres)
+    and touches no mate (seeing the radii its predecessors reached in this sweep),
+    else it stops for good. The void ratio is checked after every sweep.
+    Returns (matter volume, reached the target).
+    """
+    n_g = hi - lo
+    growing = np.ones(n_g, dtype=np.bool_)
+    n_grow = n_g
+    while n_grow > 0:
+        for a in range(n_g):
+            if not growing[a]:
+                continue
+            i = lo + a
+            nr = R[i] + dr
+            ok = nr <= s[a]
+            if ok:
+                for q in range(offsets[a], offsets[a + 1]):
+                    if nr + R[nb[q]] > nd[q]:
+                        ok = False
+                        break
+            if ok:
+                volume += _SPHERE * (nr * nr * nr - R[i] * R[i] * R[i])
+                R[i] = nr
+            else:
+                growing[a] = False
+                n_grow -= 1
+        if volume >= volume_stop:
+            return volume, True
+    return volume, False
