@@ -47,7 +47,8 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "particle_c": ("mm", "particle vertical semi-axis"),
     "particle_angle": ("rad", "direction of the major semi-axis, counter-clockwise from x"),
     "particle_plane": ("1", "index of the packing plane the particle belongs to"),
-    "particle_generation": ("1", "generation of the particle in its plane (0 = first)"),
+    "particle_generation": ("1", "generation (0 = first) in its plane, or in the volume "
+                                 "(direct3d)"),
     # --- packing planes (generator)
     "plane_height": ("mm", "height of the packing plane above the bottom of the sampled window"),
     "plane_h_max": ("mm", "largest particle radius in the plane"),

@@ -40,6 +40,7 @@ from ..io import atomic_path
 from .archive import aggregate, open_member, open_study, resolve_study
 from .definition import AIR_VOIDS, Study, sweep_dim
 from .figures_grid import fig_grid_dependence, table_grid_dependence
+from .figures_packing import fig_packing
 from .figures_shapes import fig_aspect_ratio
 
 __all__ = ["MissingQuantity", "NotApplicable", "levels", "write_figures"]
@@ -690,6 +691,7 @@ FIGURES: dict[str, Callable[[xr.Dataset, xr.Dataset, Study], Figure]] = {
     "sweep_anisotropy": fig_sweep_anisotropy,
     "shapes_aspect_ratio": fig_aspect_ratio,
     "grid_dependence": fig_grid_dependence,
+    "packing_comparison": fig_packing,
 }
 
 

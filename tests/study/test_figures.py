@@ -34,7 +34,7 @@ def study(tmp_path_factory: pytest.TempPathFactory):
 
 
 #: Figures drawn only for some studies (a calibration, a swept shape or packing).
-CONDITIONAL = {"calibration", "shapes_aspect_ratio", "grid_dependence"}
+CONDITIONAL = {"calibration", "shapes_aspect_ratio", "grid_dependence", "packing_comparison"}
 
 
 @pytest.mark.parametrize("name", [n for n in F.FIGURES if n not in CONDITIONAL])

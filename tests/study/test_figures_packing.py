@@ -102,7 +102,7 @@ def test_real_study_sweeps_the_packing(tmp_path: Path) -> None:
 
 def test_packing_figure_as_an_entry_of_figures(tmp_path: Path, monkeypatch) -> None:
     """Hooked into study.figures.FIGURES, write_figures writes it for a packing sweep
-    and leaves it out, unreported, for another sweep."""
+    and, for another sweep, leaves it out with a line saying why."""
     from isa_data.study import figures as F
 
     # Only this figure (the others are tested in test_figures.py and cost a minute).
@@ -117,4 +117,6 @@ def test_packing_figure_as_an_entry_of_figures(tmp_path: Path, monkeypatch) -> N
     s, _, _ = _study(tmp_path / "other", "target_pvr = [0.3, 0.5]")
     messages = []
     written = {p.stem for p in F.write_figures(s, tmp_path / "fig2", log=messages.append)}
-    assert "packing" not in written and not [m for m in messages if "packing" in m]
+    assert "packing" not in written
+    assert messages == ["not written: packing: does not apply to this study (the study does "
+                        "not sweep packing)"]

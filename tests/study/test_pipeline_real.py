@@ -41,7 +41,7 @@ def test_real_study_end_to_end(tmp_path: Path) -> None:
     messages: list[str] = []
     written = {p.stem for p in write_figures(s, tmp_path / "fig", log=messages.append)}
     # Drawn only when their quantity is swept or samples are shared across a grid step.
-    conditional = {"shapes_aspect_ratio", "grid_dependence", "packing",
+    conditional = {"shapes_aspect_ratio", "grid_dependence", "packing_comparison",
                    "table_same_samples", "table_grid_dependence"}
     assert set(FIGURES) - conditional <= written, messages
     assert set(TABLES) - conditional <= written, messages
