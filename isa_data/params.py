@@ -233,8 +233,8 @@ class ISAParams(_Section, _Seeds, _Grid):
         sphere rests on the level k_i (centre at k_i + r, same x, y and radius), as
         particles laid on a surface; it takes the z excess of the directional
         connections in the interior of dense samples from about 10-35 % to about 0
-        (NOTES-paper-config.md), and the sampled window starts 2 R above the first
-        plane instead of R.
+        (README, section on the paper's configuration), and the sampled window starts
+        2 R above the first plane instead of R.
 
     Examples
     --------

@@ -96,7 +96,9 @@ def test_contact_with_a_fixed_ellipse_is_a_touch(e1, e2, r):
     rx, ry = r[0] * math.cos(r[1]), r[0] * math.sin(r[1])
     fixed = (rx, ry, k2 * b2, b2, t2)
     if ref.form(0.0, 0.0, *fixed) <= 1.0:
-        assert ek.contact_fixed(rx, ry, *_shape(k1, 1.0, t1), *_shape(k2 * b2, b2, t2)) == 0.0
+        # A centre inside (or, to round-off, on) the fixed ellipse has no room to grow.
+        s_touch = ek.contact_fixed(rx, ry, *_shape(k1, 1.0, t1), *_shape(k2 * b2, b2, t2))
+        assert 0.0 <= s_touch <= 1e-12
         return
     assume(ref.form(0.0, 0.0, *fixed) > 1.01)  # a centre on the boundary: contact at 0
     s = ek.contact_fixed(rx, ry, *_shape(k1, 1.0, t1), *_shape(k2 * b2, b2, t2))
