@@ -28,6 +28,9 @@ import math
 import numpy as np
 from numba import njit
 
+# One binary heap of event times for every packer's exact growth rule.
+from ._packing_kernels import _heap_pop, _heap_push
+
 _JIT = {"nogil": True, "cache": True}
 
 _SPHERE = 4.0 * math.pi / 3.0
@@ -477,44 +480,6 @@ def fill_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, 
     """Fill the CSR rows of mates a_lo <= a < a_hi (offsets already summed)."""
     _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, False,
                 offsets, nb, nd)
-
-
-@njit(**_JIT)
-def _heap_push(keys, vals, size, key, val):
-    i = size
-    keys[i] = key
-    vals[i] = val
-    while i > 0:
-        parent = (i - 1) // 2
-        if keys[parent] <= keys[i]:
-            break
-        keys[parent], keys[i] = keys[i], keys[parent]
-        vals[parent], vals[i] = vals[i], vals[parent]
-        i = parent
-    return size + 1
-
-
-@njit(**_JIT)
-def _heap_pop(keys, vals, size):
-    key = keys[0]
-    val = vals[0]
-    size -= 1
-    keys[0] = keys[size]
-    vals[0] = vals[size]
-    i = 0
-    while True:
-        left = 2 * i + 1
-        if left >= size:
-            break
-        child = left
-        if left + 1 < size and keys[left + 1] < keys[left]:
-            child = left + 1
-        if keys[i] <= keys[child]:
-            break
-        keys[child], keys[i] = keys[i], keys[child]
-        vals[child], vals[i] = vals[i], vals[child]
-        i = child
-    return key, val, size
 
 
 @njit(**_JIT)

@@ -47,7 +47,15 @@ import math
 import numpy as np
 from numba import njit
 
-from ._packing_kernels import _cell_of, _grid_insert, _grid_min_gap, _grid_remove, empty_grid
+from ._packing_kernels import (
+    _cell_of,
+    _grid_insert,
+    _grid_min_gap,
+    _grid_remove,
+    _heap_pop,
+    _heap_push,
+    empty_grid,
+)
 
 _JIT = {"nogil": True, "cache": True}
 
@@ -830,44 +838,6 @@ def _grow_int(x, m, cap):
     y = np.empty(cap, dtype=np.int64)
     y[:m] = x[:m]
     return y
-
-
-@njit(**_JIT)
-def _heap_push(keys, vals, size, key, val):
-    i = size
-    keys[i] = key
-    vals[i] = val
-    while i > 0:
-        parent = (i - 1) // 2
-        if keys[parent] <= keys[i]:
-            break
-        keys[parent], keys[i] = keys[i], keys[parent]
-        vals[parent], vals[i] = vals[i], vals[parent]
-        i = parent
-    return size + 1
-
-
-@njit(**_JIT)
-def _heap_pop(keys, vals, size):
-    key = keys[0]
-    val = vals[0]
-    size -= 1
-    keys[0] = keys[size]
-    vals[0] = vals[size]
-    i = 0
-    while True:
-        left = 2 * i + 1
-        if left >= size:
-            break
-        child = left
-        if left + 1 < size and keys[left + 1] < keys[left]:
-            child = left + 1
-        if keys[i] <= keys[child]:
-            break
-        keys[child], keys[i] = keys[i], keys[child]
-        vals[child], vals[i] = vals[i], vals[child]
-        i = child
-    return key, val, size
 
 
 # Kinds of a neighbour entry's value: a lower bound or the exact contact scale, against
