@@ -70,7 +70,8 @@ _STUDY_KEYS = {
 _CALIBRATION_KEYS = {"realizations": int, "tolerance": float, "max_rounds": int}
 #: Options of :func:`isa_data.analyse` a study may set (passed to it as keywords).
 ANALYSIS_KEYS = {"connectivity": int, "min_void_voxels": int, "radial_bin_mm": float,
-                 "distance_bin_mm": float}
+                 "distance_bin_mm": float, "weibull_min_voxels": int, "weibull_test": str,
+                 "weibull_resamples": int, "weibull_seed": int, "continuous": bool}
 _TABLES = ("study", "fixed", "sweep", "calibration", "analysis")
 DEFAULT_REALIZATIONS = 15
 #: Members a study may have unless forced: the paper's study has 75, a large one
@@ -412,6 +413,12 @@ def _analysis_options(table: Mapping[str, Any], fail: Any) -> dict[str, Any]:
     for key in ("radial_bin_mm", "distance_bin_mm"):
         if key in out and not (math.isfinite(out[key]) and out[key] > 0):
             raise fail(f"[analysis] {key}", f"{out[key]} is out of range; allowed > 0 (mm).")
+    if out.get("weibull_test", "bootstrap") not in ("bootstrap", "none"):
+        raise fail("[analysis] weibull_test",
+                   f"{out['weibull_test']!r} is not known; use 'bootstrap' or 'none'.")
+    for key, low in (("weibull_min_voxels", 1), ("weibull_resamples", 1), ("weibull_seed", 0)):
+        if out.get(key, low) < low:
+            raise fail(f"[analysis] {key}", f"{out[key]} is out of range; allowed >= {low}.")
     return out
 
 

@@ -71,6 +71,12 @@ def test_defaults(tmp_path: Path) -> None:
          "out of range"),
         ("[study]\nseed = 1\n[analysis]\nradial_bin_mm = -1.0\n", "[analysis] radial_bin_mm",
          "out of range"),
+        ('[study]\nseed = 1\n[analysis]\nweibull_test = "ks"\n', "[analysis] weibull_test",
+         "is not known"),
+        ("[study]\nseed = 1\n[analysis]\nweibull_resamples = 0\n",
+         "[analysis] weibull_resamples", "out of range"),
+        ("[study]\nseed = 1\n[analysis]\ncontinuous = 1\n", "[analysis] continuous",
+         "give a bool"),
     ],
 )
 def test_invalid_definitions_name_key_and_reason(
@@ -91,6 +97,10 @@ def test_analysis_table_is_read_and_defaults_to_none(tmp_path: Path) -> None:
         "min_void_voxels = 2\ndistance_bin_mm = 1\n"))
     assert dict(s.analysis) == {"connectivity": 6, "min_void_voxels": 2, "distance_bin_mm": 1.0}
     assert isinstance(s.analysis["distance_bin_mm"], float)
+    s = load_study(write_study(
+        tmp_path, f"[study]\nseed = 1\n[fixed]\n{TINY_FIXED}[analysis]\ncontinuous = true\n"
+        'weibull_test = "none"\nweibull_seed = 3\n'))
+    assert dict(s.analysis) == {"continuous": True, "weibull_test": "none", "weibull_seed": 3}
 
 
 def test_cli_invalid_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -297,3 +297,21 @@ def test_study_without_analysis_table_keeps_its_record(tmp_path: Path) -> None:
     run_study(path, member_fn=standin_member, progress=False)
     record = json.loads((load_study(path).output / "study.json").read_text())
     assert "analysis" not in record
+
+
+def test_continuous_option_puts_grid_free_values_in_every_member(tmp_path: Path) -> None:
+    """[analysis] continuous = true: each member carries the particles' own air voids
+    and surface, although the particle table itself is not kept in the file."""
+    body = (tiny_study_text(realizations=1)
+            + '[analysis]\ncontinuous = true\nweibull_test = "none"\n')
+    path = write_study(tmp_path, body)
+    r = run_study(path, workers=1, progress=False)
+    assert not r.failed, r.failed
+    s = load_study(path)
+    for m in s.members():
+        ds = open_sample(s.member_path(m))
+        assert "particle_x" not in ds
+        cav = float(ds["continuous_air_voids"])
+        assert 0.0 < cav < 1.0 and abs(cav - float(ds["air_voids"])) < 0.05
+        assert float(ds["continuous_surface_area"]) > 0.0
+        assert np.isnan(float(ds["weibull_ks_pvalue"]))  # the test was switched off
