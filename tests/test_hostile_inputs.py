@@ -343,14 +343,15 @@ def test_a_schedule_of_1e12_seeds_is_refused(capsys, tmp_path, no_generation, sc
 
 
 @pytest.mark.timeout(60)
-def test_planes_that_stop_short_warn_once_for_the_stack():
+@pytest.mark.parametrize("shape", ["circle", "ellipse"])
+def test_planes_that_stop_short_warn_once_for_the_stack(shape):
     import warnings
 
     from isa_data import PackingWarning, generate
 
-    # Circles of at least 0.8 mm in a 10 mm disc cannot reach PVR 0.01: every plane stops.
+    # Particles of at least 0.8 mm in a 10 mm disc cannot reach PVR 0.01: every plane stops.
     params = ISAParams(diameter=10, height=3, eps=0.5, r0=0.4, dr=0.4, target_pvr=0.01,
-                       n_first=5, schedule=((0.0, 10),))
+                       n_first=5, schedule=((0.0, 10),), shape=shape, aspect_ratio=1.5)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ds = generate(params, seed=2, threads=1, force=True)

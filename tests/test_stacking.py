@@ -89,7 +89,7 @@ def test_particles_table_is_every_plane_in_order(params):
                                   np.repeat(stack.heights, counts))
 
 
-def _ellipse_plane(params, rng):
+def _ellipse_plane(params, rng, *, warn=True):
     """A stand-in 2D packer of ellipses: c differs from the in-plane axes."""
     n = 5
     a = rng.uniform(0.5, 1.0, n)

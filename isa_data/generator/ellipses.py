@@ -201,7 +201,7 @@ class EllipsePlaneState:
 
 
 def pack_ellipse_plane_arrays(params: PackingParams | ISAParams,
-                              rng: np.random.Generator) -> PlaneArrays:
+                              rng: np.random.Generator, *, warn: bool = True) -> PlaneArrays:
     """Pack one plane of ellipses by touch-and-stop growth.
 
     Parameters
@@ -264,6 +264,8 @@ def pack_ellipse_plane_arrays(params: PackingParams | ISAParams,
             k, co, si = draw_shapes(params, shapes, batch)
             tries += plane.place_seeds(cand, k, co, si, missing)
         if plane.n == start:
+            if not warn:  # the stacking warns once for all its planes
+                break
             warnings.warn(
                 f"packing stopped at planar void ratio {pvr:.4f} before the target "
                 f"{params.target_pvr}: no seed found room in {tries} tries "

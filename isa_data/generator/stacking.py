@@ -94,9 +94,10 @@ def plane_seed(seq: np.random.SeedSequence, k: int) -> np.random.SeedSequence:
 
 def plane_packer(
     params: PackingParams | ISAParams,
-) -> Callable[[PackingParams, np.random.Generator], PlaneArrays]:
+) -> Callable[..., PlaneArrays]:
     """The 2D packer of ``params.shape``: circles here, ellipses in
-    :mod:`isa_data.generator.ellipses` (imported only when asked for)."""
+    :mod:`isa_data.generator.ellipses` (imported only when asked for). Every packer is
+    called as ``packer(packing_params, rng, warn=...)``."""
     if params.shape == "circle":
         return pack_plane_arrays
     try:
@@ -283,9 +284,8 @@ def build_stack(
 
     def pack(k: int) -> PlaneArrays:
         rng = np.random.default_rng(plane_seed(seq, k))
-        if packer is pack_plane_arrays:  # one warning for the stack, not one per plane
-            return pack_plane_arrays(packing, rng, warn=False)
-        return packer(packing, rng)
+        # One warning for the stack (_warn_short_planes), not one per plane.
+        return packer(packing, rng, warn=False)
 
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
