@@ -336,6 +336,7 @@ class ISAParams(_Section, _Seeds, _Grid):
                 f"ISAParams: orientation_spread = {self.orientation_spread} is out of range; "
                 "allowed orientation_spread >= 0 (degrees)."
             )
+        self._refuse_ignored_fields()
         if self.window == "stack" and self.packing != "stacked":
             raise ValueError(
                 f"ISAParams: window = 'stack' keeps the ends of a stack of planes, but "
@@ -372,6 +373,29 @@ class ISAParams(_Section, _Seeds, _Grid):
             raise ValueError(
                 f"ISAParams: dz = {self.dz_mm} mm leaves no sampling plane in a height of "
                 f"{self.height} mm; allowed dz < {self.height} mm."
+            )
+
+    def _refuse_ignored_fields(self) -> None:
+        """A field the chosen packing would not read is an error, never silently ignored
+        (``--aspect-ratio 2`` without ``--shape ellipse`` would otherwise give spheres)."""
+        ignored = []
+        if self.shape == "circle":
+            defaults = {"aspect_ratio": 1.0, "aspect_ratio_max": None, "orientation": None,
+                        "orientation_spread": 0.0, "third_axis": "minor"}
+            ignored += [f"{k} = {getattr(self, k)!r}" for k, v in defaults.items()
+                        if getattr(self, k) != v]
+            why = "they shape ellipses; add shape = 'ellipse' (aspect_ratio = 1 gives circles)"
+        if self.packing == "stacked" and self.target_void_ratio is not None:
+            ignored.append(f"target_void_ratio = {self.target_void_ratio!r}")
+            why = ("target_void_ratio stops a direct3d packing; a stacked one stops at "
+                   "target_pvr")
+        if self.packing == "direct3d" and self.stacking_rule != "centred":
+            ignored.append(f"stacking_rule = {self.stacking_rule!r}")
+            why = "a direct3d packing has no planes to stack"
+        if ignored:
+            raise ValueError(
+                f"ISAParams: {', '.join(ignored)} would be ignored with shape = "
+                f"{self.shape!r}, packing = {self.packing!r}: {why}."
             )
 
     # ------------------------------------------------------------------ derived values

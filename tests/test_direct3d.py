@@ -67,7 +67,7 @@ def test_packing_geometry_and_target(domain, growth):
 
 
 def test_target_void_ratio_overrides_target_pvr():
-    params = box(target_pvr=0.3, target_void_ratio=0.6)
+    params = box(target_pvr=0.3, target_void_ratio=0.6, packing="direct3d")
     assert void_ratio(pack_direct3d(params, 1), params) == pytest.approx(0.6, abs=1e-9)
 
 

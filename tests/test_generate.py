@@ -177,7 +177,7 @@ def test_ellipsoid_planes_are_sampled_as_ellipsoids(monkeypatch):
     from isa_data.generator.packing import PlaneArrays
     from isa_data.generator.particles import Particles
 
-    def fake(params, rng):
+    def fake(params, rng, *, warn=True):
         n = 12
         a = rng.uniform(1.0, 2.0, n)
         return PlaneArrays(x=rng.uniform(-4, 4, n), y=rng.uniform(-4, 4, n), a=a, b=a / 2,

@@ -351,7 +351,8 @@ def test_planes_that_stop_short_warn_once_for_the_stack(shape):
 
     # Particles of at least 0.8 mm in a 10 mm disc cannot reach PVR 0.01: every plane stops.
     params = ISAParams(diameter=10, height=3, eps=0.5, r0=0.4, dr=0.4, target_pvr=0.01,
-                       n_first=5, schedule=((0.0, 10),), shape=shape, aspect_ratio=1.5)
+                       n_first=5, schedule=((0.0, 10),), shape=shape,
+                       aspect_ratio=1.5 if shape == "ellipse" else 1.0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ds = generate(params, seed=2, threads=1, force=True)
@@ -780,3 +781,25 @@ def test_fig13_shows_the_quality_of_its_power_law(standin_study):
         assert len(re.findall(r"level means up to \d+ % off", text)) == 2
     finally:
         plt.close(fig)
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize(
+    ("kw", "words"),
+    [
+        (dict(aspect_ratio=2.0), "aspect_ratio = 2.0 would be ignored"),
+        (dict(orientation=30.0, orientation_spread=5.0), "orientation = 30.0"),
+        (dict(third_axis="major"), "third_axis = 'major'"),
+        (dict(target_void_ratio=0.4), "target_void_ratio = 0.4 would be ignored"),
+        (dict(packing="direct3d", stacking_rule="resting"), "no planes to stack"),
+    ],
+)
+def test_a_parameter_the_packing_would_ignore_is_refused(kw, words):
+    """--aspect-ratio 2 without --shape ellipse used to give spheres without a word."""
+    with pytest.raises(ValueError, match=words):
+        ISAParams(**kw)
+
+
+def test_the_same_fields_are_taken_where_they_apply():
+    assert ISAParams(shape="ellipse", aspect_ratio=2.0, orientation=30.0).aspect_ratio == 2.0
+    assert ISAParams(packing="direct3d", target_void_ratio=0.4).target_void_ratio == 0.4

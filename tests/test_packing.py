@@ -251,7 +251,7 @@ def test_pack_plane_of_ellipses_writes_their_axes(monkeypatch):
     from isa_data.generator import stacking
     from isa_data.generator.packing import PlaneArrays
 
-    def fake(params, rng):
+    def fake(params, rng, *, warn=True):
         n = 4
         a = rng.uniform(1, 2, n)
         return PlaneArrays(x=np.zeros(n), y=np.zeros(n), a=a, b=a / 2, angle=np.ones(n),
