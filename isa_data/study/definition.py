@@ -413,12 +413,19 @@ def _analysis_options(table: Mapping[str, Any], fail: Any) -> dict[str, Any]:
     for key in ("radial_bin_mm", "distance_bin_mm"):
         if key in out and not (math.isfinite(out[key]) and out[key] > 0):
             raise fail(f"[analysis] {key}", f"{out[key]} is out of range; allowed > 0 (mm).")
-    if out.get("weibull_test", "bootstrap") not in ("bootstrap", "none"):
-        raise fail("[analysis] weibull_test",
-                   f"{out['weibull_test']!r} is not known; use 'bootstrap' or 'none'.")
-    for key, low in (("weibull_min_voxels", 1), ("weibull_resamples", 1), ("weibull_seed", 0)):
-        if out.get(key, low) < low:
-            raise fail(f"[analysis] {key}", f"{out[key]} is out of range; allowed >= {low}.")
+    if out.get("weibull_seed", 0) < 0:
+        raise fail("[analysis] weibull_seed",
+                   f"{out['weibull_seed']} is out of range; allowed >= 0.")
+    # The Weibull options are checked by the analysis itself, so that a study refuses at
+    # once what would make every member fail.
+    from ..analysis.dataset import _weibull_options
+
+    try:
+        _weibull_options(out.get("min_void_voxels", 1), out.get("weibull_min_voxels"),
+                         out.get("weibull_test", "bootstrap"), out.get("weibull_resamples", 199))
+    except ValueError as exc:
+        key = str(exc).split(" ", 1)[0]
+        raise fail(f"[analysis] {key}", str(exc)) from None
     return out
 
 
