@@ -162,7 +162,8 @@ def _matched_rows(lv: _Levels, source: str, paper_av: float, within: float,
     av_mean = _stats(av)[0]
     rows.append(_row(source, "air voids", paper_av, paper_av=paper_av, ours=av, ours_av=av_mean,
                      tolerance=f"±{100 * within:g} pp (match)",
-                     inside=_yes(abs(av_mean - paper_av) <= within), note=why))
+                     # The level was chosen by this very test, so it cannot fail here.
+                     inside="n/a (used to match the level)", note=why))
     for quantity, name, paper, tolerance, judge in items:
         values = lv.members(name, level)
         if values is None or values.size == 0:

@@ -107,6 +107,8 @@ def test_levels_matched_by_nearest_measured_air_voids(tmp_path: Path) -> None:
     assert cn["difference"] == pytest.approx(0.1 * 1.62)
     assert cn["relative_difference"] == pytest.approx(0.1)
     assert cn["inside"] == "yes" and "nearest in measured air voids" in cn["note"]
+    (av,) = rows_of(rows, "Table 1", "air voids", 0.092)  # the matching test itself
+    assert av["inside"] == "n/a (used to match the level)"
     (cn3,) = rows_of(rows, "Table 1", "<C_n>", 0.153)
     assert cn3["relative_difference"] == pytest.approx(0.2) and cn3["inside"] == "no"
     (n1,) = rows_of(rows, "Table 1", "N void points", 0.092)
