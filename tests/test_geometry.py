@@ -341,7 +341,8 @@ def test_analyse_adds_them_when_particles_are_there(small_params):
     assert json.loads(off.attrs["analysis_options"])["continuous_added"] is False
     # a sample without particles (a study file or a CT scan) is analysed as before
     bare = ds.drop_vars([v for v in ds.variables if str(v).startswith("particle_")])
-    plain = isa_data.analyse(bare, continuous=True)
+    with pytest.warns(UserWarning, match="no particle table"):  # said, not silent
+        plain = isa_data.analyse(bare, continuous=True)
     assert "continuous_air_voids" not in plain
     assert json.loads(plain.attrs["analysis_options"])["continuous_added"] is False
     # analysing an analysed sample replaces, not duplicates

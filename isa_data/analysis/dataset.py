@@ -327,6 +327,13 @@ def _add_continuous(out: xr.Dataset, ds: xr.Dataset, continuous: bool, options: 
         raise ValueError(f"continuous = {continuous!r} must be True or False.")
     out = out.drop_vars([v for v in CONTINUOUS_VARIABLES if v in out.variables])
     added = continuous and has_particles(ds)
+    if continuous and not added:
+        warnings.warn(
+            "continuous = True, but the sample has no particle table (a CT scan, or a file "
+            "saved without particles): the grid-free values are not computed.",
+            UserWarning,
+            stacklevel=3,
+        )
     options["continuous"] = bool(continuous)
     options["continuous_added"] = bool(added)
     if added:
