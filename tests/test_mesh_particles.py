@@ -17,7 +17,7 @@ from isa_data import io
 from isa_data.cli import main
 from isa_data.generator.geometry import Window, void_fraction
 from isa_data.generator.particles import Particles
-from isa_data.mesh import particle_surface, particle_surface_mesh, surface_mesh
+from isa_data.mesh import export_mesh, particle_surface, particle_surface_mesh, surface_mesh
 from isa_data.mesh.particles import particle_grid
 
 BOX = Window.rectangle(5.0, 5.0, 5.0)
@@ -211,3 +211,11 @@ def test_cli_from_particles_or_voxels(tmp_path, capsys):
     assert "from the voxels" in capsys.readouterr().out
     assert main(["mesh", str(bare), "-o", str(tmp_path / "g.stl"), "--from", "particles"]) != 0
     assert "no particle table" in capsys.readouterr().err
+    # --refine means the particle grid: refused, not ignored, when the voxels are meshed
+    for extra in (["--from", "voxels"], ["--crop", "cyl:0,0,3"]):
+        out = tmp_path / "h.stl"
+        assert main(["mesh", str(path), "-o", str(out), "--refine", "3", *extra]) == 2
+        assert "--refine 3 applies to meshes from the particles" in capsys.readouterr().err
+        assert not out.exists()
+    with pytest.raises(ValueError, match="refine = 3 applies to meshes from the particles"):
+        export_mesh(ds, tmp_path / "i.stl", source="voxels", refine=3)

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         from ..mesh.select import parse_keep
 
         parse_keep(args.keep)
-    if args.refine < 1:
+    if args.refine is not None and args.refine < 1:
         raise ValueError(f"--refine must be an integer >= 1; got {args.refine}.")
     from ..io import open_sample
     from ..mesh.surface import check_smooth
@@ -83,6 +83,12 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.output)
     ds = open_sample(args.sample)
     source = choose_source(args, ds)
+    if source == "voxels" and args.refine is not None:
+        raise ValueError(
+            f"--refine {args.refine} applies to meshes from the particles, but this one is made "
+            "from the voxels (--from voxels, or an option or format only the voxels serve); "
+            "leave --refine out."
+        )
     progress = StageProgress(sys.stderr) if args.smooth else None
     out = export_mesh(
         ds,
@@ -152,7 +158,7 @@ def register(subparsers) -> None:
         "and the output is a plain surface, else voxels",
     )
     p.add_argument(
-        "--refine", type=int, default=2, metavar="N",
+        "--refine", type=int, default=None, metavar="N",
         help="--from particles: grid N times finer than the sample's (default 2)",
     )
     p.add_argument("--smooth", type=int, default=0, metavar="N",

@@ -54,7 +54,7 @@ def export_mesh(
     force: bool = False,
     progress: Callable[[str, int, int], None] | None = None,
     source: str = "voxels",
-    refine: int = 2,
+    refine: int | None = None,
 ) -> Path:
     """Mesh one phase of a sample and write it; every option is checked before any work.
 
@@ -82,8 +82,9 @@ def export_mesh(
         the surface from the particle table on a grid ``refine`` times finer, with the
         vertices on the exact sphere surfaces (:func:`isa_data.mesh.particle_surface_mesh`);
         surface formats only, without crop, coarsen, keep or decimation.
-    refine : int
-        Grid refinement of ``source="particles"`` (default 2).
+    refine : int, optional
+        Grid refinement of ``source="particles"`` (default 2); an error with
+        ``source="voxels"``, which meshes the voxels as they are.
 
     Returns
     -------
@@ -111,6 +112,11 @@ def export_mesh(
         )
     if source not in ("voxels", "particles"):
         raise ValueError(f"source = {source!r} is not known; choose 'voxels' or 'particles'.")
+    if source == "voxels" and refine is not None:
+        raise ValueError(
+            f"refine = {refine} applies to meshes from the particles; this one is made from "
+            "the voxels, which are meshed as they are (leave refine out, or use the particles)."
+        )
     if source == "particles":
         from .particles import particle_surface_mesh
 
@@ -129,7 +135,7 @@ def export_mesh(
             )
         from .surface import taubin_smooth
 
-        mesh = particle_surface_mesh(ds, phase, refine=refine)
+        mesh = particle_surface_mesh(ds, phase, refine=2 if refine is None else refine)
         return write_surface(taubin_smooth(mesh, smooth, progress=progress), path, fmt)
     ds = prepare(
         ds, box=box, cylinder=cylinder, coarsen_by=coarsen_by, coarsen_rule=coarsen_rule, keep=keep
