@@ -133,7 +133,9 @@ def member_measures(ds: xr.Dataset) -> dict[str, float]:
     else:
         out.update(delta_x=math.nan, delta_y=math.nan, delta_z=math.nan,
                    delta_z_excess=math.nan)
-    if "void_voxels" in ds and ds["void_voxels"].size:
+    if "largest_void_share" in ds:  # the member's own: largest void / all void points
+        out["largest_void_share"] = _scalar(ds, "largest_void_share")
+    elif "void_voxels" in ds and ds["void_voxels"].size:  # members analysed before it existed
         sizes = ds["void_voxels"].values.astype(np.float64)
         out["largest_void_share"] = float(sizes.max() / sizes.sum())
     else:

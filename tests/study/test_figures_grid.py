@@ -87,7 +87,8 @@ def test_grid_measures_are_those_of_the_members(grid_study: Path) -> None:
             ref = reference_cn_mean(void, mask, c)
             assert float(at[f"cn_mean_{c}"]) == pytest.approx(ref, rel=1e-12)
         sizes = member["void_voxels"].values
-        assert float(at["largest_void_share"]) == pytest.approx(sizes.max() / sizes.sum())
+        void_points = int(member["void"].values.sum())
+        assert float(at["largest_void_share"]) == pytest.approx(sizes.max() / void_points)
         assert float(at["delta_z"]) == float(member["delta"].sel(axis="z"))
     # The same stack on both grids: air voids close, not equal (two grids).
     av = gm["air_voids"].values
