@@ -87,6 +87,8 @@ def test_flipping_z_keeps_every_scalar(sample, analysed):
         y=sample.y.values,
         x=sample.x.values,
     )
+    # The same sample upside down: the same seed, so the same bootstrap stream.
+    flipped.attrs.update({k: v for k, v in sample.attrs.items() if k.startswith("seed")})
     other = analyse(flipped)
     for name in ANALYSIS_VARIABLES:
         if analysed[name].ndim == 0:

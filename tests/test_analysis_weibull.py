@@ -191,3 +191,27 @@ def test_analyse_reports_both_tests_and_records_the_protocol() -> None:
         analyse(ds, min_void_voxels=2, weibull_min_voxels=1)
     with pytest.raises(ValueError, match="weibull_test"):
         analyse(ds, weibull_test="ks")
+
+
+def test_each_sample_draws_its_own_bootstrap_seed() -> None:
+    """Members of a study run independent tests: the default seed comes from the sample's
+    own seed (the same sample, the same seed), and 0 for a sample without one."""
+    rng = np.random.default_rng(2)
+    void = rng.random((10, 16, 16)) < 0.3
+    c = np.arange(16) * 0.5
+    base = voxel_dataset(void, np.ones_like(void), z=c[:10], y=c, x=c)
+
+    def seed_of(ds):
+        return json.loads(analyse(ds, weibull_resamples=9).attrs["analysis_options"])[
+            "weibull_seed"]
+
+    a, b = base.copy(), base.copy()
+    a.attrs.update(seed_entropy="20150101", seed_spawn_key="[0, 1]")
+    b.attrs.update(seed_entropy="20150101", seed_spawn_key="[0, 2]")
+    assert seed_of(base) == 0
+    assert seed_of(a) != seed_of(b)
+    assert seed_of(a) == seed_of(a.copy())
+    explicit = analyse(a, weibull_resamples=9, weibull_seed=5)
+    assert json.loads(explicit.attrs["analysis_options"])["weibull_seed"] == 5
+    with pytest.raises(ValueError, match="weibull_seed"):
+        analyse(a, weibull_seed=-1)

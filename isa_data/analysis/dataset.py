@@ -80,7 +80,7 @@ def analyse(
     weibull_min_voxels: int | None = None,
     weibull_test: str = "bootstrap",
     weibull_resamples: int = 199,
-    weibull_seed: int = 0,
+    weibull_seed: int | None = None,
     continuous: bool = False,
     threads: int | None = None,
 ) -> xr.Dataset:
@@ -114,8 +114,10 @@ def analyse(
         ``weibull_ks_pvalue_naive``, is always computed).
     weibull_resamples : int
         Bootstrap resamples (default 199; about 1 ms each).
-    weibull_seed : int
-        Seed of the bootstrap's random stream (default 0): one seed, one p-value.
+    weibull_seed : int, optional
+        Seed of the bootstrap's random stream: one seed, one p-value. Default: drawn
+        from the sample's own seed (``seed_entropy``, ``seed_spawn_key``), so that the
+        members of a study run independent tests; 0 for a sample without one (a CT scan).
     continuous : bool
         Also add the grid-free measures from the particle table when the Dataset
         carries one (:func:`isa_data.analysis.continuous.continuous_measures`:
@@ -202,6 +204,7 @@ def analyse(
     fitted = table.voxels >= weib_min
     # lambda stays V / V_max of the whole table: the largest void always enters the fit.
     weib = fit_weibull(table.lam[fitted])
+    weibull_seed = _weibull_seed(ds, weibull_seed)
     gof = weibull_gof(table.voxels[fitted], min_voxels=weib_min,
                       resamples=weibull_resamples, seed=weibull_seed) if test else None
     nan = float("nan")
@@ -341,6 +344,21 @@ def _add_continuous(out: xr.Dataset, ds: xr.Dataset, continuous: bool, options: 
         options["continuous_method"] = extra["continuous_air_voids"].attrs["method"]
         out = out.assign(extra.data_vars)
     return out
+
+
+def _weibull_seed(ds: xr.Dataset, seed: int | None) -> int:
+    """The bootstrap's seed: the one given, else one drawn from the sample's own seed."""
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"weibull_seed must be a whole number >= 0; got {seed!r}.")
+        return int(seed)
+    entropy = ds.attrs.get("seed_entropy")
+    if entropy is None:
+        return 0
+    key = tuple(json.loads(ds.attrs.get("seed_spawn_key", "[]")))
+    # A child stream of the sample's seed that nothing else draws from.
+    seq = np.random.SeedSequence(int(entropy), spawn_key=(*key, 0x5EED))
+    return int(seq.generate_state(1, np.uint32)[0])
 
 
 def _weibull_options(min_void_voxels: int, weibull_min_voxels: int | None, test: str,

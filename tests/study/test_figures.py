@@ -93,7 +93,8 @@ def test_write_figures_and_tables(study, tmp_path: Path) -> None:
     assert tuple(rows[0]) == COLUMNS
     assert len(rows) == len(paper_comparison(*study[1:], s))
     assert {r["inside"] for r in rows} <= {"yes", "no", "n/a", "not reached",
-                                           "not in this study", "no data"}
+                                           "not in this study", "no data",
+                                           "n/a (used to match the level)"}
 
 
 def test_cli_figures(study, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
