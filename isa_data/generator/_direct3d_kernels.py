@@ -28,8 +28,9 @@ import math
 import numpy as np
 from numba import njit
 
-# One binary heap of event times for every packer's exact growth rule.
-from ._packing_kernels import _heap_pop, _heap_push
+# One binary heap of event times, and one next-contact rule (a radius is a radius in 2D
+# and 3D), for every packer's exact growth.
+from ._packing_kernels import _heap_pop, _heap_push, _next_contact
 
 _JIT = {"nogil": True, "cache": True}
 
@@ -480,21 +481,6 @@ def fill_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, 
     """Fill the CSR rows of mates a_lo <= a < a_hi (offsets already summed)."""
     _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, False,
                 offsets, nb, nd)
-
-
-@njit(**_JIT)
-def _next_contact(a, lo, s, offsets, nb, nd, growing, R):
-    """Radius at which growing sphere lo + a stops, given its mates' current state."""
-    v = s[a]
-    for q in range(offsets[a], offsets[a + 1]):
-        j = nb[q]
-        if growing[j - lo]:
-            c = 0.5 * nd[q]
-        else:
-            c = nd[q] - R[j]
-        if c < v:
-            v = c
-    return v
 
 
 @njit(**_JIT)
