@@ -30,7 +30,7 @@ from numba import njit
 
 # One binary heap of event times, and one next-contact rule (a radius is a radius in 2D
 # and 3D), for every packer's exact growth.
-from ._packing_kernels import _heap_pop, _heap_push, _next_contact
+from ._packing_kernels import _heap_pop, _heap_push, _next_contact, step_sweeps
 
 _JIT = {"nogil": True, "cache": True}
 
@@ -543,27 +543,4 @@ def grow_stepwise(R, lo, hi, s, offsets, nb, nd, dr, volume, volume_stop):
     else it stops for good. The void ratio is checked after every sweep.
     Returns (matter volume, reached the target).
     """
-    n_g = hi - lo
-    growing = np.ones(n_g, dtype=np.bool_)
-    n_grow = n_g
-    while n_grow > 0:
-        for a in range(n_g):
-            if not growing[a]:
-                continue
-            i = lo + a
-            nr = R[i] + dr
-            ok = nr <= s[a]
-            if ok:
-                for q in range(offsets[a], offsets[a + 1]):
-                    if nr + R[nb[q]] > nd[q]:
-                        ok = False
-                        break
-            if ok:
-                volume += _SPHERE * (nr * nr * nr - R[i] * R[i] * R[i])
-                R[i] = nr
-            else:
-                growing[a] = False
-                n_grow -= 1
-        if volume >= volume_stop:
-            return volume, True
-    return volume, False
+    return step_sweeps(R, lo, s[: hi - lo], offsets, nb, nd, dr, volume, volume_stop, 3)

@@ -21,6 +21,8 @@ import numpy as np
 from numba import njit
 
 _JIT = {"nogil": True, "cache": True}
+#: Volume of the unit sphere over r^3.
+_SPHERE = 4.0 * math.pi / 3.0
 
 
 @njit(**_JIT)
@@ -376,19 +378,17 @@ def grow_exact(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_sma
 
 
 @njit(**_JIT)
-def grow_stepwise(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small,
-                  rmax_large, dr, area, area_stop):
-    """Grow generation [lo, hi) with the paper's sequential sweeps of fixed step dr.
+def step_sweeps(R, lo, s, offsets, nb, nd, dr, measure, measure_stop, dim):
+    """The paper's sequential sweeps over generation [lo, lo + len(s)), in 2D or 3D.
 
-    In each sweep the growing particles are visited in order; a particle takes the
-    step r -> r + dr if it stays within r_max and the domain and touches no other
-    particle (seeing the radii its predecessors reached in this sweep), else it
-    stops for good. The void ratio is checked after every sweep.
-    Returns (matter area, reached the target).
+    ``s`` holds each particle's static limit (r_max, the domain, earlier particles) and
+    the CSR rows ``offsets, nb, nd`` its growing mates and centre distances. A particle
+    takes the step r -> r + dr if it stays within its limit and touches no mate (seeing
+    the radii its predecessors reached in this sweep), else it stops for good; the matter
+    ``measure`` (area for dim 2, volume for dim 3) is checked after every sweep.
+    Returns (measure, reached measure_stop).
     """
-    n_g = hi - lo
-    s, offsets, nb, nd = _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max,
-                                 rmax_small, rmax_large, dr)
+    n_g = s.size
     growing = np.ones(n_g, dtype=np.bool_)
     n_grow = n_g
     while n_grow > 0:
@@ -404,11 +404,30 @@ def grow_stepwise(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_
                         ok = False
                         break
             if ok:
-                area += math.pi * (nr * nr - R[i] * R[i])
+                if dim == 2:
+                    measure += math.pi * (nr * nr - R[i] * R[i])
+                else:
+                    measure += _SPHERE * (nr * nr * nr - R[i] * R[i] * R[i])
                 R[i] = nr
             else:
                 growing[a] = False
                 n_grow -= 1
-        if area >= area_stop:
-            return area, True
-    return area, False
+        if measure >= measure_stop:
+            return measure, True
+    return measure, False
+
+
+@njit(**_JIT)
+def grow_stepwise(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_small,
+                  rmax_large, dr, area, area_stop):
+    """Grow generation [lo, hi) with the paper's sequential sweeps of fixed step dr.
+
+    In each sweep the growing particles are visited in order; a particle takes the
+    step r -> r + dr if it stays within r_max and the domain and touches no other
+    particle (seeing the radii its predecessors reached in this sweep), else it
+    stops for good. The void ratio is checked after every sweep.
+    Returns (matter area, reached the target).
+    """
+    s, offsets, nb, nd = _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max,
+                                 rmax_small, rmax_large, dr)
+    return step_sweeps(R, lo, s, offsets, nb, nd, dr, area, area_stop, 2)
