@@ -26,19 +26,19 @@ of shape parameters with one seed keeps the same candidate centres.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
 from ..params import ISAParams, PackingParams
 from . import _ellipse_kernels as _ek
 from . import _packing_kernels as _k
+from ._generations import generation_labels, run_generations
 from .packing import (
     _OCCUPANCY,
     _REGRID,
-    _TRIES_PER_SEED,
-    PackingWarning,
     PlaneArrays,
+    _batch_size,
+    _stalled,
     cell_size,
     domain_geometry,
 )
@@ -237,57 +237,33 @@ def pack_ellipse_plane_arrays(params: PackingParams | ISAParams,
     (True, True)
     """
     shapes = _shape_stream(rng)
-    area_domain = params.area
-    area_stop = (1.0 - params.target_pvr) * area_domain
     plane = EllipsePlaneState(params, max(1024, 16 * params.first_seeds))
-    seed_area = math.pi * plane.k_max * params.r0**2  # largest area a seed starts with
-    generations: list[int] = []
-    area = 0.0
-    reached = False
-    while True:
-        pvr = 1.0 - area / area_domain
-        if pvr <= params.target_pvr:
-            reached = True
-            break
-        want = params.first_seeds if not generations else params.seeds_for(pvr)
-        want = min(want, math.floor((area_stop - area) / seed_area))
-        if want <= 0:
-            reached = True
-            break
-        start = plane.n
-        tries = 0
-        max_tries = _TRIES_PER_SEED * want
-        while plane.n - start < want and tries < max_tries:
-            missing = want - (plane.n - start)
-            batch = int(min(max(4 * missing / max(pvr, 0.02), 256), max_tries - tries))
-            cand = rng.random((batch, 2))
-            k, co, si = draw_shapes(params, shapes, batch)
-            tries += plane.place_seeds(cand, k, co, si, missing)
-        if plane.n == start:
-            if not warn:  # the stacking warns once for all its planes
-                break
-            warnings.warn(
-                f"packing stopped at planar void ratio {pvr:.4f} before the target "
-                f"{params.target_pvr}: no seed found room in {tries} tries "
-                f"(generation {len(generations)}).",
-                PackingWarning,
-                stacklevel=2,
-            )
-            break
-        generations.append(start)
-        area += float(np.sum(plane.k[start:plane.n])) * math.pi * params.r0**2
-        area, reached = plane.grow(start, area, area_stop)
-        if reached:
-            break
+
+    def draw(k: int) -> tuple:
+        cand = rng.random((k, 2))
+        return (cand, *draw_shapes(params, shapes, k))
+
+    done = run_generations(
+        plane,
+        domain=params.area,
+        target=params.target_pvr,
+        first=params.first_seeds,
+        seeds_for=params.seeds_for,
+        seed_measure=math.pi * plane.k_max * params.r0**2,  # the largest a seed starts with
+        new_measure=lambda lo, n: float(np.sum(plane.k[lo:n])) * math.pi * params.r0**2,
+        draw=draw,
+        batch_size=_batch_size,
+        stalled=_stalled(params.target_pvr),
+        warn=warn,  # the stacking passes False and warns once for all its planes
+        stacklevel=2,
+    )
     n = plane.n
-    gen = np.zeros(n, dtype=np.int32)
-    for g, start in enumerate(generations):
-        gen[start:] = g
+    gen = generation_labels(done.starts, n)
     a = plane.a[:n].copy()
     b = plane.b[:n].copy()
     angle = np.mod(np.arctan2(plane.si[:n], plane.co[:n]), math.pi)
     angle[angle >= math.pi] = 0.0  # mod of a tiny negative angle rounds to pi
-    pvr = 1.0 - float(np.sum(math.pi * a * b)) / area_domain
+    pvr = 1.0 - float(np.sum(math.pi * a * b)) / params.area
     return PlaneArrays(plane.x[:n].copy(), plane.y[:n].copy(), a, b, angle,
-                       third_semi_axis(a, b, params.third_axis), gen, pvr, len(generations),
-                       reached)
+                       third_semi_axis(a, b, params.third_axis), gen, pvr, len(done.starts),
+                       done.reached)

@@ -11,7 +11,6 @@ grows; the plane stops as soon as its planar void ratio reaches the target.
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,15 +18,22 @@ import xarray as xr
 
 from ..params import ISAParams, PackingParams
 from . import _packing_kernels as _k
+from ._generations import PackingWarning, generation_labels, run_generations
 
 __all__ = ["PackingWarning", "PlaneArrays", "PlaneState", "pack_plane", "pack_plane_arrays"]
 
-#: Candidate centres tried per wanted seed before a generation gives up.
-_TRIES_PER_SEED = 2000
+
+def _batch_size(missing: int, pvr: float, acceptance: float) -> float:
+    """Candidates to draw in a plane: about what a plane of void ratio ``pvr`` needs
+    (the candidates that fall in matter are lost), at least 256."""
+    return max(4 * missing / max(pvr, 0.02), 256)
 
 
-class PackingWarning(UserWarning):
-    """A plane stopped before reaching its target void ratio."""
+def _stalled(target: float):
+    def message(pvr: float, tries: int, generation: int) -> str:
+        return (f"packing stopped at planar void ratio {pvr:.4f} before the target "
+                f"{target}: no seed found room in {tries} tries (generation {generation}).")
+    return message
 
 
 @dataclass(frozen=True, slots=True)
@@ -226,55 +232,28 @@ def pack_plane_arrays(
         Warn (PackingWarning) if the plane stops short of its target; the stacking
         passes False and warns once for the whole stack.
     """
-    area_domain = params.area
-    area_stop = (1.0 - params.target_pvr) * area_domain
     plane = PlaneState(params, max(1024, 16 * params.first_seeds))
-    generations: list[int] = []  # first index of each generation
-    area = 0.0
-    reached = False
-    while True:
-        pvr = 1.0 - area / area_domain
-        if pvr <= params.target_pvr:
-            reached = True
-            break
-        want = params.first_seeds if not generations else params.seeds_for(pvr)
-        # Seeds start with area pi r0^2: never let them alone cross the target.
-        want = min(want, math.floor((area_stop - area) / (math.pi * params.r0**2)))
-        if want <= 0:  # within one seed's area of the target: as close as it gets
-            reached = True
-            break
-        start = plane.n
-        tries = 0
-        max_tries = _TRIES_PER_SEED * want
-        while plane.n - start < want and tries < max_tries:
-            missing = want - (plane.n - start)
-            batch = int(min(max(4 * missing / max(pvr, 0.02), 256), max_tries - tries))
-            tries += plane.place_seeds(rng.random((batch, 2)), missing)
-        if plane.n == start:
-            if not warn:
-                break
-            warnings.warn(
-                f"packing stopped at planar void ratio {pvr:.4f} before the target "
-                f"{params.target_pvr}: no seed found room in {tries} tries "
-                f"(generation {len(generations)}).",
-                PackingWarning,
-                stacklevel=3,
-            )
-            break
-        generations.append(start)
-        area += (plane.n - start) * math.pi * params.r0**2
-        area, reached = plane.grow(start, area, area_stop)
-        if reached:
-            break
+    done = run_generations(
+        plane,
+        domain=params.area,
+        target=params.target_pvr,
+        first=params.first_seeds,
+        seeds_for=params.seeds_for,
+        seed_measure=math.pi * params.r0**2,
+        new_measure=lambda lo, n: (n - lo) * math.pi * params.r0**2,
+        draw=lambda k: (rng.random((k, 2)),),
+        batch_size=_batch_size,
+        stalled=_stalled(params.target_pvr),
+        warn=warn,
+        stacklevel=3,
+    )
     n = plane.n
-    gen = np.zeros(n, dtype=np.int32)
-    for g, start in enumerate(generations):
-        gen[start:] = g
+    gen = generation_labels(done.starts, n)
     r_out = plane.r[:n].copy()
     # Sum the area again from the radii: the running sum only steered the stop.
-    pvr = 1.0 - float(np.sum(math.pi * r_out**2)) / area_domain
+    pvr = 1.0 - float(np.sum(math.pi * r_out**2)) / params.area
     return PlaneArrays.circles(plane.x[:n].copy(), plane.y[:n].copy(), r_out, gen, pvr,
-                               len(generations), reached)
+                               len(done.starts), done.reached)
 
 
 def pack_plane(params: ISAParams, seed: int | np.random.SeedSequence = 0) -> xr.Dataset:
