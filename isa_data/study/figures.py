@@ -657,9 +657,7 @@ def fig_sweep_anisotropy(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figur
     axes[1].set_ylabel("connections per void point along the axis")
     axes[1].set_title("directional connections (equal: isotropic)", fontsize=9)
     # Per member, then over realizations: the spread of the anisotropy itself.
-    member = ds["delta"]
-    xy = 0.5 * (member.sel({adim: "x"}) + member.sel({adim: "y"}))
-    rel = 100 * (member.sel({adim: "z"}) - xy) / xy
+    rel = 100 * ds["delta_anisotropy"].sel(anisotropy="z_xy")
     axes[2].errorbar(scale * x, rel.mean("realization").values,
                      yerr=np.nan_to_num(rel.std("realization", ddof=1).values), fmt="o-",
                      capsize=3, color="C2", label="mean ± 1 s.d. over realizations")

@@ -127,9 +127,8 @@ def member_measures(ds: xr.Dataset) -> dict[str, float]:
             out[f"cn_mean_{c}"] = math.nan
     if "delta" in ds:
         d = {str(a): float(ds["delta"].sel(axis=a)) for a in ("x", "y", "z")}
-        xy = 0.5 * (d["x"] + d["y"])
         out.update(delta_x=d["x"], delta_y=d["y"], delta_z=d["z"],
-                   delta_z_excess=(d["z"] - xy) / xy if xy else math.nan)
+                   delta_z_excess=float(ds["delta_anisotropy"].sel(anisotropy="z_xy")))
     else:
         out.update(delta_x=math.nan, delta_y=math.nan, delta_z=math.nan,
                    delta_z_excess=math.nan)

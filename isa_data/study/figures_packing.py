@@ -83,7 +83,8 @@ def fig_packing(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
 
     if PACKING not in study.sweep:
         raise NotApplicable("the study does not sweep packing")
-    for name, where in (("delta_mean", agg), ("delta_std", agg), ("delta", ds)):
+    for name, where in (("delta_mean", agg), ("delta_std", agg), ("delta", ds),
+                        ("delta_anisotropy", ds)):
         if name not in where:
             raise MissingQuantity(f"the members hold no {name.split('_')[0]!r} (analyse them)")
     dim = sweep_dim(PACKING)
@@ -108,10 +109,8 @@ def fig_packing(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
                           yerr=np.nan_to_num(std.sel({adim: a}).sel({dim: packings}).values),
                           fmt="os^"[k % 3], capsize=3, color=f"C{k}",
                           alpha=1.0 if j == 0 else 0.6, label=f"delta_{a}{suffix}")
-        member = ds["delta"].sel(sel) if sel else ds["delta"]
-        xy = 0.5 * (member.sel({adim: "x"}) + member.sel({adim: "y"}))
-        rel = 100 * (member.sel({adim: "z"}) - xy) / xy
-        rel = rel.sel({dim: packings})
+        rel = 100 * ds["delta_anisotropy"].sel(anisotropy="z_xy")
+        rel = (rel.sel(sel) if sel else rel).sel({dim: packings})
         for i in range(len(packings)):
             vals = np.ravel(rel.isel({dim: i}).values)
             vals = vals[np.isfinite(vals)]

@@ -119,12 +119,10 @@ def fig_aspect_ratio(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     ax_d.set_xlabel("aspect ratio a / b (1)")
     ax_d.set_ylabel("connections per void point along the axis")
     ax_d.set_title("directional connections (mean ± 1 s.d. over realizations)", fontsize=9)
-    member = ds["delta"]
-    xy = 0.5 * (member.sel({adim: "x"}) + member.sel({adim: "y"}))
+    rels = 100 * ds["delta_anisotropy"]
     for k, (rel, label) in enumerate((
-            (100 * (member.sel({adim: "z"}) - xy) / xy, "(delta_z - delta_xy) / delta_xy"),
-            (100 * (member.sel({adim: "x"}) - member.sel({adim: "y"})) / xy,
-             "(delta_x - delta_y) / delta_xy"))):
+            (rels.sel(anisotropy="z_xy"), "(delta_z - delta_xy) / delta_xy"),
+            (rels.sel(anisotropy="x_y"), "(delta_x - delta_y) / delta_xy"))):
         ax_a.errorbar(x, rel.mean("realization").values,
                       yerr=np.nan_to_num(rel.std("realization", ddof=1).values), fmt="o-",
                       capsize=3, color=f"C{k + 3}", label=label)

@@ -228,14 +228,12 @@ def _table3(lv: _Levels, p: dict[str, Any], tol: dict[str, Any]) -> list[dict[st
 
 def _delta_rel(lv: _Levels, level: Any) -> tuple[np.ndarray, np.ndarray] | None:
     """Per realization: |dx - dy| / mean(dx, dy) and (dz - dxy) / dxy, in %."""
-    if "delta" not in lv.ds:
+    if "delta_anisotropy" not in lv.ds:
         return None
-    d = lv.ds["delta"].sel(level.select)
-    adim = next(a for a in d.dims if a not in lv.study.dims)
-    dx, dy, dz = (d.sel({adim: a}).values.astype(float) for a in ("x", "y", "z"))
-    xy = 0.5 * (dx + dy)
-    ok = np.isfinite(xy) & np.isfinite(dz) & (xy > 0)
-    return 100 * np.abs(dx - dy)[ok] / xy[ok], 100 * (dz - xy)[ok] / xy[ok]
+    d = lv.ds["delta_anisotropy"].sel(level.select)
+    x_y, z_xy = (np.ravel(d.sel(anisotropy=a).values).astype(float) for a in ("x_y", "z_xy"))
+    ok = np.isfinite(x_y) & np.isfinite(z_xy)
+    return 100 * np.abs(x_y[ok]), 100 * z_xy[ok]
 
 
 def _table2(lv: _Levels, p: dict[str, Any]) -> list[dict[str, Any]]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from isa_data.analysis.coordination import delta_anisotropy
 from isa_data.params import ISAParams
 from isa_data.schema import voxel_dataset
 
@@ -34,6 +35,7 @@ def standin_member(params: ISAParams, seed: np.random.SeedSequence, threads=None
     ds["cn_mean"] = ((), float((np.arange(27) * hist).sum() / hist.sum()))
     ds["delta"] = (("axis",), 1 + 0.01 * rng.random(3))
     ds = ds.assign_coords(axis=["x", "y", "z"])
+    with_anisotropy(ds)
     n = int(rng.integers(8, 30))
     ds["void_lambda"] = (("void_label",), np.sort(rng.weibull(0.8, n) / 3).clip(1e-4, 1))
     ds["void_volume"] = (("void_label",), rng.random(n))
@@ -65,3 +67,10 @@ def recording_member(log_path: str, params: ISAParams, seed: np.random.SeedSeque
     with open(log_path, "a") as fh:
         fh.write(f"{params.target_pvr!r} {params.mu!r}\n")
     return standin_member(params, seed, threads)
+
+
+def with_anisotropy(ds):
+    """Set ``delta_anisotropy`` from ``delta`` as the analysis does (in place; returns ds)."""
+    ds["delta_anisotropy"] = (("anisotropy",), delta_anisotropy(ds["delta"].values))
+    ds.coords["anisotropy"] = ["x_y", "z_xy"]
+    return ds

@@ -8,7 +8,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-from standin import standin_member
+from standin import standin_member, with_anisotropy
 from study_helpers import write_study
 
 from isa_data.study import aggregate, load_study, open_study, run_study
@@ -23,7 +23,7 @@ def packing_member(params, seed, threads=None):
     ds = standin_member(params, seed, threads)
     rng = np.random.default_rng(seed)
     ds["delta"] = (("axis",), np.array(DELTA[params.packing]) + 0.01 * rng.standard_normal(3))
-    return ds
+    return with_anisotropy(ds)
 
 
 def _study(folder: Path, sweep: str, member_fn=packing_member, fixed: str = "",
@@ -73,7 +73,8 @@ def test_packing_figure_applies_only_to_packing_sweeps(tmp_path: Path) -> None:
     (tmp_path / "nodelta").mkdir()
     s, ds, agg = _study(tmp_path / "nodelta", 'packing = ["stacked", "direct3d"]')
     with pytest.raises(MissingQuantity, match="delta"):
-        fig_packing(ds.drop_vars("delta"), agg.drop_vars(["delta_mean", "delta_std"]), s)
+        fig_packing(ds.drop_vars(["delta", "delta_anisotropy"]),
+                    agg.drop_vars(["delta_mean", "delta_std"]), s)
 
 
 def test_real_study_sweeps_the_packing(tmp_path: Path) -> None:

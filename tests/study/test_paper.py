@@ -56,6 +56,11 @@ def synthetic(tmp_path: Path):
     delta[..., 0] = 1.001  # x: +0.1 % against y ~ +0.09995 % of their mean
     delta[..., 2] = 1.2    # z: +19.9 % against the mean of x and y
     ds["delta"] = (("air_voids_target", "realization", "axis"), delta)
+    xy = 0.5 * (delta[..., 0] + delta[..., 1])
+    ds["delta_anisotropy"] = (("air_voids_target", "realization", "anisotropy"),
+                              np.stack([(delta[..., 0] - delta[..., 1]) / xy,
+                                        (delta[..., 2] - xy) / xy], axis=-1))
+    ds = ds.assign_coords(anisotropy=["x_y", "z_xy"])
     radial = np.tile(np.array([0.10, 0.10, 0.11, 0.12, 0.16]), (3, R, 1))
     ds["radial_air_voids_mean"] = (("air_voids_target", "realization", "radius"), radial)
     ds = ds.assign_coords(axis=["x", "y", "z"], radius=[1.0, 2.0, 3.0, 4.0, 5.0])
