@@ -247,7 +247,10 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
         data_vars="all",
         combine_attrs="drop",
     )
-    combined = combined.set_index(member=dims).unstack("member")
+    if len(dims) > 1:
+        combined = combined.set_index(member=dims).unstack("member")
+    else:  # no sweep: the realizations alone, a plain index that cannot be unstacked
+        combined = combined.swap_dims({"member": "realization"})
     # Complete the grid (members never run are absent from the unstacked index).
     full = {sweep_dim(k): list(v) for k, v in study.sweep.items()}
     full["realization"] = list(range(study.realizations))

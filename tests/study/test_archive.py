@@ -66,6 +66,23 @@ def test_missing_members_are_nan_and_output_folder_opens(done_study: Path) -> No
     assert int(agg["air_voids_count"].sel(mu=0.8, eps=0.5)) == 3
 
 
+def test_a_study_without_sweep_opens_on_realizations(tmp_path: Path) -> None:
+    # No [sweep]: the members differ by realization alone (this used to fail to unstack).
+    path = write_study(tmp_path, '[study]\nseed = 4\nrealizations = 3\noutput = "o"\n'
+                       "[fixed]\ndiameter = 12.0\nheight = 4.0\ntarget_pvr = 0.45\n")
+    run_study(path, member_fn=standin_member, progress=False)
+    s = load_study(path)
+    s.member_path(s.member((1,))).unlink()
+    ds = open_study(path)
+    assert ds["air_voids"].dims == ("realization",)
+    assert ds["realization"].values.tolist() == [0, 1, 2]
+    assert ds.attrs["members_done"] == 2
+    for r in (0, 2):
+        member = open_sample(s.member_path(s.member((r,))))
+        assert float(ds["air_voids"].sel(realization=r)) == float(member.air_voids)
+    assert np.isnan(float(ds["air_voids"].sel(realization=1)))
+
+
 def test_open_study_without_members(tmp_path: Path) -> None:
     path = write_study(tmp_path, TEXT)
     with pytest.raises(FileNotFoundError, match="no completed member"):
