@@ -376,6 +376,32 @@ def test_force_runs_what_the_limits_refuse():
     assert ds.sizes["particle"] > 0
 
 
+@pytest.mark.timeout(90)
+def test_a_forced_study_generates_its_members_with_force(tmp_path):
+    import warnings
+
+    from isa_data.study import load_study, open_study, run_study
+
+    # The same refused parameters as above, as a study: --force must reach the members
+    # (they used to be generated without it and fail with the refusal load_study lifted).
+    path = tmp_path / "s.toml"
+    path.write_text("[study]\nseed = 1\nrealizations = 2\noutput = 'out'\n"
+                    "[fixed]\ndiameter = 10.0\nheight = 3.0\neps = 0.5\nr0 = 0.4\n"
+                    "dr = 0.4\nn_first = 100\n")
+    with pytest.raises(ValueError, match="n_first = 100 seeds"):
+        load_study(path)
+    study = load_study(path, force=True)
+    assert study.force
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the planes stop short, as forced
+        report = run_study(study, progress=False)
+    assert [r.error for r in report.failed] == []
+    assert len(report.results) == 2
+    ds = open_study(study)
+    assert ds.sizes["realization"] == 2
+    assert np.all(np.isfinite(ds["air_voids"].values))
+
+
 _MUS = [round(0.5 + 0.0001 * i, 4) for i in range(1000)]
 _R0S = [round(0.001 + 0.00001 * i, 5) for i in range(1000)]
 _HEIGHTS = [3.0 + 0.01 * i for i in range(1000)]

@@ -135,11 +135,13 @@ def calibration_key(params: ISAParams, *, realizations: int, tolerance: float, s
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
-def measure_air_voids(params: ISAParams, seed: np.random.SeedSequence) -> float:
-    """Air void content of one generated sample (the default probe)."""
+def measure_air_voids(params: ISAParams, seed: np.random.SeedSequence, *,
+                      force: bool = False) -> float:
+    """Air void content of one generated sample (the default probe; ``force`` lifts the
+    generator's work limits)."""
     from ..generator.generate import generate
 
-    ds = generate(params, seed, threads=1)
+    ds = generate(params, seed, threads=1, force=force)
     return _air_voids_of(ds)
 
 

@@ -128,6 +128,9 @@ class Study:
     same_samples_across: tuple[str, ...] = ()
     #: Keyword options of :func:`isa_data.analyse` for every member (``[analysis]``).
     analysis: Mapping[str, Any] = field(default_factory=dict)
+    #: Loaded with ``force=True``: the work limits were lifted for the definition, and
+    #: its members and calibration are generated with ``force`` too.
+    force: bool = False
 
     # ------------------------------------------------------------------ layout
     @property
@@ -397,6 +400,7 @@ def study_from_dict(
         calibration=settings,
         same_samples_across=tuple(shared),
         analysis=analysis,
+        force=force,
     )
 
 

@@ -91,21 +91,26 @@ def default_member_fn(
     threads: int | None = None,
     *,
     analysis: Mapping[str, Any] | None = None,
+    force: bool = False,
 ) -> xr.Dataset:
     """Generate one sample and analyse it (with the study's ``[analysis]`` options):
-    the product's member pipeline."""
+    the product's member pipeline. ``force`` lifts the generator's work limits."""
     from ..analysis import analyse
     from ..generator.generate import generate
 
-    return analyse(generate(params, seed, threads=threads), threads=threads,
+    return analyse(generate(params, seed, threads=threads, force=force), threads=threads,
                    **dict(analysis or {}))
 
 
 def study_member_fn(study: Study) -> MemberFn:
-    """The default member pipeline with the study's analysis options (picklable)."""
-    if not study.analysis:
-        return default_member_fn
-    return functools.partial(default_member_fn, analysis=dict(study.analysis))
+    """The default member pipeline with the study's analysis options and its ``force``
+    (picklable)."""
+    options: dict[str, Any] = {}
+    if study.analysis:
+        options["analysis"] = dict(study.analysis)
+    if study.force:
+        options["force"] = True
+    return functools.partial(default_member_fn, **options) if options else default_member_fn
 
 
 def _is_particle_variable(name: str, var: xr.Variable) -> bool:
@@ -232,6 +237,8 @@ def member_params(
     members = list(study.members()) if members is None else list(members)
     if member_fn is None or member_fn is default_member_fn:
         measure: Callable[..., float] = measure_air_voids
+        if study.force:
+            measure = functools.partial(measure_air_voids, force=True)
     else:
         measure = functools.partial(_measure_with, member_fn)
     groups: dict[str, list[Member]] = {}
