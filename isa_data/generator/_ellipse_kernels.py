@@ -442,17 +442,39 @@ def _cover_range(x0, y0, x1, y1, hx, hy, cs, gnx, gny):
 
 
 @njit(**_JIT)
+def _cover_entries(X, Y, A, lo, hi, threshold, hx, hy, cs, gnx, gny):
+    """Cells the particles lo <= i < hi with A > threshold cover (one entry each)."""
+    total = 0
+    for i in range(lo, hi):
+        if A[i] > threshold:
+            ix0, iy0, ix1, iy1 = _cover_range(X[i] - A[i], Y[i] - A[i], X[i] + A[i],
+                                              Y[i] + A[i], hx, hy, cs, gnx, gny)
+            total += (ix1 - ix0 + 1) * (iy1 - iy0 + 1)
+    return total
+
+
+@njit(**_JIT)
+def _file_cover(i, X, Y, A, hx, hy, cs, gnx, gny, heads, ep, en, e):
+    """File particle i in every cell its box covers, from entry e; the next entry."""
+    ix0, iy0, ix1, iy1 = _cover_range(X[i] - A[i], Y[i] - A[i], X[i] + A[i], Y[i] + A[i], hx,
+                                      hy, cs, gnx, gny)
+    for cy in range(iy0, iy1 + 1):
+        for cx in range(ix0, ix1 + 1):
+            c = cy * gnx + cx
+            ep[e] = i
+            en[e] = heads[c]
+            heads[c] = e
+            e += 1
+    return e
+
+
+@njit(**_JIT)
 def build_cover(X, Y, A, n, threshold, hx, hy, cs):
     """Cover grid of the particles 0 <= i < n with A > threshold; (grid, largest A)."""
     gnx = max(1, math.ceil(2.0 * hx / cs))
     gny = max(1, math.ceil(2.0 * hy / cs))
     heads = np.full(gnx * gny, -1, dtype=np.int64)
-    total = 0
-    for i in range(n):
-        if A[i] > threshold:
-            ix0, iy0, ix1, iy1 = _cover_range(X[i] - A[i], Y[i] - A[i], X[i] + A[i],
-                                              Y[i] + A[i], hx, hy, cs, gnx, gny)
-            total += (ix1 - ix0 + 1) * (iy1 - iy0 + 1)
+    total = _cover_entries(X, Y, A, 0, n, threshold, hx, hy, cs, gnx, gny)
     ep = np.empty(max(total, 1), dtype=np.int64)
     en = np.empty(max(total, 1), dtype=np.int64)
     e = 0
@@ -462,15 +484,7 @@ def build_cover(X, Y, A, n, threshold, hx, hy, cs):
     for i in range(n - 1, -1, -1):
         if A[i] > threshold:
             amax = max(amax, A[i])
-            ix0, iy0, ix1, iy1 = _cover_range(X[i] - A[i], Y[i] - A[i], X[i] + A[i],
-                                              Y[i] + A[i], hx, hy, cs, gnx, gny)
-            for cy in range(iy0, iy1 + 1):
-                for cx in range(ix0, ix1 + 1):
-                    c = cy * gnx + cx
-                    ep[e] = i
-                    en[e] = heads[c]
-                    heads[c] = e
-                    e += 1
+            e = _file_cover(i, X, Y, A, hx, hy, cs, gnx, gny, heads, ep, en, e)
     return (heads, cs, gnx, gny, ep, en), amax
 
 
@@ -484,12 +498,7 @@ def extend_cover(cover, X, Y, A, lo, hi, threshold, hx, hy):
     for c in range(heads.size):  # entries in use: the largest index reachable + 1
         if heads[c] + 1 > used:
             used = heads[c] + 1
-    extra = 0
-    for i in range(lo, hi):
-        if A[i] > threshold:
-            ix0, iy0, ix1, iy1 = _cover_range(X[i] - A[i], Y[i] - A[i], X[i] + A[i],
-                                              Y[i] + A[i], hx, hy, cs, gnx, gny)
-            extra += (ix1 - ix0 + 1) * (iy1 - iy0 + 1)
+    extra = _cover_entries(X, Y, A, lo, hi, threshold, hx, hy, cs, gnx, gny)
     if used + extra > ep.size:
         cap = max(2 * ep.size, used + extra)
         ep = _grow_int(ep, used, cap)
@@ -499,15 +508,7 @@ def extend_cover(cover, X, Y, A, lo, hi, threshold, hx, hy):
     for i in range(lo, hi):
         if A[i] > threshold:
             amax = max(amax, A[i])
-            ix0, iy0, ix1, iy1 = _cover_range(X[i] - A[i], Y[i] - A[i], X[i] + A[i],
-                                              Y[i] + A[i], hx, hy, cs, gnx, gny)
-            for cy in range(iy0, iy1 + 1):
-                for cx in range(ix0, ix1 + 1):
-                    c = cy * gnx + cx
-                    ep[e] = i
-                    en[e] = heads[c]
-                    heads[c] = e
-                    e += 1
+            e = _file_cover(i, X, Y, A, hx, hy, cs, gnx, gny, heads, ep, en, e)
     return (heads, cs, gnx, gny, ep, en), amax
 
 
