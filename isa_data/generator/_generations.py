@@ -155,6 +155,7 @@ def run_generations(
 def generation_labels(starts: list[int], n: int) -> np.ndarray:
     """The generation of each of ``n`` particles from the generations' first indices."""
     gen = np.zeros(n, dtype=np.int32)
-    for g, start in enumerate(starts):
-        gen[start:] = g
+    bounds = [*starts, n]
+    for g in range(len(starts)):  # one slice each: gen[start:] = g would be quadratic
+        gen[bounds[g]:bounds[g + 1]] = g
     return gen
