@@ -91,7 +91,7 @@ def test_vertices_lie_on_spheres_or_the_window():
     ])
     p = spheres(rows)
     for phase in ("void", "matter"):
-        m = particle_surface(p, BOX, phase=phase, spacing=0.25, threads=2)
+        m = particle_surface(p, BOX, phase=phase, spacing=0.25, split=False, threads=2)
         v = m.vertices
         gap = np.abs(np.linalg.norm(v[:, None, :] - p.centres[None], axis=2) - p.a).min(axis=1)
         wall = np.minimum.reduce([2.5 - np.abs(v[:, 0]), 2.5 - np.abs(v[:, 1]),
@@ -141,11 +141,18 @@ def test_generated_box_void_volume_within_one_percent_at_refine_4():
     ds = isa_data.generate(prm, seed=3)
     f = void_fraction(Particles.from_variables(ds), Window.from_attrs(ds.attrs),
                       line_spacing=0.05)
-    void = particle_surface_mesh(ds, "void", refine=4)
-    matter = particle_surface_mesh(ds, "matter", refine=4)
+    void = particle_surface_mesh(ds, "void", refine=4, split=False)
+    matter = particle_surface_mesh(ds, "matter", refine=4, split=False)
     assert void.is_closed() and matter.is_closed()
     assert void.volume == pytest.approx(f.void_volume, rel=0.01)
     assert void.volume + matter.volume == pytest.approx(f.window_volume, rel=1e-9)
+    # Split on the surface, the two still share every edge their marching cubes share;
+    # on ambiguous cube faces the two phases cut different edges, whose new points differ
+    # (measured: 6e-7 of the window).
+    void = particle_surface_mesh(ds, "void", refine=2)
+    matter = particle_surface_mesh(ds, "matter", refine=2)
+    assert void.is_closed() and matter.is_closed()
+    assert void.volume + matter.volume == pytest.approx(f.window_volume, rel=1e-5)
 
 
 def ellipsoids(rows):
@@ -158,7 +165,7 @@ def ellipsoids(rows):
 def test_ellipsoid_volume_and_vertices_on_it():
     a, b, c, ang = 1.8, 1.2, 1.0, 0.6
     e = ellipsoids([0.2, -0.1, 2.5, a, b, c, ang])
-    m = particle_surface(e, BOX, phase="matter", spacing=0.1)
+    m = particle_surface(e, BOX, phase="matter", spacing=0.1, split=False)
     assert m.is_closed()
     assert m.volume == pytest.approx(4 / 3 * math.pi * a * b * c, rel=0.01)
     d = m.vertices - np.array([0.2, -0.1, 2.5])
@@ -168,8 +175,8 @@ def test_ellipsoid_volume_and_vertices_on_it():
     # two overlapping ellipsoids: void and matter surfaces share their interface
     two = ellipsoids([[0.2, -0.1, 2.5, a, b, c, ang], [-0.9, 0.8, 2.0, 1.1, 0.7, 0.9, 2.0]])
     f = void_fraction(two, BOX, line_spacing=0.02)
-    void = particle_surface(two, BOX, phase="void", spacing=0.1)
-    matter = particle_surface(two, BOX, phase="matter", spacing=0.1)
+    void = particle_surface(two, BOX, phase="void", spacing=0.1, split=False)
+    matter = particle_surface(two, BOX, phase="matter", spacing=0.1, split=False)
     assert void.is_closed() and matter.is_closed()
     assert void.volume + matter.volume == pytest.approx(BOX.volume, rel=1e-9)
     assert BOX.volume - matter.volume == pytest.approx(f.void_volume, rel=0.01)
@@ -219,3 +226,205 @@ def test_cli_from_particles_or_voxels(tmp_path, capsys):
         assert not out.exists()
     with pytest.raises(ValueError, match="refine = 3 applies to meshes from the particles"):
         export_mesh(ds, tmp_path / "i.stl", source="voxels", refine=3)
+
+
+# ---- every edge split at a point of the true surface (split=True, the default)
+
+
+def on_surface(v, p, window, tol=1e-9):
+    """True where a vertex lies on a sphere of ``p`` or on the window boundary."""
+    gap = np.abs(np.linalg.norm(v[:, None, :] - p.centres[None], axis=2) - p.a).min(axis=1)
+    hx, hy = window.half_sides
+    if window.kind == "disc":
+        side = np.abs(np.hypot(v[:, 0], v[:, 1]) - hx)
+    else:
+        side = np.minimum(np.abs(np.abs(v[:, 0]) - hx), np.abs(np.abs(v[:, 1]) - hy))
+    wall = np.minimum.reduce([side, np.abs(v[:, 2]), np.abs(v[:, 2] - window.height)])
+    return np.minimum(gap, wall) < tol
+
+
+def sphere_error(r, h, split, phase="matter"):
+    p = spheres([0.1, -0.2, 2.4, r])
+    m = particle_surface(p, BOX, phase=phase, spacing=h, split=split)
+    ball = 4 / 3 * math.pi * r**3
+    truth = ball if phase == "matter" else BOX.volume - ball
+    return m, m.volume - truth
+
+
+@pytest.mark.parametrize("phase", ["matter", "void"])
+def test_split_sphere_vertices_on_it_and_the_chord_error_quartered(phase):
+    # One sphere: every edge has both ends on it, so every new vertex is the midpoint
+    # moved radially onto it; the triangles are half as long, their chords' volume
+    # (second order in the edge) falls about fourfold (measured 3.95 at r = 10 h).
+    r, h = 1.4, 0.14
+    old, e_old = sphere_error(r, h, False, phase)
+    new, e_new = sphere_error(r, h, True, phase)
+    assert new.is_closed() and new.n_faces == 4 * old.n_faces
+    p = spheres([0.1, -0.2, 2.4, r])
+    assert on_surface(new.vertices, p, BOX).all()
+    # chords lie inside the ball: the matter short, the void over, both by less now
+    sign = -1 if phase == "matter" else 1
+    assert sign * e_old > 0 and sign * e_new > 0
+    assert abs(e_new) < 0.35 * abs(e_old)
+    assert abs(e_new) / (4 / 3 * math.pi * r**3) < 0.002
+
+
+def lens_union(r1, r2, d):
+    d1 = (d * d + r1 * r1 - r2 * r2) / (2 * d)
+    h1, h2 = r1 - d1, r2 - (d - d1)
+    return 4 / 3 * math.pi * (r1**3 + r2**3) - cap_volume(r1, h1) - cap_volume(r2, h2)
+
+
+def test_split_puts_points_on_the_crease_of_two_spheres():
+    # The chord across the crease of two intersecting spheres cuts off the void's wedge
+    # (the union comes out short); split edges with one end on each sphere get the
+    # crease point nearest their midpoint, on the circle where the spheres meet.
+    r1, r2, d = 1.2, 0.9, 1.3
+    c1 = np.array([-0.5, -0.3, 2.5])
+    axis = np.array([0.6, 0.8, 0.0])
+    c2 = c1 + d * axis
+    p = spheres([[*c1, r1], [*c2, r2]])
+    union = lens_union(r1, r2, d)
+    for h in (0.2, 0.1):
+        old = particle_surface(p, BOX, phase="matter", spacing=h, split=False)
+        new = particle_surface(p, BOX, phase="matter", spacing=h)
+        assert new.is_closed()
+        assert abs(new.volume - union) < 0.4 * abs(old.volume - union)
+        assert new.volume == pytest.approx(union, rel=0.005)
+        # points on both spheres: on the circle of radius a about the axis at d1
+        d1 = (d * d + r1 * r1 - r2 * r2) / (2 * d)
+        a = math.sqrt(r1 * r1 - d1 * d1)
+        v = new.vertices[old.vertices.shape[0]:] - c1
+        along = v @ axis
+        rad = np.linalg.norm(v - along[:, None] * axis, axis=1)
+        on_circle = (np.abs(along - d1) < 1e-9) & (np.abs(rad - a) < 1e-9)
+        assert on_circle.sum() > 2 * math.pi * a / h  # at least one per crease edge
+        assert on_surface(new.vertices, p, BOX).mean() > 0.99
+
+
+def test_split_touching_spheres():
+    # Two spheres touching at a point: their surfaces meet only there, so the edges
+    # across the thin void wedge around the contact keep their midpoints; the wedge
+    # thinner than the grid stays the one loss (measured: 0.4 pi R h^2 at the contact,
+    # R = r/2, for both meshes).
+    r, h = 1.5, 0.2
+    c = np.array([0.05, -0.07, 4.0])
+    u = np.array([2.0, 1.0, 2.0]) / 3.0
+    p = spheres([[*(c - r * u), r], [*(c + r * u), r]])
+    box = Window.rectangle(8.0, 8.0, 8.0)
+    two_balls = 8 / 3 * math.pi * r**3
+    for phase in ("void", "matter"):
+        old = particle_surface(p, box, phase=phase, spacing=h, split=False)
+        new = particle_surface(p, box, phase=phase, spacing=h)
+        assert new.is_closed()
+        truth = two_balls if phase == "matter" else box.volume - two_balls
+        assert abs(new.volume - truth) < abs(old.volume - truth)
+        assert new.volume == pytest.approx(truth, rel=0.003)
+
+
+def test_split_box_and_cylinder_of_known_void():
+    # An empty box window is exact with or without the split (faces on grid planes,
+    # the outer layer's triangles flat); an empty disc window's polygon chords and rim
+    # chamfers are split on the cylinder and on the rim circles (the crease of the
+    # mantle and a face): the error falls fourfold (measured -0.12 % -> -0.03 %).
+    p = spheres([0, 0, 50.0, 1.0])
+    box = Window.rectangle(3.0, 2.0, 1.5)
+    for split in (False, True):
+        m = particle_surface(p, box, phase="void", spacing=0.25, split=split)
+        assert m.is_closed() and m.volume == pytest.approx(box.volume, rel=1e-12)
+        assert on_surface(m.vertices, p, box).all()
+    disc = Window.disc(6.0, 2.0)
+    old = particle_surface(p, disc, phase="void", spacing=0.25, split=False)
+    new = particle_surface(p, disc, phase="void", spacing=0.25)
+    assert new.is_closed()
+    assert old.volume < new.volume < disc.volume
+    assert (disc.volume - new.volume) < 0.3 * (disc.volume - old.volume)
+    assert on_surface(new.vertices, p, disc).all()
+
+
+def test_split_is_invariant_under_grid_translation():
+    # Moving the particles by whole grid steps in a large enough box moves the mesh
+    # with them: same triangles, same volume.
+    rng = np.random.default_rng(5)
+    rows = np.column_stack([rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6),
+                            rng.uniform(2, 3, 6), rng.uniform(0.5, 0.9, 6)])
+    box = Window.rectangle(6.0, 6.0, 5.0)
+    h = 0.25
+    shift = np.array([2 * h, -3 * h, 0.0])
+    a = particle_surface(spheres(rows), box, phase="matter", spacing=h)
+    moved = rows.copy()
+    moved[:, :3] += shift
+    b = particle_surface(spheres(moved), box, phase="matter", spacing=h)
+    assert a.is_closed() and b.is_closed() and a.n_faces == b.n_faces
+    assert b.volume == pytest.approx(a.volume, rel=1e-10)
+    assert np.allclose(np.sort((a.vertices + shift).round(9), axis=0),
+                       np.sort(b.vertices.round(9), axis=0), atol=1e-8)
+
+
+def test_split_new_vertices_on_a_surface_or_the_midpoint():
+    # Each new vertex is a point of the phase boundary or, where none is found near
+    # the edge, exactly its midpoint; whatever the thread count.
+    rng = np.random.default_rng(4)
+    rows = np.column_stack([rng.uniform(-2, 2, 25), rng.uniform(-2, 2, 25),
+                            rng.uniform(0, 5, 25), rng.uniform(0.3, 1.0, 25)])
+    p = spheres(rows)
+    old = particle_surface(p, BOX, phase="void", spacing=0.25, split=False)
+    new = particle_surface(p, BOX, phase="void", spacing=0.25, threads=2)
+    nv = old.vertices.shape[0]
+    assert np.array_equal(new.vertices[:nv], old.vertices)
+    # the corner triangles (first of each four) give each new vertex's edge
+    f = new.faces.reshape(-1, 4, 3)
+    mid = np.full((new.vertices.shape[0], 3), np.nan)
+    a, b, c = f[:, 0, 0], f[:, 1, 1], f[:, 2, 2]
+    for (i, j), m in (((a, b), f[:, 0, 1]), ((b, c), f[:, 1, 2]), ((c, a), f[:, 0, 2])):
+        mid[m] = 0.5 * (new.vertices[i] + new.vertices[j])
+    extra = new.vertices[nv:]
+    at_mid = np.all(np.abs(extra - mid[nv:]) < 1e-12, axis=1)
+    surf = on_surface(extra, p, BOX)
+    assert np.all(surf | at_mid)
+    assert surf.mean() > 0.9
+    # no new vertex inside a sphere it is not on, or outside the window
+    inside = np.linalg.norm(extra[:, None, :] - p.centres[None], axis=2) < p.a - 1e-9
+    assert not inside[surf].any()
+    one = particle_surface(p, BOX, phase="void", spacing=0.25, threads=1)
+    assert np.array_equal(one.vertices, new.vertices) and np.array_equal(one.faces, new.faces)
+
+
+def test_split_ellipsoid_vertices_on_it():
+    a, b, c, ang = 1.8, 1.2, 1.0, 0.6
+    e = ellipsoids([0.2, -0.1, 2.45, a, b, c, ang])
+    old = particle_surface(e, BOX, phase="matter", spacing=0.1, split=False)
+    new = particle_surface(e, BOX, phase="matter", spacing=0.1)
+    truth = 4 / 3 * math.pi * a * b * c
+    assert new.is_closed()
+    assert abs(new.volume - truth) < 0.35 * abs(old.volume - truth)
+    d = new.vertices - np.array([0.2, -0.1, 2.45])
+    u = (d[:, 0] * math.cos(ang) + d[:, 1] * math.sin(ang)) / a
+    v = (-d[:, 0] * math.sin(ang) + d[:, 1] * math.cos(ang)) / b
+    assert np.allclose(u * u + v * v + (d[:, 2] / c) ** 2, 1.0, atol=1e-9)
+
+
+def test_split_generated_core_closer_than_marching_cubes():
+    """An ISA core: split at refine 2 is closer to the continuous void than the
+    marching-cubes triangles at refine 2 (measured on a 14 x 5 mm core, seed 3:
+    -7.8 % before, see the error budget in the module docstring)."""
+    ds = isa_data.generate(isa_data.ISAParams(diameter=14, height=5, eps=0.4), seed=3)
+    f = void_fraction(Particles.from_variables(ds), Window.from_attrs(ds.attrs),
+                      line_spacing=0.05)
+    old = particle_surface_mesh(ds, "void", split=False)
+    new = particle_surface_mesh(ds, "void")
+    assert new.is_closed()
+    assert abs(new.volume / f.void_volume - 1) < abs(old.volume / f.void_volume - 1)
+
+
+def test_split_refused_for_voxels(tmp_path, capsys):
+    ds = isa_data.generate(isa_data.ISAParams(diameter=8, height=3, eps=0.5), seed=1)
+    path = io.save(ds, tmp_path / "s.nc")
+    out = tmp_path / "a.stl"
+    assert main(["mesh", str(path), "-o", str(out), "--no-split"]) == 0
+    assert "from the particles" in capsys.readouterr().out
+    assert main(["mesh", str(path), "-o", str(tmp_path / "b.stl"), "--from", "voxels",
+                 "--no-split"]) == 2
+    assert "--no-split applies to meshes from the particles" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="split = False applies to meshes from the particles"):
+        export_mesh(ds, tmp_path / "c.stl", source="voxels", split=False)

@@ -26,6 +26,17 @@ TWO_PI = 2.0 * math.pi
 DISC = 0
 RECTANGLE = 1
 
+# Surface labels of mesh vertices (place_vertices): >= 0 is a particle's index; the
+# window's parts are negative.
+LABEL_UNKNOWN = -1
+LABEL_BOTTOM = -2  # z = 0
+LABEL_TOP = -3  # z = height
+LABEL_MANTLE = -4  # the disc's cylinder
+LABEL_XLO = -5
+LABEL_XHI = -6
+LABEL_YLO = -7
+LABEL_YHI = -8
+
 
 @njit(cache=True, nogil=True)
 def cell_lists_2d(x, y, rb, x0, y0, cs, ncx, ncy):  # pragma: no cover - compiled
@@ -429,7 +440,7 @@ def _cell_of(x, y, z, c_origin, cs, nc):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def place_vertices(  # pragma: no cover - compiled
     lo, hi, verts, field, g_origin, g_step, phase_void, start, items, px, py, pz,
-    pa, pb, pc, pcos, psin, spherical, c_origin, cs, nc, height, kind, hx, hy,
+    pa, pb, pc, pcos, psin, spherical, c_origin, cs, nc, height, kind, hx, hy, labels,
 ):
     """Move each midpoint vertex [lo, hi) of a binary marching-cubes surface along its
     lattice edge to where the phase boundary crosses it.
@@ -445,6 +456,11 @@ def place_vertices(  # pragma: no cover - compiled
     every particle that meets it. Spheres (``spherical``: radius ``pa``) or ellipsoids
     (semi-axes ``pa``, ``pb`` turned by the angle of cos ``pcos``, sin ``psin`` about z,
     and ``pc`` along z).
+
+    ``labels[v]`` gets the one surface the placed vertex lies on: the particle's index,
+    or a window part (``LABEL_BOTTOM`` ... ``LABEL_YHI``), or ``LABEL_UNKNOWN`` where no
+    single surface passes through it (an edge crossed several times, or a point where
+    two surfaces meet).
     """
     nz, ny, nx = field.shape
     most = 1
@@ -452,6 +468,9 @@ def place_vertices(  # pragma: no cover - compiled
         most = max(most, start[c + 1] - start[c])
     bs = np.empty(2 * most, np.float64)
     be = np.empty(2 * most, np.float64)
+    rs = np.empty(2 * most, np.float64)
+    re = np.empty(2 * most, np.float64)
+    ri = np.empty(2 * most, np.int64)
     for v in range(lo, hi):
         # The crossing axis is the one where the vertex sits at a half-integer index.
         axis = 0
@@ -508,11 +527,36 @@ def place_vertices(  # pragma: no cover - compiled
                 if hi_t > lo_t:
                     bs[n] = lo_t
                     be[n] = hi_t
+                    rs[n] = tin
+                    re[n] = tout
+                    ri[n] = s
                     n += 1
         cov = _union_length(bs, be, n)
+        t_exit = t
         t = max(t - cov, 0.0) if phase_void else min(cov, t)
         base = p0 if axis == 0 else (p1 if axis == 1 else p2)
         verts[v, axis] = base + sign * t
+        # Which surface passes through the vertex: the one interval end (or the
+        # window exit) at its parameter; none or several -> unknown.
+        tol = 1e-9 * length
+        label = LABEL_UNKNOWN
+        found = 0
+        if abs(t_exit - t) <= tol and t_exit < length - tol:
+            found += 1
+            if axis == 2:
+                label = LABEL_TOP if sign > 0 else LABEL_BOTTOM
+            elif kind == DISC:
+                label = LABEL_MANTLE
+            elif axis == 0:
+                label = LABEL_XHI if sign > 0 else LABEL_XLO
+            else:
+                label = LABEL_YHI if sign > 0 else LABEL_YLO
+        for u in range(n):
+            if abs(rs[u] - t) <= tol or abs(re[u] - t) <= tol:
+                if found == 0 or label != ri[u]:
+                    found += 1
+                label = ri[u]
+        labels[v] = label if found == 1 else LABEL_UNKNOWN
 
 
 @njit(cache=True, nogil=True)

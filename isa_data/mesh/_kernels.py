@@ -228,3 +228,65 @@ def umbrella_step(v, ptr, nb, factor, out):  # pragma: no cover - compiled
             for r in range(ptr[i], ptr[i + 1]):
                 s += v[nb[r], k]
             out[i, k] = v[i, k] + factor * (s / d - v[i, k])
+
+
+# ---- closedness: every directed edge once, and its reverse once
+
+
+@njit(nogil=True, cache=True)
+def is_closed(faces, n):  # pragma: no cover - compiled
+    """True if each directed edge (u, v) of the faces occurs once and (v, u) once too.
+
+    The edges with u < v are listed per u (sorted, so a repeat shows as a neighbour
+    equal to the one before); each edge with u > v must find its reverse there, and
+    every listed edge must be found exactly once. Memory: about 5 bytes per edge.
+    """
+    m = faces.shape[0]
+    if m == 0:
+        return False
+    ptr = np.zeros(n + 1, np.int64)
+    for t in range(m):
+        for s in range(3):
+            u = faces[t, s]
+            v = faces[t, (s + 1) % 3]
+            if u == v or u < 0 or v < 0 or u >= n or v >= n:
+                return False
+            if u < v:
+                ptr[u + 1] += 1
+    for i in range(n):
+        ptr[i + 1] += ptr[i]
+    fill = ptr[:-1].copy()
+    nbr = np.empty(ptr[n], np.int64)
+    for t in range(m):
+        for s in range(3):
+            u = faces[t, s]
+            v = faces[t, (s + 1) % 3]
+            if u < v:
+                nbr[fill[u]] = v
+                fill[u] += 1
+    for i in range(n):
+        row = np.sort(nbr[ptr[i]:ptr[i + 1]])
+        for k in range(row.shape[0]):
+            if k > 0 and row[k] == row[k - 1]:
+                return False  # a directed edge used twice: non-manifold or flipped face
+            nbr[ptr[i] + k] = row[k]
+    found = np.zeros(ptr[n], np.uint8)
+    for t in range(m):
+        for s in range(3):
+            u = faces[t, s]
+            v = faces[t, (s + 1) % 3]
+            if u > v:
+                lo, hi = ptr[v], ptr[v + 1]
+                while lo < hi:  # binary search of u among v's sorted neighbours
+                    mid = (lo + hi) // 2
+                    if nbr[mid] < u:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                if lo == ptr[v + 1] or nbr[lo] != u or found[lo]:
+                    return False
+                found[lo] = 1
+    for e in range(ptr[n]):
+        if not found[e]:
+            return False
+    return True

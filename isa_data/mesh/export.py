@@ -55,6 +55,7 @@ def export_mesh(
     progress: Callable[[str, int, int], None] | None = None,
     source: str = "voxels",
     refine: int | None = None,
+    split: bool = True,
 ) -> Path:
     """Mesh one phase of a sample and write it; every option is checked before any work.
 
@@ -85,6 +86,9 @@ def export_mesh(
     refine : int, optional
         Grid refinement of ``source="particles"`` (default 2); an error with
         ``source="voxels"``, which meshes the voxels as they are.
+    split : bool
+        ``source="particles"``: split every edge at a point of the true surface
+        (default True); False keeps the marching-cubes triangles (a quarter as many).
 
     Returns
     -------
@@ -117,6 +121,11 @@ def export_mesh(
             f"refine = {refine} applies to meshes from the particles; this one is made from "
             "the voxels, which are meshed as they are (leave refine out, or use the particles)."
         )
+    if source == "voxels" and not split:
+        raise ValueError(
+            "split = False applies to meshes from the particles; this one is made from the "
+            "voxels (leave split out, or use the particles)."
+        )
     if source == "particles":
         from .particles import particle_surface_mesh
 
@@ -135,7 +144,8 @@ def export_mesh(
             )
         from .surface import taubin_smooth
 
-        mesh = particle_surface_mesh(ds, phase, refine=2 if refine is None else refine)
+        mesh = particle_surface_mesh(ds, phase, refine=2 if refine is None else refine,
+                                     split=split)
         return write_surface(taubin_smooth(mesh, smooth, progress=progress), path, fmt)
     ds = prepare(
         ds, box=box, cylinder=cylinder, coarsen_by=coarsen_by, coarsen_rule=coarsen_rule, keep=keep

@@ -85,6 +85,7 @@ def particle_surface(
     *,
     phase: str = "void",
     spacing: float = 0.2,
+    split: bool = True,
     threads: int | None = None,
 ) -> TriangleMesh:
     """Closed surface of the void (or matter) of a window, from a particle table.
@@ -101,6 +102,10 @@ def particle_surface(
     spacing : float
         Grid step of the phase decision and of the triangles, mm (default 0.2: twice
         the resolution of the default eps = 0.4 mm).
+    split : bool
+        Split every edge at a point of the surface (its sphere, or the crease where two
+        surfaces meet: :func:`_split_on_surface`), four triangles for one (default
+        True); False gives the marching-cubes triangles with exact vertices only.
     threads : int, optional
         Worker threads (default: all CPUs); the mesh does not depend on it.
 
@@ -171,15 +176,58 @@ def particle_surface(
     cos, sin = np.cos(p.angle), np.sin(p.angle)
     g_origin = np.array([x[0], y[0], z[0]])
     g_step = np.array(step[::-1])
+    labels = np.empty(verts.shape[0], np.int32)
     run_slabs(
         lambda a, b: _gk.place_vertices(
             a, b, verts, field, g_origin, g_step, phase == "void", start, items,
             p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical,
-            c_lo, cs, nc, window.height, window.code, hx, hy,
+            c_lo, cs, nc, window.height, window.code, hx, hy, labels,
         ),
         verts.shape[0], threads,
     )
-    return mesh
+    if not split:
+        return mesh
+    geometry = (start, items, p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical,
+                c_lo, cs, nc, window.code, window.height, hx, hy)
+    return _split_on_surface(mesh, labels, geometry, threads)
+
+
+def _split_on_surface(mesh: TriangleMesh, labels: np.ndarray, geometry, threads: int
+                      ) -> TriangleMesh:
+    """Every edge split at a point of the true surface: four triangles for each one.
+
+    The marching-cubes triangles are chords of the spheres (they add void of about
+    0.47 (h/r)^2 of each sphere's volume) and cut across the creases where two
+    spheres (or a sphere and the window) meet, the void wedge's tip lost along
+    every crease. Each edge gets one new vertex that depends on the edge alone (its two
+    ends and the surfaces they lie on), so the two triangles sharing it agree and the
+    mesh stays closed and consistently oriented: on the one surface of both ends (the
+    chord's sagitta removed), or on the crease of the two surfaces nearest the edge's
+    midpoint (see :mod:`isa_data.mesh._particle_kernels`). Both errors fall about
+    fourfold; what is left is the void thinner than the grid between grid points.
+    """
+    from .._threads import map_slabs, run_slabs
+    from . import _particle_kernels as _pk
+
+    v, f = mesh.vertices, mesh.faces
+    nv = v.shape[0]
+    ptr, nbr = _pk.edge_table(f, nv)
+    ne = int(ptr[-1])
+    if 2 * ne != 3 * f.shape[0]:
+        raise RuntimeError("the marching-cubes surface is not closed; please report this.")
+    if nv + ne >= 2**31:
+        raise ValueError("the split surface has over 2**31 vertices; use split=False or a "
+                         "coarser grid.")
+    out = np.empty((nv + ne, 3), np.float64)
+    out[:nv] = v
+    run_slabs(lambda a, b: _pk.edge_points(a, b, ptr, nbr, v, labels, out[nv:], *geometry),
+              nv, threads)
+    faces = np.empty((4 * f.shape[0], 3), np.int32)
+    bad = sum(map_slabs(lambda a, b: _pk.split_faces(a, b, f, ptr, nbr, nv, faces),
+                        f.shape[0], threads, 4 * threads))
+    if bad:
+        raise RuntimeError(f"{bad} faces have an edge without its twin; please report this.")
+    return TriangleMesh(out, faces)
 
 
 #: Peak bytes per fine-grid point: phase fields and the marching cubes' edge numbers
@@ -235,6 +283,7 @@ def particle_surface_mesh(
     *,
     refine: int = 2,
     spacing: float | None = None,
+    split: bool = True,
     smooth: int = 0,
     threads: int | None = None,
 ) -> TriangleMesh:
@@ -252,6 +301,9 @@ def particle_surface_mesh(
         (default 2). Ignored when ``spacing`` is given.
     spacing : float, optional
         Grid step of the mesh, mm.
+    split : bool
+        Split every edge at a point of the true surface (default True; four times the
+        triangles, a third to a half of the volume error): see :func:`particle_surface`.
     smooth : int
         Taubin smoothing iterations after the exact placement (default 0; the
         vertices already lie on the surface, so smoothing is rarely wanted).
@@ -279,5 +331,6 @@ def particle_surface_mesh(
             raise ValueError("the sample's grid has one point across; give spacing= in mm.")
         eps = float(abs(ds["x"].values[1] - ds["x"].values[0]))
         spacing = eps / refine
-    mesh = particle_surface(particles, window, phase=phase, spacing=float(spacing), threads=threads)
+    mesh = particle_surface(particles, window, phase=phase, spacing=float(spacing), split=split,
+                            threads=threads)
     return taubin_smooth(mesh, smooth)

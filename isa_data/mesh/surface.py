@@ -116,16 +116,9 @@ class TriangleMesh:
         f = self.faces
         if f.size == 0:
             return False
-        directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-        n = np.int64(self.vertices.shape[0])
-        key = directed[:, 0].astype(np.int64) * n + directed[:, 1]
-        rev = directed[:, 1].astype(np.int64) * n + directed[:, 0]
-        key_sorted = np.sort(key)
-        if np.any(key_sorted[1:] == key_sorted[:-1]):
-            return False  # a directed edge used twice: non-manifold or flipped face
-        pos = np.searchsorted(key_sorted, rev)
-        pos = np.minimum(pos, key_sorted.size - 1)
-        return bool(np.all(key_sorted[pos] == rev))
+        # numba, a few bytes per edge (sorting all directed edges took ~30 bytes per
+        # half-edge: 10 GB on the 88 M triangles of a split particle mesh)
+        return bool(_k.is_closed(np.asarray(f), np.int64(self.vertices.shape[0])))
 
 
 def _bounds(field: np.ndarray) -> tuple[list[int], list[int]]:
