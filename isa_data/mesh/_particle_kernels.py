@@ -264,7 +264,34 @@ def edge_points(  # pragma: no cover - compiled
             ok = False
             x, y, z = mx, my, mz
             for _attempt in range(2):
-                x, y, z = _nearest_on(W, m, mx, my, mz, ln)
+                if m == 1 and W[0, 0] == _SPHERE:  # the nearest point, in closed form
+                    gx, gy, gz = mx - W[0, 1], my - W[0, 2], mz - W[0, 3]
+                    gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+                    if gn == 0.0:
+                        break
+                    x = W[0, 1] + gx * W[0, 4] / gn
+                    y = W[0, 2] + gy * W[0, 4] / gn
+                    z = W[0, 3] + gz * W[0, 4] / gn
+                elif m == 2 and W[0, 0] == _SPHERE and W[1, 0] == _SPHERE:
+                    # two spheres meet on a circle about their axis: nearest point of it
+                    nx_, ny_, nz_ = W[1, 1] - W[0, 1], W[1, 2] - W[0, 2], W[1, 3] - W[0, 3]
+                    d = math.sqrt(nx_ * nx_ + ny_ * ny_ + nz_ * nz_)
+                    r1, r2 = W[0, 4], W[1, 4]
+                    if d == 0.0 or d >= r1 + r2 or d <= abs(r1 - r2):
+                        break  # apart, touching at one point, or one inside the other
+                    nx_, ny_, nz_ = nx_ / d, ny_ / d, nz_ / d
+                    d1 = (d * d + r1 * r1 - r2 * r2) / (2.0 * d)
+                    a = math.sqrt(max(r1 * r1 - d1 * d1, 0.0))
+                    ccx, ccy, ccz = W[0, 1] + d1 * nx_, W[0, 2] + d1 * ny_, W[0, 3] + d1 * nz_
+                    qx, qy, qz = mx - ccx, my - ccy, mz - ccz
+                    qn = qx * nx_ + qy * ny_ + qz * nz_
+                    qx, qy, qz = qx - qn * nx_, qy - qn * ny_, qz - qn * nz_
+                    qq = math.sqrt(qx * qx + qy * qy + qz * qz)
+                    if qq == 0.0:
+                        break
+                    x, y, z = ccx + a * qx / qq, ccy + a * qy / qq, ccz + a * qz / qq
+                else:
+                    x, y, z = _nearest_on(W, m, mx, my, mz, ln)
                 if math.isnan(x):
                     break
                 if (x - mx) ** 2 + (y - my) ** 2 + (z - mz) ** 2 > ln * ln:
@@ -296,10 +323,15 @@ def edge_points(  # pragma: no cover - compiled
                         s = items[q]
                         if s == cons[0] or (m > 1 and s == cons[1]) or (m > 2 and s == cons[2]):
                             continue
-                        f, gx, gy, gz = _surf(
-                            _SPHERE if spherical else _ELLIPSOID, px[s], py[s], pz[s], pa[s],
-                            pb[s], pc[s], pcos[s], psin[s], x, y, z,
-                        )
+                        if spherical:  # inside by more than tol, without a square root
+                            ddx, ddy, ddz = x - px[s], y - py[s], z - pz[s]
+                            rin = pa[s] - tol
+                            if rin > 0.0 and ddx * ddx + ddy * ddy + ddz * ddz < rin * rin:
+                                w = s
+                                break
+                            continue
+                        f, gx, gy, gz = _surf(_ELLIPSOID, px[s], py[s], pz[s], pa[s], pb[s],
+                                              pc[s], pcos[s], psin[s], x, y, z)
                         if f < 0.0 and -f > tol * math.sqrt(gx * gx + gy * gy + gz * gz):
                             w = s
                             break
