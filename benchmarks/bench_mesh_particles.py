@@ -2,10 +2,13 @@
 
 Target: meshing the void of the default 100 x 60 mm sample (ISAParams(), seed 1) from
 its particle table at twice the voxel resolution (0.2 mm) in under 20 s and 4 GB.
-Printed next to the voxel surface of the same sample (``surface_mesh``, the mesher it
-replaces for CFD), measured in the same run: time, peak memory (RSS sampled every 20 ms
-by psutil, above the RSS before the call), triangles, and the enclosed volume against
-the continuous void volume (``void_fraction``), the quantity a CFD user sets porosity by.
+Printed for three meshers of the same sample in the same run: the voxel surface
+(``surface_mesh``, the mesher it replaces for CFD), the particle surface with the
+marching-cubes triangles only (``split=False``, the method before the edge split) and
+the default particle surface (every edge split at a point of the true surface): time
+(wall and CPU), peak memory (RSS sampled every 20 ms by psutil, above the RSS before the
+call), triangles, closedness, and the enclosed volume against the continuous void volume
+(``void_fraction``), the quantity a CFD user sets porosity by (target: within 1 %).
 
 Run: ``PYTHONPATH=$PWD python benchmarks/bench_mesh_particles.py [--refine 2]``
 """
@@ -57,19 +60,24 @@ def main() -> None:
     particle_surface_mesh(isa_data.generate(isa_data.ISAParams(diameter=8, height=3), seed=1))
     print(f"default sample, {ds.sizes['particle']:,} particles; continuous void volume "
           f"{f.void_volume:,.0f} +- {f.void_volume_se:.0f} mm3")
+    times = {}
     for name, fn in (
         ("voxel surface (eps 0.4)", lambda: surface_mesh(ds, "void")),
-        (f"particle surface (refine {args.refine})",
+        (f"particles, refine {args.refine}, marching cubes only (split=False)",
+         lambda: particle_surface_mesh(ds, "void", refine=args.refine, split=False)),
+        (f"particles, refine {args.refine}, edges split on the surface (default)",
          lambda: particle_surface_mesh(ds, "void", refine=args.refine)),
     ):
         m, wall, cpu, peak, base = measured(fn)
+        times[name] = wall
         print(f"{name}: {wall:.1f} s ({cpu:.1f} s CPU), peak RSS {peak / 2**30:.2f} GiB "
               f"(+{(peak - base) / 2**30:.2f} GiB), {m.n_faces:,} triangles, closed "
-              f"{m.is_closed()}, volume {m.volume:,.0f} mm3 ({m.volume / f.void_volume - 1:+.1%})")
-        if name.startswith("voxel"):
-            t_vox = wall
-        else:
-            print(f"  ratio particle / voxel time: {wall / t_vox:.0f}x; targets < 20 s, < 4 GB")
+              f"{m.is_closed()}, volume {m.volume:,.0f} mm3 ({m.volume / f.void_volume - 1:+.2%})",
+              flush=True)
+        del m
+    old, new = list(times.values())[1:]
+    print(f"ratio split / marching cubes only: {new / old:.2f}x time; "
+          "targets < 20 s, < 4 GB, volume within 1 %")
     print(f"load average: {os.getloadavg()}")
 
 

@@ -21,8 +21,13 @@ volume V0 (``void_fraction``, fine lines) splits exactly into
   (b+d) the rest: creases (vertices on two spheres, or a sphere and the window).
 
 (c) is also split into edges near the disc mantle (within 1.5 h of it) and interior.
+"split" is the default mesh (every edge split at a point of the true surface), whose
+"split shape" is its own V_mesh - (L - c + e): c and e are the same for both meshes.
+The lattice term is a quadrature error of the lattice itself (the void concentrates in
+thin layers along flat walls, where the trapezoid rule over-counts); it is part of the
+mesh's error but vanishes on large cores (+0.005 % on the default one).
 
-Run: ``PYTHONPATH=$PWD python benchmarks/budget_mesh_particles.py``
+Run: ``PYTHONPATH=$PWD python benchmarks/budget_mesh_particles.py [--default]``
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ import isa_data
 from isa_data.generator import _geometry_kernels as _gk
 from isa_data.generator.geometry import Window, _in_window, void_fraction
 from isa_data.generator.particles import Particles
-from isa_data.mesh.particles import particle_grid, particle_surface
+from isa_data.mesh.particles import _placed_surface, _split_on_surface, particle_grid
 
 
 @njit(cache=True)
@@ -133,27 +138,10 @@ def _edge_terms(z, y, x, wz, wy, wx, void, px, py, pz, pr, start, items, c_lo, c
     return out
 
 
-def chord_term(mesh, p, tol=1e-7):
+def chord_term(mesh, labels, p):
     """Sum over triangles with all three vertices on one sphere of Omega r^3/3 - tet."""
-    from scipy.spatial import cKDTree
-
-    v = mesh.vertices
-    tree = cKDTree(p.centres)
-    rmax = float(p.a.max())
-    label = np.full(v.shape[0], -1, np.int64)
-    cand = tree.query_ball_point(v, rmax + 1e-6)
-    for i, lst in enumerate(cand):
-        if not lst:
-            continue
-        lst = np.asarray(lst)
-        d = np.abs(np.linalg.norm(p.centres[lst] - v[i], axis=1) - p.a[lst])
-        hit = lst[d < tol]
-        if hit.size == 1:
-            label[i] = hit[0]
-        elif hit.size > 1:
-            label[i] = -2  # on two spheres: a crease point
-    f = mesh.faces
-    lab = label[f]
+    v, f = mesh.vertices, mesh.faces
+    lab = labels[f]
     same = (lab[:, 0] >= 0) & (lab[:, 0] == lab[:, 1]) & (lab[:, 1] == lab[:, 2])
     s = lab[same, 0]
     c = p.centres[s]
@@ -162,9 +150,8 @@ def chord_term(mesh, p, tol=1e-7):
     trip = np.einsum("ij,ij->i", a, np.cross(b, cc))
     den = la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", a, cc) * lb \
         + np.einsum("ij,ij->i", b, cc) * la
-    omega = np.abs(2 * np.arctan2(trip, den))
-    r = p.a[s]
-    chord = omega * r**3 / 3 - np.abs(trip) / 6
+    omega = np.abs(2 * np.arctan2(trip, den))  # solid angle (Van Oosterom and Strackee)
+    chord = omega * p.a[s] ** 3 / 3 - np.abs(trip) / 6
     return float(chord.sum()), float(same.mean())
 
 
@@ -180,15 +167,15 @@ def _weights(w, z, y, x):
     return out
 
 
-def budget(p, w, h, v0, chords=True):
+def budget(p, w, h, v0):
     z, y, x = particle_grid(w, h)
     from isa_data.generator.sampling import sample_particles
 
     q = _in_window(p, w)
     t = time.perf_counter()
-    mesh = particle_surface(p, w, phase="void", spacing=h, split=False)
+    mesh, labels, geometry = _placed_surface(p, w, "void", h, 2)
     t_mesh = time.perf_counter() - t
-    split = particle_surface(p, w, phase="void", spacing=h)
+    split = _split_on_surface(mesh, labels, geometry, 2)
     matter = sample_particles(z, y, x, q)
     hx, hy = w.half_sides
     if w.kind == "disc":
@@ -206,10 +193,11 @@ def budget(p, w, h, v0, chords=True):
                                   start, items, c_lo, cs, nc, w.height, w.code, hx, hy, 1.5 * h)
     vm = mesh.volume
     shape = vm - (L - c + e)
-    chord, frac_same = chord_term(mesh, q) if chords else (float("nan"), float("nan"))
+    chord, frac_same = chord_term(mesh, labels, q)
     return {"split": split.volume - v0, "mesh": vm - v0, "lattice": L - v0, "c": -c,
             "c_mantle": -c_near, "e": e,
-            "shape": shape, "a": chord, "b+d": shape - chord, "time": t_mesh,
+            "shape": shape, "split shape": split.volume - (L - c + e), "a": chord,
+            "b+d": shape - chord, "time": t_mesh,
             "closed": mesh.is_closed() and split.is_closed(), "same": frac_same}
 
 
@@ -217,13 +205,24 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--refine", type=int, nargs="+", default=[1, 2, 3, 4])
+    ap.add_argument("--default", action="store_true",
+                    help="the default 100 x 60 mm core, seed 1, refine 2 only (~4 GB)")
     args = ap.parse_args()
+    if args.default:
+        ds = isa_data.generate(isa_data.ISAParams(), seed=1)
+        p, w = Particles.from_variables(ds), Window.from_attrs(ds.attrs)
+        f = void_fraction(p, w)
+        b = budget(p, w, 0.2, f.void_volume)
+        print(f"default core, refine 2, void {f.void_volume:.0f} +- {f.void_volume_se:.0f} mm3: "
+              + "  ".join(f"{k} {100 * v / f.void_volume:+.2f}" for k, v in b.items()
+                          if k not in ("time", "closed", "same")) + f"  closed {b['closed']}")
+        return
     cases = [
         ("disc 20 x 8", isa_data.ISAParams(diameter=20, height=8, eps=0.4)),
         ("rect 16 x 16 x 8", isa_data.ISAParams(domain="rectangle", width=16, length=16,
                                                 height=8, eps=0.4)),
     ]
-    keys = ["split", "mesh", "lattice", "c", "c_mantle", "e", "shape", "a", "b+d"]
+    keys = ["split", "mesh", "lattice", "c", "c_mantle", "e", "shape", "a", "b+d", "split shape"]
     print("all terms in % of the continuous void volume; mesh (marching cubes, exact "
           "vertices) = lattice + c + e + a + (b+d); split: every edge split on the surface")
     for name, prm in cases:

@@ -123,9 +123,7 @@ def particle_surface(
     >>> m.is_closed(), abs(m.volume / (4 / 3 * np.pi * 1.5**3) - 1) < 0.01
     (True, True)
     """
-    from .._threads import resolve_threads, run_slabs
-    from ..generator import _geometry_kernels as _gk
-    from ..generator.sampling import sample_particles
+    from .._threads import resolve_threads
 
     if not isinstance(particles, Particles):
         raise ValueError(
@@ -137,8 +135,21 @@ def particle_surface(
     if phase not in ("void", "matter"):
         raise ValueError(f"phase = {phase!r} is not known; choose 'void' or 'matter'.")
     threads = resolve_threads(threads)
-    z, y, x = particle_grid(window, float(spacing))
-    h = float(spacing)
+    mesh, labels, geometry = _placed_surface(particles, window, phase, float(spacing), threads)
+    if not split:
+        return mesh
+    return _split_on_surface(mesh, labels, geometry, threads)
+
+
+def _placed_surface(particles: Particles, window: Window, phase: str, h: float, threads: int):
+    """Marching cubes with exact vertices; also each vertex's surface label (particle
+    index into the window's particles, or a window part: ``_geometry_kernels.LABEL_*``)
+    and the geometry tuple of :func:`_split_on_surface`."""
+    from .._threads import run_slabs
+    from ..generator import _geometry_kernels as _gk
+    from ..generator.sampling import sample_particles
+
+    z, y, x = particle_grid(window, h)
     _check_memory(z.size * y.size * x.size, h)
     p = _in_window(particles, window)
     matter = sample_particles(z, y, x, p, threads=threads)
@@ -185,11 +196,9 @@ def particle_surface(
         ),
         verts.shape[0], threads,
     )
-    if not split:
-        return mesh
     geometry = (start, items, p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical,
                 c_lo, cs, nc, window.code, window.height, hx, hy)
-    return _split_on_surface(mesh, labels, geometry, threads)
+    return mesh, labels, geometry
 
 
 def _split_on_surface(mesh: TriangleMesh, labels: np.ndarray, geometry, threads: int
