@@ -428,3 +428,15 @@ def test_split_refused_for_voxels(tmp_path, capsys):
     assert "--no-split applies to meshes from the particles" in capsys.readouterr().err
     with pytest.raises(ValueError, match="split = False applies to meshes from the particles"):
         export_mesh(ds, tmp_path / "c.stl", source="voxels", split=False)
+
+
+def test_split_memory_is_checked_before_any_work(monkeypatch):
+    from isa_data import params
+
+    z, y, x = particle_grid(BOX, 0.25)
+    points = z.size * y.size * x.size
+    monkeypatch.setattr(params, "_available_memory", lambda: 30 * points)  # 24 < 30 < 40
+    p = spheres([0, 0, 2, 1.0])
+    with pytest.raises(ValueError, match="no split"):
+        particle_surface(p, BOX, spacing=0.25)
+    assert particle_surface(p, BOX, spacing=0.25, split=False).is_closed()

@@ -135,6 +135,8 @@ def particle_surface(
     if phase not in ("void", "matter"):
         raise ValueError(f"phase = {phase!r} is not known; choose 'void' or 'matter'.")
     threads = resolve_threads(threads)
+    z, y, x = particle_grid(window, float(spacing))
+    _check_memory(z.size * y.size * x.size, float(spacing), split)
     mesh, labels, geometry = _placed_surface(particles, window, phase, float(spacing), threads)
     if not split:
         return mesh
@@ -150,7 +152,6 @@ def _placed_surface(particles: Particles, window: Window, phase: str, h: float, 
     from ..generator.sampling import sample_particles
 
     z, y, x = particle_grid(window, h)
-    _check_memory(z.size * y.size * x.size, h)
     p = _in_window(particles, window)
     matter = sample_particles(z, y, x, p, threads=threads)
     hx, hy = window.half_sides
@@ -240,21 +241,23 @@ def _split_on_surface(mesh: TriangleMesh, labels: np.ndarray, geometry, threads:
 
 
 #: Peak bytes per fine-grid point: phase fields and the marching cubes' edge numbers
-#: (15), and the mesh itself (measured: +1.63 GiB for the 76 M points of the default
-#: sample at refine 2).
+#: (15), and the mesh itself (measured: +1.62 GiB for the 76.7 M points of the default
+#: sample at refine 2); with every edge split, four times the triangles and the edge
+#: table (measured +2.77 GiB: 39 bytes per point).
 _BYTES_PER_POINT = 24
+_BYTES_PER_POINT_SPLIT = 40
 
 
-def _check_memory(points: int, spacing: float) -> None:
+def _check_memory(points: int, spacing: float, split: bool = True) -> None:
     from .. import params
 
-    need = points * _BYTES_PER_POINT
+    need = points * (_BYTES_PER_POINT_SPLIT if split else _BYTES_PER_POINT)
     available = params._available_memory()
     if need > available:
         raise ValueError(
             f"a particle mesh on a {spacing:g} mm grid ({points:,} points) needs about "
             f"{need / 2**30:.1f} GiB but {available / 2**30:.1f} GiB is available; use a "
-            "coarser grid (a smaller --refine) or a smaller sample."
+            "coarser grid (a smaller --refine), no split (--no-split) or a smaller sample."
         )
 
 
