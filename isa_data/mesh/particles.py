@@ -13,17 +13,49 @@ encloses a fifth less than the void it came from. Here:
    connected instead of falling apart into bubbles: see :func:`_void_joined`);
 3. each vertex is moved along its lattice edge from the midpoint to the exact crossing
    of the sphere surface or of the window boundary (for an edge crossed several times,
-   to the point that keeps the edge's void length). Vertices only move along their
-   edges, so the surface stays closed; the void and matter surfaces share their
-   interface.
+   to the point that keeps the edge's void length), and labelled with the surface it
+   lies on. Vertices only move along their edges, so the surface stays closed; the void
+   and matter surfaces share their interface;
+4. (``split=True``, the default) every edge of that mesh is split at a point of the
+   true surface found from the edge alone, so that the two triangles sharing it agree
+   and the mesh stays closed (:func:`_split_on_surface`): the midpoint moved onto the
+   sphere of both ends (the chord's sagitta), or the point nearest the midpoint on the
+   crease where the two surfaces of its ends meet (the circle of two spheres, of a
+   sphere and a face, the rim of the disc), kept only on the phase boundary and within
+   an edge of the midpoint; else the plain midpoint. Four triangles for one.
 
-What is left is second order in the grid step h: the chords of the triangles (about
-0.47 (h/r)^2 of a sphere's volume) and the voids thinner than h between grid points.
-Measured against :func:`isa_data.generator.geometry.void_fraction`: within 1 % for
-resolved spheres; on ISA samples -2.3 % (refine 2) and -0.5 % (refine 4) in a box;
-on a disc core the thin wedges along the mantle add to it (default 100 x 60 mm core:
--2.7 % at refine 2; a 14 mm core: -7.8 %, -2.0 % at refine 4), where the voxel surface
-gives -20 to -37 %.
+Error budget (``benchmarks/budget_mesh_particles.py``; % of the continuous void of
+:func:`isa_data.generator.geometry.void_fraction`, default 100 x 60 mm core, seed 1,
+refine 2, h = 0.2 mm). Along every lattice line the mesh is exact, so its error is
+the void no lattice edge sees plus what the triangles do between the lines:
+
+=====================================================  ===========  =======
+term                                                   split=False  split
+=====================================================  ===========  =======
+(c) void inside edges whose two ends are matter (gaps     -1.20      -1.20
+    thinner than h at contacts; -0.09 at the mantle)
+(e) matter inside edges whose two ends are void           +0.13      +0.13
+(a) chords on the spheres (exact: Omega r^3/3 - tet)      +2.55
+(b, d) creases, contact wedges, window rims               -4.21
+(a, b, d) all between the lattice lines                   -1.66      -0.68
+lattice quadrature of the truth                           +0.00      +0.00
+total                                                     -2.73      -1.75
+=====================================================  ===========  =======
+
+So the 1 % target at refine 2 is out of reach of any mesh cut on this lattice: the
+void that no lattice edge sees is -1.20 % (-1.07 % net of (e)) before any triangle is
+drawn; DC or EMC with exact normals cut the same edges and miss it too. It falls as
+about h^1.8 (small cores); at refine 3 the mesh would need about 10 GB on the default
+core. On small cores the mantle's thin wedges weigh more (20 x 8 mm cores:
+-5.3 to -4.0 % split, -6.8 to -4.8 % before; 16 x 16 x 8 mm boxes: -0.9 to -0.7 %
+split, -1.6 to -1.3 % before; at refine 4: -1.3 to -0.9 % and -0.13 to -0.09 %).
+Resolved spheres: within 0.2 %; two spheres meeting on a crease: the error falls
+threefold; two touching spheres: the wedge thinner than h around the contact (about
+0.4 pi R h^2, R = r1 r2 / (r1 + r2)) stays lost. The voxel surface gives -14 % on the
+default core and -40 to -60 % on small ones. About 2 % of the split triangles (0.8 %
+of the area) face against their parent: small folds at marching-cubes slivers; the
+enclosed volume (divergence theorem over a closed, consistently oriented mesh) counts
+them with their sign.
 
 Spheres and ellipsoids: the crossing along an edge is a quadratic in the particle's
 frame, and the phase at the grid points comes from the generator's own exact test
