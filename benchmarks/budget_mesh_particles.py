@@ -167,6 +167,31 @@ def _weights(w, z, y, x):
     return out
 
 
+def lattice_terms(p, w, h, v0):
+    """Only the lattice terms (no mesh): L - V0, c, c near the mantle, e, in mm3."""
+    from isa_data.generator.sampling import sample_particles
+
+    z, y, x = particle_grid(w, h)
+    q = _in_window(p, w)
+    void = sample_particles(z, y, x, q)
+    np.logical_not(void, out=void)
+    hx, hy = w.half_sides
+    if w.kind == "disc":
+        void &= (x[None, :] ** 2 + y[:, None] ** 2 <= hx * hx)[None]
+    else:
+        void &= ((np.abs(x)[None, :] <= hx) & (np.abs(y)[:, None] <= hy))[None]
+    void[~((z >= 0) & (z <= w.height))] = False
+    r = q.bounding_radius
+    cs = max(1.0, 2.0 * h)
+    c_lo = np.array([(q.x - r).min(), (q.y - r).min(), (q.z - r).min()])
+    c_hi = np.array([(q.x + r).max(), (q.y + r).max(), (q.z + r).max()])
+    nc = np.maximum(np.ceil((c_hi - c_lo) / cs).astype(np.int64), 1)
+    start, items = _gk.cell_lists_3d(q.x, q.y, q.z, r, c_lo, cs, nc)
+    L, c, e, cn = _edge_terms(z, y, x, *_weights(w, z, y, x), void, q.x, q.y, q.z, q.a,
+                              start, items, c_lo, cs, nc, w.height, w.code, hx, hy, 1.5 * h)
+    return {"lattice": L - v0, "c": -c, "c_mantle": -cn, "e": e, "floor": L - c + e - v0}
+
+
 def budget(p, w, h, v0):
     z, y, x = particle_grid(w, h)
     from isa_data.generator.sampling import sample_particles
@@ -207,11 +232,19 @@ def main() -> None:
     ap.add_argument("--refine", type=int, nargs="+", default=[1, 2, 3, 4])
     ap.add_argument("--default", action="store_true",
                     help="the default 100 x 60 mm core, seed 1, refine 2 only (~4 GB)")
+    ap.add_argument("--floor", type=int, default=None, metavar="N",
+                    help="with --default: only the lattice terms (no mesh) at refine N")
     args = ap.parse_args()
     if args.default:
         ds = isa_data.generate(isa_data.ISAParams(), seed=1)
         p, w = Particles.from_variables(ds), Window.from_attrs(ds.attrs)
         f = void_fraction(p, w)
+        if args.floor:
+            b = lattice_terms(p, w, 0.4 / args.floor, f.void_volume)
+            print(f"default core, refine {args.floor}, lattice terms only (floor = lattice + c"
+                  " + e, the error of a mesh exact between the lattice lines): " + "  ".join(
+                      f"{k} {100 * v / f.void_volume:+.3f}" for k, v in b.items()))
+            return
         b = budget(p, w, 0.2, f.void_volume)
         print(f"default core, refine 2, void {f.void_volume:.0f} +- {f.void_volume_se:.0f} mm3: "
               + "  ".join(f"{k} {100 * v / f.void_volume:+.2f}" for k, v in b.items()

@@ -45,10 +45,11 @@ total                                                     -2.73      -1.75
 So the 1 % target at refine 2 is out of reach of any mesh cut on this lattice: the
 void that no lattice edge sees is -1.20 % (-1.07 % net of (e)) before any triangle is
 drawn; DC or EMC with exact normals cut the same edges and miss it too. It falls as
-about h^1.8 (small cores); at refine 3 the mesh would need about 10 GB on the default
-core. On small cores the mantle's thin wedges weigh more (20 x 8 mm cores:
--5.3 to -4.0 % split, -6.8 to -4.8 % before; 16 x 16 x 8 mm boxes: -0.9 to -0.7 %
-split, -1.6 to -1.3 % before; at refine 4: -1.3 to -0.9 % and -0.13 to -0.09 %).
+about h^1.8: at refine 3 it is -0.56 % on the default core (-0.53 % net of (e),
+measured), but that mesh would need about 10 GB. On small cores the mantle's thin
+wedges weigh more (20 x 8 mm cores: -5.3 to -4.0 % split, -6.8 to -4.8 % before;
+16 x 16 x 8 mm boxes: -0.9 to -0.7 % split, -1.6 to -1.3 % before; at refine 4:
+-1.3 to -0.9 % and -0.13 to -0.09 %).
 Resolved spheres: within 0.2 %; two spheres meeting on a crease: the error falls
 threefold; two touching spheres: the wedge thinner than h around the contact (about
 0.4 pi R h^2, R = r1 r2 / (r1 + r2)) stays lost. The voxel surface gives -14 % on the
