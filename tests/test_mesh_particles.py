@@ -303,10 +303,11 @@ def test_split_puts_points_on_the_crease_of_two_spheres():
 
 
 def test_split_touching_spheres():
-    # Two spheres touching at a point: their surfaces meet only there, so the edges
-    # across the thin void wedge around the contact keep their midpoints; the wedge
-    # thinner than the grid stays the one loss (measured: 0.4 pi R h^2 at the contact,
-    # R = r/2, for both meshes).
+    # Two spheres touching at a point: their surfaces meet only there (the crease
+    # shrunk to a point), so an edge with one end on each gets the contact point when
+    # it is within an edge of the midpoint, else keeps its midpoint; the void wedge
+    # thinner than the grid around the contact stays lost (about 0.4 pi R h^2,
+    # R = r/2, measured at r = 7.5 h).
     r, h = 1.5, 0.2
     c = np.array([0.05, -0.07, 4.0])
     u = np.array([2.0, 1.0, 2.0]) / 3.0
@@ -440,3 +441,30 @@ def test_split_memory_is_checked_before_any_work(monkeypatch):
     with pytest.raises(ValueError, match="no split"):
         particle_surface(p, BOX, spacing=0.25)
     assert particle_surface(p, BOX, spacing=0.25, split=False).is_closed()
+
+
+def test_split_contact_points_of_touching_spheres_and_of_the_mantle():
+    # Small spheres, whose contact wedge opens within a grid step: some edges across it
+    # end exactly at the contact point, and the void comes out closer.
+    r, h = 0.5, 0.2
+    c = np.array([0.013, -0.021, 1.5])
+    u = np.array([2.0, 1.0, 2.0]) / 3.0
+    p = spheres([[*(c - r * u), r], [*(c + r * u), r]])
+    box = Window.rectangle(3.0, 3.0, 3.0)
+    truth = box.volume - 8 / 3 * math.pi * r**3
+    old = particle_surface(p, box, phase="void", spacing=h, split=False)
+    new = particle_surface(p, box, phase="void", spacing=h)
+    assert new.is_closed()
+    assert (np.linalg.norm(new.vertices - c, axis=1) < 1e-9).sum() > 0
+    assert abs(new.volume - truth) < 0.4 * abs(old.volume - truth)
+    # a sphere touching the disc's mantle: the same at the point where it touches
+    w = Window.disc(3.0, 3.0)
+    centre = np.array([0.6, 0.8, 0.0]) * 1.0 + np.array([0, 0, 1.52])
+    touch = np.array([0.9, 1.2, 1.52])
+    q = spheres([*centre, r])
+    truth = w.volume - 4 / 3 * math.pi * r**3
+    old = particle_surface(q, w, phase="void", spacing=0.1, split=False)
+    new = particle_surface(q, w, phase="void", spacing=0.1)
+    assert new.is_closed()
+    assert (np.linalg.norm(new.vertices - touch, axis=1) < 1e-9).sum() > 0
+    assert abs(new.volume - truth) < abs(old.volume - truth)

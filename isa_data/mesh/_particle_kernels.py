@@ -162,6 +162,45 @@ def _load(W, i, label, spherical, cx, cy, cz, a, b, c, ct, st, height, hx, hy
         W[i, 2] = -hy if label == LABEL_YLO else hy
 
 
+@njit(cache=True, nogil=True)
+def _wall_gap(W):  # pragma: no cover - compiled
+    """(sphere row, wall distance - radius, direction to the wall) of a sphere and a
+    window part in rows 0 and 1 of W, or row -1."""
+    i = 0 if W[0, 0] == _SPHERE else 1
+    j = 1 - i
+    if W[i, 0] != _SPHERE or W[j, 0] < _PLANE_X:
+        return -1, 0.0, 0.0, 0.0, 0.0
+    cx, cy, cz, r = W[i, 1], W[i, 2], W[i, 3], W[i, 4]
+    k = W[j, 0]
+    if k == _PLANE_X:
+        s = W[j, 1] - cx
+        return i, abs(s) - r, math.copysign(1.0, s), 0.0, 0.0
+    if k == _PLANE_Y:
+        s = W[j, 2] - cy
+        return i, abs(s) - r, 0.0, math.copysign(1.0, s), 0.0
+    if k == _PLANE_Z:
+        s = W[j, 3] - cz
+        return i, abs(s) - r, 0.0, 0.0, math.copysign(1.0, s)
+    q = math.sqrt(cx * cx + cy * cy)  # _CYLINDER, radius W[j, 4]
+    if q == 0.0:
+        return -1, 0.0, 0.0, 0.0, 0.0
+    return i, W[j, 4] - q - r, cx / q, cy / q, 0.0
+
+
+@njit(cache=True, nogil=True)
+def _touching_wall(W):  # pragma: no cover - compiled
+    """A sphere touching a window part (to rounding): they meet at one point only."""
+    i, gap, _, _, _ = _wall_gap(W)
+    return i >= 0 and abs(gap) <= 1e-9 * W[i, 4]
+
+
+@njit(cache=True, nogil=True)
+def _wall_contact(W):  # pragma: no cover - compiled
+    i, _, ux, uy, uz = _wall_gap(W)
+    r = W[i, 4]
+    return W[i, 1] + r * ux, W[i, 2] + r * uy, W[i, 3] + r * uz
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _nearest_on(W, m, x0, y0, z0, scale):  # pragma: no cover - compiled
     """Point on the intersection of the m surfaces of W near (x0, y0, z0), or NaNs.
@@ -277,19 +316,30 @@ def edge_points(  # pragma: no cover - compiled
                     nx_, ny_, nz_ = W[1, 1] - W[0, 1], W[1, 2] - W[0, 2], W[1, 3] - W[0, 3]
                     d = math.sqrt(nx_ * nx_ + ny_ * ny_ + nz_ * nz_)
                     r1, r2 = W[0, 4], W[1, 4]
-                    if d == 0.0 or d >= r1 + r2 or d <= abs(r1 - r2):
-                        break  # apart, touching at one point, or one inside the other
+                    if d == 0.0 or d <= abs(r1 - r2) or d > (r1 + r2) * (1.0 + 1e-9):
+                        break  # apart, or one inside the other
                     nx_, ny_, nz_ = nx_ / d, ny_ / d, nz_ / d
-                    d1 = (d * d + r1 * r1 - r2 * r2) / (2.0 * d)
-                    a = math.sqrt(max(r1 * r1 - d1 * d1, 0.0))
-                    ccx, ccy, ccz = W[0, 1] + d1 * nx_, W[0, 2] + d1 * ny_, W[0, 3] + d1 * nz_
-                    qx, qy, qz = mx - ccx, my - ccy, mz - ccz
-                    qn = qx * nx_ + qy * ny_ + qz * nz_
-                    qx, qy, qz = qx - qn * nx_, qy - qn * ny_, qz - qn * nz_
-                    qq = math.sqrt(qx * qx + qy * qy + qz * qz)
-                    if qq == 0.0:
-                        break
-                    x, y, z = ccx + a * qx / qq, ccy + a * qy / qq, ccz + a * qz / qq
+                    if d >= (r1 + r2) * (1.0 - 1e-9):
+                        # touching: the surfaces meet only at the contact point
+                        t1 = r1 * d / (r1 + r2)
+                        x, y, z = W[0, 1] + t1 * nx_, W[0, 2] + t1 * ny_, W[0, 3] + t1 * nz_
+                        tol = max(tol, 1e-9 * (r1 + r2))
+                    else:
+                        d1 = (d * d + r1 * r1 - r2 * r2) / (2.0 * d)
+                        a = math.sqrt(max(r1 * r1 - d1 * d1, 0.0))
+                        ccx = W[0, 1] + d1 * nx_
+                        ccy = W[0, 2] + d1 * ny_
+                        ccz = W[0, 3] + d1 * nz_
+                        qx, qy, qz = mx - ccx, my - ccy, mz - ccz
+                        qn = qx * nx_ + qy * ny_ + qz * nz_
+                        qx, qy, qz = qx - qn * nx_, qy - qn * ny_, qz - qn * nz_
+                        qq = math.sqrt(qx * qx + qy * qy + qz * qz)
+                        if qq == 0.0:
+                            break
+                        x, y, z = ccx + a * qx / qq, ccy + a * qy / qq, ccz + a * qz / qq
+                elif m == 2 and _touching_wall(W):
+                    x, y, z = _wall_contact(W)
+                    tol = max(tol, 1e-9 * W[0, 4] if W[0, 0] == _SPHERE else 1e-9 * W[1, 4])
                 else:
                     x, y, z = _nearest_on(W, m, mx, my, mz, ln)
                 if math.isnan(x):
