@@ -407,8 +407,8 @@ def test_split_ellipsoid_vertices_on_it():
 
 def test_split_generated_core_closer_than_marching_cubes():
     """An ISA core: split at refine 2 is closer to the continuous void than the
-    marching-cubes triangles at refine 2 (measured on a 14 x 5 mm core, seed 3:
-    -7.8 % before, see the error budget in the module docstring)."""
+    marching-cubes triangles at refine 2 (measured on this 14 x 5 mm core, seed 3:
+    -7.8 % before, -5.6 % split; the error budget is in the module docstring)."""
     ds = isa_data.generate(isa_data.ISAParams(diameter=14, height=5, eps=0.4), seed=3)
     f = void_fraction(Particles.from_variables(ds), Window.from_attrs(ds.attrs),
                       line_spacing=0.05)

@@ -21,8 +21,9 @@ encloses a fifth less than the void it came from. Here:
    and the mesh stays closed (:func:`_split_on_surface`): the midpoint moved onto the
    sphere of both ends (the chord's sagitta), or the point nearest the midpoint on the
    crease where the two surfaces of its ends meet (the circle of two spheres, of a
-   sphere and a face, the rim of the disc), kept only on the phase boundary and within
-   an edge of the midpoint; else the plain midpoint. Four triangles for one.
+   sphere and a face, the rim of the disc; for two touching surfaces, as the spheres
+   of a plane are, the contact point), kept only on the phase boundary and within an
+   edge of the midpoint; else the plain midpoint. Four triangles for one.
 
 Error budget (``benchmarks/budget_mesh_particles.py``; % of the continuous void of
 :func:`isa_data.generator.geometry.void_fraction`, default 100 x 60 mm core, seed 1,
@@ -37,9 +38,9 @@ term                                                   split=False  split
 (e) matter inside edges whose two ends are void           +0.13      +0.13
 (a) chords on the spheres (exact: Omega r^3/3 - tet)      +2.55
 (b, d) creases, contact wedges, window rims               -4.21
-(a, b, d) all between the lattice lines                   -1.66      -0.68
+(a, b, d) all between the lattice lines                   -1.66      -0.24
 lattice quadrature of the truth                           +0.00      +0.00
-total                                                     -2.73      -1.75
+total                                                     -2.73      -1.32
 =====================================================  ===========  =======
 
 So the 1 % target at refine 2 is out of reach of any mesh cut on this lattice: the
@@ -47,16 +48,16 @@ void that no lattice edge sees is -1.20 % (-1.07 % net of (e)) before any triang
 drawn; DC or EMC with exact normals cut the same edges and miss it too. It falls as
 about h^1.8: at refine 3 it is -0.56 % on the default core (-0.53 % net of (e),
 measured), but that mesh would need about 10 GB. On small cores the mantle's thin
-wedges weigh more (20 x 8 mm cores: -5.3 to -4.0 % split, -6.8 to -4.8 % before;
-16 x 16 x 8 mm boxes: -0.9 to -0.7 % split, -1.6 to -1.3 % before; at refine 4:
--1.3 to -0.9 % and -0.13 to -0.09 %).
+wedges weigh more (20 x 8 mm cores, 3 seeds: -4.3 to -3.2 % split, -6.8 to -4.8 %
+before; 16 x 16 x 8 mm boxes: -0.30 to -0.19 % split, -1.6 to -1.3 % before; at
+refine 4: -1.2 to -0.8 % and -0.03 to +0.03 %).
 Resolved spheres: within 0.2 %; two spheres meeting on a crease: the error falls
-threefold; two touching spheres: the wedge thinner than h around the contact (about
-0.4 pi R h^2, R = r1 r2 / (r1 + r2)) stays lost. The voxel surface gives -14 % on the
-default core and -40 to -60 % on small ones. About 2 % of the split triangles (0.8 %
-of the area) face against their parent: small folds at marching-cubes slivers; the
-enclosed volume (divergence theorem over a closed, consistently oriented mesh) counts
-them with their sign.
+threefold; two touching spheres: most of the wedge thinner than h around the contact
+(about 0.4 pi R h^2, R = r1 r2 / (r1 + r2)) stays lost. The voxel surface gives -14 %
+on the default core and -40 to -60 % on small ones. About 2 to 2.7 % of the split
+triangles (1 to 1.7 % of the area, small cores) face against their parent: small
+folds, more often at small marching-cubes triangles; the enclosed volume (divergence
+theorem over a closed, consistently oriented mesh) counts them with their sign.
 
 Spheres and ellipsoids: the crossing along an edge is a quadratic in the particle's
 frame, and the phase at the grid points comes from the generator's own exact test
