@@ -136,7 +136,7 @@ def test_generated_sample_closer_than_the_voxel_surface():
 def test_generated_box_void_volume_within_one_percent_at_refine_4():
     """A rectangular ISA sample (faces on grid planes, no mantle): the void and matter
     surfaces share their interface, and at four times the voxel resolution the void
-    volume is the continuous one within 1 % (measured: -2.3 % at refine 2)."""
+    volume is the continuous one within 1 % (the marching-cubes triangles alone)."""
     prm = isa_data.ISAParams(domain="rectangle", width=12, length=12, height=6, eps=0.4)
     ds = isa_data.generate(prm, seed=3)
     f = void_fraction(Particles.from_variables(ds), Window.from_attrs(ds.attrs),
@@ -153,6 +153,9 @@ def test_generated_box_void_volume_within_one_percent_at_refine_4():
     matter = particle_surface_mesh(ds, "matter", refine=2)
     assert void.is_closed() and matter.is_closed()
     assert void.volume + matter.volume == pytest.approx(f.window_volume, rel=1e-5)
+    # and on a box the split surface meets 1 % already at refine 2 (measured +0.13 %;
+    # seeds 4 and 5: +0.66 %, +0.32 %; the marching-cubes triangles alone -1.05 %)
+    assert void.volume == pytest.approx(f.void_volume, rel=0.01)
 
 
 def ellipsoids(rows):
