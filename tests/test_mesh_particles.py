@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 import isa_data
 from isa_data import io
@@ -471,3 +473,37 @@ def test_split_contact_points_of_touching_spheres_and_of_the_mantle():
     assert new.is_closed()
     assert (np.linalg.norm(new.vertices - touch, axis=1) < 1e-9).sum() > 0
     assert abs(new.volume - truth) < abs(old.volume - truth)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    c2=st.tuples(*[st.floats(-1.0, 1.0)] * 3),
+    r1=st.floats(0.5, 1.5),
+    r2=st.floats(0.5, 1.5),
+    start=st.tuples(*[st.floats(-0.2, 0.2)] * 3),
+)
+def test_crease_newton_finds_the_nearest_point_of_two_spheres_circle(c2, r1, r2, start):
+    # The generic minimum-norm Newton iteration (used for ellipsoids, the cylinder and
+    # triple points) against the closed form of the circle where two spheres meet.
+    from isa_data.mesh import _particle_kernels as pk
+
+    c2 = np.asarray(c2)
+    d = float(np.linalg.norm(c2))
+    assume(abs(r1 - r2) + 0.05 < d < r1 + r2 - 0.05)
+    n = c2 / d
+    d1 = (d * d + r1 * r1 - r2 * r2) / (2 * d)
+    a = math.sqrt(r1 * r1 - d1 * d1)
+    centre = d1 * n
+    # a start near the circle, off it by up to 0.2 in each coordinate
+    perp = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    perp /= np.linalg.norm(perp)
+    m = centre + a * perp + np.asarray(start)
+    W = np.zeros((3, 21))
+    W[0, 0] = W[1, 0] = 0.0  # spheres
+    W[0, 4], W[1, 1:4], W[1, 4] = r1, c2, r2
+    x = np.array(pk._nearest_on(W, 2, *m, 1.0))  # scale: the start is within 0.35
+    q = m - centre
+    q -= (q @ n) * n
+    nearest = centre + a * q / np.linalg.norm(q)
+    assert abs(np.linalg.norm(x) - r1) < 1e-9 and abs(np.linalg.norm(x - c2) - r2) < 1e-9
+    assert np.allclose(x, nearest, atol=1e-6)
