@@ -13,17 +13,51 @@ encloses a fifth less than the void it came from. Here:
    connected instead of falling apart into bubbles: see :func:`_void_joined`);
 3. each vertex is moved along its lattice edge from the midpoint to the exact crossing
    of the sphere surface or of the window boundary (for an edge crossed several times,
-   to the point that keeps the edge's void length). Vertices only move along their
-   edges, so the surface stays closed; the void and matter surfaces share their
-   interface.
+   to the point that keeps the edge's void length), and labelled with the surface it
+   lies on. Vertices only move along their edges, so the surface stays closed; the void
+   and matter surfaces share their interface;
+4. (``split=True``, the default) every edge of that mesh is split at a point of the
+   true surface found from the edge alone, so that the two triangles sharing it agree
+   and the mesh stays closed (:func:`_split_on_surface`): the midpoint moved onto the
+   sphere of both ends (the chord's sagitta), or the point nearest the midpoint on the
+   crease where the two surfaces of its ends meet (the circle of two spheres, of a
+   sphere and a face, the rim of the disc; for two touching surfaces, as the spheres
+   of a plane are, the contact point), kept only on the phase boundary and within an
+   edge of the midpoint; else the plain midpoint. Four triangles for one.
 
-What is left is second order in the grid step h: the chords of the triangles (about
-0.47 (h/r)^2 of a sphere's volume) and the voids thinner than h between grid points.
-Measured against :func:`isa_data.generator.geometry.void_fraction`: within 1 % for
-resolved spheres; on ISA samples -2.3 % (refine 2) and -0.5 % (refine 4) in a box;
-on a disc core the thin wedges along the mantle add to it (default 100 x 60 mm core:
--2.7 % at refine 2; a 14 mm core: -7.8 %, -2.0 % at refine 4), where the voxel surface
-gives -20 to -37 %.
+Error budget (``benchmarks/budget_mesh_particles.py``; % of the continuous void of
+:func:`isa_data.generator.geometry.void_fraction`, default 100 x 60 mm core, seed 1,
+refine 2, h = 0.2 mm). Along every lattice line the mesh is exact, so its error is
+the void no lattice edge sees plus what the triangles do between the lines:
+
+=====================================================  ===========  =======
+term                                                   split=False  split
+=====================================================  ===========  =======
+(c) void inside edges whose two ends are matter (gaps     -1.20      -1.20
+    thinner than h at contacts; -0.09 at the mantle)
+(e) matter inside edges whose two ends are void           +0.13      +0.13
+(a) chords on the spheres (exact: Omega r^3/3 - tet)      +2.55
+(b, d) creases, contact wedges, window rims               -4.21
+(a, b, d) all between the lattice lines                   -1.66      -0.24
+lattice quadrature of the truth                           +0.00      +0.00
+total                                                     -2.73      -1.32
+=====================================================  ===========  =======
+
+So the 1 % target at refine 2 is out of reach of any mesh cut on this lattice: the
+void that no lattice edge sees is -1.20 % (-1.07 % net of (e)) before any triangle is
+drawn; DC or EMC with exact normals cut the same edges and miss it too. It falls as
+about h^1.8: at refine 3 it is -0.56 % on the default core (-0.53 % net of (e),
+measured), but that mesh would need about 10 GB. On small cores the mantle's thin
+wedges weigh more (20 x 8 mm cores, 3 seeds: -4.3 to -3.2 % split, -6.8 to -4.8 %
+before; 16 x 16 x 8 mm boxes: -0.30 to -0.19 % split, -1.6 to -1.3 % before; at
+refine 4: -1.2 to -0.8 % and -0.03 to +0.03 %).
+Resolved spheres: within 0.2 %; two spheres meeting on a crease: the error falls
+threefold; two touching spheres: most of the wedge thinner than h around the contact
+(about 0.4 pi R h^2, R = r1 r2 / (r1 + r2)) stays lost. The voxel surface gives -14 %
+on the default core and -40 to -60 % on small ones. About 2 to 2.7 % of the split
+triangles (1 to 1.7 % of the area, small cores) face against their parent: small
+folds, more often at small marching-cubes triangles; the enclosed volume (divergence
+theorem over a closed, consistently oriented mesh) counts them with their sign.
 
 Spheres and ellipsoids: the crossing along an edge is a quadratic in the particle's
 frame, and the phase at the grid points comes from the generator's own exact test
@@ -85,6 +119,7 @@ def particle_surface(
     *,
     phase: str = "void",
     spacing: float = 0.2,
+    split: bool = True,
     threads: int | None = None,
 ) -> TriangleMesh:
     """Closed surface of the void (or matter) of a window, from a particle table.
@@ -101,6 +136,10 @@ def particle_surface(
     spacing : float
         Grid step of the phase decision and of the triangles, mm (default 0.2: twice
         the resolution of the default eps = 0.4 mm).
+    split : bool
+        Split every edge at a point of the surface (its sphere, or the crease where two
+        surfaces meet: :func:`_split_on_surface`), four triangles for one (default
+        True); False gives the marching-cubes triangles with exact vertices only.
     threads : int, optional
         Worker threads (default: all CPUs); the mesh does not depend on it.
 
@@ -118,9 +157,7 @@ def particle_surface(
     >>> m.is_closed(), abs(m.volume / (4 / 3 * np.pi * 1.5**3) - 1) < 0.01
     (True, True)
     """
-    from .._threads import resolve_threads, run_slabs
-    from ..generator import _geometry_kernels as _gk
-    from ..generator.sampling import sample_particles
+    from .._threads import resolve_threads
 
     if not isinstance(particles, Particles):
         raise ValueError(
@@ -133,8 +170,22 @@ def particle_surface(
         raise ValueError(f"phase = {phase!r} is not known; choose 'void' or 'matter'.")
     threads = resolve_threads(threads)
     z, y, x = particle_grid(window, float(spacing))
-    h = float(spacing)
-    _check_memory(z.size * y.size * x.size, h)
+    _check_memory(z.size * y.size * x.size, float(spacing), split)
+    mesh, labels, geometry = _placed_surface(particles, window, phase, float(spacing), threads)
+    if not split:
+        return mesh
+    return _split_on_surface(mesh, labels, geometry, threads)
+
+
+def _placed_surface(particles: Particles, window: Window, phase: str, h: float, threads: int):
+    """Marching cubes with exact vertices; also each vertex's surface label (particle
+    index into the window's particles, or a window part: ``_geometry_kernels.LABEL_*``)
+    and the geometry tuple of :func:`_split_on_surface`."""
+    from .._threads import run_slabs
+    from ..generator import _geometry_kernels as _gk
+    from ..generator.sampling import sample_particles
+
+    z, y, x = particle_grid(window, h)
     p = _in_window(particles, window)
     matter = sample_particles(z, y, x, p, threads=threads)
     hx, hy = window.half_sides
@@ -171,33 +222,76 @@ def particle_surface(
     cos, sin = np.cos(p.angle), np.sin(p.angle)
     g_origin = np.array([x[0], y[0], z[0]])
     g_step = np.array(step[::-1])
+    labels = np.empty(verts.shape[0], np.int32)
     run_slabs(
         lambda a, b: _gk.place_vertices(
             a, b, verts, field, g_origin, g_step, phase == "void", start, items,
             p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical,
-            c_lo, cs, nc, window.height, window.code, hx, hy,
+            c_lo, cs, nc, window.height, window.code, hx, hy, labels,
         ),
         verts.shape[0], threads,
     )
-    return mesh
+    geometry = (start, items, p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical,
+                c_lo, cs, nc, window.code, window.height, hx, hy)
+    return mesh, labels, geometry
+
+
+def _split_on_surface(mesh: TriangleMesh, labels: np.ndarray, geometry, threads: int
+                      ) -> TriangleMesh:
+    """Every edge split at a point of the true surface: four triangles for each one.
+
+    The marching-cubes triangles are chords of the spheres (they add void of about
+    0.47 (h/r)^2 of each sphere's volume) and cut across the creases where two
+    spheres (or a sphere and the window) meet, the void wedge's tip lost along
+    every crease. Each edge gets one new vertex that depends on the edge alone (its two
+    ends and the surfaces they lie on), so the two triangles sharing it agree and the
+    mesh stays closed and consistently oriented: on the one surface of both ends (the
+    chord's sagitta removed), or on the crease of the two surfaces nearest the edge's
+    midpoint (see :mod:`isa_data.mesh._particle_kernels`). Both errors fall about
+    fourfold; what is left is the void thinner than the grid between grid points.
+    """
+    from .._threads import map_slabs, run_slabs
+    from . import _particle_kernels as _pk
+
+    v, f = mesh.vertices, mesh.faces
+    nv = v.shape[0]
+    ptr, nbr = _pk.edge_table(f, nv)
+    ne = int(ptr[-1])
+    if 2 * ne != 3 * f.shape[0]:
+        raise RuntimeError("the marching-cubes surface is not closed; please report this.")
+    if nv + ne >= 2**31:
+        raise ValueError("the split surface has over 2**31 vertices; use split=False or a "
+                         "coarser grid.")
+    out = np.empty((nv + ne, 3), np.float64)
+    out[:nv] = v
+    run_slabs(lambda a, b: _pk.edge_points(a, b, ptr, nbr, v, labels, out[nv:], *geometry),
+              nv, threads)
+    faces = np.empty((4 * f.shape[0], 3), np.int32)
+    bad = sum(map_slabs(lambda a, b: _pk.split_faces(a, b, f, ptr, nbr, nv, faces),
+                        f.shape[0], threads, 4 * threads))
+    if bad:
+        raise RuntimeError(f"{bad} faces have an edge without its twin; please report this.")
+    return TriangleMesh(out, faces)
 
 
 #: Peak bytes per fine-grid point: phase fields and the marching cubes' edge numbers
-#: (15), and the mesh itself (measured: +1.63 GiB for the 76 M points of the default
-#: sample at refine 2).
+#: (15), and the mesh itself (measured: +1.62 GiB for the 76.7 M points of the default
+#: sample at refine 2); with every edge split, four times the triangles and the edge
+#: table (measured +2.77 GiB: 39 bytes per point).
 _BYTES_PER_POINT = 24
+_BYTES_PER_POINT_SPLIT = 40
 
 
-def _check_memory(points: int, spacing: float) -> None:
+def _check_memory(points: int, spacing: float, split: bool = True) -> None:
     from .. import params
 
-    need = points * _BYTES_PER_POINT
+    need = points * (_BYTES_PER_POINT_SPLIT if split else _BYTES_PER_POINT)
     available = params._available_memory()
     if need > available:
         raise ValueError(
             f"a particle mesh on a {spacing:g} mm grid ({points:,} points) needs about "
             f"{need / 2**30:.1f} GiB but {available / 2**30:.1f} GiB is available; use a "
-            "coarser grid (a smaller --refine) or a smaller sample."
+            "coarser grid (a smaller --refine), no split (--no-split) or a smaller sample."
         )
 
 
@@ -235,6 +329,7 @@ def particle_surface_mesh(
     *,
     refine: int = 2,
     spacing: float | None = None,
+    split: bool = True,
     smooth: int = 0,
     threads: int | None = None,
 ) -> TriangleMesh:
@@ -252,6 +347,9 @@ def particle_surface_mesh(
         (default 2). Ignored when ``spacing`` is given.
     spacing : float, optional
         Grid step of the mesh, mm.
+    split : bool
+        Split every edge at a point of the true surface (default True; four times the
+        triangles, a third to a half of the volume error): see :func:`particle_surface`.
     smooth : int
         Taubin smoothing iterations after the exact placement (default 0; the
         vertices already lie on the surface, so smoothing is rarely wanted).
@@ -279,5 +377,6 @@ def particle_surface_mesh(
             raise ValueError("the sample's grid has one point across; give spacing= in mm.")
         eps = float(abs(ds["x"].values[1] - ds["x"].values[0]))
         spacing = eps / refine
-    mesh = particle_surface(particles, window, phase=phase, spacing=float(spacing), threads=threads)
+    mesh = particle_surface(particles, window, phase=phase, spacing=float(spacing), split=split,
+                            threads=threads)
     return taubin_smooth(mesh, smooth)
