@@ -4,8 +4,8 @@ Target: meshing the void of the default 100 x 60 mm sample (ISAParams(), seed 1)
 its particle table at twice the voxel resolution (0.2 mm) in under 20 s and 4 GB.
 Printed for three meshers of the same sample in the same run: the voxel surface
 (``surface_mesh``, the mesher it replaces for CFD), the particle surface with the
-marching-cubes triangles only (``split=False``, the method before the edge split) and
-the default particle surface (every edge split at a point of the true surface): time
+marching-cubes triangles only (the default) and the split particle surface (``split=True``,
+``--split``: every edge split at a point of the true surface): time
 (wall and CPU), peak memory (RSS sampled every 20 ms by psutil, above the RSS before the
 call), triangles, closedness, and the enclosed volume against the continuous void volume
 (``void_fraction``), the quantity a CFD user sets porosity by (target: within 1 %).
@@ -63,10 +63,10 @@ def main() -> None:
     times = {}
     for name, fn in (
         ("voxel surface (eps 0.4)", lambda: surface_mesh(ds, "void")),
-        (f"particles, refine {args.refine}, marching cubes only (split=False)",
-         lambda: particle_surface_mesh(ds, "void", refine=args.refine, split=False)),
-        (f"particles, refine {args.refine}, edges split on the surface (default)",
+        (f"particles, refine {args.refine}, marching cubes only (the default)",
          lambda: particle_surface_mesh(ds, "void", refine=args.refine)),
+        (f"particles, refine {args.refine}, edges split on the surface (--split)",
+         lambda: particle_surface_mesh(ds, "void", refine=args.refine, split=True)),
     ):
         m, wall, cpu, peak, base = measured(fn)
         times[name] = wall

@@ -21,7 +21,7 @@ volume V0 (``void_fraction``, fine lines) splits exactly into
   (b+d) the rest: creases (vertices on two spheres, or a sphere and the window).
 
 (c) is also split into edges near the disc mantle (within 1.5 h of it) and interior.
-"split" is the default mesh (every edge split at a point of the true surface), whose
+"split" is the ``split=True`` mesh (every edge split at a point of the true surface), whose
 "split shape" is its own V_mesh - (L - c + e): c and e are the same for both meshes.
 The lattice term is a quadrature error of the lattice itself (the void concentrates in
 thin layers along flat walls, where the trapezoid rule over-counts); it is part of the

@@ -151,8 +151,8 @@ def test_generated_box_void_volume_within_one_percent_at_refine_4():
     # Split on the surface, the two still share every edge their marching cubes share;
     # on ambiguous cube faces the two phases cut different edges, whose new points differ
     # (measured: 6e-7 of the window).
-    void = particle_surface_mesh(ds, "void", refine=2)
-    matter = particle_surface_mesh(ds, "matter", refine=2)
+    void = particle_surface_mesh(ds, "void", refine=2, split=True)
+    matter = particle_surface_mesh(ds, "matter", refine=2, split=True)
     assert void.is_closed() and matter.is_closed()
     assert void.volume + matter.volume == pytest.approx(f.window_volume, rel=1e-5)
     # and on a box the split surface meets 1 % already at refine 2 (measured +0.13 %;
@@ -233,7 +233,7 @@ def test_cli_from_particles_or_voxels(tmp_path, capsys):
         export_mesh(ds, tmp_path / "i.stl", source="voxels", refine=3)
 
 
-# ---- every edge split at a point of the true surface (split=True, the default)
+# ---- every edge split at a point of the true surface (split=True, an option)
 
 
 def on_surface(v, p, window, tol=1e-9):
@@ -292,7 +292,7 @@ def test_split_puts_points_on_the_crease_of_two_spheres():
     union = lens_union(r1, r2, d)
     for h in (0.2, 0.1):
         old = particle_surface(p, BOX, phase="matter", spacing=h, split=False)
-        new = particle_surface(p, BOX, phase="matter", spacing=h)
+        new = particle_surface(p, BOX, phase="matter", spacing=h, split=True)
         assert new.is_closed()
         assert abs(new.volume - union) < 0.4 * abs(old.volume - union)
         assert new.volume == pytest.approx(union, rel=0.005)
@@ -321,7 +321,7 @@ def test_split_touching_spheres():
     two_balls = 8 / 3 * math.pi * r**3
     for phase in ("void", "matter"):
         old = particle_surface(p, box, phase=phase, spacing=h, split=False)
-        new = particle_surface(p, box, phase=phase, spacing=h)
+        new = particle_surface(p, box, phase=phase, spacing=h, split=True)
         assert new.is_closed()
         truth = two_balls if phase == "matter" else box.volume - two_balls
         assert abs(new.volume - truth) < abs(old.volume - truth)
@@ -341,7 +341,7 @@ def test_split_box_and_cylinder_of_known_void():
         assert on_surface(m.vertices, p, box).all()
     disc = Window.disc(6.0, 2.0)
     old = particle_surface(p, disc, phase="void", spacing=0.25, split=False)
-    new = particle_surface(p, disc, phase="void", spacing=0.25)
+    new = particle_surface(p, disc, phase="void", spacing=0.25, split=True)
     assert new.is_closed()
     assert old.volume < new.volume < disc.volume
     assert (disc.volume - new.volume) < 0.3 * (disc.volume - old.volume)
@@ -357,10 +357,10 @@ def test_split_is_invariant_under_grid_translation():
     box = Window.rectangle(6.0, 6.0, 5.0)
     h = 0.25
     shift = np.array([2 * h, -3 * h, 0.0])
-    a = particle_surface(spheres(rows), box, phase="matter", spacing=h)
+    a = particle_surface(spheres(rows), box, phase="matter", spacing=h, split=True)
     moved = rows.copy()
     moved[:, :3] += shift
-    b = particle_surface(spheres(moved), box, phase="matter", spacing=h)
+    b = particle_surface(spheres(moved), box, phase="matter", spacing=h, split=True)
     assert a.is_closed() and b.is_closed() and a.n_faces == b.n_faces
     assert b.volume == pytest.approx(a.volume, rel=1e-10)
     assert np.allclose(np.sort((a.vertices + shift).round(9), axis=0),
@@ -375,7 +375,7 @@ def test_split_new_vertices_on_a_surface_or_the_midpoint():
                             rng.uniform(0, 5, 25), rng.uniform(0.3, 1.0, 25)])
     p = spheres(rows)
     old = particle_surface(p, BOX, phase="void", spacing=0.25, split=False)
-    new = particle_surface(p, BOX, phase="void", spacing=0.25, threads=2)
+    new = particle_surface(p, BOX, phase="void", spacing=0.25, split=True, threads=2)
     nv = old.vertices.shape[0]
     assert np.array_equal(new.vertices[:nv], old.vertices)
     # the corner triangles (first of each four) give each new vertex's edge
@@ -392,7 +392,7 @@ def test_split_new_vertices_on_a_surface_or_the_midpoint():
     # no new vertex inside a sphere it is not on, or outside the window
     inside = np.linalg.norm(extra[:, None, :] - p.centres[None], axis=2) < p.a - 1e-9
     assert not inside[surf].any()
-    one = particle_surface(p, BOX, phase="void", spacing=0.25, threads=1)
+    one = particle_surface(p, BOX, phase="void", spacing=0.25, split=True, threads=1)
     assert np.array_equal(one.vertices, new.vertices) and np.array_equal(one.faces, new.faces)
 
 
@@ -400,7 +400,7 @@ def test_split_ellipsoid_vertices_on_it():
     a, b, c, ang = 1.8, 1.2, 1.0, 0.6
     e = ellipsoids([0.2, -0.1, 2.45, a, b, c, ang])
     old = particle_surface(e, BOX, phase="matter", spacing=0.1, split=False)
-    new = particle_surface(e, BOX, phase="matter", spacing=0.1)
+    new = particle_surface(e, BOX, phase="matter", spacing=0.1, split=True)
     truth = 4 / 3 * math.pi * a * b * c
     assert new.is_closed()
     assert abs(new.volume - truth) < 0.35 * abs(old.volume - truth)
@@ -417,8 +417,8 @@ def test_split_generated_core_closer_than_marching_cubes():
     ds = isa_data.generate(isa_data.ISAParams(diameter=14, height=5, eps=0.4), seed=3)
     f = void_fraction(Particles.from_variables(ds), Window.from_attrs(ds.attrs),
                       line_spacing=0.05)
-    old = particle_surface_mesh(ds, "void", split=False)
-    new = particle_surface_mesh(ds, "void")
+    old = particle_surface_mesh(ds, "void")
+    new = particle_surface_mesh(ds, "void", split=True)
     assert new.is_closed()
     assert abs(new.volume / f.void_volume - 1) < abs(old.volume / f.void_volume - 1)
 
@@ -427,13 +427,17 @@ def test_split_refused_for_voxels(tmp_path, capsys):
     ds = isa_data.generate(isa_data.ISAParams(diameter=8, height=3, eps=0.5), seed=1)
     path = io.save(ds, tmp_path / "s.nc")
     out = tmp_path / "a.stl"
-    assert main(["mesh", str(path), "-o", str(out), "--no-split"]) == 0
+    assert main(["mesh", str(path), "-o", str(out), "--split"]) == 0
     assert "from the particles" in capsys.readouterr().out
+    plain = tmp_path / "plain.stl"
+    assert main(["mesh", str(path), "-o", str(plain)]) == 0
+    # four triangles for one: a binary STL is 84 + 50 bytes a triangle
+    assert out.stat().st_size - 84 == 4 * (plain.stat().st_size - 84)
     assert main(["mesh", str(path), "-o", str(tmp_path / "b.stl"), "--from", "voxels",
-                 "--no-split"]) == 2
-    assert "--no-split applies to meshes from the particles" in capsys.readouterr().err
-    with pytest.raises(ValueError, match="split = False applies to meshes from the particles"):
-        export_mesh(ds, tmp_path / "c.stl", source="voxels", split=False)
+                 "--split"]) == 2
+    assert "--split applies to meshes from the particles" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="split = True applies to meshes from the particles"):
+        export_mesh(ds, tmp_path / "c.stl", source="voxels", split=True)
 
 
 def test_split_memory_is_checked_before_any_work(monkeypatch):
@@ -444,8 +448,8 @@ def test_split_memory_is_checked_before_any_work(monkeypatch):
     monkeypatch.setattr(params, "_available_memory", lambda: 30 * points)  # 24 < 30 < 40
     p = spheres([0, 0, 2, 1.0])
     with pytest.raises(ValueError, match="no split"):
-        particle_surface(p, BOX, spacing=0.25)
-    assert particle_surface(p, BOX, spacing=0.25, split=False).is_closed()
+        particle_surface(p, BOX, spacing=0.25, split=True)
+    assert particle_surface(p, BOX, spacing=0.25).is_closed()
 
 
 def test_split_contact_points_of_touching_spheres_and_of_the_mantle():
@@ -458,7 +462,7 @@ def test_split_contact_points_of_touching_spheres_and_of_the_mantle():
     box = Window.rectangle(3.0, 3.0, 3.0)
     truth = box.volume - 8 / 3 * math.pi * r**3
     old = particle_surface(p, box, phase="void", spacing=h, split=False)
-    new = particle_surface(p, box, phase="void", spacing=h)
+    new = particle_surface(p, box, phase="void", spacing=h, split=True)
     assert new.is_closed()
     assert (np.linalg.norm(new.vertices - c, axis=1) < 1e-9).sum() > 0
     assert abs(new.volume - truth) < 0.4 * abs(old.volume - truth)
@@ -469,7 +473,7 @@ def test_split_contact_points_of_touching_spheres_and_of_the_mantle():
     q = spheres([*centre, r])
     truth = w.volume - 4 / 3 * math.pi * r**3
     old = particle_surface(q, w, phase="void", spacing=0.1, split=False)
-    new = particle_surface(q, w, phase="void", spacing=0.1)
+    new = particle_surface(q, w, phase="void", spacing=0.1, split=True)
     assert new.is_closed()
     assert (np.linalg.norm(new.vertices - touch, axis=1) < 1e-9).sum() > 0
     assert abs(new.volume - truth) < abs(old.volume - truth)

@@ -89,11 +89,11 @@ def run(args: argparse.Namespace) -> int:
             "from the voxels (--from voxels, or an option or format only the voxels serve); "
             "leave --refine out."
         )
-    if source == "voxels" and args.no_split:
+    if source == "voxels" and args.split:
         raise ValueError(
-            "--no-split applies to meshes from the particles, but this one is made from the "
+            "--split applies to meshes from the particles, but this one is made from the "
             "voxels (--from voxels, or an option or format only the voxels serve); leave "
-            "--no-split out."
+            "--split out."
         )
     progress = StageProgress(sys.stderr) if args.smooth else None
     out = export_mesh(
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         decimate_to=args.decimate,
         source=source,
         refine=args.refine,
-        split=not args.no_split,
+        split=args.split,
         force=args.force,
         progress=progress,
         **crop,
@@ -169,9 +169,9 @@ def register(subparsers) -> None:
         help="--from particles: grid N times finer than the sample's (default 2)",
     )
     p.add_argument(
-        "--no-split", action="store_true",
-        help="--from particles: keep the marching-cubes triangles (a quarter as many) instead "
-        "of splitting every edge at a point of the sphere or crease",
+        "--split", action="store_true",
+        help="--from particles: split every edge at a point of the sphere or crease (half "
+        "the volume error, four times the triangles, about 2 %% of them folded)",
     )
     p.add_argument("--smooth", type=int, default=0, metavar="N",
                    help="Taubin smoothing iterations (10-50 are plenty; at most 1000 without "

@@ -55,7 +55,7 @@ def export_mesh(
     progress: Callable[[str, int, int], None] | None = None,
     source: str = "voxels",
     refine: int | None = None,
-    split: bool = True,
+    split: bool = False,
 ) -> Path:
     """Mesh one phase of a sample and write it; every option is checked before any work.
 
@@ -87,8 +87,9 @@ def export_mesh(
         Grid refinement of ``source="particles"`` (default 2); an error with
         ``source="voxels"``, which meshes the voxels as they are.
     split : bool
-        ``source="particles"``: split every edge at a point of the true surface
-        (default True); False keeps the marching-cubes triangles (a quarter as many).
+        ``source="particles"``: split every edge at a point of the true surface (four
+        times the triangles, about 2 % of them folded, half the volume error); default
+        False: the marching-cubes triangles.
 
     Returns
     -------
@@ -121,9 +122,9 @@ def export_mesh(
             f"refine = {refine} applies to meshes from the particles; this one is made from "
             "the voxels, which are meshed as they are (leave refine out, or use the particles)."
         )
-    if source == "voxels" and not split:
+    if source == "voxels" and split:
         raise ValueError(
-            "split = False applies to meshes from the particles; this one is made from the "
+            "split = True applies to meshes from the particles; this one is made from the "
             "voxels (leave split out, or use the particles)."
         )
     if source == "particles":

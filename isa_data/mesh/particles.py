@@ -16,14 +16,15 @@ encloses a fifth less than the void it came from. Here:
    to the point that keeps the edge's void length), and labelled with the surface it
    lies on. Vertices only move along their edges, so the surface stays closed; the void
    and matter surfaces share their interface;
-4. (``split=True``, the default) every edge of that mesh is split at a point of the
-   true surface found from the edge alone, so that the two triangles sharing it agree
-   and the mesh stays closed (:func:`_split_on_surface`): the midpoint moved onto the
-   sphere of both ends (the chord's sagitta), or the point nearest the midpoint on the
-   crease where the two surfaces of its ends meet (the circle of two spheres, of a
-   sphere and a face, the rim of the disc; for two touching surfaces, as the spheres
-   of a plane are, the contact point), kept only on the phase boundary and within an
-   edge of the midpoint; else the plain midpoint. Four triangles for one.
+4. (``split=True``, an option: ``isa-data mesh --split``) every edge of that mesh is
+   split at a point of the true surface found from the edge alone, so that the two
+   triangles sharing it agree and the mesh stays closed (:func:`_split_on_surface`):
+   the midpoint moved onto the sphere of both ends (the chord's sagitta), or the point
+   nearest the midpoint on the crease where the two surfaces of its ends meet (the
+   circle of two spheres, of a sphere and a face, the rim of the disc; for two touching
+   surfaces, as the spheres of a plane are, the contact point), kept only on the phase
+   boundary and within an edge of the midpoint; else the plain midpoint. Four
+   triangles for one.
 
 Error budget (``benchmarks/budget_mesh_particles.py``; % of the continuous void of
 :func:`isa_data.generator.geometry.void_fraction`, default 100 x 60 mm core, seed 1,
@@ -58,6 +59,8 @@ on the default core and -40 to -60 % on small ones. About 2 to 2.7 % of the spli
 triangles (1 to 1.7 % of the area, small cores) face against their parent: small
 folds, more often at small marching-cubes triangles; the enclosed volume (divergence
 theorem over a closed, consistently oriented mesh) counts them with their sign.
+Those folds (a surface that crosses itself locally, which many volume meshers refuse)
+and the four times larger file are why the split is an option and not the default.
 
 Spheres and ellipsoids: the crossing along an edge is a quadratic in the particle's
 frame, and the phase at the grid points comes from the generator's own exact test
@@ -119,7 +122,7 @@ def particle_surface(
     *,
     phase: str = "void",
     spacing: float = 0.2,
-    split: bool = True,
+    split: bool = False,
     threads: int | None = None,
 ) -> TriangleMesh:
     """Closed surface of the void (or matter) of a window, from a particle table.
@@ -138,8 +141,9 @@ def particle_surface(
         the resolution of the default eps = 0.4 mm).
     split : bool
         Split every edge at a point of the surface (its sphere, or the crease where two
-        surfaces meet: :func:`_split_on_surface`), four triangles for one (default
-        True); False gives the marching-cubes triangles with exact vertices only.
+        surfaces meet: :func:`_split_on_surface`), four triangles for one, with about
+        2 % of them folded; default False: the marching-cubes triangles with exact
+        vertices, which never fold.
     threads : int, optional
         Worker threads (default: all CPUs); the mesh does not depend on it.
 
@@ -282,7 +286,7 @@ _BYTES_PER_POINT = 24
 _BYTES_PER_POINT_SPLIT = 40
 
 
-def _check_memory(points: int, spacing: float, split: bool = True) -> None:
+def _check_memory(points: int, spacing: float, split: bool = False) -> None:
     from .. import params
 
     need = points * (_BYTES_PER_POINT_SPLIT if split else _BYTES_PER_POINT)
@@ -291,7 +295,7 @@ def _check_memory(points: int, spacing: float, split: bool = True) -> None:
         raise ValueError(
             f"a particle mesh on a {spacing:g} mm grid ({points:,} points) needs about "
             f"{need / 2**30:.1f} GiB but {available / 2**30:.1f} GiB is available; use a "
-            "coarser grid (a smaller --refine), no split (--no-split) or a smaller sample."
+            "coarser grid (a smaller --refine), no split (leave out --split) or a smaller sample."
         )
 
 
@@ -329,7 +333,7 @@ def particle_surface_mesh(
     *,
     refine: int = 2,
     spacing: float | None = None,
-    split: bool = True,
+    split: bool = False,
     smooth: int = 0,
     threads: int | None = None,
 ) -> TriangleMesh:
@@ -348,8 +352,9 @@ def particle_surface_mesh(
     spacing : float, optional
         Grid step of the mesh, mm.
     split : bool
-        Split every edge at a point of the true surface (default True; four times the
-        triangles, a third to a half of the volume error): see :func:`particle_surface`.
+        Split every edge at a point of the true surface (default False; four times the
+        triangles, a third to a half of the volume error, about 2 % of the triangles
+        folded): see :func:`particle_surface`.
     smooth : int
         Taubin smoothing iterations after the exact placement (default 0; the
         vertices already lie on the surface, so smoothing is rarely wanted).
