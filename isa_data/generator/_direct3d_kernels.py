@@ -279,6 +279,46 @@ def _any_within(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin):
 
 
 @njit(**_JIT)
+def _box_min_gap(px, py, pz, P, heads, base, cs, gnx, gny, gnz, nxt, lo, hi, hx, hy, rmax,
+                 best):
+    """:func:`_heads_min_gap` (with use_r, no exclusion, no early stop) by one box of
+    cells: those whose nearest point is closer than ``best + rmax``, each skipped once
+    the shrinking ``best`` puts it out of reach.
+
+    The same minimum as the shells (every sphere that can beat ``best`` is in the box),
+    for less work when the reach is under a cell or two: then the box has 8 cells or
+    so where the shells visit 27 or more.
+    """
+    reach = best + rmax
+    x0 = max(int((px - reach + hx) / cs), 0)
+    x1 = min(int((px + reach + hx) / cs), gnx - 1)
+    y0 = max(int((py - reach + hy) / cs), 0)
+    y1 = min(int((py + reach + hy) / cs), gny - 1)
+    z0 = max(int((pz - reach) / cs), 0)
+    z1 = min(int((pz + reach) / cs), gnz - 1)
+    for cz in range(z0, z1 + 1):
+        gz = _axis_gap(pz, cz * cs, cs)
+        for cy in range(y0, y1 + 1):
+            gy = _axis_gap(py, -hy + cy * cs, cs)
+            gzy = gz * gz + gy * gy
+            row = base + (cz * gny + cy) * gnx
+            for cx in range(x0, x1 + 1):
+                p = heads[row + cx]
+                if p < 0:
+                    continue
+                gx = _axis_gap(px, -hx + cx * cs, cs)
+                reach = best + rmax
+                if gzy + gx * gx < reach * reach:
+                    best = _scan_cell(p, px, py, pz, P, True, nxt, lo, hi, -1, best)
+    return best
+
+
+#: A level is searched by one box of cells (:func:`_box_min_gap`) when the reach of the
+#: search spans at most this many cells, else by shells from the query's cell.
+_BOX_CELLS = 3.0
+
+
+@njit(**_JIT)
 def _min_gap(px, py, pz, P, index, nxt, lo, hi, hx, hy, best, stop_below):
     """min over particles lo <= j < hi of d(p, c_j) - R_j, every level.
 
@@ -289,6 +329,10 @@ def _min_gap(px, py, pz, P, index, nxt, lo, hi, hx, hy, best, stop_below):
     heads, offsets, dims, cs, rmax = index
     for L in range(cs.size):
         if rmax[L] <= 0.0:
+            continue
+        if stop_below == -np.inf and 2.0 * (best + rmax[L]) <= _BOX_CELLS * cs[L]:
+            best = _box_min_gap(px, py, pz, P, heads, offsets[L], cs[L], dims[L, 0],
+                                dims[L, 1], dims[L, 2], nxt, lo, hi, hx, hy, rmax[L], best)
             continue
         best = _heads_min_gap(px, py, pz, P, True, heads, offsets[L], cs[L],
                               dims[L, 0], dims[L, 1], dims[L, 2], nxt, lo, hi, -1, hx, hy,
@@ -326,11 +370,18 @@ def file_all(X, Y, Z, R, P, n, index, nxt, lev, hx, hy):
 
 
 @njit(**_JIT)
-def screen_candidates(cand, c_lo, c_hi, ok, P, n, index, nxt, margin, hx, hy, h,
-                      disc):
+def screen_candidates(cand, c_lo, c_hi, ok, fixed, P, n, lo, index, nxt, margin, hx, hy, h,
+                      disc, r_max):
     """ok[c] for candidates c_lo <= c < c_hi: does a sphere of radius ``margin`` at the
     candidate (uniforms in [0, 1)^3 mapped to the bounding box) fit inside the volume
     and clear of the n particles already placed?
+
+    For a candidate that fits, also fixed[c] = min(r_max, its wall gap, its gaps
+    d - R_j to the spheres j < lo of earlier generations): the part of its static limit
+    (:func:`static_limits`) that does not depend on its mates, computed here while
+    the cells around it are in cache, instead of by a second search of the index.
+    Nothing is filed in the index between the screening and the growth but the seeds
+    of the generation [lo, n), which this minimum leaves out.
 
     Independent per candidate, so threads may screen disjoint ranges; the seeds of
     the generation being placed are checked against each other by
@@ -341,23 +392,29 @@ def screen_candidates(cand, c_lo, c_hi, ok, P, n, index, nxt, margin, hx, hy, h,
         py = -hy + 2.0 * hy * cand[c, 1]
         pz = h * cand[c, 2]
         ok[c] = False
-        if boundary_gap(px, py, pz, hx, hy, h, disc) < margin:
+        wall = boundary_gap(px, py, pz, hx, hy, h, disc)
+        if wall < margin:
             continue
         if n > 0 and _any_within(px, py, pz, P, index, nxt, 0, n, hx, hy, margin):
             continue
         ok[c] = True
+        v = min(r_max, wall)
+        if lo > 0:
+            v = _min_gap(px, py, pz, P, index, nxt, 0, lo, hx, hy, v, -np.inf)
+        fixed[c] = v
 
 
 @njit(**_JIT)
-def accept_seeds(cand, ok, n_cand, X, Y, Z, R, P, n, index, nxt, lev, mates, mnxt, n_want, r0,
-                 margin, hx, hy, h):
+def accept_seeds(cand, ok, fixed, n_cand, X, Y, Z, R, P, F, n, index, nxt, lev, mates, mnxt,
+                 n_want, r0, margin, hx, hy, h):
     """Accept screened candidates in order, each one only if it also clears the seeds
     accepted before it (radius r0, gap at least ``margin``), until ``n_want`` are in;
     file them in level 0 of the index.
 
     ``mates`` is an empty grid for the new seeds (local indices). The result is the
     same as testing every candidate in order against everything, which is the 2D
-    packer's rule. Returns (new particle count, candidates consumed).
+    packer's rule. F[i] takes the screening's ``fixed`` of each accepted seed i.
+    Returns (new particle count, candidates consumed).
     """
     placed = 0
     used = 0
@@ -380,6 +437,7 @@ def accept_seeds(cand, ok, n_cand, X, Y, Z, R, P, n, index, nxt, lev, mates, mnx
         Y[n] = py
         Z[n] = pz
         R[n] = r0
+        F[n] = fixed[c]
         P[n, 0] = px
         P[n, 1] = py
         P[n, 2] = pz
@@ -405,28 +463,22 @@ def mates_grid(X, Y, Z, lo, hi, hx, hy, h):
 
 
 @njit(**_JIT)
-def static_limits(a_lo, a_hi, s, X, Y, Z, P, lo, hi, index, nxt, mates, mnxt, hx, hy, h, disc,
-                  r_max):
+def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy):
     """s[a] for members a_lo <= a < a_hi of the generation [lo, hi).
 
-    s[a] = min(L_a, nn_a): L_a, the largest radius sphere lo + a may reach given
-    r_max, the walls and every sphere of earlier generations (those no longer grow),
-    and nn_a, the distance to its nearest generation mate b. Capping L_a at nn_a
-    changes no contact: when L_a > nn_a the pair (a, b) is a candidate contact
-    (nn_a < s_a + s_b) and b stops a before nn_a (at d/2, or at d - r_b > 0 away),
-    in both growth rules; and nn_a, found first among the few mates (in their own
-    grid), bounds the search of the many fixed spheres.
+    s[a] = min(L_a, nn_a): L_a = F[lo + a], the largest radius sphere lo + a may reach
+    given r_max, the walls and every sphere of earlier generations (those no longer
+    grow; found when it was screened, see :func:`screen_candidates`), and nn_a, the
+    distance to its nearest generation mate b. Capping L_a at nn_a changes no contact:
+    when L_a > nn_a the pair (a, b) is a candidate contact (nn_a < s_a + s_b) and b
+    stops a before nn_a (at d/2, or at d - r_b > 0 away), in both growth rules.
     """
     n_g = hi - lo
     Pg = P[lo:hi]
     for a in range(a_lo, a_hi):
         i = lo + a
-        v = min(r_max, boundary_gap(X[i], Y[i], Z[i], hx, hy, h, disc))
-        v = _grid_min_gap(X[i], Y[i], Z[i], Pg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0, v,
-                          -np.inf)
-        if lo > 0:
-            v = _min_gap(X[i], Y[i], Z[i], P, index, nxt, 0, lo, hx, hy, v, -np.inf)
-        s[a] = v
+        s[a] = _grid_min_gap(X[i], Y[i], Z[i], Pg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0,
+                             F[i], -np.inf)
 
 
 @njit(**_JIT)

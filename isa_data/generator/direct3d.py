@@ -209,7 +209,8 @@ class _Volume:
         self.base = (self.volume / first) ** (1.0 / 3.0)
         self._build_index(first)
         capacity = max(1024, 16 * first)
-        self.x, self.y, self.z, self.r = (np.empty(capacity) for _ in range(4))
+        # f: each sphere's static limit but for its mates (screen_candidates).
+        self.x, self.y, self.z, self.r, self.f = (np.empty(capacity) for _ in range(5))
         self.rows = np.empty((capacity, 4))  # (x, y, z, r) of each sphere, for the queries
         self.nxt = np.empty(capacity, dtype=np.int64)
         self.lev = np.empty(capacity, dtype=np.int64)
@@ -238,42 +239,43 @@ class _Volume:
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:
             cap = max(2 * self.x.size, self.n + extra)
-            self.x, self.y, self.z, self.r, self.nxt, self.lev = (
-                np.resize(a, cap) for a in (self.x, self.y, self.z, self.r, self.nxt,
-                                            self.lev))
+            self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev = (
+                np.resize(a, cap) for a in (self.x, self.y, self.z, self.r, self.f,
+                                            self.nxt, self.lev))
             rows = np.empty((cap, 4))
             rows[:self.n] = self.rows[:self.n]
             self.rows = rows
 
-    def place_seeds(self, cand: np.ndarray, want: int) -> int:
-        """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3); return how
-        many candidates were used (the 2D rule: in order, each against everything)."""
+    def place_seeds(self, cand: np.ndarray, want: int, gen_lo: int) -> int:
+        """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3) as seeds of the
+        generation starting at sphere ``gen_lo``; return how many candidates were used
+        (the 2D rule: in order, each against everything)."""
         k, p = self.k, self.params
         self._reserve(want)
         margin = p.r0 + p.dr
         ok = np.empty(cand.shape[0], dtype=np.bool_)
+        fixed = np.empty(cand.shape[0])
         x, y, z, r, rows, n = self.x, self.y, self.z, self.r, self.rows, self.n
         self._map(lambda lo, hi: k.screen_candidates(
-            cand, lo, hi, ok, rows, n, self.index, self.nxt, margin, self.hx, self.hy,
-            self.h, self.disc), cand.shape[0])
+            cand, lo, hi, ok, fixed, rows, n, gen_lo, self.index, self.nxt, margin, self.hx,
+            self.hy, self.h, self.disc, p.r_max), cand.shape[0])
         mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
         mnxt = np.empty(max(want, 1), dtype=np.int64)
-        self.n, used = k.accept_seeds(cand, ok, cand.shape[0], x, y, z, r, rows, n, self.index,
-                                      self.nxt, self.lev, mates, mnxt, want, p.r0, margin,
-                                      self.hx, self.hy, self.h)
+        self.n, used = k.accept_seeds(cand, ok, fixed, cand.shape[0], x, y, z, r, rows, self.f,
+                                      n, self.index, self.nxt, self.lev, mates, mnxt, want,
+                                      p.r0, margin, self.hx, self.hy, self.h)
         return used
 
     def _limits(self, lo: int, slack: float):
         """Static limits and CSR candidate contacts of generation [lo, n)."""
-        k, p = self.k, self.params
+        k = self.k
         hi = self.n
         n_g = hi - lo
         x, y, z = self.x, self.y, self.z
         mates, mnxt = k.mates_grid(x, y, z, lo, hi, self.hx, self.hy, self.h)
         s = np.empty(n_g)
         self._map(lambda a, b: k.static_limits(
-            a, b, s, x, y, z, self.rows, lo, hi, self.index, self.nxt, mates, mnxt, self.hx,
-            self.hy, self.h, self.disc, p.r_max), n_g)
+            a, b, s, x, y, z, self.rows, self.f, lo, hi, mates, mnxt, self.hx, self.hy), n_g)
         sp = s
         sp_max = float(sp.max()) if n_g else 0.0
         offsets = np.zeros(n_g + 1, dtype=np.int64)
@@ -394,7 +396,7 @@ def pack_direct3d(
                 # the last acceptance rate says are needed, a quarter more.
                 batch = int(min(max(1.25 * missing / max(accept, 1e-3), 16), max_tries - tries))
                 before = pack.n
-                used = pack.place_seeds(rng.random((batch, 3)), missing)
+                used = pack.place_seeds(rng.random((batch, 3)), missing, start)
                 tries += used
                 accept = max((pack.n - before) / used, 1e-3)
             if pack.n == start:
@@ -417,8 +419,10 @@ def pack_direct3d(
         if pool is not None:
             pool.shutdown()
     n = pack.n
-    gen = np.zeros(n, dtype=np.int32)
-    for g, start in enumerate(generations):
-        gen[start:] = g
+    # One slice per generation (not gen[start:] = g: thousands of generations of
+    # millions of spheres made that quadratic, seconds of a 50 mm cube's packing).
+    gen = np.empty(n, dtype=np.int32)
+    for g, (start, end) in enumerate(zip(generations, [*generations[1:], n], strict=True)):
+        gen[start:end] = g
     return Particles.spheres(pack.x[:n].copy(), pack.y[:n].copy(), pack.z[:n].copy(),
                              pack.r[:n].copy(), generation=gen)
