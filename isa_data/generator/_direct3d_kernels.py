@@ -239,110 +239,6 @@ def _index_remove(index, nxt, lev, i, px, py, pz, hx, hy):
 
 
 @njit(**_JIT)
-def _any_within(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin):
-    """Is any particle lo <= j < hi closer than ``margin`` to p: d(p, c_j) - R_j < margin?
-
-    The overlap test of seeding: a fixed reach, so each level visits only the box of
-    cells within margin + rmax of p (coarse levels first: most candidates that fail
-    lie in a large sphere).
-    """
-    heads, offsets, dims, cs, rmax = index
-    for L in range(cs.size - 1, -1, -1):
-        if rmax[L] <= 0.0:
-            continue
-        c = cs[L]
-        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
-        reach = margin + rmax[L]
-        x0 = max(int((px - reach + hx) / c), 0)
-        x1 = min(int((px + reach + hx) / c), gnx - 1)
-        y0 = max(int((py - reach + hy) / c), 0)
-        y1 = min(int((py + reach + hy) / c), gny - 1)
-        z0 = max(int((pz - reach) / c), 0)
-        z1 = min(int((pz + reach) / c), gnz - 1)
-        base = offsets[L]
-        for cz in range(z0, z1 + 1):
-            for cy in range(y0, y1 + 1):
-                row = base + (cz * gny + cy) * gnx
-                for cx in range(x0, x1 + 1):
-                    p = heads[row + cx]
-                    while p >= 0:
-                        if lo <= p < hi:
-                            dx = P[p, 0] - px
-                            dy = P[p, 1] - py
-                            dz = P[p, 2] - pz
-                            # The gap as every other test computes it, d - R: the
-                            # same rounding whichever test rejects a candidate.
-                            if math.sqrt(dx * dx + dy * dy + dz * dz) - P[p, 3] < margin:
-                                return True
-                        p = nxt[p]
-    return False
-
-
-@njit(**_JIT)
-def _box_min_gap(px, py, pz, P, heads, base, cs, gnx, gny, gnz, nxt, lo, hi, hx, hy, rmax,
-                 best):
-    """:func:`_heads_min_gap` (with use_r, no exclusion, no early stop) by one box of
-    cells: those whose nearest point is closer than ``best + rmax``, each skipped once
-    the shrinking ``best`` puts it out of reach.
-
-    The same minimum as the shells (every sphere that can beat ``best`` is in the box),
-    for less work when the reach is under a cell or two: then the box has 8 cells or
-    so where the shells visit 27 or more.
-    """
-    reach = best + rmax
-    x0 = max(int((px - reach + hx) / cs), 0)
-    x1 = min(int((px + reach + hx) / cs), gnx - 1)
-    y0 = max(int((py - reach + hy) / cs), 0)
-    y1 = min(int((py + reach + hy) / cs), gny - 1)
-    z0 = max(int((pz - reach) / cs), 0)
-    z1 = min(int((pz + reach) / cs), gnz - 1)
-    for cz in range(z0, z1 + 1):
-        gz = _axis_gap(pz, cz * cs, cs)
-        for cy in range(y0, y1 + 1):
-            gy = _axis_gap(py, -hy + cy * cs, cs)
-            gzy = gz * gz + gy * gy
-            row = base + (cz * gny + cy) * gnx
-            for cx in range(x0, x1 + 1):
-                p = heads[row + cx]
-                if p < 0:
-                    continue
-                gx = _axis_gap(px, -hx + cx * cs, cs)
-                reach = best + rmax
-                if gzy + gx * gx < reach * reach:
-                    best = _scan_cell(p, px, py, pz, P, True, nxt, lo, hi, -1, best)
-    return best
-
-
-#: A level is searched by one box of cells (:func:`_box_min_gap`) when the reach of the
-#: search spans at most this many cells, else by shells from the query's cell.
-_BOX_CELLS = 3.0
-
-
-@njit(**_JIT)
-def _min_gap(px, py, pz, P, index, nxt, lo, hi, hx, hy, best, stop_below):
-    """min over particles lo <= j < hi of d(p, c_j) - R_j, every level.
-
-    Fine levels first: a seed lies in void, and its nearest surface is most often a
-    small sphere close by; the small ``best`` found there bounds the search of the
-    coarse levels to a few cells.
-    """
-    heads, offsets, dims, cs, rmax = index
-    for L in range(cs.size):
-        if rmax[L] <= 0.0:
-            continue
-        if stop_below == -np.inf and 2.0 * (best + rmax[L]) <= _BOX_CELLS * cs[L]:
-            best = _box_min_gap(px, py, pz, P, heads, offsets[L], cs[L], dims[L, 0],
-                                dims[L, 1], dims[L, 2], nxt, lo, hi, hx, hy, rmax[L], best)
-            continue
-        best = _heads_min_gap(px, py, pz, P, True, heads, offsets[L], cs[L],
-                              dims[L, 0], dims[L, 1], dims[L, 2], nxt, lo, hi, -1, hx, hy,
-                              rmax[L], best, stop_below)
-        if best < stop_below:
-            return best
-    return best
-
-
-@njit(**_JIT)
 def refile(X, Y, Z, R, P, lo, hi, index, nxt, lev, hx, hy):
     """File the grown generation [lo, hi) in the level of its final radius (its seeds
     were filed in level 0 with radius r0; a generation's radii are final once grown),
@@ -370,6 +266,136 @@ def file_all(X, Y, Z, R, P, n, index, nxt, lev, hx, hy):
 
 
 @njit(**_JIT)
+def _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin, best):
+    """One cell's list for :func:`_screen_seed`: (min(best, gaps of its spheres j < lo),
+    does a sphere j < hi come closer than ``margin``)."""
+    while p >= 0:
+        if p < hi:
+            dx = P[p, 0] - px
+            dy = P[p, 1] - py
+            dz = P[p, 2] - pz
+            # d - R, as every test computes it: the same rounding whichever test decides.
+            g = math.sqrt(dx * dx + dy * dy + dz * dz) - P[p, 3]
+            if g < margin:
+                return best, True
+            if p < lo and g < best:
+                best = g
+        p = nxt[p]
+    return best, False
+
+
+@njit(**_JIT)
+def _margin_box(px, py, pz, c, gnx, gny, gnz, reach, hx, hy):
+    return (max(int((px - reach + hx) / c), 0), min(int((px + reach + hx) / c), gnx - 1),
+            max(int((py - reach + hy) / c), 0), min(int((py + reach + hy) / c), gny - 1),
+            max(int((pz - reach) / c), 0), min(int((pz + reach) / c), gnz - 1))
+
+
+@njit(**_JIT)
+def _screen_seed(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin, best):
+    """A candidate seed against the spheres j < hi of the index: -1.0 if one comes closer
+    than ``margin`` (d - R_j < margin), else min(best, d - R_j over j < lo).
+
+    One search for both answers, each sphere read once:
+    (a) the coarse levels, coarse first, in the box of cells within margin + rmax of p
+        (most candidates that fail lie in a large sphere; the gaps met count towards
+        the minimum);
+    (b) the finest level, which holds most spheres, by shells from p's cell with the
+        minimum's reach (best + rmax, never below margin + rmax while p survives);
+    (c) the coarse levels again, fine first, in the box of the minimum's reach, but for
+        the cells (a) read.
+    """
+    heads, offsets, dims, cs, rmax = index
+    top = cs.size - 1
+    for L in range(top, 0, -1):  # (a)
+        if rmax[L] <= 0.0:
+            continue
+        c = cs[L]
+        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+        x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, c, gnx, gny, gnz, margin + rmax[L],
+                                             hx, hy)
+        base = offsets[L]
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                row = base + (cz * gny + cy) * gnx
+                for cx in range(x0, x1 + 1):
+                    p = heads[row + cx]
+                    if p >= 0:
+                        best, hit = _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin, best)
+                        if hit:
+                            return -1.0
+    if rmax[0] > 0.0:  # (b)
+        c = cs[0]
+        gnx, gny, gnz = dims[0, 0], dims[0, 1], dims[0, 2]
+        r0max = rmax[0]
+        ix, iy, iz = _cell_of(px, py, pz, hx, hy, c, gnx, gny, gnz)
+        k = 0
+        while True:
+            for cz in range(max(iz - k, 0), min(iz + k, gnz - 1) + 1):
+                gz = _axis_gap(pz, cz * c, c)
+                reach = best + r0max
+                if gz >= reach:
+                    continue
+                face_z = cz == iz - k or cz == iz + k
+                for cy in range(max(iy - k, 0), min(iy + k, gny - 1) + 1):
+                    gy = _axis_gap(py, -hy + cy * c, c)
+                    reach = best + r0max
+                    gzy = gz * gz + gy * gy
+                    if gzy >= reach * reach:
+                        continue
+                    row = (cz * gny + cy) * gnx
+                    step = 1 if face_z or cy == iy - k or cy == iy + k else 2 * k
+                    for cx in range(ix - k, ix + k + 1, step):
+                        if cx < 0 or cx >= gnx:
+                            continue
+                        gx = _axis_gap(px, -hx + cx * c, c)
+                        reach = best + r0max
+                        if gzy + gx * gx < reach * reach:
+                            p = heads[row + cx]
+                            if p >= 0:
+                                best, hit = _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin,
+                                                       best)
+                                if hit:
+                                    return -1.0
+            if k * c - r0max >= best:
+                break
+            if (ix - k <= 0 and iy - k <= 0 and iz - k <= 0 and ix + k >= gnx - 1
+                    and iy + k >= gny - 1 and iz + k >= gnz - 1):
+                break
+            k += 1
+    for L in range(1, top + 1):  # (c)
+        if rmax[L] <= 0.0:
+            continue
+        c = cs[L]
+        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+        a0, a1, b0, b1, d0, d1 = _margin_box(px, py, pz, c, gnx, gny, gnz, margin + rmax[L],
+                                             hx, hy)
+        x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, c, gnx, gny, gnz, best + rmax[L],
+                                             hx, hy)
+        base = offsets[L]
+        for cz in range(z0, z1 + 1):
+            gz = _axis_gap(pz, cz * c, c)
+            for cy in range(y0, y1 + 1):
+                gy = _axis_gap(py, -hy + cy * c, c)
+                gzy = gz * gz + gy * gy
+                row = base + (cz * gny + cy) * gnx
+                seen = d0 <= cz <= d1 and b0 <= cy <= b1
+                for cx in range(x0, x1 + 1):
+                    if seen and a0 <= cx <= a1:
+                        continue
+                    gx = _axis_gap(px, -hx + cx * c, c)
+                    reach = best + rmax[L]
+                    if gzy + gx * gx < reach * reach:
+                        p = heads[row + cx]
+                        if p >= 0:
+                            best, hit = _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin,
+                                                   best)
+                            if hit:
+                                return -1.0
+    return best
+
+
+@njit(**_JIT)
 def screen_candidates(cand, c_lo, c_hi, ok, fixed, P, n, lo, index, nxt, margin, hx, hy, h,
                       disc, r_max):
     """ok[c] for candidates c_lo <= c < c_hi: does a sphere of radius ``margin`` at the
@@ -378,10 +404,10 @@ def screen_candidates(cand, c_lo, c_hi, ok, fixed, P, n, lo, index, nxt, margin,
 
     For a candidate that fits, also fixed[c] = min(r_max, its wall gap, its gaps
     d - R_j to the spheres j < lo of earlier generations): the part of its static limit
-    (:func:`static_limits`) that does not depend on its mates, computed here while
-    the cells around it are in cache, instead of by a second search of the index.
-    Nothing is filed in the index between the screening and the growth but the seeds
-    of the generation [lo, n), which this minimum leaves out.
+    (:func:`static_limits`) that does not depend on its mates, found by the same search
+    of the index (:func:`_screen_seed`). Nothing is filed in the index between the
+    screening and the growth but the seeds of the generation [lo, n), which this
+    minimum leaves out.
 
     Independent per candidate, so threads may screen disjoint ranges; the seeds of
     the generation being placed are checked against each other by
@@ -395,12 +421,12 @@ def screen_candidates(cand, c_lo, c_hi, ok, fixed, P, n, lo, index, nxt, margin,
         wall = boundary_gap(px, py, pz, hx, hy, h, disc)
         if wall < margin:
             continue
-        if n > 0 and _any_within(px, py, pz, P, index, nxt, 0, n, hx, hy, margin):
-            continue
-        ok[c] = True
         v = min(r_max, wall)
-        if lo > 0:
-            v = _min_gap(px, py, pz, P, index, nxt, 0, lo, hx, hy, v, -np.inf)
+        if n > 0:
+            v = _screen_seed(px, py, pz, P, index, nxt, lo, n, hx, hy, margin, v)
+            if v < 0.0:
+                continue
+        ok[c] = True
         fixed[c] = v
 
 
