@@ -101,9 +101,14 @@ _TRIES_PER_SEED = 2000
 #: cells; levels double up to the largest radius possible in the volume. The index
 #: is rebuilt when its ideal finest cell has shrunk below _REGRID x the current one.
 #: Measured with benchmarks/bench_direct3d.py.
-_FINE_CELL = 1.2
-_MAX_CELLS = 1 << 22
-_REGRID = 0.7
+_FINE_CELL = 0.6
+_MAX_CELLS = 1 << 25
+_REGRID = 0.8
+#: The first range of a batch of candidates screened, as a share of the batch (which
+#: holds a quarter more than the last acceptance rate says are needed): the rest is
+#: screened in ranges of _SCREEN_MORE of it only while seeds are missing.
+_SCREEN_FIRST = 0.85
+_SCREEN_MORE = 0.05
 #: Work items per thread-parallel kernel call below which one thread does it all.
 _MIN_PARALLEL = 2048
 
@@ -212,7 +217,7 @@ class _Volume:
         # f: each sphere's static limit but for its mates (screen_candidates).
         self.x, self.y, self.z, self.r, self.f = (np.empty(capacity) for _ in range(5))
         self.rows = np.empty((capacity, 4))  # (x, y, z, r) of each sphere, for the queries
-        self.nxt = np.empty(capacity, dtype=np.int64)
+        self.nxt = np.empty(capacity, dtype=np.int32)
         self.lev = np.empty(capacity, dtype=np.int64)
         self.n = 0
 
@@ -253,17 +258,32 @@ class _Volume:
         k, p = self.k, self.params
         self._reserve(want)
         margin = p.r0 + p.dr
-        ok = np.empty(cand.shape[0], dtype=np.bool_)
-        fixed = np.empty(cand.shape[0])
-        x, y, z, r, rows, n = self.x, self.y, self.z, self.r, self.rows, self.n
-        self._map(lambda lo, hi: k.screen_candidates(
-            cand, lo, hi, ok, fixed, rows, n, gen_lo, self.index, self.nxt, margin, self.hx,
-            self.hy, self.h, self.disc, p.r_max), cand.shape[0])
+        n_cand = cand.shape[0]
+        ok = np.empty(n_cand, dtype=np.bool_)
+        fixed = np.empty(n_cand)
+        x, y, z, r, rows, start = self.x, self.y, self.z, self.r, self.rows, self.n
         mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
         mnxt = np.empty(max(want, 1), dtype=np.int64)
-        self.n, used = k.accept_seeds(cand, ok, fixed, cand.shape[0], x, y, z, r, rows, self.f,
-                                      n, self.index, self.nxt, self.lev, mates, mnxt, want,
-                                      p.r0, margin, self.hx, self.hy, self.h)
+        # Screen (against the index as it was when the batch was drawn: its seeds are
+        # filed once it is done) and accept range by range, in candidate order, until
+        # ``want`` are in: the same seeds as screening the whole batch, without the
+        # search of the candidates after the last one needed.
+        c_lo, used = 0, 0
+        c_hi = min(n_cand, max(1, math.ceil(_SCREEN_FIRST * n_cand)))
+        more = max(16, math.ceil(_SCREEN_MORE * n_cand))
+        while True:
+            self._map(lambda a, b, off=c_lo: k.screen_candidates(
+                cand, off + a, off + b, ok, fixed, rows, start, gen_lo, self.index, self.nxt,
+                margin, self.hx, self.hy, self.h, self.disc, p.r_max), c_hi - c_lo)
+            self.n, u = k.accept_seeds(cand, ok, fixed, c_lo, c_hi, x, y, z, r, rows, self.f,
+                                       start, self.n, mates, mnxt, want, p.r0, margin, self.hx,
+                                       self.hy, self.h)
+            used += u
+            if self.n - start == want or c_hi == n_cand:
+                break
+            c_lo, c_hi = c_hi, min(n_cand, c_hi + more)
+        k.file_seeds(x, y, z, start, self.n, self.index, self.nxt, self.lev, p.r0, self.hx,
+                     self.hy)
         return used
 
     def _limits(self, lo: int, slack: float):
