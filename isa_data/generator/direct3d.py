@@ -244,12 +244,16 @@ class _Volume:
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:
             cap = max(2 * self.x.size, self.n + extra)
-            self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev = (
-                np.resize(a, cap) for a in (self.x, self.y, self.z, self.r, self.f,
-                                            self.nxt, self.lev))
-            rows = np.empty((cap, 4))
-            rows[:self.n] = self.rows[:self.n]
-            self.rows = rows
+            n = self.n
+
+            def grown(a: np.ndarray) -> np.ndarray:
+                b = np.empty((cap, *a.shape[1:]), dtype=a.dtype)
+                b[:n] = a[:n]
+                return b
+
+            self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev, self.rows = (
+                grown(a) for a in (self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev,
+                                   self.rows))
 
     def place_seeds(self, cand: np.ndarray, want: int, gen_lo: int) -> int:
         """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3) as seeds of the
@@ -296,16 +300,20 @@ class _Volume:
         s = np.empty(n_g)
         self._map(lambda a, b: k.static_limits(
             a, b, s, x, y, z, self.rows, self.f, lo, hi, mates, mnxt, self.hx, self.hy), n_g)
-        sp = s
-        sp_max = float(sp.max()) if n_g else 0.0
+        sp_max = float(s.max()) if n_g else 0.0
+        counts = np.empty(n_g, dtype=np.int64)
+        rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+        def pairs(a: int, b: int) -> None:
+            rows[a] = k.mate_pairs(a, b, s, sp_max, slack, x, y, z, lo, mates, mnxt, self.hx,
+                                   self.hy, counts)
+
+        self._map(pairs, n_g)
         offsets = np.zeros(n_g + 1, dtype=np.int64)
-        self._map(lambda a, b: k.count_pairs(a, b, sp, sp_max, slack, x, y, z, lo, mates,
-                                             mnxt, self.hx, self.hy, offsets), n_g)
-        np.cumsum(offsets, out=offsets)
-        nb = np.empty(offsets[-1], dtype=np.int64)
-        nd = np.empty(offsets[-1])
-        self._map(lambda a, b: k.fill_pairs(a, b, sp, sp_max, slack, x, y, z, lo, mates,
-                                            mnxt, self.hx, self.hy, offsets, nb, nd), n_g)
+        np.cumsum(counts, out=offsets[1:])
+        parts = [rows[a] for a in sorted(rows)]
+        nb = np.concatenate([q[0] for q in parts]) if parts else np.empty(0, dtype=np.int64)
+        nd = np.concatenate([q[1] for q in parts]) if parts else np.empty(0)
         return s, offsets, nb, nd
 
     def grow(self, lo: int, vol: float, vol_stop: float) -> tuple[float, bool]:
