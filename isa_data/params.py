@@ -452,7 +452,8 @@ class ISAParams(_Section, _Seeds, _Grid):
         :data:`MAX_PARTICLES` particles for certain (lower bounds), or a target PVR below
         :data:`PVR_FLOOR`, where the packing of circles stalls (the last three for the
         stacked packing). The stacking checks its estimate again once the first planes
-        are packed.
+        are packed. A direct 3D packing is refused when it is expected to hold too many
+        spheres (:func:`isa_data.generator.direct3d.check_work_3d`).
 
         Examples
         --------
@@ -477,8 +478,11 @@ class ISAParams(_Section, _Seeds, _Grid):
                     f"the domain ({self.area:.6g} mm^2); give fewer seeds, or pass force=True "
                     "(CLI --force) to run anyway."
                 )
-        if self.packing != "stacked":
-            return  # planes and their PVR are the stacking's; direct3d has its own work
+        if self.packing == "direct3d":  # its own work: spheres in the volume
+            from .generator.direct3d import check_work_3d
+
+            check_work_3d(self)
+            return
         planes = self.planes_lower_bound()
         if planes > MAX_PLANES:
             raise WorkLimitError(

@@ -272,3 +272,102 @@ def test_cli_generates_a_direct_sample(tmp_path, capsys):
                        packing="direct3d", target_void_ratio=0.5)
     np.testing.assert_array_equal(isa_data.open_sample(out).void.values,
                                   isa_data.generate(params, 2).void.values)
+
+
+# ---------------------------------------------------------------------- pinned samples
+def _digest(p):
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in ("x", "y", "z", "r", "generation"):
+        h.update(np.ascontiguousarray(getattr(p, name)).tobytes())
+    return h.hexdigest()
+
+
+# sha256 of (x, y, z, r, generation) of packings made by main at 75168cb, before the
+# packer was made faster (issue 11): the speed-ups must not change a sphere.
+PINNED = [
+    (dict(domain="rectangle", width=10, length=10, height=10, target_void_ratio=0.45,
+          packing="direct3d"), 11, 27303,
+     "77a64344b3a106f81fc7ccb3d8e7df23d78a7c817495c01d01bfa80cc92ac3cb"),
+    (dict(domain="disc", diameter=8, height=7, target_pvr=0.5, growth="stepwise", dr=0.02),
+     3, 5815, "cc7776497acbfef04fde41de5fed19916a7a902af39d2f61756610bef0e72e86"),
+]
+
+
+@pytest.mark.parametrize("kw, seed, n, digest", PINNED)
+def test_packings_are_those_of_the_slower_packer(monkeypatch, kw, seed, n, digest):
+    monkeypatch.setattr(direct3d, "_MIN_PARALLEL", 1)  # the threads' cut too
+    for threads in (1, 2):
+        p = pack_direct3d(ISAParams(**kw), seed, threads=threads)
+        assert len(p) == n
+        assert _digest(p) == digest
+
+
+# ---------------------------------------------------------------------- work estimate
+def test_the_sphere_estimate_follows_measured_packings():
+    # Packings not in the fit (other seeds), each within the fit's stated spread.
+    for kw, seed in ((dict(width=9, length=9, height=9, target_void_ratio=0.45), 4),
+                     (dict(width=12, length=8, height=6, target_void_ratio=0.42), 5)):
+        params = ISAParams(domain="rectangle", packing="direct3d", **kw)
+        ratio = len(pack_direct3d(params, seed)) / direct3d.estimated_spheres(params)
+        assert 0.5 < ratio < 2.0, ratio
+    # Proportional to volume and wall area at fixed target; about x3 per 0.05 less.
+    cube = box(20, packing="direct3d", target_void_ratio=0.35)
+    area = 6 * 20.0**2
+    assert direct3d.estimated_spheres(cube) == round(
+        direct3d._PER_MM3 * 20.0**3 + direct3d._PER_MM2 * area)
+    lower = direct3d.estimated_spheres(cube.replace(target_void_ratio=0.30))
+    assert 2.5 < lower / direct3d.estimated_spheres(cube) < 4.0
+
+
+def test_absurd_packings_are_refused_unless_forced(monkeypatch, capsys, tmp_path):
+    from isa_data.cli import main
+    from isa_data.params import WorkLimitError
+
+    huge = box(300, packing="direct3d", target_void_ratio=0.3)
+    with pytest.raises(WorkLimitError, match=r"about [\d,]+ spheres \(limit 25,000,000; "
+                                             r".* pass force=True \(CLI --force\)"):
+        pack_direct3d(huge, 1)
+    with pytest.raises(WorkLimitError, match="spheres"):
+        huge.check_work()
+    small = box(6, packing="direct3d", target_void_ratio=0.5, eps=0.4)
+    small.check_work()
+    # A limit below a small packing's estimate: refused everywhere, unless forced.
+    monkeypatch.setattr(direct3d, "MAX_SPHERES", 10)
+    with pytest.raises(WorkLimitError, match="limit 10;"):
+        pack_direct3d(small, 1)
+    with pytest.raises(WorkLimitError):
+        small.check_work()
+    assert len(pack_direct3d(small, 1, force=True)) > 10
+    import isa_data
+
+    with pytest.raises(WorkLimitError):
+        isa_data.generate(small, 1)
+    assert isa_data.generate(small, 1, force=True).sizes["particle"] > 10
+    args = ["generate", "--domain", "rectangle", "--width", "6", "--length", "6", "--height",
+            "6", "--eps", "0.4", "--packing", "direct3d", "--target-void-ratio", "0.5",
+            "--seed", "2", "--quiet", "-o", str(tmp_path / "d3.nc")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "spheres" in err and "--force" in err
+    assert main([*args, "--force"]) == 0
+    # Beyond the memory available, also refused.
+    monkeypatch.setattr(direct3d, "MAX_SPHERES", 10**12)
+    monkeypatch.setattr(direct3d, "_available_memory", lambda: 1000)
+    with pytest.raises(WorkLimitError, match=r"GiB, but only 0\.0 GiB is available"):
+        pack_direct3d(small, 1)
+
+
+def test_progress_follows_the_work_not_the_volume():
+    calls = []
+    params = box(8, target_pvr=0.45)
+    p = pack_direct3d(params, 1, progress=lambda *a: calls.append(a[1]))
+    gen_end = np.searchsorted(p.generation, np.arange(p.generation.max() + 1), side="right")
+    # The generations at which half the matter volume and half the spheres were in.
+    vol = np.cumsum(p.volume())[gen_end - 1]
+    half_volume = int(np.searchsorted(vol, 0.5 * vol[-1]))
+    half_spheres = int(np.searchsorted(gen_end, 0.5 * len(p)))
+    assert calls[half_volume] < 100  # half the volume is a few per cent of the work
+    assert 200 < calls[half_spheres] < 800  # half the spheres is about half of it
+    assert calls[-1] == 1000 and calls == sorted(calls)

@@ -74,11 +74,21 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from .._threads import resolve_threads, slabs
-from ..params import AUTHOR_AREA, AUTHOR_FIRST_DENSITY, AUTHOR_SCHEDULE, ISAParams
+from ..params import (
+    AUTHOR_AREA,
+    AUTHOR_FIRST_DENSITY,
+    AUTHOR_SCHEDULE,
+    ISAParams,
+    WorkLimitError,
+    _available_memory,
+)
 from .particles import Particles
 
 __all__ = [
+    "MAX_SPHERES",
     "NEAREST_NEIGHBOUR_FACTOR",
+    "check_work_3d",
+    "estimated_spheres",
     "first_seeds_3d",
     "pack_direct3d",
     "seed_schedule_3d",
@@ -111,6 +121,26 @@ _SCREEN_FIRST = 0.85
 _SCREEN_MORE = 0.05
 #: Work items per thread-parallel kernel call below which one thread does it all.
 _MIN_PARALLEL = 2048
+
+# The work of a packing: its number of spheres, fitted (least squares in log N, each
+# packing weighted by its side, as large volumes are those refused) to 51 packings at
+# the default seeds, r0 and dr: cubes of 8 to 50 mm and cylinders of 8 to 20 mm, void
+# ratios 0.30 to 0.50, N = (_PER_MM3 V + _PER_MM2 S) exp(_B1 d + _B2 d^2), d = 0.35 -
+# target, S the wall area. The wall layers hold most spheres up to a 50 mm cube (the
+# area term is 5 / 6 of it there); about x3 per 0.05 of void ratio less. Measured
+# packings lie within 0.61 to 1.8 times the fit (a 50 mm cube to 0.35: 6.04 million,
+# 1.24 times; 20 mm cubes to 0.35: 0.48 to 0.76 million with seeds 1 to 3).
+_PER_MM3 = 6.5
+_PER_MM2 = 272.0
+_B1 = 23.6
+_B2 = 8.1
+#: Packings of more spheres are refused unless forced: 25 million is about 6 GiB while
+#: it packs (_BYTES_PER_SPHERE) and several minutes of CPU time (about 7 us a sphere).
+MAX_SPHERES = 25_000_000
+#: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
+#: they double) and the particle table returned, bytes; and the level index at most.
+_BYTES_PER_SPHERE = 240
+_INDEX_BYTES = 4 * (_MAX_CELLS * 8 // 7)
 
 
 def volume(params: ISAParams) -> float:
@@ -160,6 +190,80 @@ def seed_schedule_3d(params: ISAParams) -> tuple[tuple[float, int], ...]:
                  for bound, n in AUTHOR_SCHEDULE)
 
 
+def _wall_area(params: ISAParams) -> float:
+    sx, sy = params.extent
+    if params.domain == "disc":
+        return 2.0 * params.area + math.pi * sx * params.height
+    return 2.0 * params.area + 2.0 * (sx + sy) * params.height
+
+
+def _work_share(vr: float) -> float:
+    """exp(_B1 d + _B2 d^2), d = 0.35 - vr: spheres of a packing to void ratio vr,
+    relative to one of the same volume to 0.35."""
+    d = 0.35 - vr
+    return math.exp(_B1 * d + _B2 * d * d)
+
+
+def estimated_spheres(params: ISAParams) -> int:
+    """The number of spheres a direct 3D packing of these parameters is expected to hold.
+
+    A fit to packings at the default seed numbers, ``r0`` and ``dr`` (cubes of 8 to
+    50 mm, cylinders of 8 to 20 mm, void ratios 0.30 to 0.50): a term proportional to
+    the volume, one to its wall area, and a factor of about 3 per 0.05 of void ratio
+    less (see the module text). Measured packings lie within 0.61 to 1.8 times it (the
+    number of spheres of one seed is itself a random quantity); other seed numbers,
+    ``r0`` or ``dr`` are not in the fit.
+
+    Examples
+    --------
+    >>> from isa_data import ISAParams
+    >>> p = ISAParams(domain="rectangle", width=50, length=50, height=50,
+    ...               packing="direct3d", target_void_ratio=0.35)
+    >>> 3_000_000 < estimated_spheres(p) < 9_000_000  # 6,043,696 with seed 1
+    True
+    """
+    per_volume = _PER_MM3 * volume(params) + _PER_MM2 * _wall_area(params)
+    return max(1, round(per_volume * _work_share(target_void_ratio(params))))
+
+
+def check_work_3d(params: ISAParams, *, force: bool = False) -> None:
+    """Raise WorkLimitError if a direct 3D packing of these parameters is absurd work.
+
+    Refused (unless ``force``): more than :data:`MAX_SPHERES` spheres expected
+    (:func:`estimated_spheres`), or more memory than the machine has available for
+    them. ``ISAParams.check_work`` (hence ``generate`` and ``isa-data generate``)
+    calls it for ``packing = "direct3d"``.
+
+    Examples
+    --------
+    >>> from isa_data import ISAParams
+    >>> check_work_3d(ISAParams(domain="rectangle", width=200, length=200, height=200,
+    ...                         packing="direct3d", target_void_ratio=0.3))
+    Traceback (most recent call last):
+    ...
+    isa_data.params.WorkLimitError: ISAParams: a direct 3D packing of 8e+06 mm^3 ...
+    """
+    if force:
+        return
+    n = estimated_spheres(params)
+    need = n * _BYTES_PER_SPHERE + _INDEX_BYTES
+    what = (f"ISAParams: a direct 3D packing of {volume(params):.6g} mm^3 to void ratio "
+            f"{target_void_ratio(params)} is expected to hold about {n:,} spheres")
+    if n > MAX_SPHERES:
+        raise WorkLimitError(
+            f"{what} (limit {MAX_SPHERES:,}; about {need / 2**30:.1f} GiB and "
+            f"{n * 7e-6 / 60:.0f} min of CPU time); pack a smaller volume or a higher "
+            "target void ratio, or pass force=True (CLI --force) to run anyway."
+        )
+    available = _available_memory()
+    if need > available:
+        raise WorkLimitError(
+            f"{what}, about {need / 2**30:.1f} GiB, but only {available / 2**30:.1f} GiB "
+            "is available; pack a smaller volume or a higher target void ratio, or pass "
+            "force=True (CLI --force) to run anyway."
+        )
+
+
 def _seeds_for(schedule: tuple[tuple[float, int], ...], vr: float) -> int:
     for bound, n in schedule:
         if vr > bound:
@@ -200,7 +304,7 @@ class _Volume:
     """
 
     def __init__(self, params: ISAParams, first: int, threads: int,
-                 pool: ThreadPoolExecutor | None) -> None:
+                 pool: ThreadPoolExecutor | None, expected: int = 0) -> None:
         from . import _direct3d_kernels as k
 
         self.k = k
@@ -213,7 +317,8 @@ class _Volume:
         self.volume = volume(params)
         self.base = (self.volume / first) ** (1.0 / 3.0)
         self._build_index(first)
-        capacity = max(1024, 16 * first)
+        # Room for the spheres expected, and some: each doubling copies every array.
+        capacity = max(1024, 16 * first, min(expected + expected // 4, MAX_SPHERES))
         # f: each sphere's static limit but for its mates (screen_candidates).
         self.x, self.y, self.z, self.r, self.f = (np.empty(capacity) for _ in range(5))
         self.rows = np.empty((capacity, 4))  # (x, y, z, r) of each sphere, for the queries
@@ -342,6 +447,7 @@ def pack_direct3d(
     *,
     threads: int = 1,
     progress: Progress | None = None,
+    force: bool = False,
 ) -> Particles:
     """Pack spheres by touch-and-stop growth in the sample volume itself.
 
@@ -360,7 +466,12 @@ def pack_direct3d(
         not depend on it.
     progress : callable, optional
         Called as ``progress("packing", done, 1000)`` after each generation, ``done``
-        the per mille of the matter volume to reach.
+        the per mille of the work done: the spheres expected at the void ratio reached
+        over those expected at the target (:func:`estimated_spheres`), which the time
+        follows (the matter volume does not: the last few per cent of it take most of
+        the spheres).
+    force : bool
+        Pack even if the work is absurd (:func:`check_work_3d`).
 
     Returns
     -------
@@ -373,6 +484,9 @@ def pack_direct3d(
     ValueError
         If ``shape`` is not ``"circle"`` (ellipsoids are not packed in 3D), or the
         volume leaves no room for a seed.
+    WorkLimitError
+        If the packing is expected to hold too many spheres (:func:`check_work_3d`),
+        unless ``force``.
 
     Warns
     -----
@@ -392,6 +506,7 @@ def pack_direct3d(
     from .stacking import as_seed_sequence
 
     _check(params)
+    check_work_3d(params, force=force)
     threads = resolve_threads(threads)
     rng = np.random.default_rng(as_seed_sequence(seed))
     target = target_void_ratio(params)
@@ -402,7 +517,8 @@ def pack_direct3d(
     seed_vol = 4.0 / 3.0 * math.pi * params.r0**3
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
-        pack = _Volume(params, first, threads, pool)
+        pack = _Volume(params, first, threads, pool, estimated_spheres(params))
+        work_target = _work_share(target)
         generations: list[int] = []
         vol = 0.0
         accept = 1.0  # acceptance rate of the last batch of candidates
@@ -439,10 +555,13 @@ def pack_direct3d(
             generations.append(start)
             vol += (pack.n - start) * seed_vol
             vol, reached = pack.grow(start, vol, vol_stop)
-            if progress is not None:
-                progress("packing", min(round(1000 * vol / vol_stop), 1000), 1000)
             if reached:
                 break
+            if progress is not None:
+                progress("packing", min(
+                    round(1000 * _work_share(1.0 - vol / vol_domain) / work_target), 999), 1000)
+        if progress is not None:  # done: at the target, or as close as seeds could get
+            progress("packing", 1000, 1000)
     finally:
         if pool is not None:
             pool.shutdown()

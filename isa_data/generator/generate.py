@@ -79,7 +79,7 @@ def _stacked(params: ISAParams, seed: Seed, threads: int, progress: Progress | N
 
 
 def _direct3d(params: ISAParams, seed: Seed, threads: int, progress: Progress | None, *,
-              force: bool = False) -> _Packed:  # force: the stacking's limits only
+              force: bool = False) -> _Packed:
     if importlib.util.find_spec(f"{__package__}.direct3d") is None:
         raise ValueError(
             "ISAParams: packing = 'direct3d' needs the direct 3D packer "
@@ -88,7 +88,7 @@ def _direct3d(params: ISAParams, seed: Seed, threads: int, progress: Progress | 
         )
     from .direct3d import pack_direct3d
 
-    parts = pack_direct3d(params, seed, threads=threads, progress=progress)
+    parts = pack_direct3d(params, seed, threads=threads, progress=progress, force=force)
     return _Packed(parts, grid_axes(params.sampling_params)[0],
                    "[0, height] of the packed volume; z from its bottom")
 
