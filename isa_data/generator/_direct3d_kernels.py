@@ -517,17 +517,14 @@ def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy):
 
 
 @njit(**_JIT)
-def mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, counts):
+def _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, count_only,
+                offsets, nb, nd):
     """Mates b of a (a_lo <= a < a_hi) that may ever touch it: d_ab < sp_a + sp_b + slack.
 
-    Writes counts[a] = their number and returns their absolute indices and centre
-    distances, row after row in the mates grid's order: the CSR rows of the range,
-    found in one search (buffers grow as needed).
+    With ``count_only`` writes offsets[a + 1] = their number; else fills nb (absolute
+    indices) and nd (distances) from offsets[a], in the mates grid's order.
     """
     heads, cs, gnx, gny, gnz = mates
-    nb = np.empty(max(16, 8 * (a_hi - a_lo)), dtype=np.int64)
-    nd = np.empty(nb.size)
-    m = 0
     for a in range(a_lo, a_hi):
         xa = X[lo + a]
         ya = Y[lo + a]
@@ -535,7 +532,7 @@ def mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, 
         reach = sp[a] + sp_max + slack
         ix, iy, iz = _cell_of(xa, ya, za, hx, hy, cs, gnx, gny, gnz)
         kmax = int(reach / cs) + 1
-        m0 = m
+        m = 0 if count_only else offsets[a]
         for cz in range(max(iz - kmax, 0), min(iz + kmax, gnz - 1) + 1):
             for cy in range(max(iy - kmax, 0), min(iy + kmax, gny - 1) + 1):
                 for cx in range(max(ix - kmax, 0), min(ix + kmax, gnx - 1) + 1):
@@ -547,18 +544,30 @@ def mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, 
                             dz = Z[lo + b] - za
                             d = math.sqrt(dx * dx + dy * dy + dz * dz)
                             if d < sp[a] + sp[b] + slack:
-                                if m == nb.size:
-                                    nb2 = np.empty(2 * m, dtype=np.int64)
-                                    nd2 = np.empty(2 * m)
-                                    nb2[:m] = nb
-                                    nd2[:m] = nd
-                                    nb, nd = nb2, nd2
-                                nb[m] = lo + b
-                                nd[m] = d
+                                if not count_only:
+                                    nb[m] = lo + b
+                                    nd[m] = d
                                 m += 1
                         b = mnxt[b]
-        counts[a] = m - m0
-    return nb[:m], nd[:m]
+        if count_only:
+            offsets[a + 1] = m
+
+
+@njit(**_JIT)
+def count_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets):
+    """offsets[a + 1] = number of possible contacts of mate a (see _mate_pairs)."""
+    dummy_i = np.empty(0, dtype=np.int64)
+    dummy_f = np.empty(0)
+    _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, True,
+                offsets, dummy_i, dummy_f)
+
+
+@njit(**_JIT)
+def fill_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets, nb,
+               nd):
+    """Fill the CSR rows of mates a_lo <= a < a_hi (offsets already summed)."""
+    _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, False,
+                offsets, nb, nd)
 
 
 @njit(**_JIT)

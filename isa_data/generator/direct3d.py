@@ -405,20 +405,16 @@ class _Volume:
         s = np.empty(n_g)
         self._map(lambda a, b: k.static_limits(
             a, b, s, x, y, z, self.rows, self.f, lo, hi, mates, mnxt, self.hx, self.hy), n_g)
-        sp_max = float(s.max()) if n_g else 0.0
-        counts = np.empty(n_g, dtype=np.int64)
-        rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-        def pairs(a: int, b: int) -> None:
-            rows[a] = k.mate_pairs(a, b, s, sp_max, slack, x, y, z, lo, mates, mnxt, self.hx,
-                                   self.hy, counts)
-
-        self._map(pairs, n_g)
+        sp = s
+        sp_max = float(sp.max()) if n_g else 0.0
         offsets = np.zeros(n_g + 1, dtype=np.int64)
-        np.cumsum(counts, out=offsets[1:])
-        parts = [rows[a] for a in sorted(rows)]
-        nb = np.concatenate([q[0] for q in parts]) if parts else np.empty(0, dtype=np.int64)
-        nd = np.concatenate([q[1] for q in parts]) if parts else np.empty(0)
+        self._map(lambda a, b: k.count_pairs(a, b, sp, sp_max, slack, x, y, z, lo, mates,
+                                             mnxt, self.hx, self.hy, offsets), n_g)
+        np.cumsum(offsets, out=offsets)
+        nb = np.empty(offsets[-1], dtype=np.int64)
+        nd = np.empty(offsets[-1])
+        self._map(lambda a, b: k.fill_pairs(a, b, sp, sp_max, slack, x, y, z, lo, mates,
+                                            mnxt, self.hx, self.hy, offsets, nb, nd), n_g)
         return s, offsets, nb, nd
 
     def grow(self, lo: int, vol: float, vol_stop: float) -> tuple[float, bool]:
