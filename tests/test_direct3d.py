@@ -371,3 +371,10 @@ def test_progress_follows_the_work_not_the_volume():
     assert calls[half_volume] < 100  # half the volume is a few per cent of the work
     assert 200 < calls[half_spheres] < 800  # half the spheres is about half of it
     assert calls[-1] == 1000 and calls == sorted(calls)
+
+
+def test_the_sphere_estimate_never_exceeds_what_seeds_can_fill():
+    params = box(3, target_pvr=0.01, r0=0.4, dr=0.3, eps=0.3, packing="direct3d")
+    most = 0.99 * 27 / (4 / 3 * math.pi * 0.4**3)
+    assert direct3d.estimated_spheres(params) == round(most)
+    params.check_work()

@@ -210,9 +210,10 @@ def estimated_spheres(params: ISAParams) -> int:
     A fit to packings at the default seed numbers, ``r0`` and ``dr`` (cubes of 8 to
     50 mm, cylinders of 8 to 20 mm, void ratios 0.30 to 0.50): a term proportional to
     the volume, one to its wall area, and a factor of about 3 per 0.05 of void ratio
-    less (see the module text). Measured packings lie within 0.61 to 1.8 times it (the
-    number of spheres of one seed is itself a random quantity); other seed numbers,
-    ``r0`` or ``dr`` are not in the fit.
+    less (see the module text), and never more than the matter volume holds spheres of
+    radius ``r0``. Measured packings lie within 0.61 to 1.8 times it (the number of
+    spheres of one seed is itself a random quantity); other seed numbers, ``r0`` or
+    ``dr`` are not in the fit.
 
     Examples
     --------
@@ -222,8 +223,11 @@ def estimated_spheres(params: ISAParams) -> int:
     >>> 3_000_000 < estimated_spheres(p) < 9_000_000  # 6,043,696 with seed 1
     True
     """
-    per_volume = _PER_MM3 * volume(params) + _PER_MM2 * _wall_area(params)
-    return max(1, round(per_volume * _work_share(target_void_ratio(params))))
+    target = target_void_ratio(params)
+    fit = (_PER_MM3 * volume(params) + _PER_MM2 * _wall_area(params)) * _work_share(target)
+    # No sphere is smaller than a seed: never more than the matter holds of those.
+    most = (1.0 - target) * volume(params) / (4.0 / 3.0 * math.pi * params.r0**3)
+    return max(1, round(min(fit, most)))
 
 
 def check_work_3d(params: ISAParams, *, force: bool = False) -> None:
