@@ -219,8 +219,8 @@ def test_direct3d_table_is_sampled_without_plane_records(monkeypatch):
 
     calls = []
 
-    def pack_direct3d(params, seed, *, threads=1, progress=None):
-        calls.append((seed, threads))
+    def pack_direct3d(params, seed, *, threads=1, progress=None, force=False):
+        calls.append((seed, threads, force))
         rng = np.random.default_rng(seed)
         n = 40
         return Particles.spheres(rng.uniform(-5, 5, n), rng.uniform(-5, 5, n),
@@ -230,10 +230,12 @@ def test_direct3d_table_is_sampled_without_plane_records(monkeypatch):
     mod = types.ModuleType(name)
     mod.__spec__ = importlib.machinery.ModuleSpec(name, None)
     mod.pack_direct3d = pack_direct3d
+    checked = []
+    mod.check_work_3d = lambda params, *, force=False: checked.append(force)
     monkeypatch.setitem(sys.modules, name, mod)
     p = ISAParams(diameter=10, height=4, eps=0.5, packing="direct3d")
     ds = generate(p, seed=3, threads=2)
-    assert calls == [(3, 2)]
+    assert calls == [(3, 2, False)] and checked == [False]  # the packer's work checked first
     assert not any(v.startswith("plane_") for v in ds.variables)
     assert ds.sizes["particle"] == 40
     parts = Particles.from_variables(ds)
