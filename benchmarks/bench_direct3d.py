@@ -3,7 +3,7 @@
 Prints, in one run:
   (a) the direct packing of a cube (default 50 mm) to a 3D void ratio (default 0.35):
       wall and CPU time, spheres, generations, spheres placed per second (target:
-      under 10 s on 2 cores);
+      under 10 s on 2 cores), CPU time a sphere and the work estimate;
   (b) porespy.generators.random_spheres (porespy's RSA, ``rsa`` before porespy 3) on
       the same box as a voxel image at the sampling grid (eps mm): spheres of one
       radius added at random until jammed, its spheres placed per second and the
@@ -43,7 +43,7 @@ def main() -> None:
 
     from isa_data import ISAParams
     from isa_data.analysis import delta_anisotropy, directional_connections
-    from isa_data.generator.direct3d import pack_direct3d, void_ratio
+    from isa_data.generator.direct3d import estimated_spheres, pack_direct3d, void_ratio
     from isa_data.generator.sampling import grid_axes, sample_particles, section_mask
 
     side = args.side
@@ -65,7 +65,9 @@ def main() -> None:
           f"{void_ratio(parts, params):.6f}; {rate:,.0f} spheres/s (target: under 10 s)")
     q = np.quantile(parts.r, [0.1, 0.5, 0.9])
     print(f"    radii (mm): 10/50/90 % {q[0]:.3f} / {q[1]:.3f} / {q[2]:.3f}, "
-          f"largest {parts.r.max():.3f}")
+          f"largest {parts.r.max():.3f}; {1e6 * cpu / len(parts):.2f} us of CPU time a "
+          f"sphere; work estimate {estimated_spheres(params):,} spheres "
+          f"({len(parts) / estimated_spheres(params):.2f} x)")
 
     # (b) porespy's RSA on the same box
     if not args.no_rsa:
