@@ -45,10 +45,18 @@ void ratio is above 0.45 / 0.35 / below. Two things carry over to a volume:
 Cost. In 3D touch-and-stop fills space much less well than in a plane: the first
 generation fills about 15 % of a cube (34 % of the author's plane), and later
 generations land in ever finer pores, each adding little volume. The number of
-spheres rises steeply as the target falls: about 6 million in a 50 mm cube at void
-ratio 0.35 (about 100 s of CPU time), about 10^5 in a 40 mm cube at 0.50; coarser
-seeds barely change it (a 20 mm cube to 0.45: 44,049 spheres at the default
-densities, 43,773 at half of them).
+spheres rises steeply as the target falls, about x3 per 0.05 of void ratio: 6.04
+million in a 50 mm cube at void ratio 0.35, 1.1 x 10^5 in a 40 mm cube at 0.50.
+Up to a 50 mm cube it grows with the wall area more than with the volume (the
+void-rich wall layers fill with small spheres: 1.10 million in a 25 mm cube at 0.35,
+1.81 million in a 30 mm one); :func:`estimated_spheres` is the fit, and packings
+expected beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
+(:func:`check_work_3d`). Coarser seeds barely change the count (a 20 mm cube to 0.45:
+44,049 spheres at the default densities, 43,773 at half of them). A sphere costs
+about 7 us of CPU time (a 50 mm cube to 0.35: 43 s on one thread, 46 s of CPU on
+two; it was 91 s before the index search was shared between screening and static
+limits), two thirds of it in screening about 4.5 candidate seeds per sphere placed;
+see :mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
 run along it. In a cube the six faces are alike and the sampled voids are isotropic
@@ -110,7 +118,9 @@ _TRIES_PER_SEED = 2000
 #: 2 (r0 + dr) nor so small that the finest level would have more than _MAX_CELLS
 #: cells; levels double up to the largest radius possible in the volume. The index
 #: is rebuilt when its ideal finest cell has shrunk below _REGRID x the current one.
-#: Measured with benchmarks/bench_direct3d.py.
+#: Measured on a 25 mm cube to 0.35 (one thread, CPU time): _FINE_CELL 0.6 / 0.8 /
+#: 1.2 took 7.3 / 7.8 / 8.5 s (at 1.2 a passing candidate read 40 spheres of the
+#: finest level); 2^25 cells of int32 links are 128 MiB.
 _FINE_CELL = 0.6
 _MAX_CELLS = 1 << 25
 _REGRID = 0.8
