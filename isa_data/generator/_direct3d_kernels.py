@@ -541,9 +541,20 @@ def _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy,
         ix, iy, iz = _cell_of(xa, ya, za, hx, hy, cs, gnx, gny, gnz)
         kmax = int(reach / cs) + 1
         m = 0 if count_only else offsets[a]
+        # A cell farther than the reach holds no possible contact: skipped (the rounding
+        # margin keeps every cell the exact test could accept a mate in).
+        far = reach * reach * (1.0 + 1e-9) + 1e-12
         for cz in range(max(iz - kmax, 0), min(iz + kmax, gnz - 1) + 1):
+            gz = _axis_gap(za, cz * cs, cs)
             for cy in range(max(iy - kmax, 0), min(iy + kmax, gny - 1) + 1):
+                gy = _axis_gap(ya, -hy + cy * cs, cs)
+                gzy = gz * gz + gy * gy
+                if gzy > far:
+                    continue
                 for cx in range(max(ix - kmax, 0), min(ix + kmax, gnx - 1) + 1):
+                    gx = _axis_gap(xa, -hx + cx * cs, cs)
+                    if gzy + gx * gx > far:
+                        continue
                     b = heads[(cz * gny + cy) * gnx + cx]
                     while b >= 0:
                         if b != a:
