@@ -149,6 +149,7 @@ _B2 = 8.1
 MAX_SPHERES = 25_000_000
 #: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
 #: they double) and the particle table returned, bytes; and the level index at most.
+#: (bench_direct3d.py, 50 mm cube, 6.04 M spheres: 1.0 GB peak RSS for the whole run.)
 _BYTES_PER_SPHERE = 240
 _INDEX_BYTES = 4 * (_MAX_CELLS * 8 // 7)
 
