@@ -16,13 +16,15 @@ best value found: after shell k every unvisited centre is farther than k * cs fr
 the query point, so its gap is at least k * cs - (largest radius in that grid). A
 one-level grid is the tuple (heads, cs, gnx, gny, gnz).
 
-Where the time goes (a 50 mm cube to void ratio 0.35, 6 million spheres, one thread):
-two thirds in screening candidate seeds (about 4.5 candidates a sphere; a candidate
-that fails costs about 0.5 us, one that passes about 2.7 us, most of it cache misses
-on the 7 to 8 levels' cells and the finest level's spheres), the rest in the mates'
-contacts, filing and Python. A candidate's one search (:func:`_screen_seed`) both
-rejects it and, if it passes, gives the part of its static limit that the earlier
-spheres set, so that growth needs no search of the index.
+Where the time goes (a 50 mm cube to void ratio 0.35, 6 million spheres, one thread,
+43 to 45 s of CPU time): three quarters in screening candidate seeds (about 4.5
+candidates a sphere; on a late state of a 25 mm cube a candidate that fails cost
+0.5 us, one that passes 2.7 us, most of it cache misses on the cells of 7 or 8 levels
+and the finest level's spheres), then filing (index rebuilds 2.5 s, seeds 2 s),
+accepting seeds (2 s), mates' contacts (1 s), static limits (1 s), Python (2 s).
+A candidate's one search (:func:`_screen_seed`) both rejects it and, if it passes,
+gives the part of its static limit that the earlier spheres set, so that growth
+needs no search of the index.
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results
