@@ -17,7 +17,7 @@ the query point, so its gap is at least k * cs - (largest radius in that grid). 
 one-level grid is the tuple (heads, cs, gnx, gny, gnz).
 
 Where the time goes (a 50 mm cube to void ratio 0.35, 6 million spheres, one thread,
-43 to 45 s of CPU time): three quarters in screening candidate seeds (22 million:
+40 to 45 s of CPU time): three quarters in screening candidate seeds (22 million:
 3.6 a sphere, 1.06 of them pass; on a late state of a 25 mm cube one that fails cost
 0.5 us, one that passes 2.7 us, most of it cache misses on the cells of 7 or 8 levels
 and the finest level's spheres), then filing (index rebuilds 2.5 s, seeds 2 s),

@@ -53,10 +53,11 @@ void-rich wall layers fill with small spheres: 1.10 million in a 25 mm cube at 0
 expected beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count (a 20 mm cube to 0.45:
 44,049 spheres at the default densities, 43,773 at half of them). A sphere costs
-about 7 us of CPU time (a 50 mm cube to 0.35: 43 to 45 s of CPU time on one thread
-or two, against 91 to 94 s before one index search served both screening and static
-limits), three quarters of it in screening 3.6 candidate seeds per sphere placed
-(1.06 of them pass); see :mod:`isa_data.generator._direct3d_kernels`.
+about 7 us of CPU time (a 50 mm cube to 0.35: 40 to 46 s of CPU time on one thread
+or two, 30 s wall on two free cores, against 91 to 98 s of CPU time before one index
+search served both screening and static limits), three quarters of it in screening
+3.6 candidate seeds per sphere placed (1.06 of them pass); see
+:mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
 run along it. In a cube the six faces are alike and the sampled voids are isotropic
