@@ -16,6 +16,16 @@ best value found: after shell k every unvisited centre is farther than k * cs fr
 the query point, so its gap is at least k * cs - (largest radius in that grid). A
 one-level grid is the tuple (heads, cs, gnx, gny, gnz).
 
+Where the time goes (a 50 mm cube to void ratio 0.35, 6 million spheres, one thread,
+40 to 45 s of CPU time): three quarters in screening candidate seeds (22 million:
+3.6 a sphere, 1.06 of them pass; on a late state of a 25 mm cube one that fails cost
+0.5 us, one that passes 2.7 us, most of it cache misses on the cells of 7 or 8 levels
+and the finest level's spheres), then filing (index rebuilds 2.5 s, seeds 2 s),
+accepting seeds (2 s), mates' contacts (1 s), static limits (1 s), Python (2 s).
+A candidate's one search (:func:`_screen_seed`) both rejects it and, if it passes,
+gives the part of its static limit that the earlier spheres set, so that growth
+needs no search of the index.
+
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results
 never depend on how the ranges are cut.
@@ -195,7 +205,9 @@ def new_index(hx, hy, h, c0, n_levels):
         dims[L, 1] = max(1, math.ceil(2.0 * hy / c))
         dims[L, 2] = max(1, math.ceil(h / c))
         offsets[L + 1] = offsets[L] + dims[L, 0] * dims[L, 1] * dims[L, 2]
-    heads = np.full(offsets[n_levels], -1, dtype=np.int64)
+    # int32 links (heads here, ``nxt`` in the driver): half the bytes of the cache lines a
+    # query reads, measured 15 % faster screening; 2^31 spheres is beyond any volume.
+    heads = np.full(offsets[n_levels], -1, dtype=np.int32)
     return heads, offsets, dims, cs, np.zeros(n_levels)
 
 
@@ -239,66 +251,6 @@ def _index_remove(index, nxt, lev, i, px, py, pz, hx, hy):
 
 
 @njit(**_JIT)
-def _any_within(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin):
-    """Is any particle lo <= j < hi closer than ``margin`` to p: d(p, c_j) - R_j < margin?
-
-    The overlap test of seeding: a fixed reach, so each level visits only the box of
-    cells within margin + rmax of p (coarse levels first: most candidates that fail
-    lie in a large sphere).
-    """
-    heads, offsets, dims, cs, rmax = index
-    for L in range(cs.size - 1, -1, -1):
-        if rmax[L] <= 0.0:
-            continue
-        c = cs[L]
-        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
-        reach = margin + rmax[L]
-        x0 = max(int((px - reach + hx) / c), 0)
-        x1 = min(int((px + reach + hx) / c), gnx - 1)
-        y0 = max(int((py - reach + hy) / c), 0)
-        y1 = min(int((py + reach + hy) / c), gny - 1)
-        z0 = max(int((pz - reach) / c), 0)
-        z1 = min(int((pz + reach) / c), gnz - 1)
-        base = offsets[L]
-        for cz in range(z0, z1 + 1):
-            for cy in range(y0, y1 + 1):
-                row = base + (cz * gny + cy) * gnx
-                for cx in range(x0, x1 + 1):
-                    p = heads[row + cx]
-                    while p >= 0:
-                        if lo <= p < hi:
-                            dx = P[p, 0] - px
-                            dy = P[p, 1] - py
-                            dz = P[p, 2] - pz
-                            # The gap as every other test computes it, d - R: the
-                            # same rounding whichever test rejects a candidate.
-                            if math.sqrt(dx * dx + dy * dy + dz * dz) - P[p, 3] < margin:
-                                return True
-                        p = nxt[p]
-    return False
-
-
-@njit(**_JIT)
-def _min_gap(px, py, pz, P, index, nxt, lo, hi, hx, hy, best, stop_below):
-    """min over particles lo <= j < hi of d(p, c_j) - R_j, every level.
-
-    Fine levels first: a seed lies in void, and its nearest surface is most often a
-    small sphere close by; the small ``best`` found there bounds the search of the
-    coarse levels to a few cells.
-    """
-    heads, offsets, dims, cs, rmax = index
-    for L in range(cs.size):
-        if rmax[L] <= 0.0:
-            continue
-        best = _heads_min_gap(px, py, pz, P, True, heads, offsets[L], cs[L],
-                              dims[L, 0], dims[L, 1], dims[L, 2], nxt, lo, hi, -1, hx, hy,
-                              rmax[L], best, stop_below)
-        if best < stop_below:
-            return best
-    return best
-
-
-@njit(**_JIT)
 def refile(X, Y, Z, R, P, lo, hi, index, nxt, lev, hx, hy):
     """File the grown generation [lo, hi) in the level of its final radius (its seeds
     were filed in level 0 with radius r0; a generation's radii are final once grown),
@@ -326,11 +278,148 @@ def file_all(X, Y, Z, R, P, n, index, nxt, lev, hx, hy):
 
 
 @njit(**_JIT)
-def screen_candidates(cand, c_lo, c_hi, ok, P, n, index, nxt, margin, hx, hy, h,
-                      disc):
+def _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin, best):
+    """One cell's list for :func:`_screen_seed`: (min(best, gaps of its spheres j < lo),
+    does a sphere j < hi come closer than ``margin``)."""
+    while p >= 0:
+        if p < hi:
+            dx = P[p, 0] - px
+            dy = P[p, 1] - py
+            dz = P[p, 2] - pz
+            # d - R, as every test computes it: the same rounding whichever test decides.
+            g = math.sqrt(dx * dx + dy * dy + dz * dz) - P[p, 3]
+            if g < margin:
+                return best, True
+            if p < lo and g < best:
+                best = g
+        p = nxt[p]
+    return best, False
+
+
+@njit(**_JIT)
+def _margin_box(px, py, pz, c, gnx, gny, gnz, reach, hx, hy):
+    return (max(int((px - reach + hx) / c), 0), min(int((px + reach + hx) / c), gnx - 1),
+            max(int((py - reach + hy) / c), 0), min(int((py + reach + hy) / c), gny - 1),
+            max(int((pz - reach) / c), 0), min(int((pz + reach) / c), gnz - 1))
+
+
+@njit(**_JIT)
+def _screen_seed(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin, best):
+    """A candidate seed against the spheres j < hi of the index: -1.0 if one comes closer
+    than ``margin`` (d - R_j < margin), else min(best, d - R_j over j < lo).
+
+    One search for both answers, each sphere read once:
+    (a) the coarse levels, coarse first, in the box of cells within margin + rmax of p
+        (most candidates that fail lie in a large sphere; the gaps met count towards
+        the minimum);
+    (b) the finest level, which holds most spheres, by shells from p's cell with the
+        minimum's reach (best + rmax, never below margin + rmax while p survives);
+    (c) the coarse levels again, fine first, in the box of the minimum's reach, but for
+        the cells (a) read.
+    """
+    heads, offsets, dims, cs, rmax = index
+    top = cs.size - 1
+    for L in range(top, 0, -1):  # (a)
+        if rmax[L] <= 0.0:
+            continue
+        c = cs[L]
+        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+        x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, c, gnx, gny, gnz, margin + rmax[L],
+                                             hx, hy)
+        base = offsets[L]
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                row = base + (cz * gny + cy) * gnx
+                for cx in range(x0, x1 + 1):
+                    p = heads[row + cx]
+                    if p >= 0:
+                        best, hit = _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin, best)
+                        if hit:
+                            return -1.0
+    if rmax[0] > 0.0:  # (b)
+        c = cs[0]
+        gnx, gny, gnz = dims[0, 0], dims[0, 1], dims[0, 2]
+        r0max = rmax[0]
+        ix, iy, iz = _cell_of(px, py, pz, hx, hy, c, gnx, gny, gnz)
+        k = 0
+        while True:
+            for cz in range(max(iz - k, 0), min(iz + k, gnz - 1) + 1):
+                gz = _axis_gap(pz, cz * c, c)
+                reach = best + r0max
+                if gz >= reach:
+                    continue
+                face_z = cz == iz - k or cz == iz + k
+                for cy in range(max(iy - k, 0), min(iy + k, gny - 1) + 1):
+                    gy = _axis_gap(py, -hy + cy * c, c)
+                    reach = best + r0max
+                    gzy = gz * gz + gy * gy
+                    if gzy >= reach * reach:
+                        continue
+                    row = (cz * gny + cy) * gnx
+                    step = 1 if face_z or cy == iy - k or cy == iy + k else 2 * k
+                    for cx in range(ix - k, ix + k + 1, step):
+                        if cx < 0 or cx >= gnx:
+                            continue
+                        gx = _axis_gap(px, -hx + cx * c, c)
+                        reach = best + r0max
+                        if gzy + gx * gx < reach * reach:
+                            p = heads[row + cx]
+                            if p >= 0:
+                                best, hit = _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin,
+                                                       best)
+                                if hit:
+                                    return -1.0
+            if k * c - r0max >= best:
+                break
+            if (ix - k <= 0 and iy - k <= 0 and iz - k <= 0 and ix + k >= gnx - 1
+                    and iy + k >= gny - 1 and iz + k >= gnz - 1):
+                break
+            k += 1
+    for L in range(1, top + 1):  # (c)
+        if rmax[L] <= 0.0:
+            continue
+        c = cs[L]
+        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+        a0, a1, b0, b1, d0, d1 = _margin_box(px, py, pz, c, gnx, gny, gnz, margin + rmax[L],
+                                             hx, hy)
+        x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, c, gnx, gny, gnz, best + rmax[L],
+                                             hx, hy)
+        base = offsets[L]
+        for cz in range(z0, z1 + 1):
+            gz = _axis_gap(pz, cz * c, c)
+            for cy in range(y0, y1 + 1):
+                gy = _axis_gap(py, -hy + cy * c, c)
+                gzy = gz * gz + gy * gy
+                row = base + (cz * gny + cy) * gnx
+                seen = d0 <= cz <= d1 and b0 <= cy <= b1
+                for cx in range(x0, x1 + 1):
+                    if seen and a0 <= cx <= a1:
+                        continue
+                    gx = _axis_gap(px, -hx + cx * c, c)
+                    reach = best + rmax[L]
+                    if gzy + gx * gx < reach * reach:
+                        p = heads[row + cx]
+                        if p >= 0:
+                            best, hit = _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin,
+                                                   best)
+                            if hit:
+                                return -1.0
+    return best
+
+
+@njit(**_JIT)
+def screen_candidates(cand, c_lo, c_hi, ok, fixed, P, n, lo, index, nxt, margin, hx, hy, h,
+                      disc, r_max):
     """ok[c] for candidates c_lo <= c < c_hi: does a sphere of radius ``margin`` at the
     candidate (uniforms in [0, 1)^3 mapped to the bounding box) fit inside the volume
     and clear of the n particles already placed?
+
+    For a candidate that fits, also fixed[c] = min(r_max, its wall gap, its gaps
+    d - R_j to the spheres j < lo of earlier generations): the part of its static limit
+    (:func:`static_limits`) that does not depend on its mates, found by the same search
+    of the index (:func:`_screen_seed`). Nothing is filed in the index between the
+    screening and the growth but the seeds of the generation [lo, n), which this
+    minimum leaves out.
 
     Independent per candidate, so threads may screen disjoint ranges; the seeds of
     the generation being placed are checked against each other by
@@ -341,28 +430,36 @@ def screen_candidates(cand, c_lo, c_hi, ok, P, n, index, nxt, margin, hx, hy, h,
         py = -hy + 2.0 * hy * cand[c, 1]
         pz = h * cand[c, 2]
         ok[c] = False
-        if boundary_gap(px, py, pz, hx, hy, h, disc) < margin:
+        wall = boundary_gap(px, py, pz, hx, hy, h, disc)
+        if wall < margin:
             continue
-        if n > 0 and _any_within(px, py, pz, P, index, nxt, 0, n, hx, hy, margin):
-            continue
+        v = min(r_max, wall)
+        if n > 0:
+            v = _screen_seed(px, py, pz, P, index, nxt, lo, n, hx, hy, margin, v)
+            if v < 0.0:
+                continue
         ok[c] = True
+        fixed[c] = v
 
 
 @njit(**_JIT)
-def accept_seeds(cand, ok, n_cand, X, Y, Z, R, P, n, index, nxt, lev, mates, mnxt, n_want, r0,
-                 margin, hx, hy, h):
-    """Accept screened candidates in order, each one only if it also clears the seeds
-    accepted before it (radius r0, gap at least ``margin``), until ``n_want`` are in;
-    file them in level 0 of the index.
+def accept_seeds(cand, ok, fixed, c_lo, c_hi, X, Y, Z, R, P, F, start, n, mates, mnxt, n_want,
+                 r0, margin, hx, hy, h):
+    """Accept screened candidates c_lo <= c < c_hi in order, each one only if it also
+    clears the seeds [start, n) accepted before it from the same batch (radius r0, gap
+    at least ``margin``), until ``n_want`` are in since ``start``.
 
-    ``mates`` is an empty grid for the new seeds (local indices). The result is the
-    same as testing every candidate in order against everything, which is the 2D
-    packer's rule. Returns (new particle count, candidates consumed).
+    ``mates`` is a grid of the batch's seeds (local indices, empty at first). The result
+    is the same as testing every candidate in order against everything, which is the 2D
+    packer's rule; a batch may be screened and accepted in consecutive ranges (the
+    candidates after the last one a batch needs are never screened). F[i] takes the
+    screening's ``fixed`` of each accepted seed i. The seeds are filed in the index by
+    :func:`file_seeds` once the batch is done. Returns (new particle count,
+    candidates consumed).
     """
-    placed = 0
+    placed = n - start
     used = 0
-    start = n
-    for c in range(n_cand):
+    for c in range(c_lo, c_hi):
         if placed == n_want:
             break
         used += 1
@@ -380,6 +477,7 @@ def accept_seeds(cand, ok, n_cand, X, Y, Z, R, P, n, index, nxt, lev, mates, mnx
         Y[n] = py
         Z[n] = pz
         R[n] = r0
+        F[n] = fixed[c]
         P[n, 0] = px
         P[n, 1] = py
         P[n, 2] = pz
@@ -387,9 +485,14 @@ def accept_seeds(cand, ok, n_cand, X, Y, Z, R, P, n, index, nxt, lev, mates, mnx
         _grid_insert(mates, mnxt, placed, px, py, pz, hx, hy)
         n += 1
         placed += 1
+    return n, used
+
+
+@njit(**_JIT)
+def file_seeds(X, Y, Z, start, n, index, nxt, lev, r0, hx, hy):
+    """File the seeds [start, n) of radius r0 in level 0 of the index."""
     for i in range(start, n):
         _index_insert(index, nxt, lev, i, 0, X[i], Y[i], Z[i], r0, hx, hy)
-    return n, used
 
 
 @njit(**_JIT)
@@ -405,28 +508,22 @@ def mates_grid(X, Y, Z, lo, hi, hx, hy, h):
 
 
 @njit(**_JIT)
-def static_limits(a_lo, a_hi, s, X, Y, Z, P, lo, hi, index, nxt, mates, mnxt, hx, hy, h, disc,
-                  r_max):
+def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy):
     """s[a] for members a_lo <= a < a_hi of the generation [lo, hi).
 
-    s[a] = min(L_a, nn_a): L_a, the largest radius sphere lo + a may reach given
-    r_max, the walls and every sphere of earlier generations (those no longer grow),
-    and nn_a, the distance to its nearest generation mate b. Capping L_a at nn_a
-    changes no contact: when L_a > nn_a the pair (a, b) is a candidate contact
-    (nn_a < s_a + s_b) and b stops a before nn_a (at d/2, or at d - r_b > 0 away),
-    in both growth rules; and nn_a, found first among the few mates (in their own
-    grid), bounds the search of the many fixed spheres.
+    s[a] = min(L_a, nn_a): L_a = F[lo + a], the largest radius sphere lo + a may reach
+    given r_max, the walls and every sphere of earlier generations (those no longer
+    grow; found when it was screened, see :func:`screen_candidates`), and nn_a, the
+    distance to its nearest generation mate b. Capping L_a at nn_a changes no contact:
+    when L_a > nn_a the pair (a, b) is a candidate contact (nn_a < s_a + s_b) and b
+    stops a before nn_a (at d/2, or at d - r_b > 0 away), in both growth rules.
     """
     n_g = hi - lo
     Pg = P[lo:hi]
     for a in range(a_lo, a_hi):
         i = lo + a
-        v = min(r_max, boundary_gap(X[i], Y[i], Z[i], hx, hy, h, disc))
-        v = _grid_min_gap(X[i], Y[i], Z[i], Pg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0, v,
-                          -np.inf)
-        if lo > 0:
-            v = _min_gap(X[i], Y[i], Z[i], P, index, nxt, 0, lo, hx, hy, v, -np.inf)
-        s[a] = v
+        s[a] = _grid_min_gap(X[i], Y[i], Z[i], Pg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0,
+                             F[i], -np.inf)
 
 
 @njit(**_JIT)
@@ -446,9 +543,20 @@ def _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy,
         ix, iy, iz = _cell_of(xa, ya, za, hx, hy, cs, gnx, gny, gnz)
         kmax = int(reach / cs) + 1
         m = 0 if count_only else offsets[a]
+        # A cell farther than the reach holds no possible contact: skipped (the rounding
+        # margin keeps every cell the exact test could accept a mate in).
+        far = reach * reach * (1.0 + 1e-9) + 1e-12
         for cz in range(max(iz - kmax, 0), min(iz + kmax, gnz - 1) + 1):
+            gz = _axis_gap(za, cz * cs, cs)
             for cy in range(max(iy - kmax, 0), min(iy + kmax, gny - 1) + 1):
+                gy = _axis_gap(ya, -hy + cy * cs, cs)
+                gzy = gz * gz + gy * gy
+                if gzy > far:
+                    continue
                 for cx in range(max(ix - kmax, 0), min(ix + kmax, gnx - 1) + 1):
+                    gx = _axis_gap(xa, -hx + cx * cs, cs)
+                    if gzy + gx * gx > far:
+                        continue
                     b = heads[(cz * gny + cy) * gnx + cx]
                     while b >= 0:
                         if b != a:

@@ -45,10 +45,19 @@ void ratio is above 0.45 / 0.35 / below. Two things carry over to a volume:
 Cost. In 3D touch-and-stop fills space much less well than in a plane: the first
 generation fills about 15 % of a cube (34 % of the author's plane), and later
 generations land in ever finer pores, each adding little volume. The number of
-spheres rises steeply as the target falls: about 6 million in a 50 mm cube at void
-ratio 0.35 (about 100 s of CPU time), about 10^5 in a 40 mm cube at 0.50; coarser
-seeds barely change it (a 20 mm cube to 0.45: 44,049 spheres at the default
-densities, 43,773 at half of them).
+spheres rises steeply as the target falls, about x3 per 0.05 of void ratio: 6.04
+million in a 50 mm cube at void ratio 0.35, 1.1 x 10^5 in a 40 mm cube at 0.50.
+Up to a 50 mm cube it grows with the wall area more than with the volume (the
+void-rich wall layers fill with small spheres: 1.10 million in a 25 mm cube at 0.35,
+1.81 million in a 30 mm one); :func:`estimated_spheres` is the fit, and packings
+expected beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
+(:func:`check_work_3d`). Coarser seeds barely change the count (a 20 mm cube to 0.45:
+44,049 spheres at the default densities, 43,773 at half of them). A sphere costs
+about 7 us of CPU time (a 50 mm cube to 0.35: 40 to 46 s of CPU time on one thread
+or two, 30 s wall on two free cores, against 91 to 98 s of CPU time before one index
+search served both screening and static limits), three quarters of it in screening
+3.6 candidate seeds per sphere placed (1.06 of them pass); see
+:mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
 run along it. In a cube the six faces are alike and the sampled voids are isotropic
@@ -74,11 +83,21 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from .._threads import resolve_threads, slabs
-from ..params import AUTHOR_AREA, AUTHOR_FIRST_DENSITY, AUTHOR_SCHEDULE, ISAParams
+from ..params import (
+    AUTHOR_AREA,
+    AUTHOR_FIRST_DENSITY,
+    AUTHOR_SCHEDULE,
+    ISAParams,
+    WorkLimitError,
+    _available_memory,
+)
 from .particles import Particles
 
 __all__ = [
+    "MAX_SPHERES",
     "NEAREST_NEIGHBOUR_FACTOR",
+    "check_work_3d",
+    "estimated_spheres",
     "first_seeds_3d",
     "pack_direct3d",
     "seed_schedule_3d",
@@ -100,12 +119,40 @@ _TRIES_PER_SEED = 2000
 #: 2 (r0 + dr) nor so small that the finest level would have more than _MAX_CELLS
 #: cells; levels double up to the largest radius possible in the volume. The index
 #: is rebuilt when its ideal finest cell has shrunk below _REGRID x the current one.
-#: Measured with benchmarks/bench_direct3d.py.
-_FINE_CELL = 1.2
-_MAX_CELLS = 1 << 22
-_REGRID = 0.7
+#: Measured on a 25 mm cube to 0.35 (one thread, CPU time): _FINE_CELL 0.6 / 0.8 /
+#: 1.2 took 7.3 / 7.8 / 8.5 s (at 1.2 a passing candidate read 40 spheres of the
+#: finest level); 2^25 cells of int32 links are 128 MiB.
+_FINE_CELL = 0.6
+_MAX_CELLS = 1 << 25
+_REGRID = 0.8
+#: The first range of a batch of candidates screened, as a share of the batch (which
+#: holds a quarter more than the last acceptance rate says are needed): the rest is
+#: screened in ranges of _SCREEN_MORE of it only while seeds are missing.
+_SCREEN_FIRST = 0.85
+_SCREEN_MORE = 0.05
 #: Work items per thread-parallel kernel call below which one thread does it all.
 _MIN_PARALLEL = 2048
+
+# The work of a packing: its number of spheres, fitted (least squares in log N, each
+# packing weighted by its side, as large volumes are those refused) to 51 packings at
+# the default seeds, r0 and dr: cubes of 8 to 50 mm and cylinders of 8 to 20 mm, void
+# ratios 0.30 to 0.50, N = (_PER_MM3 V + _PER_MM2 S) exp(_B1 d + _B2 d^2), d = 0.35 -
+# target, S the wall area. The wall layers hold most spheres up to a 50 mm cube (the
+# area term is 5 / 6 of it there); about x3 per 0.05 of void ratio less. Measured
+# packings lie within 0.61 to 1.8 times the fit (a 50 mm cube to 0.35: 6.04 million,
+# 1.24 times; 20 mm cubes to 0.35: 0.48 to 0.76 million with seeds 1 to 3).
+_PER_MM3 = 6.5
+_PER_MM2 = 272.0
+_B1 = 23.6
+_B2 = 8.1
+#: Packings of more spheres are refused unless forced: 25 million is about 6 GiB while
+#: it packs (_BYTES_PER_SPHERE) and several minutes of CPU time (about 7 us a sphere).
+MAX_SPHERES = 25_000_000
+#: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
+#: they double) and the particle table returned, bytes; and the level index at most.
+#: (bench_direct3d.py, 50 mm cube, 6.04 M spheres: 1.0 GB peak RSS for the whole run.)
+_BYTES_PER_SPHERE = 240
+_INDEX_BYTES = 4 * (_MAX_CELLS * 8 // 7)
 
 
 def volume(params: ISAParams) -> float:
@@ -155,6 +202,84 @@ def seed_schedule_3d(params: ISAParams) -> tuple[tuple[float, int], ...]:
                  for bound, n in AUTHOR_SCHEDULE)
 
 
+def _wall_area(params: ISAParams) -> float:
+    sx, sy = params.extent
+    if params.domain == "disc":
+        return 2.0 * params.area + math.pi * sx * params.height
+    return 2.0 * params.area + 2.0 * (sx + sy) * params.height
+
+
+def _work_share(vr: float) -> float:
+    """exp(_B1 d + _B2 d^2), d = 0.35 - vr: spheres of a packing to void ratio vr,
+    relative to one of the same volume to 0.35."""
+    d = 0.35 - vr
+    return math.exp(_B1 * d + _B2 * d * d)
+
+
+def estimated_spheres(params: ISAParams) -> int:
+    """The number of spheres a direct 3D packing of these parameters is expected to hold.
+
+    A fit to packings at the default seed numbers, ``r0`` and ``dr`` (cubes of 8 to
+    50 mm, cylinders of 8 to 20 mm, void ratios 0.30 to 0.50): a term proportional to
+    the volume, one to its wall area, and a factor of about 3 per 0.05 of void ratio
+    less (see the module text), and never more than the matter volume holds spheres of
+    radius ``r0``. Measured packings lie within 0.61 to 1.8 times it (the number of
+    spheres of one seed is itself a random quantity); other seed numbers, ``r0`` or
+    ``dr`` are not in the fit.
+
+    Examples
+    --------
+    >>> from isa_data import ISAParams
+    >>> p = ISAParams(domain="rectangle", width=50, length=50, height=50,
+    ...               packing="direct3d", target_void_ratio=0.35)
+    >>> 3_000_000 < estimated_spheres(p) < 9_000_000  # 6,043,696 with seed 1
+    True
+    """
+    target = target_void_ratio(params)
+    fit = (_PER_MM3 * volume(params) + _PER_MM2 * _wall_area(params)) * _work_share(target)
+    # No sphere is smaller than a seed: never more than the matter holds of those.
+    most = (1.0 - target) * volume(params) / (4.0 / 3.0 * math.pi * params.r0**3)
+    return max(1, round(min(fit, most)))
+
+
+def check_work_3d(params: ISAParams, *, force: bool = False) -> None:
+    """Raise WorkLimitError if a direct 3D packing of these parameters is absurd work.
+
+    Refused (unless ``force``): more than :data:`MAX_SPHERES` spheres expected
+    (:func:`estimated_spheres`), or more memory than the machine has available for
+    them. ``ISAParams.check_work`` (hence ``generate`` and ``isa-data generate``)
+    calls it for ``packing = "direct3d"``.
+
+    Examples
+    --------
+    >>> from isa_data import ISAParams
+    >>> check_work_3d(ISAParams(domain="rectangle", width=200, length=200, height=200,
+    ...                         packing="direct3d", target_void_ratio=0.3))
+    Traceback (most recent call last):
+    ...
+    isa_data.params.WorkLimitError: ISAParams: a direct 3D packing of 8e+06 mm^3 ...
+    """
+    if force:
+        return
+    n = estimated_spheres(params)
+    need = n * _BYTES_PER_SPHERE + _INDEX_BYTES
+    what = (f"ISAParams: a direct 3D packing of {volume(params):.6g} mm^3 to void ratio "
+            f"{target_void_ratio(params)} is expected to hold about {n:,} spheres")
+    if n > MAX_SPHERES:
+        raise WorkLimitError(
+            f"{what} (limit {MAX_SPHERES:,}; about {need / 2**30:.1f} GiB and "
+            f"{n * 7e-6 / 60:.0f} min of CPU time); pack a smaller volume or a higher "
+            "target void ratio, or pass force=True (CLI --force) to run anyway."
+        )
+    available = _available_memory()
+    if need > available:
+        raise WorkLimitError(
+            f"{what}, about {need / 2**30:.1f} GiB, but only {available / 2**30:.1f} GiB "
+            "is available; pack a smaller volume or a higher target void ratio, or pass "
+            "force=True (CLI --force) to run anyway."
+        )
+
+
 def _seeds_for(schedule: tuple[tuple[float, int], ...], vr: float) -> int:
     for bound, n in schedule:
         if vr > bound:
@@ -195,7 +320,7 @@ class _Volume:
     """
 
     def __init__(self, params: ISAParams, first: int, threads: int,
-                 pool: ThreadPoolExecutor | None) -> None:
+                 pool: ThreadPoolExecutor | None, expected: int = 0) -> None:
         from . import _direct3d_kernels as k
 
         self.k = k
@@ -208,10 +333,12 @@ class _Volume:
         self.volume = volume(params)
         self.base = (self.volume / first) ** (1.0 / 3.0)
         self._build_index(first)
-        capacity = max(1024, 16 * first)
-        self.x, self.y, self.z, self.r = (np.empty(capacity) for _ in range(4))
+        # Room for the spheres expected, and some: each doubling copies every array.
+        capacity = max(1024, 16 * first, min(expected + expected // 4, MAX_SPHERES))
+        # f: each sphere's static limit but for its mates (screen_candidates).
+        self.x, self.y, self.z, self.r, self.f = (np.empty(capacity) for _ in range(5))
         self.rows = np.empty((capacity, 4))  # (x, y, z, r) of each sphere, for the queries
-        self.nxt = np.empty(capacity, dtype=np.int64)
+        self.nxt = np.empty(capacity, dtype=np.int32)
         self.lev = np.empty(capacity, dtype=np.int64)
         self.n = 0
 
@@ -238,42 +365,62 @@ class _Volume:
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:
             cap = max(2 * self.x.size, self.n + extra)
-            self.x, self.y, self.z, self.r, self.nxt, self.lev = (
-                np.resize(a, cap) for a in (self.x, self.y, self.z, self.r, self.nxt,
-                                            self.lev))
-            rows = np.empty((cap, 4))
-            rows[:self.n] = self.rows[:self.n]
-            self.rows = rows
+            n = self.n
 
-    def place_seeds(self, cand: np.ndarray, want: int) -> int:
-        """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3); return how
-        many candidates were used (the 2D rule: in order, each against everything)."""
+            def grown(a: np.ndarray) -> np.ndarray:
+                b = np.empty((cap, *a.shape[1:]), dtype=a.dtype)
+                b[:n] = a[:n]
+                return b
+
+            self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev, self.rows = (
+                grown(a) for a in (self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev,
+                                   self.rows))
+
+    def place_seeds(self, cand: np.ndarray, want: int, gen_lo: int) -> int:
+        """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3) as seeds of the
+        generation starting at sphere ``gen_lo``; return how many candidates were used
+        (the 2D rule: in order, each against everything)."""
         k, p = self.k, self.params
         self._reserve(want)
         margin = p.r0 + p.dr
-        ok = np.empty(cand.shape[0], dtype=np.bool_)
-        x, y, z, r, rows, n = self.x, self.y, self.z, self.r, self.rows, self.n
-        self._map(lambda lo, hi: k.screen_candidates(
-            cand, lo, hi, ok, rows, n, self.index, self.nxt, margin, self.hx, self.hy,
-            self.h, self.disc), cand.shape[0])
+        n_cand = cand.shape[0]
+        ok = np.empty(n_cand, dtype=np.bool_)
+        fixed = np.empty(n_cand)
+        x, y, z, r, rows, start = self.x, self.y, self.z, self.r, self.rows, self.n
         mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
         mnxt = np.empty(max(want, 1), dtype=np.int64)
-        self.n, used = k.accept_seeds(cand, ok, cand.shape[0], x, y, z, r, rows, n, self.index,
-                                      self.nxt, self.lev, mates, mnxt, want, p.r0, margin,
-                                      self.hx, self.hy, self.h)
+        # Screen (against the index as it was when the batch was drawn: its seeds are
+        # filed once it is done) and accept range by range, in candidate order, until
+        # ``want`` are in: the same seeds as screening the whole batch, without the
+        # search of the candidates after the last one needed.
+        c_lo, used = 0, 0
+        c_hi = min(n_cand, max(1, math.ceil(_SCREEN_FIRST * n_cand)))
+        more = max(16, math.ceil(_SCREEN_MORE * n_cand))
+        while True:
+            self._map(lambda a, b, off=c_lo: k.screen_candidates(
+                cand, off + a, off + b, ok, fixed, rows, start, gen_lo, self.index, self.nxt,
+                margin, self.hx, self.hy, self.h, self.disc, p.r_max), c_hi - c_lo)
+            self.n, u = k.accept_seeds(cand, ok, fixed, c_lo, c_hi, x, y, z, r, rows, self.f,
+                                       start, self.n, mates, mnxt, want, p.r0, margin, self.hx,
+                                       self.hy, self.h)
+            used += u
+            if self.n - start == want or c_hi == n_cand:
+                break
+            c_lo, c_hi = c_hi, min(n_cand, c_hi + more)
+        k.file_seeds(x, y, z, start, self.n, self.index, self.nxt, self.lev, p.r0, self.hx,
+                     self.hy)
         return used
 
     def _limits(self, lo: int, slack: float):
         """Static limits and CSR candidate contacts of generation [lo, n)."""
-        k, p = self.k, self.params
+        k = self.k
         hi = self.n
         n_g = hi - lo
         x, y, z = self.x, self.y, self.z
         mates, mnxt = k.mates_grid(x, y, z, lo, hi, self.hx, self.hy, self.h)
         s = np.empty(n_g)
         self._map(lambda a, b: k.static_limits(
-            a, b, s, x, y, z, self.rows, lo, hi, self.index, self.nxt, mates, mnxt, self.hx,
-            self.hy, self.h, self.disc, p.r_max), n_g)
+            a, b, s, x, y, z, self.rows, self.f, lo, hi, mates, mnxt, self.hx, self.hy), n_g)
         sp = s
         sp_max = float(sp.max()) if n_g else 0.0
         offsets = np.zeros(n_g + 1, dtype=np.int64)
@@ -312,6 +459,7 @@ def pack_direct3d(
     *,
     threads: int = 1,
     progress: Progress | None = None,
+    force: bool = False,
 ) -> Particles:
     """Pack spheres by touch-and-stop growth in the sample volume itself.
 
@@ -330,7 +478,12 @@ def pack_direct3d(
         not depend on it.
     progress : callable, optional
         Called as ``progress("packing", done, 1000)`` after each generation, ``done``
-        the per mille of the matter volume to reach.
+        the per mille of the work done: the spheres expected at the void ratio reached
+        over those expected at the target (:func:`estimated_spheres`), which the time
+        follows (the matter volume does not: the last few per cent of it take most of
+        the spheres).
+    force : bool
+        Pack even if the work is absurd (:func:`check_work_3d`).
 
     Returns
     -------
@@ -343,6 +496,9 @@ def pack_direct3d(
     ValueError
         If ``shape`` is not ``"circle"`` (ellipsoids are not packed in 3D), or the
         volume leaves no room for a seed.
+    WorkLimitError
+        If the packing is expected to hold too many spheres (:func:`check_work_3d`),
+        unless ``force``.
 
     Warns
     -----
@@ -362,6 +518,7 @@ def pack_direct3d(
     from .stacking import as_seed_sequence
 
     _check(params)
+    check_work_3d(params, force=force)
     threads = resolve_threads(threads)
     rng = np.random.default_rng(as_seed_sequence(seed))
     target = target_void_ratio(params)
@@ -372,7 +529,8 @@ def pack_direct3d(
     seed_vol = 4.0 / 3.0 * math.pi * params.r0**3
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
-        pack = _Volume(params, first, threads, pool)
+        pack = _Volume(params, first, threads, pool, estimated_spheres(params))
+        work_target = _work_share(target)
         generations: list[int] = []
         vol = 0.0
         accept = 1.0  # acceptance rate of the last batch of candidates
@@ -394,7 +552,7 @@ def pack_direct3d(
                 # the last acceptance rate says are needed, a quarter more.
                 batch = int(min(max(1.25 * missing / max(accept, 1e-3), 16), max_tries - tries))
                 before = pack.n
-                used = pack.place_seeds(rng.random((batch, 3)), missing)
+                used = pack.place_seeds(rng.random((batch, 3)), missing, start)
                 tries += used
                 accept = max((pack.n - before) / used, 1e-3)
             if pack.n == start:
@@ -409,16 +567,21 @@ def pack_direct3d(
             generations.append(start)
             vol += (pack.n - start) * seed_vol
             vol, reached = pack.grow(start, vol, vol_stop)
-            if progress is not None:
-                progress("packing", min(round(1000 * vol / vol_stop), 1000), 1000)
             if reached:
                 break
+            if progress is not None:
+                progress("packing", min(
+                    round(1000 * _work_share(1.0 - vol / vol_domain) / work_target), 999), 1000)
+        if progress is not None:  # done: at the target, or as close as seeds could get
+            progress("packing", 1000, 1000)
     finally:
         if pool is not None:
             pool.shutdown()
     n = pack.n
-    gen = np.zeros(n, dtype=np.int32)
-    for g, start in enumerate(generations):
-        gen[start:] = g
+    # One slice per generation (not gen[start:] = g: thousands of generations of
+    # millions of spheres made that quadratic, seconds of a 50 mm cube's packing).
+    gen = np.empty(n, dtype=np.int32)
+    for g, (start, end) in enumerate(zip(generations, [*generations[1:], n], strict=True)):
+        gen[start:end] = g
     return Particles.spheres(pack.x[:n].copy(), pack.y[:n].copy(), pack.z[:n].copy(),
                              pack.r[:n].copy(), generation=gen)
