@@ -140,9 +140,7 @@ def test_no_room_stops_with_a_warning():
     assert void_ratio(p, params) > 0.01
 
 
-def test_refuses_ellipsoids_and_bad_input():
-    with pytest.raises(ValueError, match="shape = 'ellipse' with packing = 'direct3d'"):
-        pack_direct3d(box(shape="ellipse", aspect_ratio=2.0), 1)
+def test_refuses_bad_input():
     with pytest.raises(ValueError, match="leaves no room in a volume"):
         pack_direct3d(ISAParams(diameter=10, height=0.03, dz=0.01, eps=0.4), 1)
     with pytest.raises(ValueError, match="seed"):
@@ -246,14 +244,6 @@ def test_generate_samples_the_direct_packing(domain, tmp_path):
     np.testing.assert_array_equal(back.void.values, ds.void.values)
     analysed = isa_data.analyse(back)
     assert np.all(np.isfinite(analysed.delta.values))
-
-
-def test_generate_refuses_direct3d_ellipsoids():
-    import isa_data
-
-    with pytest.raises(ValueError, match="packing = 'direct3d' is not available"):
-        isa_data.generate(ISAParams(diameter=10, height=4, packing="direct3d",
-                                    shape="ellipse", aspect_ratio=2.0), seed=1)
 
 
 def test_cli_generates_a_direct_sample(tmp_path, capsys):

@@ -173,17 +173,21 @@ def void_ratio(particles: Particles, params: ISAParams) -> float:
 def _check(params: ISAParams) -> None:
     if not isinstance(params, ISAParams):
         raise ValueError(f"params must be an ISAParams, got {type(params).__name__}.")
-    if params.shape != "circle":
-        raise ValueError(
-            f"ISAParams: shape = {params.shape!r} with packing = 'direct3d' is not available: "
-            "the direct 3D packing grows spheres only (no ellipsoid contact in 3D yet); use "
-            "shape = 'circle', or packing = 'stacked' for ellipsoids."
-        )
     if 2.0 * (params.r0 + params.dr) >= params.height:
         raise ValueError(
             f"ISAParams: r0 + dr = {params.r0 + params.dr} mm leaves no room in a volume "
             f"{params.height} mm high; allowed r0 + dr < {params.height / 2} mm."
         )
+    if params.shape == "ellipse":
+        k = params.aspect_ratio if params.aspect_ratio_max is None else params.aspect_ratio_max
+        room = min(*params.extent, params.height)
+        if 2.0 * k * (params.r0 + params.dr) >= room:
+            raise ValueError(
+                f"ISAParams: a seed of aspect ratio {k} at scale r0 + dr = "
+                f"{params.r0 + params.dr} mm is {2.0 * k * (params.r0 + params.dr)} mm long, "
+                f"which the volume's smallest side ({room} mm) cannot be sure to hold; use a "
+                "smaller aspect_ratio (aspect_ratio_max) or r0 + dr."
+            )
 
 
 class _Volume:
@@ -358,67 +362,99 @@ def pack_direct3d(
     >>> bool(abs(void_ratio(spheres, p) - 0.5) < 1e-9)
     True
     """
-    from .packing import PackingWarning
     from .stacking import as_seed_sequence
 
     _check(params)
     threads = resolve_threads(threads)
     rng = np.random.default_rng(as_seed_sequence(seed))
-    target = target_void_ratio(params)
     first = first_seeds_3d(params)
-    schedule = seed_schedule_3d(params)
-    vol_domain = volume(params)
-    vol_stop = (1.0 - target) * vol_domain
-    seed_vol = 4.0 / 3.0 * math.pi * params.r0**3
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
-        pack = _Volume(params, first, threads, pool)
-        generations: list[int] = []
-        vol = 0.0
-        accept = 1.0  # acceptance rate of the last batch of candidates
-        while True:
-            vr = 1.0 - vol / vol_domain
-            if vr <= target:
-                break
-            want = first if not generations else _seeds_for(schedule, vr)
-            # Seeds start with volume 4/3 pi r0^3: never let them alone cross the target.
-            want = min(want, math.floor((vol_stop - vol) / seed_vol))
-            if want <= 0:  # within one seed's volume of the target: as close as it gets
-                break
-            start = pack.n
-            tries = 0
-            max_tries = _TRIES_PER_SEED * want
-            while pack.n - start < want and tries < max_tries:
-                missing = want - (pack.n - start)
-                # Screening a candidate costs a search of the index: draw about as many as
-                # the last acceptance rate says are needed, a quarter more.
-                batch = int(min(max(1.25 * missing / max(accept, 1e-3), 16), max_tries - tries))
-                before = pack.n
-                used = pack.place_seeds(rng.random((batch, 3)), missing)
-                tries += used
-                accept = max((pack.n - before) / used, 1e-3)
-            if pack.n == start:
-                warnings.warn(
-                    f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
-                    f"{target}: no seed found room in {tries} tries (generation "
-                    f"{len(generations)}).",
-                    PackingWarning,
-                    stacklevel=2,
-                )
-                break
-            generations.append(start)
-            vol += (pack.n - start) * seed_vol
-            vol, reached = pack.grow(start, vol, vol_stop)
-            if progress is not None:
-                progress("packing", min(round(1000 * vol / vol_stop), 1000), 1000)
-            if reached:
-                break
+        if params.shape == "ellipse":
+            from .ellipsoids3d import EllipsoidVolume
+
+            pack = EllipsoidVolume(params, first, threads, pool, rng)
+        else:
+            pack = _Spheres(params, first, threads, pool)
+        generations = _fill(pack, params, rng, first, progress)
     finally:
         if pool is not None:
             pool.shutdown()
-    n = pack.n
-    gen = np.zeros(n, dtype=np.int32)
+    gen = np.zeros(pack.n, dtype=np.int32)
     for g, start in enumerate(generations):
         gen[start:] = g
-    return Particles.spheres(pack.x[:n].copy(), pack.y[:n].copy(), pack.z[:n].copy(),
-                             pack.r[:n].copy(), generation=gen)
+    return pack.table(gen)
+
+
+class _Spheres(_Volume):
+    """The sphere state with the members the generation loop reads beside
+    ``place_seeds`` and ``grow`` (the ellipsoids' state has the same ones)."""
+
+    @property
+    def seed_volume(self) -> float:
+        """Volume of one seed, 4/3 pi r0^3."""
+        return 4.0 / 3.0 * math.pi * self.params.r0**3
+
+    def seeds_volume(self, lo: int) -> float:
+        """Volume of the seeds [lo, n)."""
+        return (self.n - lo) * self.seed_volume
+
+    def table(self, generation: np.ndarray) -> Particles:
+        n = self.n
+        return Particles.spheres(self.x[:n].copy(), self.y[:n].copy(), self.z[:n].copy(),
+                                 self.r[:n].copy(), generation=generation)
+
+
+def _fill(pack: _Spheres, params: ISAParams, rng: np.random.Generator, first: int,
+          progress: Progress | None) -> list[int]:
+    """The generation loop, for the spheres' or the ellipsoids' state: seed each
+    generation in void space (``first``, then by the schedule of void ratio), grow it,
+    stop at the target void ratio. Returns the first index of each generation."""
+    from .packing import PackingWarning
+
+    target = target_void_ratio(params)
+    schedule = seed_schedule_3d(params)
+    vol_domain = volume(params)
+    vol_stop = (1.0 - target) * vol_domain
+    seed_vol = pack.seed_volume
+    generations: list[int] = []
+    vol = 0.0
+    accept = 1.0  # acceptance rate of the last batch of candidates
+    while True:
+        vr = 1.0 - vol / vol_domain
+        if vr <= target:
+            break
+        want = first if not generations else _seeds_for(schedule, vr)
+        # Seeds start with volume up to seed_vol: never let them alone cross the target.
+        want = min(want, math.floor((vol_stop - vol) / seed_vol))
+        if want <= 0:  # within one seed's volume of the target: as close as it gets
+            break
+        start = pack.n
+        tries = 0
+        max_tries = _TRIES_PER_SEED * want
+        while pack.n - start < want and tries < max_tries:
+            missing = want - (pack.n - start)
+            # Screening a candidate costs a search of the index: draw about as many as
+            # the last acceptance rate says are needed, a quarter more.
+            batch = int(min(max(1.25 * missing / max(accept, 1e-3), 16), max_tries - tries))
+            before = pack.n
+            used = pack.place_seeds(rng.random((batch, 3)), missing)
+            tries += used
+            accept = max((pack.n - before) / used, 1e-3)
+        if pack.n == start:
+            warnings.warn(
+                f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
+                f"{target}: no seed found room in {tries} tries (generation "
+                f"{len(generations)}).",
+                PackingWarning,
+                stacklevel=3,
+            )
+            break
+        generations.append(start)
+        vol += pack.seeds_volume(start)
+        vol, reached = pack.grow(start, vol, vol_stop)
+        if progress is not None:
+            progress("packing", min(round(1000 * vol / vol_stop), 1000), 1000)
+        if reached:
+            break
+    return generations
