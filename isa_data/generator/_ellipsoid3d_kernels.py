@@ -49,6 +49,7 @@ import numpy as np
 from numba import njit
 
 from ._direct3d_kernels import (
+    _axis_gap,
     _cell_of,
     _grid_min_gap,
     _index_insert,
@@ -154,6 +155,8 @@ def _pw_argmax(r1, r2, r3, P, Q, u):
         un = 0.5 * (lo + hi)
         if fpp < 0.0:
             cand = u - fp / fpp
+            if abs(cand - u) <= 1e-15:  # converged (u may sit on the bracket's end)
+                break
             if lo < cand < hi:
                 un = cand
         if abs(un - u) <= 1e-15 or hi - lo <= 1e-15:
@@ -236,6 +239,9 @@ def contact_fixed(r1, r2, r3, M, S):
             dpsi = -s * dfdt / (f * math.sqrt(f))
             if dpsi > 0.0:
                 cand = s - (psi - 1.0) / dpsi
+                if abs(cand - s) <= 1e-15 * s:  # converged (s may be a bracket's end)
+                    sn = cand
+                    break
                 if lo < cand < hi:
                     sn = cand
         if abs(sn - s) <= 1e-15 * s or hi - lo <= 1e-15 * hi:
@@ -438,7 +444,7 @@ def accept_seeds(cand, ck, ckc, cco, csi, ok, X, Y, Z, S, A, K, KC, CO, SI, P, n
 
 # ---------------------------------------------------------------------- static limits
 @njit(**_JIT)
-def _gather_one(j, px, py, pz, M, sphere, k, h_i, rho_i, best, X, Y, Z, S, A, K, KC, CO, SI,
+def _gather_one(j, px, py, pz, M, sphere, k, best, X, Y, Z, S, A, K, KC, CO, SI,
                 cj, clb, m):
     """Keep fixed particle j as a candidate stop of the particle growing at p if its
     lower bound beats ``best``; lower ``best`` by its upper bound (or, for two spheres,
@@ -460,10 +466,10 @@ def _gather_one(j, px, py, pz, M, sphere, k, h_i, rho_i, best, X, Y, Z, S, A, K,
     u2 = dy / d
     u3 = dz / d
     Mj = unit_shape(K[j], KC[j], CO[j], SI[j])
-    lb = (d - S[j] * _support(Mj, sph_j, u1, u2, u3)) / h_i
+    lb = (d - S[j] * _support(Mj, sph_j, u1, u2, u3)) / _support(M, sphere, u1, u2, u3)
     if lb >= best:
         return best, m
-    ub = (d - S[j] * _radial(Mj, sph_j, u1, u2, u3)) / rho_i
+    ub = (d - S[j] * _radial(Mj, sph_j, u1, u2, u3)) / _radial(M, sphere, u1, u2, u3)
     best = min(best, max(ub, 0.0))
     if m < cj.size:
         cj[m] = j
@@ -473,7 +479,7 @@ def _gather_one(j, px, py, pz, M, sphere, k, h_i, rho_i, best, X, Y, Z, S, A, K,
 
 
 @njit(**_JIT)
-def _gather_level(px, py, pz, M, sphere, k, h_i, rho_i, heads, base, cs, gnx, gny, gnz, nxt,
+def _gather_level(px, py, pz, M, sphere, k, heads, base, cs, gnx, gny, gnz, nxt,
                   lo, rmax, best, X, Y, Z, S, A, K, KC, CO, SI, cj, clb, m, hx, hy):
     """Candidates j < lo of one level: cubic shells of cells outwards from p's cell
     until no unvisited centre (farther than k_shell * cs) can be reached before
@@ -483,18 +489,27 @@ def _gather_level(px, py, pz, M, sphere, k, h_i, rho_i, heads, base, cs, gnx, gn
     while True:
         for cz in range(max(iz - kk, 0), min(iz + kk, gnz - 1) + 1):
             face_z = cz == iz - kk or cz == iz + kk
+            gz = _axis_gap(pz, cz * cs, cs)
             for cy in range(max(iy - kk, 0), min(iy + kk, gny - 1) + 1):
-                row = base + (cz * gny + cy) * gnx
+                # A cell whose nearest point is k best + rmax away or farther holds no
+                # particle that can stop this one before best.
+                reach = k * best + rmax
+                gy = _axis_gap(py, -hy + cy * cs, cs)
+                gzy = gz * gz + gy * gy
                 full = face_z or cy == iy - kk or cy == iy + kk
+                if gzy >= reach * reach:
+                    continue
+                row = base + (cz * gny + cy) * gnx
                 cx = max(ix - kk, 0) if full else ix - kk
                 while cx <= min(ix + kk, gnx - 1):
-                    if cx >= 0:
+                    gx = _axis_gap(px, -hx + cx * cs, cs)
+                    reach = k * best + rmax
+                    if cx >= 0 and gzy + gx * gx < reach * reach:
                         p = heads[row + cx]
                         while p >= 0:
                             if p < lo:
-                                best, m = _gather_one(p, px, py, pz, M, sphere, k, h_i, rho_i,
-                                                      best, X, Y, Z, S, A, K, KC, CO, SI, cj,
-                                                      clb, m)
+                                best, m = _gather_one(p, px, py, pz, M, sphere, k, best, X, Y,
+                                                      Z, S, A, K, KC, CO, SI, cj, clb, m)
                             p = nxt[p]
                     cx += 1 if full or kk == 0 else 2 * kk
         if kk * cs - rmax >= k * best:
@@ -523,26 +538,9 @@ def _fixed_limit(i, X, Y, Z, S, A, K, KC, CO, SI, index, nxt, lo, hx, hy, best, 
     for L in range(cs.size):
         if rmax[L] <= 0.0:
             continue
-        # h_i, rho_i: the growing particle's unit support and radial extent bound its
-        # reach along any direction: 1 <= rho <= h <= k.
-        best, m = _gather_level(px, py, pz, M, sphere, k, k, 1.0, heads, offsets[L], cs[L],
+        best, m = _gather_level(px, py, pz, M, sphere, k, heads, offsets[L], cs[L],
                                 dims[L, 0], dims[L, 1], dims[L, 2], nxt, lo, rmax[L], best, X, Y,
                                 Z, S, A, K, KC, CO, SI, cj, clb, m, hx, hy)
-    # Tighter bounds along each candidate's own line of centres, then exact contacts.
-    for a in range(m):
-        j = cj[a]
-        dx = X[j] - px
-        dy = Y[j] - py
-        dz = Z[j] - pz
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
-        u1 = dx / d
-        u2 = dy / d
-        u3 = dz / d
-        Mj = unit_shape(K[j], KC[j], CO[j], SI[j])
-        sph_j = _is_sphere(K[j], KC[j])
-        clb[a] = (d - S[j] * _support(Mj, sph_j, u1, u2, u3)) / _support(M, sphere, u1, u2, u3)
-        ub = (d - S[j] * _radial(Mj, sph_j, u1, u2, u3)) / _radial(M, sphere, u1, u2, u3)
-        best = min(best, max(ub, 0.0))
     for a in range(1, m):  # insertion sort by lower bound (lists are short)
         vj = cj[a]
         vl = clb[a]
