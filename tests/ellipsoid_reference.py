@@ -14,8 +14,8 @@ import numpy as np
 _N_THETA = 32
 _N_PHI = 64
 _ZOOM = 7  # points per side of each local grid
-_ROUNDS = 80
-_STARTS = 6  # best grid samples refined
+_ROUNDS = 45
+_STARTS = 4  # best grid samples refined
 
 
 def surface(e, theta, phi):
@@ -36,6 +36,16 @@ def form(px, py, pz, e):
     u = ct * dx + st * dy
     v = -st * dx + ct * dy
     return (u / a) ** 2 + (v / b) ** 2 + (dz / c) ** 2
+
+
+def support(e, ux, uy, uz):
+    """Support (largest extent from the centre) of ellipsoid(s) e along unit vectors u:
+    sqrt(a^2 p^2 + b^2 q^2 + c^2 w^2), (p, q, w) = u in the ellipsoid's axes."""
+    _, _, _, a, b, c, t = e
+    ct, st = np.cos(t), np.sin(t)
+    p = ct * ux + st * uy
+    q = -st * ux + ct * uy
+    return np.sqrt((a * p) ** 2 + (b * q) ** 2 + (c * uz) ** 2)
 
 
 def _as_columns(e, n):

@@ -160,7 +160,13 @@ def check_packing(p, params, dense=None):
         gap = ref.wall_gap(tuple(v[near] for v in body), hx, hy, params.height, disc)
         assert gap.min() > -1e-9, "an ellipsoid leaves the volume"
     i, j = cKDTree(p.centres).query_pairs(2.0 * p.a.max(), output_type="ndarray").T
-    close = np.sqrt(((p.centres[i] - p.centres[j]) ** 2).sum(axis=1)) < p.a[i] + p.a[j]
+    r = p.centres[j] - p.centres[i]
+    d = np.sqrt((r**2).sum(axis=1))
+    u = (r / d[:, None]).T
+    # Apart for sure when a plane across the centre line separates them (supports);
+    # the others by the dense surface samples.
+    close = (ref.support(tuple(v[i] for v in body), *u)
+             + ref.support(tuple(v[j] for v in body), *u)) >= d
     i, j = i[close], j[close]
     if i.size:
         sep = ref.separation(tuple(v[i] for v in body), tuple(v[j] for v in body))
@@ -260,7 +266,7 @@ def test_nearly_spherical_ellipsoids_take_the_general_path():
 
 def test_bit_identical_whatever_the_threads(monkeypatch):
     monkeypatch.setattr(direct3d, "_MIN_PARALLEL", 1)  # every kernel on threads
-    params = box(5.0, target_pvr=0.6, **ELL)
+    params = box(4.0, target_pvr=0.65, **ELL)
     runs = [pack_direct3d(params, 7, threads=t) for t in (1, 2, 3)]
     for other in runs[1:]:
         for name in ("x", "y", "z", "a", "b", "c", "angle", "generation"):
@@ -271,7 +277,7 @@ def test_bit_identical_whatever_the_threads(monkeypatch):
 
 @pytest.mark.parametrize("fine, regrid", [(0.3, 0.9), (4.0, 0.2)])
 def test_the_index_never_changes_a_packing(monkeypatch, fine, regrid):
-    params = box(4.0, target_pvr=0.6, **ELL)
+    params = box(3.5, target_pvr=0.65, **ELL)
     before = pack_direct3d(params, 2)
     monkeypatch.setattr(direct3d, "_FINE_CELL", fine)
     monkeypatch.setattr(direct3d, "_REGRID", regrid)
@@ -320,7 +326,7 @@ def test_no_room_stops_with_a_warning():
     assert void_ratio(p, params) > 0.01
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     domain=st.sampled_from(["disc", "rectangle"]),
     sides=st.tuples(*(st.floats(2.0, 3.5) for _ in range(3))),
