@@ -1,4 +1,5 @@
-"""A direct 3D touch-and-stop packing: spheres grown in the sample volume itself.
+"""A direct 3D touch-and-stop packing: spheres (or ellipsoids) grown in the sample
+volume itself.
 
 The ISA papers suggest, and do not build, the 3D counterpart of their 2D packing
 (``ISA-METHOD.md`` sections 1 and 2): spheres grown by touch-and-stop in the volume,
@@ -56,6 +57,16 @@ run along it. In a cube the six faces are alike and the sampled voids are isotro
 a cylinder the side wall outweighs the caps (twice their area when the diameter equals
 the height), and over the whole sample delta_z comes out a few per cent above
 delta_x and delta_y (2.6 % for a 24 mm cylinder); its interior is isotropic.
+
+Ellipsoids. With ``shape = "ellipse"`` the same loop drives an ellipsoid state
+(:mod:`isa_data.generator.ellipsoids3d`) instead of the spheres': each seed draws an
+aspect ratio and a horizontal orientation as 2D ellipses do, grows self-similarly
+(a = k s, b = s, c by ``third_axis``) and stops at exact Perram-Wertheim contacts
+(:mod:`isa_data.generator._ellipsoid3d_kernels`) in both growth rules. The c axis is
+vertical (the particle table has no tilt), so such a packing is not isotropic in
+general: with aspect ratio 2 and c = b, a 10 mm cube at void ratio 0.5 has delta_z
+4.9 % below the mean of delta_x and delta_y (benchmarks/bench_ellipsoids3d.py). An
+aspect ratio of 1 gives the sphere packing bit for bit.
 
 Random stream. The packing draws every number from ``numpy.random.default_rng`` of
 the seed's ``SeedSequence``, in one order that does not depend on ``threads``: the
@@ -317,7 +328,11 @@ def pack_direct3d(
     threads: int = 1,
     progress: Progress | None = None,
 ) -> Particles:
-    """Pack spheres by touch-and-stop growth in the sample volume itself.
+    """Pack spheres (or ellipsoids) by touch-and-stop growth in the sample volume itself.
+
+    ``shape = "ellipse"`` grows ellipsoids with the vertical c axis of the particle
+    table (see :mod:`isa_data.generator.ellipsoids3d`: shapes drawn as for 2D ellipses,
+    exact contacts; not isotropic in general); the generation loop is the same.
 
     Parameters
     ----------
@@ -326,7 +341,9 @@ def pack_direct3d(
         ``height`` high), ``r0``, ``dr``, ``r_max``, ``growth``, seed numbers
         (``n_first``, ``schedule``: counts for the whole volume; default the author's
         densities carried over to 3D, see :mod:`isa_data.generator.direct3d`) and the
-        target 3D void ratio (``target_void_ratio``, default ``target_pvr``).
+        target 3D void ratio (``target_void_ratio``, default ``target_pvr``); with
+        ``shape = "ellipse"`` also ``aspect_ratio`` (``aspect_ratio_max``),
+        ``orientation``, ``orientation_spread`` and ``third_axis``.
     seed : int or numpy.random.SeedSequence
         Seed of the packing's random stream.
     threads : int
@@ -339,14 +356,15 @@ def pack_direct3d(
     Returns
     -------
     Particles
-        Spheres (``plane`` = -1, ``generation`` from 0); x, y from the axis of the
-        volume, z from its bottom, mm.
+        Spheres, or ellipsoids (``a`` = k ``b`` horizontal along ``angle``, ``c``
+        vertical), with ``plane`` = -1 and ``generation`` from 0; x, y from the axis
+        of the volume, z from its bottom, mm.
 
     Raises
     ------
     ValueError
-        If ``shape`` is not ``"circle"`` (ellipsoids are not packed in 3D), or the
-        volume leaves no room for a seed.
+        If the volume leaves no room for a seed (of the largest aspect ratio, for
+        ellipsoids).
 
     Warns
     -----
@@ -361,6 +379,9 @@ def pack_direct3d(
     >>> spheres = pack_direct3d(p, seed=1)
     >>> bool(abs(void_ratio(spheres, p) - 0.5) < 1e-9)
     True
+    >>> flat = pack_direct3d(p.replace(shape="ellipse", aspect_ratio=2.0), seed=1)
+    >>> bool(abs(void_ratio(flat, p) - 0.5) < 1e-9), bool(abs(flat.a / flat.b - 2).max() < 1e-12)
+    (True, True)
     """
     from .stacking import as_seed_sequence
 
