@@ -321,15 +321,16 @@ def _seed_hits(j, px, py, pz, M, sphere, scale, reach, X, Y, Z, S, A, K, KC, CO,
     d = math.sqrt(d2)
     if d < S[j] + scale:  # inscribed spheres overlap
         return True
+    # Cheapest first: in void, most candidates near j are apart across a plane.
     Mj = unit_shape(K[j], KC[j], CO[j], SI[j])
-    Sj = _scaled(Mj, S[j] * S[j])
-    if _inv_quad(Sj, dx, dy, dz) < 1.0:  # the centre is in particle j
-        return True
     u1 = dx / d
     u2 = dy / d
     u3 = dz / d
     if scale * _support(M, sphere, u1, u2, u3) + S[j] * _support(Mj, sph_j, u1, u2, u3) < d:
         return False
+    Sj = _scaled(Mj, S[j] * S[j])
+    if _inv_quad(Sj, dx, dy, dz) < 1.0:  # the centre is in particle j
+        return True
     if scale * _radial(M, sphere, u1, u2, u3) + S[j] * _radial(Mj, sph_j, u1, u2, u3) > d:
         return True
     return pw_max(dx, dy, dz, _scaled(M, scale * scale), Sj) < 1.0
