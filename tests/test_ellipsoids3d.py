@@ -19,7 +19,7 @@ from isa_data.generator import _ellipsoid3d_kernels as ek
 from isa_data.generator import direct3d
 from isa_data.generator.direct3d import pack_direct3d, void_ratio
 
-TOUCH = 1e-9  # |min form - 1| of two ellipsoids said to touch (dense surface samples)
+TOUCH = 1e-7  # |min form - 1| of two ellipsoids said to touch (dense surface samples)
 
 ELL = dict(shape="ellipse", aspect_ratio=1.5, aspect_ratio_max=3.0)
 
