@@ -386,3 +386,110 @@ def test_generate_an_ellipsoid_direct_sample(tmp_path):
                  "ellipse", "--aspect-ratio", "2", "--seed", "4", "--quiet", "-o",
                  str(out)]) == 0
     np.testing.assert_array_equal(isa_data.open_sample(out).void.values, ds.void.values)
+
+
+# ---------------------------------------------------------------------- the bookkeeping
+def _brute_force_exact(state, lo, r0):
+    """Continuous touch-and-stop of generation [lo, n) event by event, every particle
+    against every other, on the kernels' contact functions (tested above against the
+    dense reference): it checks the packer's bookkeeping (static limits, mate lists,
+    the lazy event heap, the index), not the geometry again."""
+    n = state.n
+    x, y, z = state.x[:n], state.y[:n], state.z[:n]
+    k, kc, co, si, s = state.kk[:n], state.kc[:n], state.co[:n], state.si[:n], state.s[:n]
+    p = state.params
+    unit = [ek.unit_shape(k[i], kc[i], co[i], si[i]) for i in range(n)]
+    new = range(lo, n)
+    static = {}
+    for i in new:
+        v = min(p.r_max / k[i], ek.wall_limit(x[i], y[i], z[i], k[i], kc[i], co[i], si[i],
+                                              state.hx, state.hy, state.h, state.disc))
+        for j in range(lo):
+            v = min(v, ek.contact_fixed(x[j] - x[i], y[j] - y[i], z[j] - z[i], unit[i],
+                                        tuple(s[j] ** 2 * m for m in unit[j])))
+        static[i] = v
+    scale = {i: r0 for i in new}
+    growing = set(new)
+    while growing:
+        best, who = np.inf, -1
+        for i in sorted(growing):
+            c = static[i]
+            for j in new:
+                if j == i:
+                    continue
+                r = (x[j] - x[i], y[j] - y[i], z[j] - z[i])
+                if j in growing:
+                    c = min(c, ek.contact_growing(*r, unit[i], unit[j]))
+                else:
+                    c = min(c, ek.contact_fixed(*r, unit[i],
+                                                tuple(scale[j] ** 2 * m for m in unit[j])))
+            if c < best:
+                best, who = c, i
+        scale[who] = best
+        growing.discard(who)
+    return np.array([scale[i] for i in new])
+
+
+@pytest.mark.parametrize("domain, seed", [("rectangle", 0), ("disc", 1), ("rectangle", 2)])
+def test_exact_kernel_matches_brute_force_events(domain, seed):
+    state, lo = _two_generations(domain, seed, "exact")
+    want = _brute_force_exact(state, lo, state.params.r0)
+    state.grow(lo, 0.0, np.inf)
+    assert want.max() > 10 * state.params.r0 and np.unique(want).size > 20  # real events
+    np.testing.assert_allclose(state.s[lo:state.n], want, rtol=0, atol=1e-12)
+
+
+def _literal_sweeps(state, lo, r0, dr):
+    """The paper's sequential sweeps, literally: every step checked against every other
+    particle (Perram-Wertheim at the new scale) and the walls."""
+    n = state.n
+    x, y, z = state.x[:n], state.y[:n], state.z[:n]
+    k, kc, co, si = state.kk[:n], state.kc[:n], state.co[:n], state.si[:n]
+    s = state.s[:n].copy()
+    p = state.params
+    unit = [ek.unit_shape(k[i], kc[i], co[i], si[i]) for i in range(n)]
+    growing = set(range(lo, n))
+    while growing:
+        for i in range(lo, n):
+            if i not in growing:
+                continue
+            nr = s[i] + dr
+            ok = k[i] * nr <= p.r_max and nr <= ek.wall_limit(
+                x[i], y[i], z[i], k[i], kc[i], co[i], si[i], state.hx, state.hy, state.h,
+                state.disc)
+            me = tuple(nr * nr * m for m in unit[i])
+            for j in range(n):
+                if not ok:
+                    break
+                if j != i:
+                    ok = ek.pw_max(x[j] - x[i], y[j] - y[i], z[j] - z[i], me,
+                                   tuple(s[j] ** 2 * m for m in unit[j])) >= 1.0
+            if ok:
+                s[i] = nr
+            else:
+                growing.discard(i)
+    return s[lo:]
+
+
+def _two_generations(domain, seed, growth):
+    from isa_data.generator.ellipsoids3d import EllipsoidVolume
+
+    params = ISAParams(domain=domain, diameter=5, width=5, length=4, height=4, growth=growth,
+                       dr=0.02, third_axis="mean", **ELL)
+    rng = np.random.default_rng(seed)
+    state = EllipsoidVolume(params, 20, 1, None, rng)
+    state.place_seeds(rng.random((4000, 3)), 20)
+    state.grow(0, 0.0, np.inf)
+    lo = state.n
+    state.place_seeds(rng.random((4000, 3)), 25)
+    assert lo == 20 and state.n == 45
+    return state, lo
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_stepwise_kernel_matches_literal_sweeps(seed):
+    state, lo = _two_generations("rectangle", seed, "stepwise")
+    want = _literal_sweeps(state, lo, state.params.r0, state.params.dr)
+    state.grow(lo, 0.0, np.inf)
+    assert want.max() > 5 * state.params.dr  # they did grow
+    np.testing.assert_array_equal(state.s[lo:state.n], want)
