@@ -52,7 +52,7 @@ def test_first_generation_then_schedule_until_target():
     # generation g brings its seeds (5, then 3) and 15 of growth: 20, 38, 56 >= 50
     assert done.starts == [0, 5, 8]
     assert done.reached and done.measure == pytest.approx(56.0)
-    assert seen == pytest.approx([20 / 50, 38 / 50, 56 / 50])
+    assert seen == pytest.approx([20, 38, 56])
 
 
 def test_seeds_are_capped_so_that_they_alone_cannot_cross_the_target():

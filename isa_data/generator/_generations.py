@@ -108,7 +108,7 @@ def run_generations(
     stacklevel : int
         ``stacklevel`` of the warning, counted from the caller of this function.
     progress : callable, optional
-        Called with the matter reached over the matter to reach after each generation.
+        Called with the matter area or volume reached after each generation.
 
     Returns
     -------
@@ -147,7 +147,7 @@ def run_generations(
         measure += new_measure(start, state.n)
         measure, reached = state.grow(start, measure, stop)
         if progress is not None:
-            progress(measure / stop)
+            progress(measure)
         if reached:
             return Generations(starts, measure, True)
 

@@ -1,4 +1,5 @@
-"""A direct 3D touch-and-stop packing: spheres grown in the sample volume itself.
+"""A direct 3D touch-and-stop packing: spheres (or ellipsoids) grown in the sample
+volume itself.
 
 The ISA papers suggest, and do not build, the 3D counterpart of their 2D packing
 (``ISA-METHOD.md`` sections 1 and 2): spheres grown by touch-and-stop in the volume,
@@ -66,6 +67,16 @@ a cylinder the side wall outweighs the caps (twice their area when the diameter 
 the height), and over the whole sample delta_z comes out a few per cent above
 delta_x and delta_y (2.6 % for a 24 mm cylinder); its interior is isotropic.
 
+Ellipsoids. With ``shape = "ellipse"`` the same loop drives an ellipsoid state
+(:mod:`isa_data.generator.ellipsoids3d`) instead of the spheres': each seed draws an
+aspect ratio and a horizontal orientation as 2D ellipses do, grows self-similarly
+(a = k s, b = s, c by ``third_axis``) and stops at exact Perram-Wertheim contacts
+(:mod:`isa_data.generator._ellipsoid3d_kernels`) in both growth rules. The c axis is
+vertical (the particle table has no tilt), so such a packing is not isotropic in
+general: with aspect ratio 2 and c = b, a 10 mm cube at void ratio 0.5 has delta_z
+4.9 % below the mean of delta_x and delta_y (benchmarks/bench_ellipsoids3d.py). An
+aspect ratio of 1 gives the sphere packing bit for bit.
+
 Random stream. The packing draws every number from ``numpy.random.default_rng`` of
 the seed's ``SeedSequence``, in one order that does not depend on ``threads``: the
 threads only screen candidate seeds against the spheres already placed and compute
@@ -76,7 +87,6 @@ thread count.
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
@@ -91,6 +101,7 @@ from ..params import (
     WorkLimitError,
     _available_memory,
 )
+from ._generations import generation_labels, run_generations
 from .particles import Particles
 
 __all__ = [
@@ -112,8 +123,6 @@ Progress = Callable[[str, int, int], None]
 #: nearest-neighbour distance equals that of the 2D density n_A (see the module text).
 NEAREST_NEIGHBOUR_FACTOR = 6.0 * math.gamma(4.0 / 3.0) ** 3 / math.pi
 
-#: Candidate centres tried per wanted seed before a generation gives up (as in 2D).
-_TRIES_PER_SEED = 2000
 #: The level index (see :mod:`isa_data.generator._direct3d_kernels`): the finest cells
 #: are _FINE_CELL x the mean spacing of the spheres placed so far, never below
 #: 2 (r0 + dr) nor so small that the finest level would have more than _MAX_CELLS
@@ -298,17 +307,21 @@ def void_ratio(particles: Particles, params: ISAParams) -> float:
 def _check(params: ISAParams) -> None:
     if not isinstance(params, ISAParams):
         raise ValueError(f"params must be an ISAParams, got {type(params).__name__}.")
-    if params.shape != "circle":
-        raise ValueError(
-            f"ISAParams: shape = {params.shape!r} with packing = 'direct3d' is not available: "
-            "the direct 3D packing grows spheres only (no ellipsoid contact in 3D yet); use "
-            "shape = 'circle', or packing = 'stacked' for ellipsoids."
-        )
     if 2.0 * (params.r0 + params.dr) >= params.height:
         raise ValueError(
             f"ISAParams: r0 + dr = {params.r0 + params.dr} mm leaves no room in a volume "
             f"{params.height} mm high; allowed r0 + dr < {params.height / 2} mm."
         )
+    if params.shape == "ellipse":
+        k = params.aspect_ratio if params.aspect_ratio_max is None else params.aspect_ratio_max
+        room = min(*params.extent, params.height)
+        if 2.0 * k * (params.r0 + params.dr) >= room:
+            raise ValueError(
+                f"ISAParams: a seed of aspect ratio {k} at scale r0 + dr = "
+                f"{params.r0 + params.dr} mm is {2.0 * k * (params.r0 + params.dr)} mm long, "
+                f"which the volume's smallest side ({room} mm) cannot be sure to hold; use a "
+                "smaller aspect_ratio (aspect_ratio_max) or r0 + dr."
+            )
 
 
 class _Volume:
@@ -461,7 +474,11 @@ def pack_direct3d(
     progress: Progress | None = None,
     force: bool = False,
 ) -> Particles:
-    """Pack spheres by touch-and-stop growth in the sample volume itself.
+    """Pack spheres (or ellipsoids) by touch-and-stop growth in the sample volume itself.
+
+    ``shape = "ellipse"`` grows ellipsoids with the vertical c axis of the particle
+    table (see :mod:`isa_data.generator.ellipsoids3d`: shapes drawn as for 2D ellipses,
+    exact contacts; not isotropic in general); the generation loop is the same.
 
     Parameters
     ----------
@@ -470,7 +487,9 @@ def pack_direct3d(
         ``height`` high), ``r0``, ``dr``, ``r_max``, ``growth``, seed numbers
         (``n_first``, ``schedule``: counts for the whole volume; default the author's
         densities carried over to 3D, see :mod:`isa_data.generator.direct3d`) and the
-        target 3D void ratio (``target_void_ratio``, default ``target_pvr``).
+        target 3D void ratio (``target_void_ratio``, default ``target_pvr``); with
+        ``shape = "ellipse"`` also ``aspect_ratio`` (``aspect_ratio_max``),
+        ``orientation``, ``orientation_spread`` and ``third_axis``.
     seed : int or numpy.random.SeedSequence
         Seed of the packing's random stream.
     threads : int
@@ -488,16 +507,17 @@ def pack_direct3d(
     Returns
     -------
     Particles
-        Spheres (``plane`` = -1, ``generation`` from 0); x, y from the axis of the
-        volume, z from its bottom, mm.
+        Spheres, or ellipsoids (``a`` = k ``b`` horizontal along ``angle``, ``c``
+        vertical), with ``plane`` = -1 and ``generation`` from 0; x, y from the axis
+        of the volume, z from its bottom, mm.
 
     Raises
     ------
     ValueError
-        If ``shape`` is not ``"circle"`` (ellipsoids are not packed in 3D), or the
-        volume leaves no room for a seed.
+        If the volume leaves no room for a seed (of the largest aspect ratio, for
+        ellipsoids).
     WorkLimitError
-        If the packing is expected to hold too many spheres (:func:`check_work_3d`),
+        If the packing is expected to hold too many particles (:func:`check_work_3d`),
         unless ``force``.
 
     Warns
@@ -513,75 +533,87 @@ def pack_direct3d(
     >>> spheres = pack_direct3d(p, seed=1)
     >>> bool(abs(void_ratio(spheres, p) - 0.5) < 1e-9)
     True
+    >>> flat = pack_direct3d(p.replace(shape="ellipse", aspect_ratio=2.0), seed=1)
+    >>> bool(abs(void_ratio(flat, p) - 0.5) < 1e-9), bool(abs(flat.a / flat.b - 2).max() < 1e-12)
+    (True, True)
     """
-    from .packing import PackingWarning
     from .stacking import as_seed_sequence
 
     _check(params)
     check_work_3d(params, force=force)
     threads = resolve_threads(threads)
     rng = np.random.default_rng(as_seed_sequence(seed))
-    target = target_void_ratio(params)
     first = first_seeds_3d(params)
+    target = target_void_ratio(params)
     schedule = seed_schedule_3d(params)
     vol_domain = volume(params)
-    vol_stop = (1.0 - target) * vol_domain
-    seed_vol = 4.0 / 3.0 * math.pi * params.r0**3
+    work_target = _work_share(target)
+
+    def report(measure: float) -> None:
+        # The work follows the spheres expected at the void ratio reached, not the volume.
+        if progress is not None:
+            share = _work_share(1.0 - measure / vol_domain) / work_target
+            progress("packing", min(round(1000 * share), 999), 1000)
+
     pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
     try:
-        pack = _Volume(params, first, threads, pool, estimated_spheres(params))
-        work_target = _work_share(target)
-        generations: list[int] = []
-        vol = 0.0
-        accept = 1.0  # acceptance rate of the last batch of candidates
-        while True:
-            vr = 1.0 - vol / vol_domain
-            if vr <= target:
-                break
-            want = first if not generations else _seeds_for(schedule, vr)
-            # Seeds start with volume 4/3 pi r0^3: never let them alone cross the target.
-            want = min(want, math.floor((vol_stop - vol) / seed_vol))
-            if want <= 0:  # within one seed's volume of the target: as close as it gets
-                break
-            start = pack.n
-            tries = 0
-            max_tries = _TRIES_PER_SEED * want
-            while pack.n - start < want and tries < max_tries:
-                missing = want - (pack.n - start)
-                # Screening a candidate costs a search of the index: draw about as many as
-                # the last acceptance rate says are needed, a quarter more.
-                batch = int(min(max(1.25 * missing / max(accept, 1e-3), 16), max_tries - tries))
-                before = pack.n
-                used = pack.place_seeds(rng.random((batch, 3)), missing, start)
-                tries += used
-                accept = max((pack.n - before) / used, 1e-3)
-            if pack.n == start:
-                warnings.warn(
-                    f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
-                    f"{target}: no seed found room in {tries} tries (generation "
-                    f"{len(generations)}).",
-                    PackingWarning,
-                    stacklevel=2,
-                )
-                break
-            generations.append(start)
-            vol += (pack.n - start) * seed_vol
-            vol, reached = pack.grow(start, vol, vol_stop)
-            if reached:
-                break
-            if progress is not None:
-                progress("packing", min(
-                    round(1000 * _work_share(1.0 - vol / vol_domain) / work_target), 999), 1000)
+        if params.shape == "ellipse":
+            from .ellipsoids3d import EllipsoidVolume
+
+            pack = EllipsoidVolume(params, first, threads, pool, rng)
+        else:
+            pack = _Spheres(params, first, threads, pool, estimated_spheres(params))
+        done = run_generations(
+            pack,
+            domain=vol_domain,
+            target=target,
+            first=first,
+            seeds_for=lambda vr: _seeds_for(schedule, vr),
+            seed_measure=pack.seed_volume,
+            new_measure=lambda lo, n: pack.seeds_volume(lo),
+            draw=lambda k: (rng.random((k, 3)),),
+            # Screening a candidate costs a search of the index: draw about as many as
+            # the last acceptance rate says are needed, a quarter more.
+            batch_size=lambda missing, vr, accept: max(1.25 * missing / max(accept, 1e-3), 16),
+            stalled=lambda vr, tries, g: (
+                f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
+                f"{target}: no seed found room in {tries} tries (generation {g})."),
+            warn=True,
+            stacklevel=2,
+            progress=report,
+        )
         if progress is not None:  # done: at the target, or as close as seeds could get
             progress("packing", 1000, 1000)
     finally:
         if pool is not None:
             pool.shutdown()
-    n = pack.n
-    # One slice per generation (not gen[start:] = g: thousands of generations of
-    # millions of spheres made that quadratic, seconds of a 50 mm cube's packing).
-    gen = np.empty(n, dtype=np.int32)
-    for g, (start, end) in enumerate(zip(generations, [*generations[1:], n], strict=True)):
-        gen[start:end] = g
-    return Particles.spheres(pack.x[:n].copy(), pack.y[:n].copy(), pack.z[:n].copy(),
-                             pack.r[:n].copy(), generation=gen)
+    return pack.table(generation_labels(done.starts, pack.n))
+
+
+class _Spheres(_Volume):
+    """The sphere state with the members the generation loop and the ellipsoids' state
+    share beside ``place_seeds`` and ``grow``."""
+
+    _gen_lo = 0  # first sphere of the generation being seeded
+
+    @property
+    def seed_volume(self) -> float:
+        """Volume of one seed, 4/3 pi r0^3."""
+        return 4.0 / 3.0 * math.pi * self.params.r0**3
+
+    def seeds_volume(self, lo: int) -> float:
+        """Volume of the seeds [lo, n)."""
+        return (self.n - lo) * self.seed_volume
+
+    def place_seeds(self, cand: np.ndarray, want: int) -> int:  # type: ignore[override]
+        return super().place_seeds(cand, want, self._gen_lo)
+
+    def grow(self, lo: int, vol: float, vol_stop: float) -> tuple[float, bool]:
+        out = super().grow(lo, vol, vol_stop)
+        self._gen_lo = self.n  # the next generation starts after this one
+        return out
+
+    def table(self, generation: np.ndarray) -> Particles:
+        n = self.n
+        return Particles.spheres(self.x[:n].copy(), self.y[:n].copy(), self.z[:n].copy(),
+                                 self.r[:n].copy(), generation=generation)
