@@ -234,7 +234,11 @@ def estimated_spheres(params: ISAParams) -> int:
     less (see the module text), and never more than the matter volume holds spheres of
     radius ``r0``. Measured packings lie within 0.61 to 1.8 times it (the number of
     spheres of one seed is itself a random quantity); other seed numbers, ``r0`` or
-    ``dr`` are not in the fit.
+    ``dr`` are not in the fit. Ellipsoids (``shape = "ellipse"``) are not in it either:
+    the one case measured, a 20 mm cube to void ratio 0.45 at aspect ratio 2, held 3.2
+    times the spheres' count, each particle about 7 times slower
+    (``benchmarks/bench_ellipsoids3d.py``), so for them the estimate and the limit of
+    :func:`check_work_3d` are lenient.
 
     Examples
     --------
