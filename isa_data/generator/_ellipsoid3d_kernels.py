@@ -55,7 +55,15 @@ from ._direct3d_kernels import (
     _index_insert,
     _level_for,
 )
-from ._ellipse_kernels import _disc_limit
+from ._ellipse_kernels import (
+    _EXACT_FIXED,
+    _EXACT_GROWING,
+    _LB_FIXED,
+    _LB_GROWING,
+    _disc_limit,
+    _earliest,
+    _grow_int,
+)
 from ._packing_kernels import _heap_pop, _heap_push
 
 _JIT = {"nogil": True, "cache": True}
@@ -587,13 +595,6 @@ def static_limits(a_lo, a_hi, s_lim, X, Y, Z, S, A, K, KC, CO, SI, P, lo, hi, in
 
 # ---------------------------------------------------------------------- mate pairs
 @njit(**_JIT)
-def _grow_int(x, m, cap):
-    y = np.empty(cap, dtype=np.int64)
-    y[:m] = x[:m]
-    return y
-
-
-@njit(**_JIT)
 def mate_pairs(X, Y, Z, K, KC, CO, SI, lo, hi, s_lim, slack, mates, mnxt, hx, hy):
     """CSR lists of the mates of generation [lo, hi) that may ever touch: bounding
     spheres at scales s_lim + slack meet and so do their supports along the line of
@@ -702,24 +703,8 @@ def mate_pairs(X, Y, Z, K, KC, CO, SI, lo, hi, s_lim, slack, mates, mnxt, hx, hy
 
 
 # ---------------------------------------------------------------------- growth
-# Kinds of a mate entry's value: a lower bound or the exact contact scale, against a
-# mate still growing or one that has stopped.
-_LB_GROWING = 0
-_EXACT_GROWING = 1
-_LB_FIXED = 2
-_EXACT_FIXED = 3
-
-
-@njit(**_JIT)
-def _earliest(a, s_lim, offsets, val):
-    """(smallest known stop bound of mate a, the entry that gives it or -1 for static)."""
-    v = s_lim[a]
-    arg = -1
-    for q in range(offsets[a], offsets[a + 1]):
-        if val[q] < v:
-            v = val[q]
-            arg = q
-    return v, arg
+# The kinds of a mate entry's value (a lower bound or the exact contact scale, against
+# a mate still growing or one that has stopped) are the 2D ellipse packer's.
 
 
 @njit(**_JIT)
