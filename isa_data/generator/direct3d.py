@@ -328,6 +328,20 @@ def _check(params: ISAParams) -> None:
             )
 
 
+def map_on_pool(pool: ThreadPoolExecutor | None, threads: int,
+                func: Callable[[int, int], None], n: int) -> None:
+    """func(lo, hi) over range(n), on the pool's threads when there is enough work.
+
+    Each call must write only its own rows, so that the result does not depend on the
+    cut; the pool lives as long as the packing (thousands of generations would
+    otherwise start thousands of pools).
+    """
+    if pool is None or n < _MIN_PARALLEL:
+        func(0, n)
+        return
+    list(pool.map(lambda piece: func(*piece), slabs(n, 4 * threads)))
+
+
 class _Volume:
     """The spheres of one volume being packed, with their spatial index.
 
@@ -372,12 +386,7 @@ class _Volume:
         self.index = self.k.new_index(self.hx, self.hy, self.h, c0, n_levels)
 
     def _map(self, func: Callable[[int, int], None], n: int) -> None:
-        """func(lo, hi) over range(n), on the pool's threads when there is enough work
-        (each call writes only its own rows: the result does not depend on the cut)."""
-        if self.pool is None or n < _MIN_PARALLEL:
-            func(0, n)
-            return
-        list(self.pool.map(lambda piece: func(*piece), slabs(n, 4 * self.threads)))
+        map_on_pool(self.pool, self.threads, func, n)
 
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:

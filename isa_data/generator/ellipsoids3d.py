@@ -45,7 +45,6 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from .._threads import slabs
 from ..params import ISAParams
 from .particles import Particles
 
@@ -116,14 +115,9 @@ class EllipsoidVolume:
         self.index = dk.new_index(self.hx, self.hy, self.h, c0, n_levels)
 
     def _map(self, func: Callable[[int, int], None], n: int) -> None:
-        """func(lo, hi) over range(n), on the pool's threads when there is enough work
-        (each call writes only its own rows: the result does not depend on the cut)."""
-        from .direct3d import _MIN_PARALLEL
+        from .direct3d import map_on_pool
 
-        if self.pool is None or n < _MIN_PARALLEL:
-            func(0, n)
-            return
-        list(self.pool.map(lambda piece: func(*piece), slabs(n, 4 * self.threads)))
+        map_on_pool(self.pool, self.threads, func, n)
 
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:
