@@ -18,12 +18,18 @@ _ROUNDS = 45
 _STARTS = 4  # best grid samples refined
 
 
-def surface(e, theta, phi):
-    """Surface points of ellipsoid(s) e at parameters (theta, phi) (broadcasting)."""
+def surface(e, theta, phi, pole="c"):
+    """Surface points of ellipsoid(s) e at parameters (theta, phi) (broadcasting), the
+    poles theta = 0, pi on the ``pole`` axis ("c", vertical, or "a")."""
     x, y, z, a, b, c, t = e
-    u = a * np.sin(theta) * np.cos(phi)
-    v = b * np.sin(theta) * np.sin(phi)
-    w = c * np.cos(theta)
+    if pole == "c":
+        u = a * np.sin(theta) * np.cos(phi)
+        v = b * np.sin(theta) * np.sin(phi)
+        w = c * np.cos(theta)
+    else:
+        u = a * np.cos(theta)
+        v = b * np.sin(theta) * np.cos(phi)
+        w = c * np.sin(theta) * np.sin(phi)
     ct, st = np.cos(t), np.sin(t)
     return x + ct * u - st * v, y + st * u + ct * v, z + w
 
@@ -96,11 +102,13 @@ def min_form(e1, e2):
     c1 = _as_columns(e1, n)
     c2 = _as_columns(e2, n)
 
-    def f(th, ph):
-        return form(*surface(c1, th, ph), c2)
-
+    # Near a pole of the parameters the zooming search crawls (phi moves nothing there):
+    # search with the poles on the c axis and again on the a axis, and keep the lower.
+    best = np.minimum(*(_refined_min(lambda th, ph, pole=pole: form(*surface(c1, th, ph, pole),
+                                                                     c2), n)
+                        for pole in ("c", "a")))
     inside = form(*(v[:, 0, 0] for v in c2[:3]), [v[:, 0, 0] for v in c1]) < 1.0
-    return np.where(inside, -1.0, _refined_min(f, n) - 1.0)
+    return np.where(inside, -1.0, best - 1.0)
 
 
 def separation(e1, e2):

@@ -10,7 +10,7 @@ import warnings
 import ellipsoid_reference as ref
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
@@ -95,6 +95,8 @@ def test_overlap_test_matches_brute_force(e1, e2, r):
 
 @settings(max_examples=40, deadline=None)
 @given(e1=ellipsoid, e2=ellipsoid, r=offset)
+# Found by hypothesis: a contact next to the pole of the reference's parameters.
+@example(e1=(1.0, 1.0, "minor", 0.0), e2=(1.0, 1.0, "minor", 0.0), r=(1.0, 1.0, 0.99999))
 def test_contact_of_two_growing_ellipsoids_is_a_touch(e1, e2, r):
     """At s* = sqrt(max F at unit scale) both just touch; a little less (more) and
     they are apart (overlap), by the brute force."""
