@@ -38,9 +38,9 @@ import math
 import numpy as np
 from numba import njit
 
-# One binary heap of event times, and one next-contact rule (a radius is a radius in 2D
-# and 3D), for every packer's exact growth.
-from ._packing_kernels import _heap_pop, _heap_push, _next_contact, step_sweeps
+# One exact growth by events and one stepwise sweep (a radius is a radius in 2D and 3D)
+# for the circle and the sphere packers.
+from ._packing_kernels import grow_events, step_sweeps
 
 _JIT = {"nogil": True, "cache": True}
 
@@ -597,48 +597,12 @@ def grow_exact(R, lo, hi, s, offsets, nb, nd, volume, volume_stop):
 
     All growing spheres share one radius; a sphere stops at its first contact (wall,
     r_max, an earlier sphere: in ``s``; a mate: at d/2 if both grow, at d - r_j if the
-    mate has stopped). Contacts are processed as events in radius order. If the
-    matter volume reaches ``volume_stop`` between two events, the common radius is
-    solved for exactly and everything stops. Returns (matter volume, reached target).
+    mate has stopped). Contacts are processed as events in radius order (the circle
+    packer's :func:`grow_events`, in 3D). If the matter volume reaches ``volume_stop``
+    between two events, the common radius is solved for exactly and everything stops.
+    Returns (matter volume, reached target).
     """
-    n_g = hi - lo
-    r0 = R[lo]
-    growing = np.ones(n_g, dtype=np.bool_)
-    e = np.empty(n_g)
-    cap = n_g + offsets[n_g] + 1
-    keys = np.empty(cap)
-    vals = np.empty(cap, dtype=np.int64)
-    size = 0
-    for a in range(n_g):
-        e[a] = _next_contact(a, lo, s, offsets, nb, nd, growing, R)
-        size = _heap_push(keys, vals, size, e[a], a)
-    n_grow = n_g
-    fixed = volume - n_g * _SPHERE * r0 * r0 * r0
-    r_now = r0
-    while size > 0:
-        key, a, size = _heap_pop(keys, vals, size)
-        if not growing[a] or key != e[a]:
-            continue
-        if fixed + n_grow * _SPHERE * key * key * key >= volume_stop:
-            r_star = (max(volume_stop - fixed, 0.0) / (n_grow * _SPHERE)) ** (1.0 / 3.0)
-            r_star = max(r_star, r_now)
-            for b in range(n_g):
-                if growing[b]:
-                    R[lo + b] = r_star
-            return fixed + n_grow * _SPHERE * r_star * r_star * r_star, True
-        r_now = key
-        R[lo + a] = key
-        growing[a] = False
-        n_grow -= 1
-        fixed += _SPHERE * key * key * key
-        for q in range(offsets[a], offsets[a + 1]):
-            b = nb[q] - lo
-            if growing[b]:
-                v = max(_next_contact(b, lo, s, offsets, nb, nd, growing, R), r_now)
-                if v != e[b]:
-                    e[b] = v
-                    size = _heap_push(keys, vals, size, v, b)
-    return fixed, False
+    return grow_events(R, lo, hi, s, offsets, nb, nd, volume, volume_stop, 3)
 
 
 @njit(**_JIT)

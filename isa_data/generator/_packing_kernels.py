@@ -335,10 +335,41 @@ def grow_exact(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_sma
     matter area reaches ``area_stop`` between two events, the common radius is solved
     for exactly and everything stops. Returns (matter area, reached the target).
     """
-    n_g = hi - lo
-    r0 = R[lo]
     s, offsets, nb, nd = _limits(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max,
                                  rmax_small, rmax_large, 0.0)
+    return grow_events(R, lo, hi, s, offsets, nb, nd, area, area_stop, 2)
+
+
+@njit(**_JIT)
+def _content(count, r, dim):
+    """Area (dim 2) or volume (dim 3) of ``count`` circles or spheres of radius r, in
+    the one order of operations every packer uses (so that their sums agree)."""
+    if dim == 2:
+        return count * math.pi * r * r
+    return count * _SPHERE * r * r * r
+
+
+@njit(**_JIT)
+def _radius_of(content, count, dim):
+    """The radius r of ``count`` circles (dim 2) or spheres (dim 3) holding ``content``."""
+    if dim == 2:
+        return math.sqrt(content / (count * math.pi))
+    return (content / (count * _SPHERE)) ** (1.0 / 3.0)
+
+
+@njit(**_JIT)
+def grow_events(R, lo, hi, s, offsets, nb, nd, measure, measure_stop, dim):
+    """The exact growth of generation [lo, hi) as events, in 2D (dim 2) or 3D (dim 3).
+
+    ``s`` holds each particle's static limit (r_max, the domain, earlier particles) and
+    the CSR rows ``offsets, nb, nd`` its mates and centre distances. All growing
+    particles share one radius; contacts are processed in radius order from a heap
+    (:func:`_next_contact`). If the matter area or volume reaches ``measure_stop``
+    between two events, the common radius is solved for exactly and everything stops.
+    Returns (matter measure, reached the target).
+    """
+    n_g = hi - lo
+    r0 = R[lo]
     growing = np.ones(n_g, dtype=np.bool_)
     e = np.empty(n_g)
     cap = n_g + offsets[n_g] + 1
@@ -349,24 +380,24 @@ def grow_exact(X, Y, R, lo, hi, small, large, nxt, hx, hy, disc, r_max, rmax_sma
         e[a] = _next_contact(a, lo, s, offsets, nb, nd, growing, R)
         size = _heap_push(keys, vals, size, e[a], a)
     n_grow = n_g
-    fixed = area - n_g * math.pi * r0 * r0
+    fixed = measure - _content(n_g, r0, dim)
     r_now = r0
     while size > 0:
         key, a, size = _heap_pop(keys, vals, size)
         if not growing[a] or key != e[a]:
             continue
-        if fixed + n_grow * math.pi * key * key >= area_stop:
-            r_star = math.sqrt(max(area_stop - fixed, 0.0) / (n_grow * math.pi))
+        if fixed + _content(n_grow, key, dim) >= measure_stop:
+            r_star = _radius_of(max(measure_stop - fixed, 0.0), n_grow, dim)
             r_star = max(r_star, r_now)
             for b in range(n_g):
                 if growing[b]:
                     R[lo + b] = r_star
-            return fixed + n_grow * math.pi * r_star * r_star, True
+            return fixed + _content(n_grow, r_star, dim), True
         r_now = key
         R[lo + a] = key
         growing[a] = False
         n_grow -= 1
-        fixed += math.pi * key * key
+        fixed += _content(1, key, dim)
         for q in range(offsets[a], offsets[a + 1]):
             b = nb[q] - lo
             if growing[b]:
