@@ -465,6 +465,11 @@ class ISAParams(_Section, _Seeds, _Grid):
         """
         if force:
             return
+        if self.packing == "direct3d":  # its own work: seeds and spheres in the volume
+            from .generator.direct3d import check_work_3d
+
+            check_work_3d(self)
+            return
         # A generation's seeds are disjoint circles of radius r0 + dr in the domain: more
         # than fit can never all be placed, and the packing tries 2,000 candidates per
         # missing seed before it gives up (for 1e12 seeds, for ever).
@@ -478,11 +483,6 @@ class ISAParams(_Section, _Seeds, _Grid):
                     f"the domain ({self.area:.6g} mm^2); give fewer seeds, or pass force=True "
                     "(CLI --force) to run anyway."
                 )
-        if self.packing == "direct3d":  # its own work: spheres in the volume
-            from .generator.direct3d import check_work_3d
-
-            check_work_3d(self)
-            return
         planes = self.planes_lower_bound()
         if planes > MAX_PLANES:
             raise WorkLimitError(

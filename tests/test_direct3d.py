@@ -368,3 +368,31 @@ def test_the_sphere_estimate_never_exceeds_what_seeds_can_fill():
     most = 0.99 * 27 / (4 / 3 * math.pi * 0.4**3)
     assert direct3d.estimated_spheres(params) == round(most)
     params.check_work()
+
+
+def test_seed_counts_are_checked_against_the_volume_not_a_plane():
+    from isa_data import generate
+    from isa_data.params import WorkLimitError
+
+    # 60 seeds of radius 0.5 mm: more than fit as circles in the 36 mm^2 cross-section
+    # (45), far fewer than fit as spheres in the 216 mm^3 volume (412). The direct 3D
+    # packing used to be refused by the 2D rule.
+    p = box(6.0, r0=0.3, dr=0.2, n_first=60, target_pvr=0.8, packing="direct3d")
+    p.check_work()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PackingWarning)
+        assert generate(p, 1, threads=1).sizes["particle"] >= 60
+    with pytest.raises(WorkLimitError, match=r"n_first = 2,000 seeds .* at most 412 spheres"):
+        p.replace(n_first=2000).check_work()
+    p.replace(n_first=2000).check_work(force=True)
+
+
+def test_ellipsoid_work_is_estimated_as_ellipsoids(monkeypatch):
+    from isa_data.params import WorkLimitError
+
+    p = box(20.0, target_pvr=0.45, shape="ellipse", aspect_ratio=2.0)
+    spheres = direct3d.estimated_spheres(box(20.0, target_pvr=0.45))
+    monkeypatch.setattr(direct3d, "MAX_SPHERES", 2 * spheres)  # above the spheres' count
+    direct3d.check_work_3d(box(20.0, target_pvr=0.45))
+    with pytest.raises(WorkLimitError, match=f"about {round(3.2 * spheres):,} ellipsoids"):
+        direct3d.check_work_3d(p)

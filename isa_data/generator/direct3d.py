@@ -161,6 +161,12 @@ MAX_SPHERES = 25_000_000
 #: they double) and the particle table returned, bytes; and the level index at most.
 #: (bench_direct3d.py, 50 mm cube, 6.04 M spheres: 1.0 GB peak RSS for the whole run.)
 _BYTES_PER_SPHERE = 240
+#: Ellipsoids (``shape = "ellipse"``), outside the fit of :func:`estimated_spheres`: a
+#: 20 mm cube to void ratio 0.45 at aspect ratio 2 (seed 1) held 139,684 of them,
+#: 3.2 x the 44,049 spheres of the same cube, at 46 us of CPU time and 236 bytes
+#: each (benchmarks/bench_ellipsoids3d.py; peak RSS above a warm-up packing).
+_ELLIPSOIDS_PER_SPHERE = 3.2
+_CPU_SECONDS = {"circle": 7e-6, "ellipse": 46e-6}
 _INDEX_BYTES = 4 * (_MAX_CELLS * 8 // 7)
 
 
@@ -258,10 +264,12 @@ def estimated_spheres(params: ISAParams) -> int:
 def check_work_3d(params: ISAParams, *, force: bool = False) -> None:
     """Raise WorkLimitError if a direct 3D packing of these parameters is absurd work.
 
-    Refused (unless ``force``): more than :data:`MAX_SPHERES` spheres expected
-    (:func:`estimated_spheres`), or more memory than the machine has available for
-    them. ``ISAParams.check_work`` (hence ``generate`` and ``isa-data generate``)
-    calls it for ``packing = "direct3d"``.
+    Refused (unless ``force``): more seeds per generation than spheres of radius
+    ``r0 + dr`` fit in the volume (they could never all be placed), more than
+    :data:`MAX_SPHERES` particles expected (:func:`estimated_spheres`; for ellipsoids
+    3.2 times it, the one case measured), or more memory than the machine has
+    available for them. ``ISAParams.check_work`` (hence ``generate`` and ``isa-data
+    generate``) calls it for ``packing = "direct3d"``.
 
     Examples
     --------
@@ -274,15 +282,30 @@ def check_work_3d(params: ISAParams, *, force: bool = False) -> None:
     """
     if force:
         return
+    # The seeds of one generation are disjoint spheres of radius r0 + dr in the volume.
+    fit = int(volume(params) / (4.0 / 3.0 * math.pi * (params.r0 + params.dr) ** 3))
+    for what, count in (("n_first", first_seeds_3d(params)),
+                        *(("schedule seeds", c) for _, c in seed_schedule_3d(params))):
+        if count > fit:
+            raise WorkLimitError(
+                f"ISAParams: {what} = {count:,} seeds per generation cannot all be placed: "
+                f"at most {fit:,} spheres of radius r0 + dr = {params.r0 + params.dr:g} mm "
+                f"fit in the volume ({volume(params):.6g} mm^3); give fewer seeds, or pass "
+                "force=True (CLI --force) to run anyway."
+            )
     n = estimated_spheres(params)
+    kind = "spheres"
+    if params.shape == "ellipse":
+        n, kind = round(_ELLIPSOIDS_PER_SPHERE * n), "ellipsoids"
     need = n * _BYTES_PER_SPHERE + _INDEX_BYTES
     what = (f"ISAParams: a direct 3D packing of {volume(params):.6g} mm^3 to void ratio "
-            f"{target_void_ratio(params)} is expected to hold about {n:,} spheres")
+            f"{target_void_ratio(params)} is expected to hold about {n:,} {kind}")
     if n > MAX_SPHERES:
         raise WorkLimitError(
             f"{what} (limit {MAX_SPHERES:,}; about {need / 2**30:.1f} GiB and "
-            f"{n * 7e-6 / 60:.0f} min of CPU time); pack a smaller volume or a higher "
-            "target void ratio, or pass force=True (CLI --force) to run anyway."
+            f"{n * _CPU_SECONDS[params.shape] / 60:.0f} min of CPU time); pack a smaller "
+            "volume or a higher target void ratio, or pass force=True (CLI --force) to "
+            "run anyway."
         )
     available = _available_memory()
     if need > available:
