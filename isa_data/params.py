@@ -352,6 +352,17 @@ class ISAParams(_Section, _Seeds, _Grid):
                 f"ISAParams: r0 = {self.r0} mm is larger than r_max = {self.r_max} mm; "
                 "allowed r0 <= r_max."
             )
+        k_max = self.aspect_ratio if self.aspect_ratio_max is None else self.aspect_ratio_max
+        if self.shape == "ellipse" and k_max * (self.r0 + self.dr) > self.r_max:
+            # r_max caps the major semi-axis a = k b, and a seed's b starts at r0: the
+            # growth rules could not both keep a <= r_max and b >= r0 (the exact rule
+            # shrank such seeds, the stepwise rule overshot r_max).
+            raise ValueError(
+                f"ISAParams: r_max = {self.r_max} mm caps the major semi-axis, but a seed of "
+                f"aspect ratio {k_max} grows from a = {k_max * (self.r0 + self.dr):g} mm "
+                f"(aspect ratio x (r0 + dr)); allowed r_max >= {k_max * (self.r0 + self.dr):g}"
+                " mm, or a smaller aspect ratio."
+            )
         if self.n_first is not None:
             set_(self, "n_first", _as_count("n_first", self.n_first))
         if self.schedule is not None:

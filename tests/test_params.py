@@ -177,3 +177,16 @@ def test_window_in_files():
     assert ISAParams.from_toml("diameter = 50.0\n").window == "complete"  # old files
     p = ISAParams(window="stack")
     assert ISAParams.from_json(p.to_json()) == p == ISAParams.from_toml(p.to_toml())
+
+
+@pytest.mark.parametrize("packing", ["stacked", "direct3d"])
+def test_r_max_below_an_ellipse_seed_is_refused(packing):
+    # r_max caps the major semi-axis a = k b and a seed's b starts at r0 + dr: with
+    # r_max below k (r0 + dr) the growth rules broke one bound or the other.
+    kw = dict(domain="rectangle", width=3, length=3, height=3, eps=0.2, shape="ellipse", r0=0.02,
+              dr=0.01, packing=packing)
+    with pytest.raises(ValueError, match=r"r_max = 0\.05 mm caps .* allowed r_max >= 0\.09"):
+        ISAParams(aspect_ratio=3.0, r_max=0.05, **kw)
+    with pytest.raises(ValueError, match=r"aspect ratio 4\.0 grows from a = 0\.12 mm"):
+        ISAParams(aspect_ratio=1.5, aspect_ratio_max=4.0, r_max=0.1, **kw)
+    assert ISAParams(aspect_ratio=3.0, r_max=0.09, **kw).r_max == 0.09
