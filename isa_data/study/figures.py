@@ -628,7 +628,7 @@ def fig_sweep_anisotropy(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figur
     """Air voids and the directional connections delta_x, delta_y, delta_z against the
     swept parameter (mu: how the stacking overlap moves the anisotropy)."""
     _need(agg, "air_voids_mean", "delta_mean")
-    _need(ds, "delta")
+    _need(ds, "delta", "delta_anisotropy")
     name, dim, values = _single_sweep(study)
     if not all(isinstance(v, int | float) for v in values):
         raise NotApplicable(f"{name} is not numeric: nothing to plot against")

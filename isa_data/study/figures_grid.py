@@ -127,8 +127,9 @@ def member_measures(ds: xr.Dataset) -> dict[str, float]:
             out[f"cn_mean_{c}"] = math.nan
     if "delta" in ds:
         d = {str(a): float(ds["delta"].sel(axis=a)) for a in ("x", "y", "z")}
-        out.update(delta_x=d["x"], delta_y=d["y"], delta_z=d["z"],
-                   delta_z_excess=float(ds["delta_anisotropy"].sel(anisotropy="z_xy")))
+        excess = (float(ds["delta_anisotropy"].sel(anisotropy="z_xy"))
+                  if "delta_anisotropy" in ds else math.nan)
+        out.update(delta_x=d["x"], delta_y=d["y"], delta_z=d["z"], delta_z_excess=excess)
     else:
         out.update(delta_x=math.nan, delta_y=math.nan, delta_z=math.nan,
                    delta_z_excess=math.nan)

@@ -74,7 +74,7 @@ def fig_aspect_ratio(ds: xr.Dataset, agg: xr.Dataset, study: Study) -> Figure:
     if SWEPT not in study.sweep:
         raise NotApplicable(f"the study does not sweep {SWEPT} "
                             f"(it sweeps {', '.join(study.sweep) or 'nothing'})")
-    _need(ds, "delta")
+    _need(ds, "delta", "delta_anisotropy")
     _need(agg, "delta_mean", "delta_std")
     dim = sweep_dim(SWEPT)
     values = [float(v) for v in study.sweep[SWEPT]]

@@ -123,6 +123,14 @@ def test_sweep_anisotropy_plots_the_aggregates(study) -> None:
         plt.close(fig)
 
 
+def test_members_without_delta_anisotropy_are_reported_not_fatal(study) -> None:
+    # A custom member pipeline may write delta alone: the anisotropy figure then says
+    # what is missing (MissingQuantity, which write_figures reports) instead of a KeyError.
+    s, ds, agg = study
+    with pytest.raises(F.MissingQuantity, match="delta_anisotropy"):
+        F.fig_sweep_anisotropy(ds.drop_vars("delta_anisotropy"), agg, s)
+
+
 def test_same_samples_table_spreads_across_the_shared_sweep(tmp_path: Path) -> None:
     text = ('[study]\nseed = 4\nrealizations = 3\noutput = "o"\nsame_samples_across = ["eps"]\n'
             "[fixed]\ndiameter = 12.0\nheight = 4.0\ntarget_pvr = 0.4\n"
