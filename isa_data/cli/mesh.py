@@ -171,7 +171,8 @@ def register(subparsers) -> None:
     p.add_argument(
         "--split", action="store_true",
         help="--from particles: split every edge at a point of the sphere or crease (half "
-        "the volume error, four times the triangles, about 2 %% of them folded)",
+        "the volume error on the default core, four times the triangles, 2 to 2.7 %% of "
+        "them folded)",
     )
     p.add_argument("--smooth", type=int, default=0, metavar="N",
                    help="Taubin smoothing iterations (10-50 are plenty; at most 1000 without "

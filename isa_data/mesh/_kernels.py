@@ -239,7 +239,8 @@ def is_closed(faces, n):  # pragma: no cover - compiled
 
     The edges with u < v are listed per u (sorted, so a repeat shows as a neighbour
     equal to the one before); each edge with u > v must find its reverse there, and
-    every listed edge must be found exactly once. Memory: about 5 bytes per edge.
+    every listed edge must be found exactly once. Memory: about 9 bytes per edge (an
+    int64 neighbour and a found flag) and 8 per vertex.
     """
     m = faces.shape[0]
     if m == 0:

@@ -44,7 +44,8 @@ def edge_table(faces, nv):  # pragma: no cover - compiled
 
     In a closed, consistently oriented mesh every edge is used once in each direction,
     so the half-edges with u < v list each edge exactly once; the position in the CSR
-    is the edge's number. Returns (ptr, nbr); -1 in ptr[0] if some edge has no twin.
+    is the edge's number. Returns (ptr, nbr); the caller checks that the mesh is closed
+    (2 x edges = 3 x faces), which this does not.
     """
     ptr = np.zeros(nv + 1, np.int64)
     for t in range(faces.shape[0]):

@@ -88,7 +88,8 @@ def export_mesh(
         ``source="voxels"``, which meshes the voxels as they are.
     split : bool
         ``source="particles"``: split every edge at a point of the true surface (four
-        times the triangles, about 2 % of them folded, half the volume error); default
+        times the triangles, 2 to 2.7 % of them folded, half the volume error on the
+        default core); default
         False: the marching-cubes triangles.
 
     Returns

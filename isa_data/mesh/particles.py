@@ -141,8 +141,8 @@ def particle_surface(
         the resolution of the default eps = 0.4 mm).
     split : bool
         Split every edge at a point of the surface (its sphere, or the crease where two
-        surfaces meet: :func:`_split_on_surface`), four triangles for one, with about
-        2 % of them folded; default False: the marching-cubes triangles with exact
+        surfaces meet: :func:`_split_on_surface`), four triangles for one, with 2 to
+        2.7 % of them folded; default False: the marching-cubes triangles with exact
         vertices, which never fold.
     threads : int, optional
         Worker threads (default: all CPUs); the mesh does not depend on it.
@@ -353,8 +353,9 @@ def particle_surface_mesh(
         Grid step of the mesh, mm.
     split : bool
         Split every edge at a point of the true surface (default False; four times the
-        triangles, a third to a half of the volume error, about 2 % of the triangles
-        folded): see :func:`particle_surface`.
+        triangles, 2 to 2.7 % of them folded; the volume error halved on the default
+        core, cut by a quarter to three quarters on small samples): see
+        :func:`particle_surface`.
     smooth : int
         Taubin smoothing iterations after the exact placement (default 0; the
         vertices already lie on the surface, so smoothing is rarely wanted).
