@@ -64,8 +64,10 @@ def test_seeds_are_capped_so_that_they_alone_cannot_cross_the_target():
 
 def test_a_stall_warns_once_and_stops_short():
     state = _FakeState([5], growth_per_generation=10.0)
-    with pytest.warns(PackingWarning, match="stall 1"):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         done = _run(state)
+    assert [str(w.message) for w in caught if w.category is PackingWarning] == ["stall 1"]
     assert not done.reached and done.starts == [0]
     # every try of the stalled generation was spent: 2000 per wanted seed
     assert sum(c for c, _ in state.place_calls[1:]) == 2000 * 3
