@@ -61,6 +61,12 @@ MAX_PARTICLES = 50_000_000
 PVR_FLOOR = 0.07
 
 
+def largest_aspect_ratio(params: ISAParams | PackingParams) -> float:
+    """The largest aspect ratio a particle of these parameters can draw (``aspect_ratio``,
+    or ``aspect_ratio_max`` when the ratios are drawn from a range)."""
+    return params.aspect_ratio if params.aspect_ratio_max is None else params.aspect_ratio_max
+
+
 class WorkLimitError(ValueError):
     """Parameters that ask for absurd work (an estimate above a limit); pass force=True."""
 
@@ -352,7 +358,7 @@ class ISAParams(_Section, _Seeds, _Grid):
                 f"ISAParams: r0 = {self.r0} mm is larger than r_max = {self.r_max} mm; "
                 "allowed r0 <= r_max."
             )
-        k_max = self.aspect_ratio if self.aspect_ratio_max is None else self.aspect_ratio_max
+        k_max = largest_aspect_ratio(self)
         if self.shape == "ellipse" and k_max * (self.r0 + self.dr) > self.r_max:
             # r_max caps the major semi-axis a = k b, and a seed's b starts at r0: the
             # growth rules could not both keep a <= r_max and b >= r0 (the exact rule

@@ -100,6 +100,7 @@ from ..params import (
     ISAParams,
     WorkLimitError,
     _available_memory,
+    largest_aspect_ratio,
 )
 from ._generations import generation_labels, run_generations
 from .particles import Particles
@@ -340,7 +341,7 @@ def _check(params: ISAParams) -> None:
             f"{params.height} mm high; allowed r0 + dr < {params.height / 2} mm."
         )
     if params.shape == "ellipse":
-        k = params.aspect_ratio if params.aspect_ratio_max is None else params.aspect_ratio_max
+        k = largest_aspect_ratio(params)
         room = min(*params.extent, params.height)
         if 2.0 * k * (params.r0 + params.dr) >= room:
             raise ValueError(
@@ -363,6 +364,17 @@ def map_on_pool(pool: ThreadPoolExecutor | None, threads: int,
         func(0, n)
         return
     list(pool.map(lambda piece: func(*piece), slabs(n, 4 * threads)))
+
+
+def grown(arrays: tuple[np.ndarray, ...], n: int, cap: int) -> tuple[np.ndarray, ...]:
+    """The arrays with room for ``cap`` rows, their first ``n`` rows copied (only what is
+    filled: ``np.resize`` would tile the data into the new room)."""
+    out = []
+    for a in arrays:
+        b = np.empty((cap, *a.shape[1:]), dtype=a.dtype)
+        b[:n] = a[:n]
+        out.append(b)
+    return tuple(out)
 
 
 class _Volume:
@@ -413,17 +425,9 @@ class _Volume:
 
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:
-            cap = max(2 * self.x.size, self.n + extra)
-            n = self.n
-
-            def grown(a: np.ndarray) -> np.ndarray:
-                b = np.empty((cap, *a.shape[1:]), dtype=a.dtype)
-                b[:n] = a[:n]
-                return b
-
-            self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev, self.rows = (
-                grown(a) for a in (self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev,
-                                   self.rows))
+            self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev, self.rows = grown(
+                (self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev, self.rows),
+                self.n, max(2 * self.x.size, self.n + extra))
 
     def place_seeds(self, cand: np.ndarray, want: int, gen_lo: int) -> int:
         """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3) as seeds of the

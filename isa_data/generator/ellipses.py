@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from ..params import ISAParams, PackingParams
+from ..params import ISAParams, PackingParams, largest_aspect_ratio
 from . import _ellipse_kernels as _ek
 from . import _packing_kernels as _k
 from ._generations import generation_labels, run_generations
@@ -125,8 +125,7 @@ class EllipsePlaneState:
     def __init__(self, params: PackingParams | ISAParams, capacity: int = 1024) -> None:
         self.params = params
         self.hx, self.hy, self.disc = domain_geometry(params)
-        self.k_max = (params.aspect_ratio if params.aspect_ratio_max is None
-                      else params.aspect_ratio_max)
+        self.k_max = largest_aspect_ratio(params)
         self.base = cell_size(params)
         self.min_cell = 2.0 * (params.r0 + params.dr)
         self._set_small_cell(self.base)

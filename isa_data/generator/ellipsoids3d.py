@@ -45,7 +45,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from ..params import ISAParams
+from ..params import ISAParams, largest_aspect_ratio
 from .particles import Particles
 
 __all__ = ["EllipsoidVolume"]
@@ -77,8 +77,7 @@ class EllipsoidVolume:
         self.hx, self.hy, self.h = sx / 2.0, sy / 2.0, params.height
         self.disc = params.domain == "disc"
         self.volume = volume(params)
-        self.k_max = (params.aspect_ratio if params.aspect_ratio_max is None
-                      else params.aspect_ratio_max)
+        self.k_max = largest_aspect_ratio(params)
         kc_max = float(self._third(np.array([self.k_max]))[0])
         #: Largest volume a seed starts with (the loop never lets seeds alone cross the
         #: target).
@@ -120,15 +119,13 @@ class EllipsoidVolume:
         map_on_pool(self.pool, self.threads, func, n)
 
     def _reserve(self, extra: int) -> None:
+        from .direct3d import grown
+
         if self.n + extra > self.x.size:
-            cap = max(2 * self.x.size, self.n + extra)
             (self.x, self.y, self.z, self.s, self.a, self.kk, self.kc, self.co, self.si,
-             self.nxt, self.lev) = (
-                np.resize(v, cap) for v in (self.x, self.y, self.z, self.s, self.a, self.kk,
-                                            self.kc, self.co, self.si, self.nxt, self.lev))
-            rows = np.empty((cap, 4))
-            rows[:self.n] = self.rows[:self.n]
-            self.rows = rows
+             self.nxt, self.lev, self.rows) = grown(
+                (self.x, self.y, self.z, self.s, self.a, self.kk, self.kc, self.co, self.si,
+                 self.nxt, self.lev, self.rows), self.n, max(2 * self.x.size, self.n + extra))
 
     def _arrays(self) -> tuple:
         return (self.x, self.y, self.z, self.s, self.a, self.kk, self.kc, self.co, self.si)
