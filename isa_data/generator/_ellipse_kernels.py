@@ -589,6 +589,22 @@ def refile_small(X, Y, A, n, threshold, small, nxt, hx, hy):
 
 
 @njit(**_JIT)
+def sort_by_bound(cj, clb, m):
+    """Sort the first m candidates (cj) by their lower bounds (clb), in place: an
+    insertion sort, stable, as the lists are short."""
+    for a in range(1, m):
+        vj = cj[a]
+        vl = clb[a]
+        b = a - 1
+        while b >= 0 and clb[b] > vl:
+            cj[b + 1] = cj[b]
+            clb[b + 1] = clb[b]
+            b -= 1
+        cj[b + 1] = vj
+        clb[b + 1] = vl
+
+
+@njit(**_JIT)
 def _static_limit(i, X, Y, A, B, CO, SI, K, small, large, nxt, lo, hx, hy, disc, amax_small,
                   amax_large, best, cj, clb):
     """Scale at which particle i, growing, first meets the domain edge or a fixed
@@ -615,17 +631,7 @@ def _static_limit(i, X, Y, A, B, CO, SI, K, small, large, nxt, lo, hx, hy, disc,
         if amax_large > 0.0:
             best, m = _cover_candidates(px, py, k, c, s, m11, m12, m22, X, Y, A, B, CO, SI,
                                         large, lo, hx, hy, best, cj, clb, m)
-    # insertion sort by lower bound (lists are short)
-    for a in range(1, m):
-        vj = cj[a]
-        vl = clb[a]
-        b = a - 1
-        while b >= 0 and clb[b] > vl:
-            cj[b + 1] = cj[b]
-            clb[b + 1] = clb[b]
-            b -= 1
-        cj[b + 1] = vj
-        clb[b + 1] = vl
+    sort_by_bound(cj, clb, m)
     for a in range(m):
         if clb[a] >= best:
             break

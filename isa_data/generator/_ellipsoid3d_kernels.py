@@ -63,6 +63,7 @@ from ._ellipse_kernels import (
     _disc_limit,
     _earliest,
     _grow_int,
+    sort_by_bound,
 )
 from ._packing_kernels import _heap_pop, _heap_push
 
@@ -550,16 +551,7 @@ def _fixed_limit(i, X, Y, Z, S, A, K, KC, CO, SI, index, nxt, lo, hx, hy, best, 
         best, m = _gather_level(px, py, pz, M, sphere, k, heads, offsets[L], cs[L],
                                 dims[L, 0], dims[L, 1], dims[L, 2], nxt, lo, rmax[L], best, X, Y,
                                 Z, S, A, K, KC, CO, SI, cj, clb, m, hx, hy)
-    for a in range(1, m):  # insertion sort by lower bound (lists are short)
-        vj = cj[a]
-        vl = clb[a]
-        b = a - 1
-        while b >= 0 and clb[b] > vl:
-            cj[b + 1] = cj[b]
-            clb[b + 1] = clb[b]
-            b -= 1
-        cj[b + 1] = vj
-        clb[b + 1] = vl
+    sort_by_bound(cj, clb, m)
     for a in range(m):
         if clb[a] >= best:
             break
