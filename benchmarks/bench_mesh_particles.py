@@ -2,10 +2,11 @@
 
 Target: meshing the void of the default 100 x 60 mm sample (ISAParams(), seed 1) from
 its particle table at twice the voxel resolution (0.2 mm) in under 20 s and 4 GB.
-Printed for three meshers of the same sample in the same run: the voxel surface
-(``surface_mesh``, the mesher it replaces for CFD), the particle surface with the
-marching-cubes triangles only (the default) and the split particle surface (``split=True``,
-``--split``: every edge split at a point of the true surface): time
+Printed for five meshers of the same sample in the same run: the voxel surface
+(``surface_mesh``, the mesher it replaces for CFD), and the particle surface on the straight
+lattice (``warp=False``) and on the warped lattice (the default: lattice points moved into
+the gaps no lattice edge sees), each with the marching-cubes triangles only (the default)
+and split (``split=True``, ``--split``: every edge split at a point of the true surface): time
 (wall and CPU), peak memory (RSS sampled every 20 ms by psutil, above the RSS before the
 call), triangles, closedness, and the enclosed volume against the continuous void volume
 (``void_fraction``), the quantity a CFD user sets porosity by (target: within 1 %).
@@ -61,12 +62,17 @@ def main() -> None:
     print(f"default sample, {ds.sizes['particle']:,} particles; continuous void volume "
           f"{f.void_volume:,.0f} +- {f.void_volume_se:.0f} mm3")
     times = {}
+    r = args.refine
     for name, fn in (
         ("voxel surface (eps 0.4)", lambda: surface_mesh(ds, "void")),
-        (f"particles, refine {args.refine}, marching cubes only (the default)",
-         lambda: particle_surface_mesh(ds, "void", refine=args.refine)),
-        (f"particles, refine {args.refine}, edges split on the surface (--split)",
-         lambda: particle_surface_mesh(ds, "void", refine=args.refine, split=True)),
+        (f"particles, refine {r}, straight lattice (--no-warp)",
+         lambda: particle_surface_mesh(ds, "void", refine=r, warp=False)),
+        (f"particles, refine {r}, straight lattice, split (--split --no-warp)",
+         lambda: particle_surface_mesh(ds, "void", refine=r, split=True, warp=False)),
+        (f"particles, refine {r}, warped lattice (the default)",
+         lambda: particle_surface_mesh(ds, "void", refine=r)),
+        (f"particles, refine {r}, warped lattice, split (--split)",
+         lambda: particle_surface_mesh(ds, "void", refine=r, split=True)),
     ):
         m, wall, cpu, peak, base = measured(fn)
         times[name] = wall
@@ -75,8 +81,9 @@ def main() -> None:
               f"{m.is_closed()}, volume {m.volume:,.0f} mm3 ({m.volume / f.void_volume - 1:+.2%})",
               flush=True)
         del m
-    old, new = list(times.values())[1:]
-    print(f"ratio split / marching cubes only: {new / old:.2f}x time; "
+    t = list(times.values())
+    print(f"time ratios: warped / straight {t[3] / t[1]:.2f}x, warped split / straight split "
+          f"{t[4] / t[2]:.2f}x, warped split / straight {t[4] / t[1]:.2f}x; "
           "targets < 20 s, < 4 GB, volume within 1 %")
     print(f"load average: {os.getloadavg()}")
 

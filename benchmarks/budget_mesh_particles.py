@@ -198,7 +198,7 @@ def budget(p, w, h, v0):
 
     q = _in_window(p, w)
     t = time.perf_counter()
-    mesh, labels, geometry = _placed_surface(p, w, "void", h, 2)
+    mesh, labels, geometry = _placed_surface(p, w, "void", h, 2, False)
     t_mesh = time.perf_counter() - t
     split = _split_on_surface(mesh, labels, geometry, 2)
     matter = sample_particles(z, y, x, q)

@@ -83,18 +83,18 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.output)
     ds = open_sample(args.sample)
     source = choose_source(args, ds)
-    if source == "voxels" and args.refine is not None:
-        raise ValueError(
-            f"--refine {args.refine} applies to meshes from the particles, but this one is made "
-            "from the voxels (--from voxels, or an option or format only the voxels serve); "
-            "leave --refine out."
-        )
-    if source == "voxels" and args.split:
-        raise ValueError(
-            "--split applies to meshes from the particles, but this one is made from the "
-            "voxels (--from voxels, or an option or format only the voxels serve); leave "
-            "--split out."
-        )
+    particle_options = {
+        f"--refine {args.refine}": args.refine is not None,
+        "--split": args.split,
+        "--no-warp": args.no_warp,
+    }
+    for flag, used in particle_options.items():
+        if source == "voxels" and used:
+            raise ValueError(
+                f"{flag} applies to meshes from the particles, but this one is made from the "
+                "voxels (--from voxels, or an option or format only the voxels serve); leave "
+                f"{flag.split()[0]} out."
+            )
     progress = StageProgress(sys.stderr) if args.smooth else None
     out = export_mesh(
         ds,
@@ -109,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
         source=source,
         refine=args.refine,
         split=args.split,
+        warp=not args.no_warp,
         force=args.force,
         progress=progress,
         **crop,
@@ -173,6 +174,12 @@ def register(subparsers) -> None:
         help="--from particles: split every edge at a point of the sphere or crease (half "
         "the volume error on the default core, four times the triangles, 2 to 2.7 %% of "
         "them folded)",
+    )
+    p.add_argument(
+        "--no-warp", action="store_true",
+        help="--from particles: keep the lattice straight (by default lattice points are "
+        "moved into the thin gaps at contacts that no lattice edge sees, which recovers most "
+        "of that void)",
     )
     p.add_argument("--smooth", type=int, default=0, metavar="N",
                    help="Taubin smoothing iterations (10-50 are plenty; at most 1000 without "

@@ -56,6 +56,7 @@ def export_mesh(
     source: str = "voxels",
     refine: int | None = None,
     split: bool = False,
+    warp: bool = True,
 ) -> Path:
     """Mesh one phase of a sample and write it; every option is checked before any work.
 
@@ -91,6 +92,10 @@ def export_mesh(
         times the triangles, 2 to 2.7 % of them folded, half the volume error on the
         default core); default
         False: the marching-cubes triangles.
+    warp : bool
+        ``source="particles"``: move lattice points into the gaps no lattice edge sees
+        (default True; see :func:`isa_data.mesh.particle_surface`). False: the straight
+        lattice.
 
     Returns
     -------
@@ -118,16 +123,19 @@ def export_mesh(
         )
     if source not in ("voxels", "particles"):
         raise ValueError(f"source = {source!r} is not known; choose 'voxels' or 'particles'.")
-    if source == "voxels" and refine is not None:
-        raise ValueError(
-            f"refine = {refine} applies to meshes from the particles; this one is made from "
-            "the voxels, which are meshed as they are (leave refine out, or use the particles)."
-        )
-    if source == "voxels" and split:
-        raise ValueError(
-            "split = True applies to meshes from the particles; this one is made from the "
-            "voxels (leave split out, or use the particles)."
-        )
+    if source == "voxels":
+        particle_options = {
+            f"refine = {refine}": (refine is not None, ", which are meshed as they are"),
+            "split = True": (split, ""),
+            "warp = False": (not warp, ""),
+        }
+        for option, (used, why) in particle_options.items():
+            if used:
+                name = option.split()[0]
+                raise ValueError(
+                    f"{option} applies to meshes from the particles; this one is made from "
+                    f"the voxels{why} (leave {name} out, or use the particles)."
+                )
     if source == "particles":
         from .particles import particle_surface_mesh
 
@@ -147,7 +155,7 @@ def export_mesh(
         from .surface import taubin_smooth
 
         mesh = particle_surface_mesh(ds, phase, refine=2 if refine is None else refine,
-                                     split=split)
+                                     split=split, warp=warp)
         return write_surface(taubin_smooth(mesh, smooth, progress=progress), path, fmt)
     ds = prepare(
         ds, box=box, cylinder=cylinder, coarsen_by=coarsen_by, coarsen_rule=coarsen_rule, keep=keep

@@ -123,6 +123,7 @@ def particle_surface(
     phase: str = "void",
     spacing: float = 0.2,
     split: bool = False,
+    warp: bool = True,
     threads: int | None = None,
 ) -> TriangleMesh:
     """Closed surface of the void (or matter) of a window, from a particle table.
@@ -175,19 +176,69 @@ def particle_surface(
     threads = resolve_threads(threads)
     z, y, x = particle_grid(window, float(spacing))
     _check_memory(z.size * y.size * x.size, float(spacing), split)
-    mesh, labels, geometry = _placed_surface(particles, window, phase, float(spacing), threads)
+    mesh, labels, geometry = _placed_surface(particles, window, phase, float(spacing), threads,
+                                             warp)
     if not split:
         return mesh
     return _split_on_surface(mesh, labels, geometry, threads)
 
 
-def _placed_surface(particles: Particles, window: Window, phase: str, h: float, threads: int):
+def _void_of(matter_field: np.ndarray, section: np.ndarray, inside_z: np.ndarray) -> np.ndarray:
+    void = np.logical_not(matter_field)
+    void &= section[None, :, :]
+    void[~inside_z] = False
+    return void
+
+
+def _hidden_gap_moves(void, g_origin, g_step, parts, rb, cells, win, threads):
+    """(linear index, axis, distance) of every lattice point moved into a hidden gap:
+    the lower end of each edge that holds void while both its ends are outside it,
+    moved along that edge to the middle of its widest void interval (the edge of the
+    widest void when a point has several). Sorted by index; see
+    :mod:`isa_data.mesh._warp_kernels`."""
+    from .._threads import map_slabs, run_slabs
+    from . import _warp_kernels as _wk
+
+    n = parts[0].size
+    min_len = 1e-6 * float(g_step.min())
+    args = (void, g_origin, g_step, min_len, cells[0], cells[1], *parts, rb, *cells[2:], *win)
+    found = map_slabs(lambda a, b: _wk.hidden_gaps(a, b, *args), n, threads,
+                      4 * threads if threads > 1 else 1)
+    idx, axis, t, length = (np.concatenate([f[q] for f in found]) for q in range(4))
+    if idx.size == 0:
+        return idx, axis, t
+    geo = (g_origin, g_step, min_len, cells[0], cells[1], *parts, *cells[2:], *win)
+
+    def hiding(i, ax, tt, moved, mv):
+        keep = np.empty(i.size, bool)
+        run_slabs(lambda a, b: _wk.keep_moves(a, b, keep, i, ax, tt, void, moved, *mv, *geo),
+                  i.size, threads)
+        return keep
+
+    # One move a point: its widest gap (ties: the lowest axis), whatever the order found.
+    order = np.lexsort((axis, -length, idx))
+    idx_s = idx[order]
+    first = np.ones(idx.size, bool)
+    first[1:] = idx_s[1:] != idx_s[:-1]
+    keep = order[first]
+    idx, axis, t = idx[keep], axis[keep], t[keep]
+    # A moved point's neighbours are all outside the void (see hidden_gaps); two moved
+    # neighbours with matter between them would lose it (no vertex): neither moves.
+    moved = np.zeros(void.shape, bool)
+    moved.reshape(-1)[idx] = True
+    k = hiding(idx, axis, t, moved, (idx, axis, t))
+    return idx[k], axis[k], t[k]
+
+
+def _placed_surface(particles: Particles, window: Window, phase: str, h: float, threads: int,
+                    warp: bool = True):
     """Marching cubes with exact vertices; also each vertex's surface label (particle
     index into the window's particles, or a window part: ``_geometry_kernels.LABEL_*``)
     and the geometry tuple of :func:`_split_on_surface`."""
     from .._threads import run_slabs
     from ..generator import _geometry_kernels as _gk
     from ..generator.sampling import sample_particles
+    from . import _warp_kernels as _wk
 
     z, y, x = particle_grid(window, h)
     p = _in_window(particles, window)
@@ -206,11 +257,6 @@ def _placed_surface(particles: Particles, window: Window, phase: str, h: float, 
     if not field.any():
         raise ValueError(f"the {phase} phase has no point on the {h} mm grid; nothing to mesh.")
     step = (z[2] - z[1], y[2] - y[1], x[2] - x[1])
-    grid = {"spacing_zyx": step, "origin_zyx": (z[0], y[0], x[0]), "threads": threads}
-    if phase == "matter":
-        mesh = surface_from_field(field, **grid)
-    else:
-        mesh = _void_joined(field, (x, y, z), grid)
     # Cell list of the spheres for the crossings: cells no smaller than an edge, so that
     # the cells of an edge's two ends hold every sphere that meets it.
     r = p.bounding_radius
@@ -222,19 +268,49 @@ def _placed_surface(particles: Particles, window: Window, phase: str, h: float, 
         c_lo, c_hi = np.zeros(3), np.ones(3)
     nc = np.maximum(np.ceil((c_hi - c_lo) / cs).astype(np.int64), 1)
     start, items = _gk.cell_lists_3d(p.x, p.y, p.z, r, c_lo, cs, nc)
-    verts = mesh.vertices
     cos, sin = np.cos(p.angle), np.sin(p.angle)
     g_origin = np.array([x[0], y[0], z[0]])
     g_step = np.array(step[::-1])
+    parts = (p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical)
+    cells = (start, items, c_lo, cs, nc)
+    win = (window.height, window.code, hx, hy)
+    moves = None
+    if warp and len(p):
+        void = field if phase == "void" else _void_of(field, section, inside_z)
+        moves = _hidden_gap_moves(void, g_origin, g_step, parts, r, cells, win, threads)
+        del void
+        field.reshape(-1)[moves[0]] = phase == "void"
+    grid = {"spacing_zyx": step, "origin_zyx": (z[0], y[0], x[0]), "threads": threads}
+    if phase == "matter":
+        mesh = surface_from_field(field, **grid)
+    else:
+        mesh = _void_joined(field, (x, y, z), grid)
+    verts = mesh.vertices
     labels = np.empty(verts.shape[0], np.int32)
+    warped = mids = None
+    if moves is not None and moves[0].size:
+        moved = np.zeros(field.shape, bool)
+        moved.reshape(-1)[moves[0]] = True
+        flag = np.empty(verts.shape[0], bool)
+        run_slabs(lambda a, b: _wk.warped_vertices(a, b, verts, g_origin, g_step, moved, flag),
+                  verts.shape[0], threads)
+        warped = np.flatnonzero(flag)
+        mids = verts[warped]
     run_slabs(
         lambda a, b: _gk.place_vertices(
             a, b, verts, field, g_origin, g_step, phase == "void", start, items,
-            p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical,
-            c_lo, cs, nc, window.height, window.code, hx, hy, labels,
+            *parts, c_lo, cs, nc, window.height, window.code, hx, hy, labels,
         ),
         verts.shape[0], threads,
     )
+    if warped is not None and warped.size:
+        run_slabs(
+            lambda a, b: _wk.place_warped(
+                a, b, warped, mids, verts, labels, field, g_origin, g_step, phase == "void",
+                moved, *moves, start, items, *parts, c_lo, cs, nc, *win,
+            ),
+            warped.size, threads,
+        )
     geometry = (start, items, p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical,
                 c_lo, cs, nc, window.code, window.height, hx, hy)
     return mesh, labels, geometry
@@ -334,6 +410,7 @@ def particle_surface_mesh(
     refine: int = 2,
     spacing: float | None = None,
     split: bool = False,
+    warp: bool = True,
     smooth: int = 0,
     threads: int | None = None,
 ) -> TriangleMesh:
@@ -384,5 +461,5 @@ def particle_surface_mesh(
         eps = float(abs(ds["x"].values[1] - ds["x"].values[0]))
         spacing = eps / refine
     mesh = particle_surface(particles, window, phase=phase, spacing=float(spacing), split=split,
-                            threads=threads)
+                            warp=warp, threads=threads)
     return taubin_smooth(mesh, smooth)
