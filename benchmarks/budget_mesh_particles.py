@@ -43,7 +43,12 @@ import isa_data
 from isa_data.generator import _geometry_kernels as _gk
 from isa_data.generator.geometry import Window, _in_window, void_fraction
 from isa_data.generator.particles import Particles
-from isa_data.mesh.particles import _placed_surface, _split_on_surface, particle_grid
+from isa_data.mesh.particles import (
+    _particle_cells,
+    _placed_surface,
+    _split_on_surface,
+    particle_grid,
+)
 
 
 @njit(cache=True)
@@ -181,12 +186,7 @@ def lattice_terms(p, w, h, v0):
     else:
         void &= ((np.abs(x)[None, :] <= hx) & (np.abs(y)[:, None] <= hy))[None]
     void[~((z >= 0) & (z <= w.height))] = False
-    r = q.bounding_radius
-    cs = max(1.0, 2.0 * h)
-    c_lo = np.array([(q.x - r).min(), (q.y - r).min(), (q.z - r).min()])
-    c_hi = np.array([(q.x + r).max(), (q.y + r).max(), (q.z + r).max()])
-    nc = np.maximum(np.ceil((c_hi - c_lo) / cs).astype(np.int64), 1)
-    start, items = _gk.cell_lists_3d(q.x, q.y, q.z, r, c_lo, cs, nc)
+    start, items, c_lo, cs, nc = _particle_cells(q, h)
     L, c, e, cn = _edge_terms(z, y, x, *_weights(w, z, y, x), void, q.x, q.y, q.z, q.a,
                               start, items, c_lo, cs, nc, w.height, w.code, hx, hy, 1.5 * h)
     return {"lattice": L - v0, "c": -c, "c_mantle": -cn, "e": e, "floor": L - c + e - v0}
@@ -208,12 +208,7 @@ def budget(p, w, h, v0):
     else:
         sec = (np.abs(x)[None, :] <= hx) & (np.abs(y)[:, None] <= hy)
     void = ~matter & sec[None] & ((z >= 0) & (z <= w.height))[:, None, None]
-    r = q.bounding_radius
-    cs = max(1.0, 2.0 * h)
-    c_lo = np.array([(q.x - r).min(), (q.y - r).min(), (q.z - r).min()])
-    c_hi = np.array([(q.x + r).max(), (q.y + r).max(), (q.z + r).max()])
-    nc = np.maximum(np.ceil((c_hi - c_lo) / cs).astype(np.int64), 1)
-    start, items = _gk.cell_lists_3d(q.x, q.y, q.z, r, c_lo, cs, nc)
+    start, items, c_lo, cs, nc = _particle_cells(q, h)
     L, c, e, c_near = _edge_terms(z, y, x, *_weights(w, z, y, x), void, q.x, q.y, q.z, q.a,
                                   start, items, c_lo, cs, nc, w.height, w.code, hx, hy, 1.5 * h)
     vm = mesh.volume

@@ -26,8 +26,11 @@ only if
   moves).
 
 Measured on the default 100 x 60 mm core at refine 2 (benchmarks/bench_mesh_particles.py):
-176,000 points move; the void no lattice edge saw, -1.20 % of the void, falls to about
--0.5 %, and the split mesh comes within 0.7 % of the continuous void.
+176,000 points move, and the mesh gains 0.63 % of the void with the split (-1.32 % ->
+-0.69 %), 0.88 % without (-2.73 % -> -1.85 %), of the -1.20 % that lay inside edges
+with two non-void ends. The neighbour rule is what holds it back: a point next to an
+oblique gap has a neighbour in the gap and stays (two isolated spheres: 0 to 60 % of
+that void recovered; touching spheres in a lattice: 92 %).
 
 Grid convention: the phase field is indexed (k, j, i) = (z, y, x); a lattice point's
 position is g_origin + index * g_step, g_* in (x, y, z) order; a point's linear index

@@ -183,6 +183,24 @@ def particle_surface(
     return _split_on_surface(mesh, labels, geometry, threads)
 
 
+def _particle_cells(p: Particles, h: float):
+    """Cell list of the particles for the crossings on a grid of step h: (start, items,
+    origin, cell size, cells per axis). Cells are no smaller than two edges, so that the
+    cells of an edge's two ends hold every particle that meets it."""
+    from ..generator import _geometry_kernels as _gk
+
+    r = p.bounding_radius
+    cs = max(1.0, 2.0 * h)
+    if len(p):
+        c_lo = np.array([(p.x - r).min(), (p.y - r).min(), (p.z - r).min()])
+        c_hi = np.array([(p.x + r).max(), (p.y + r).max(), (p.z + r).max()])
+    else:
+        c_lo, c_hi = np.zeros(3), np.ones(3)
+    nc = np.maximum(np.ceil((c_hi - c_lo) / cs).astype(np.int64), 1)
+    start, items = _gk.cell_lists_3d(p.x, p.y, p.z, r, c_lo, cs, nc)
+    return start, items, c_lo, cs, nc
+
+
 def _void_of(matter_field: np.ndarray, section: np.ndarray, inside_z: np.ndarray) -> np.ndarray:
     void = np.logical_not(matter_field)
     void &= section[None, :, :]
@@ -257,22 +275,13 @@ def _placed_surface(particles: Particles, window: Window, phase: str, h: float, 
     if not field.any():
         raise ValueError(f"the {phase} phase has no point on the {h} mm grid; nothing to mesh.")
     step = (z[2] - z[1], y[2] - y[1], x[2] - x[1])
-    # Cell list of the spheres for the crossings: cells no smaller than an edge, so that
-    # the cells of an edge's two ends hold every sphere that meets it.
+    cells = _particle_cells(p, h)
+    start, items, c_lo, cs, nc = cells
     r = p.bounding_radius
-    cs = max(1.0, 2.0 * h)
-    if len(p):
-        c_lo = np.array([(p.x - r).min(), (p.y - r).min(), (p.z - r).min()])
-        c_hi = np.array([(p.x + r).max(), (p.y + r).max(), (p.z + r).max()])
-    else:
-        c_lo, c_hi = np.zeros(3), np.ones(3)
-    nc = np.maximum(np.ceil((c_hi - c_lo) / cs).astype(np.int64), 1)
-    start, items = _gk.cell_lists_3d(p.x, p.y, p.z, r, c_lo, cs, nc)
     cos, sin = np.cos(p.angle), np.sin(p.angle)
     g_origin = np.array([x[0], y[0], z[0]])
     g_step = np.array(step[::-1])
     parts = (p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical)
-    cells = (start, items, c_lo, cs, nc)
     win = (window.height, window.code, hx, hy)
     moves = None
     if warp and len(p):
