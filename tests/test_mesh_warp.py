@@ -118,9 +118,9 @@ def hidden_void(p: Particles, w: Window, h: float) -> float:
 
 def test_warp_recovers_part_of_the_hidden_gaps_of_touching_spheres():
     """Touching spheres of radius 0.8 mm at h = 0.2, their contacts in every direction: the
-    warp adds void that the straight lattice missed, never more than the independent
-    reference says it missed, within half of it (measured: 92 % of it, 72 % with the
-    split)."""
+    warp adds back the void that the straight lattice missed inside its edges, as the
+    independent reference counts it, to within half of it (measured: 92 % of it, 72 % with
+    the split)."""
     side, r = 8.0, 0.8
     p = _tilted_touching_spheres(r, side, 0.3)
     w = Window.rectangle(side, side, side)

@@ -171,9 +171,9 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--split", action="store_true",
-        help="--from particles: split every edge at a point of the sphere or crease (half "
-        "the volume error on the default core, four times the triangles, 2 to 2.7 %% of "
-        "them folded)",
+        help="--from particles: split every edge at a point of the sphere or crease (void "
+        "within 0.7 %% on the default core against -1.85 %% without; four times the "
+        "triangles, 2 to 3 %% of them folded)",
     )
     p.add_argument(
         "--no-warp", action="store_true",

@@ -89,9 +89,9 @@ def export_mesh(
         ``source="voxels"``, which meshes the voxels as they are.
     split : bool
         ``source="particles"``: split every edge at a point of the true surface (four
-        times the triangles, 2 to 2.7 % of them folded, half the volume error on the
-        default core); default
-        False: the marching-cubes triangles.
+        times the triangles, 2 to 3 % of them folded; the void within 0.7 % on the
+        default core, against -1.85 % without); default False: the marching-cubes
+        triangles.
     warp : bool
         ``source="particles"``: move lattice points into the gaps no lattice edge sees
         (default True; see :func:`isa_data.mesh.particle_surface`). False: the straight

@@ -7,16 +7,23 @@ encloses a fifth less than the void it came from. Here:
 1. the phase (void or matter of the window) is decided exactly at the points of a grid
    finer than the sample's (default twice as fine), with points exactly on the flat
    faces of the window (:func:`particle_grid`);
-2. the package's binary marching cubes (:func:`isa_data.mesh.surface_from_field`)
+2. (``warp=True``, the default) lattice points are moved into the gaps that no lattice
+   edge sees: the void between touching spheres thinner than the grid lies inside edges
+   whose two ends are matter, where marching cubes never cuts. The lower end of such an
+   edge moves along it into the middle of the gap, and is void
+   (:mod:`isa_data.mesh._warp_kernels`, which says which points may move). Points move
+   less than a step along their lattice line, so the lattice's topology is unchanged;
+3. the package's binary marching cubes (:func:`isa_data.mesh.surface_from_field`)
    gives the closed, consistently oriented topology, with void corners that touch only
    diagonally joined (the thin void wedges at the contacts of touching spheres stay
    connected instead of falling apart into bubbles: see :func:`_void_joined`);
-3. each vertex is moved along its lattice edge from the midpoint to the exact crossing
-   of the sphere surface or of the window boundary (for an edge crossed several times,
-   to the point that keeps the edge's void length), and labelled with the surface it
-   lies on. Vertices only move along their edges, so the surface stays closed; the void
-   and matter surfaces share their interface;
-4. (``split=True``, an option: ``isa-data mesh --split``) every edge of that mesh is
+4. each vertex is moved along its lattice edge (for a moved end, the segment between the
+   two ends) from the midpoint to the exact crossing of the sphere surface or of the
+   window boundary (for an edge crossed several times, to the point that keeps the
+   edge's void length), and labelled with the surface it lies on. Vertices only move
+   along their edges, so the surface stays closed; the void and matter surfaces share
+   their interface;
+5. (``split=True``, an option: ``isa-data mesh --split``) every edge of that mesh is
    split at a point of the true surface found from the edge alone, so that the two
    triangles sharing it agree and the mesh stays closed (:func:`_split_on_surface`):
    the midpoint moved onto the sphere of both ends (the chord's sagitta), or the point
@@ -26,10 +33,11 @@ encloses a fifth less than the void it came from. Here:
    boundary and within an edge of the midpoint; else the plain midpoint. Four
    triangles for one.
 
-Error budget (``benchmarks/budget_mesh_particles.py``; % of the continuous void of
-:func:`isa_data.generator.geometry.void_fraction`, default 100 x 60 mm core, seed 1,
-refine 2, h = 0.2 mm). Along every lattice line the mesh is exact, so its error is
-the void no lattice edge sees plus what the triangles do between the lines:
+Error budget of the straight lattice (``warp=False``; ``benchmarks/budget_mesh_particles.py``;
+% of the continuous void of :func:`isa_data.generator.geometry.void_fraction`, default
+100 x 60 mm core, seed 1, refine 2, h = 0.2 mm). Along every lattice line the mesh is
+exact, so its error is the void no lattice edge sees plus what the triangles do between
+the lines:
 
 =====================================================  ===========  =======
 term                                                   split=False  split
@@ -41,26 +49,31 @@ term                                                   split=False  split
 (b, d) creases, contact wedges, window rims               -4.21
 (a, b, d) all between the lattice lines                   -1.66      -0.24
 lattice quadrature of the truth                           +0.00      +0.00
-total                                                     -2.73      -1.32
+total, straight lattice                                   -2.73      -1.32
+total, warped lattice (the default)                       -1.85      -0.69
 =====================================================  ===========  =======
 
-So the 1 % target at refine 2 is out of reach of any mesh cut on this lattice: the
-void that no lattice edge sees is -1.20 % (-1.07 % net of (e)) before any triangle is
-drawn; DC or EMC with exact normals cut the same edges and miss it too. It falls as
-about h^1.8: at refine 3 it is -0.56 % on the default core (-0.53 % net of (e),
-measured), but that mesh would need about 10 GB. On small cores the mantle's thin
-wedges weigh more (20 x 8 mm cores, 3 seeds: -4.3 to -3.2 % split, -6.8 to -4.8 %
-before; 16 x 16 x 8 mm boxes: -0.30 to -0.19 % split, -1.6 to -1.3 % before; at
-refine 4: -1.2 to -0.8 % and -0.03 to +0.03 %).
+So on the straight lattice the 1 % target at refine 2 was out of reach of any mesh cut on
+it: the void that no lattice edge sees is -1.20 % (-1.07 % net of (e)) before any
+triangle is drawn (DC or EMC with exact normals cut the same edges). The warped lattice
+moves 176,000 points into those gaps and brings the split mesh within 0.7 % (the
+unsplit one to -1.85 %). That void falls as about h^1.8 on the straight lattice: at
+refine 3 it is -0.56 % on the default core. On small cores the mantle's thin wedges weigh
+more (20 x 8 mm cores, seeds 1 and 2, split: -4.2 and -3.2 % straight, -2.7 and -1.9 %
+warped; 16 x 16 x 8 mm boxes: -0.23 and -0.01 % straight, +0.44 and +0.70 % warped, where
+the lattice's own quadrature along the flat faces adds +1.6 %).
 Resolved spheres: within 0.2 %; two spheres meeting on a crease: the error falls
-threefold; two touching spheres: most of the wedge thinner than h around the contact
-(about 0.4 pi R h^2, R = r1 r2 / (r1 + r2)) stays lost. The voxel surface gives -14 %
-on the default core and -40 to -60 % on small ones. About 2 to 2.7 % of the split
-triangles (1 to 1.7 % of the area, small cores) face against their parent: small
-folds, more often at small marching-cubes triangles; the enclosed volume (divergence
-theorem over a closed, consistently oriented mesh) counts them with their sign.
-Those folds (a surface that crosses itself locally, which many volume meshers refuse)
-and the four times larger file are why the split is an option and not the default.
+threefold; two touching spheres: on the straight lattice most of the wedge thinner than h
+around the contact (about 0.4 pi R h^2, R = r1 r2 / (r1 + r2)) stays lost; the warp
+brings back 0 to 60 % of it for an isolated pair (a point beside an oblique gap has a
+neighbour in it and stays), 92 % in a lattice of touching spheres. The voxel surface gives
+-14 % on the default core and -40 to -60 % on small ones. About 2 to 3 % of the split
+triangles (1 to 1.7 % of the area, small cores) face against their parent (2.0 to 2.7 %
+straight, 2.3 to 3.0 % warped): small folds, more often at small marching-cubes
+triangles; the enclosed volume (divergence theorem over a closed, consistently oriented
+mesh) counts them with their sign. Those folds (a surface that crosses itself locally,
+which many volume meshers refuse) and the four times larger file are why the split is an
+option and not the default.
 
 Spheres and ellipsoids: the crossing along an edge is a quadratic in the particle's
 frame, and the phase at the grid points comes from the generator's own exact test
@@ -143,8 +156,13 @@ def particle_surface(
     split : bool
         Split every edge at a point of the surface (its sphere, or the crease where two
         surfaces meet: :func:`_split_on_surface`), four triangles for one, with 2 to
-        2.7 % of them folded; default False: the marching-cubes triangles with exact
-        vertices, which never fold.
+        3 % of them folded; default False: the marching-cubes triangles with exact
+        vertices.
+    warp : bool
+        Move lattice points into the gaps no lattice edge sees (default True: on the
+        default core at refine 2 the void error falls from -1.32 % to -0.69 % with the
+        split, from -2.73 % to -1.85 % without, for about 1.5 times the time); False:
+        the straight lattice.
     threads : int, optional
         Worker threads (default: all CPUs); the mesh does not depend on it.
 
@@ -439,8 +457,11 @@ def particle_surface_mesh(
         Grid step of the mesh, mm.
     split : bool
         Split every edge at a point of the true surface (default False; four times the
-        triangles, 2 to 2.7 % of them folded; the volume error halved on the default
-        core, cut by a quarter to three quarters on small samples): see
+        triangles, 2 to 3 % of them folded; on the default core at refine 2 the void
+        within 0.7 % of the continuous one, against -1.85 % without): see
+        :func:`particle_surface`.
+    warp : bool
+        Move lattice points into the gaps no lattice edge sees (default True); see
         :func:`particle_surface`.
     smooth : int
         Taubin smoothing iterations after the exact placement (default 0; the
