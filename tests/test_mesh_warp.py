@@ -288,3 +288,22 @@ def test_no_warp_option_of_the_cli_and_export(tmp_path, capsys):
     assert "--no-warp applies to meshes from the particles" in capsys.readouterr().err
     with pytest.raises(ValueError, match="warp = False applies to meshes from the particles"):
         export_mesh(ds, tmp_path / "y.stl", source="voxels", warp=False)
+
+
+def test_warp_on_ellipsoids_closed_and_adds_void():
+    """Ellipsoid samples (aspect ratio 2) take the same warp: the meshes stay closed, void
+    and matter still enclose the box, and the warp adds void (measured, split: -0.90 % ->
+    +0.92 % on this small box, whose lattice over-counts along the flat faces; -2.17 % ->
+    -0.39 % on a 12 x 12 x 6 mm one, -7.1 % -> -4.7 % on a 16 x 6 mm core)."""
+    prm = isa_data.ISAParams(domain="rectangle", width=10, length=10, height=4,
+                             shape="ellipse", aspect_ratio=2.0)
+    ds = isa_data.generate(prm, seed=1)
+    f = void_fraction(Particles.from_variables(ds), Window.from_attrs(ds.attrs),
+                      line_spacing=0.05)
+    straight = particle_surface_mesh(ds, "void", split=True, warp=False)
+    warped = particle_surface_mesh(ds, "void", split=True)
+    matter = particle_surface_mesh(ds, "matter")
+    void = particle_surface_mesh(ds, "void")
+    assert warped.is_closed() and matter.is_closed()
+    assert void.volume + matter.volume == pytest.approx(f.window_volume, rel=1e-9)
+    assert warped.volume > straight.volume

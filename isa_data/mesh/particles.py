@@ -382,11 +382,11 @@ def _split_on_surface(mesh: TriangleMesh, labels: np.ndarray, geometry, threads:
 
 
 #: Peak bytes per fine-grid point: phase fields and the marching cubes' edge numbers
-#: (15), and the mesh itself (measured: +1.62 GiB for the 76.7 M points of the default
-#: sample at refine 2); with every edge split, four times the triangles and the edge
-#: table (measured +2.77 GiB: 39 bytes per point).
+#: (15), and the mesh itself (measured on the warped lattice: +1.69 GiB for the 76.7 M
+#: points of the default sample at refine 2); with every edge split, four times the
+#: triangles and the edge table (measured +3.01 GiB: 42 bytes per point).
 _BYTES_PER_POINT = 24
-_BYTES_PER_POINT_SPLIT = 40
+_BYTES_PER_POINT_SPLIT = 42
 
 
 def _check_memory(points: int, spacing: float, split: bool = False) -> None:
