@@ -472,18 +472,7 @@ def place_vertices(  # pragma: no cover - compiled
     re = np.empty(2 * most, np.float64)
     ri = np.empty(2 * most, np.int64)
     for v in range(lo, hi):
-        # The crossing axis is the one where the vertex sits at a half-integer index.
-        axis = 0
-        best = 2.0
-        for a in range(3):
-            f2 = 2.0 * (verts[v, a] - g_origin[a]) / g_step[a]
-            r2 = math.floor(f2 + 0.5)
-            if int(r2) % 2 != 0 and abs(f2 - r2) < best:
-                best = abs(f2 - r2)
-                axis = a
-        ix = int(math.floor((verts[v, 0] - g_origin[0]) / g_step[0] + (0.0 if axis == 0 else 0.5)))
-        iy = int(math.floor((verts[v, 1] - g_origin[1]) / g_step[1] + (0.0 if axis == 1 else 0.5)))
-        iz = int(math.floor((verts[v, 2] - g_origin[2]) / g_step[2] + (0.0 if axis == 2 else 0.5)))
+        axis, ix, iy, iz = _vertex_edge(verts, v, g_origin, g_step)
         in0 = False
         if 0 <= ix < nx and 0 <= iy < ny and 0 <= iz < nz:
             in0 = field[iz, iy, ix]
@@ -557,6 +546,24 @@ def place_vertices(  # pragma: no cover - compiled
                     found += 1
                 label = ri[u]
         labels[v] = label if found == 1 else LABEL_UNKNOWN
+
+
+@njit(cache=True, nogil=True)
+def _vertex_edge(verts, v, g_origin, g_step):  # pragma: no cover - compiled
+    """(axis, i, j, k of the lower end) of the lattice edge whose midpoint is vertex v:
+    the crossing axis is the one where the vertex sits at a half-integer index."""
+    axis = 0
+    best = 2.0
+    for a in range(3):
+        f2 = 2.0 * (verts[v, a] - g_origin[a]) / g_step[a]
+        r2 = math.floor(f2 + 0.5)
+        if int(r2) % 2 != 0 and abs(f2 - r2) < best:
+            best = abs(f2 - r2)
+            axis = a
+    i = int(math.floor((verts[v, 0] - g_origin[0]) / g_step[0] + (0.0 if axis == 0 else 0.5)))
+    j = int(math.floor((verts[v, 1] - g_origin[1]) / g_step[1] + (0.0 if axis == 1 else 0.5)))
+    k = int(math.floor((verts[v, 2] - g_origin[2]) / g_step[2] + (0.0 if axis == 2 else 0.5)))
+    return axis, i, j, k
 
 
 @njit(cache=True, nogil=True)

@@ -59,6 +59,7 @@ from ..generator._geometry_kernels import (
     _segment_ellipsoid,
     _sort_pairs,
     _union_length,
+    _vertex_edge,
 )
 
 
@@ -362,20 +363,15 @@ def warped_vertices(lo, hi, verts, g_origin, g_step, moved, flag):  # pragma: no
 
 
 @njit(cache=True, nogil=True)
-def _vertex_edge(verts, v, g_origin, g_step):  # pragma: no cover - compiled
-    """(axis, i, j, k of the lower end) of the lattice edge whose midpoint is vertex v."""
-    axis = 0
-    best = 2.0
-    for a in range(3):
-        f2 = 2.0 * (verts[v, a] - g_origin[a]) / g_step[a]
-        r2 = math.floor(f2 + 0.5)
-        if int(r2) % 2 != 0 and abs(f2 - r2) < best:
-            best = abs(f2 - r2)
-            axis = a
-    i = int(math.floor((verts[v, 0] - g_origin[0]) / g_step[0] + (0.0 if axis == 0 else 0.5)))
-    j = int(math.floor((verts[v, 1] - g_origin[1]) / g_step[1] + (0.0 if axis == 1 else 0.5)))
-    k = int(math.floor((verts[v, 2] - g_origin[2]) / g_step[2] + (0.0 if axis == 2 else 0.5)))
-    return axis, i, j, k
+def _direction(e0, e1, e2, o0, o1, o2):  # pragma: no cover - compiled
+    """(unit vector from e to o, distance); the vector is 0 when e = o."""
+    d0 = o0 - e0
+    d1 = o1 - e1
+    d2 = o2 - e2
+    length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if length == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    return d0 / length, d1 / length, d2 / length, length
 
 
 @njit(cache=True, nogil=True)
@@ -443,13 +439,7 @@ def place_warped(lo, hi, which, mids, verts, labels, field, g_origin, g_step, ph
                                      mv_t)
         o0, o1, o2 = _moved_position(lin1, nx, ny, g_origin, g_step, moved, mv_idx, mv_axis,
                                      mv_t)
-        d0 = o0 - e0
-        d1 = o1 - e1
-        d2 = o2 - e2
-        length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        u0 = d0 / length
-        u1 = d1 / length
-        u2 = d2 / length
+        u0, u1, u2, length = _direction(e0, e1, e2, o0, o1, o2)
         t_exit, w_label = _window_exit_dir(e0, e1, e2, u0, u1, u2, height, kind, hx, hy)
         t = min(t_exit, length)
         n = _gather_chords(e0, e1, e2, o0, o1, o2, u0, u1, u2, t, start, items, px, py, pz,
@@ -559,13 +549,10 @@ def _gather_chords(e0, e1, e2, o0, o1, o2, u0, u1, u2, t, start, items, px, py, 
 def _matter_between(e0, e1, e2, o0, o1, o2, start, items, px, py, pz, pa, pb, pc, pcos, psin,
                     spherical, c_origin, cs, nc, bs, be, rs, re, ri):  # pragma: no cover
     """Length of the segment from e to o inside particles."""
-    d0 = o0 - e0
-    d1 = o1 - e1
-    d2 = o2 - e2
-    length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    u0, u1, u2, length = _direction(e0, e1, e2, o0, o1, o2)
     if length == 0.0:
         return 0.0
-    n = _gather_chords(e0, e1, e2, o0, o1, o2, d0 / length, d1 / length, d2 / length, length,
+    n = _gather_chords(e0, e1, e2, o0, o1, o2, u0, u1, u2, length,
                        start, items, px, py, pz, pa, pb, pc, pcos, psin, spherical, c_origin,
                        cs, nc, bs, be, rs, re, ri)
     return _union_length(bs, be, n)
@@ -607,13 +594,7 @@ def _hides_matter(i, j, k, axis, t, void, moved, mv_idx, mv_axis, mv_t, g_origin
         if not (void[nk, nj, ni] or moved[nk, nj, ni]
                 or not _inside_window(o0, o1, o2, height, kind, hx, hy)):
             continue
-        d0 = o0 - x
-        d1 = o1 - y
-        d2 = o2 - z
-        length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        u0 = d0 / length
-        u1 = d1 / length
-        u2 = d2 / length
+        u0, u1, u2, length = _direction(x, y, z, o0, o1, o2)
         # Only the matter inside the window counts (a window is convex: one exit).
         t_in = min(_window_exit_dir(x, y, z, u0, u1, u2, height, kind, hx, hy)[0], length)
         n = _gather_chords(x, y, z, o0, o1, o2, u0, u1, u2, t_in, start, items, px, py, pz,
