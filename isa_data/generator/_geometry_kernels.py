@@ -601,6 +601,13 @@ def _segment_ellipsoid(  # pragma: no cover - compiled
         du, dv, dw = sign * st / a, sign * ct / b, 0.0
     else:
         du, dv, dw = 0.0, 0.0, sign / c
+    return unit_ball_roots(u, v, w, du, dv, dw)
+
+
+@njit(cache=True, nogil=True)
+def unit_ball_roots(u, v, w, du, dv, dw):  # pragma: no cover - compiled
+    """(t_in, t_out) where the ray (u, v, w) + t (du, dv, dw) meets the unit ball, or
+    (1, -1): an ellipsoid's ray in the ellipsoid's scaled frame."""
     qa = du * du + dv * dv + dw * dw
     qb = u * du + v * dv + w * dw
     qc = u * u + v * v + w * w - 1.0

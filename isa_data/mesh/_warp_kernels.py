@@ -60,6 +60,7 @@ from ..generator._geometry_kernels import (
     _sort_pairs,
     _union_length,
     _vertex_edge,
+    unit_ball_roots,
 )
 
 
@@ -489,14 +490,7 @@ def _ray_particle(x, y, z, ux, uy, uz, s, px, py, pz, pa, pb, pc, pcos, psin, sp
     du = (ux * ct + uy * st) / pa[s]
     dv = (-ux * st + uy * ct) / pb[s]
     dw = uz / pc[s]
-    qa = du * du + dv * dv + dw * dw
-    qb = u * du + v * dv + w * dw
-    qc = u * u + v * v + w * w - 1.0
-    disc = qb * qb - qa * qc
-    if disc < 0.0:
-        return 1.0, -1.0
-    sq = math.sqrt(disc)
-    return (-qb - sq) / qa, (-qb + sq) / qa
+    return unit_ball_roots(u, v, w, du, dv, dw)
 
 
 @njit(cache=True, nogil=True)
