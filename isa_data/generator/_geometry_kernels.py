@@ -527,25 +527,34 @@ def place_vertices(  # pragma: no cover - compiled
         verts[v, axis] = base + sign * t
         # Which surface passes through the vertex: the one interval end (or the
         # window exit) at its parameter; none or several -> unknown.
-        tol = 1e-9 * length
-        label = LABEL_UNKNOWN
-        found = 0
-        if abs(t_exit - t) <= tol and t_exit < length - tol:
-            found += 1
-            if axis == 2:
-                label = LABEL_TOP if sign > 0 else LABEL_BOTTOM
-            elif kind == DISC:
-                label = LABEL_MANTLE
-            elif axis == 0:
-                label = LABEL_XHI if sign > 0 else LABEL_XLO
-            else:
-                label = LABEL_YHI if sign > 0 else LABEL_YLO
-        for u in range(n):
-            if abs(rs[u] - t) <= tol or abs(re[u] - t) <= tol:
-                if found == 0 or label != ri[u]:
-                    found += 1
-                label = ri[u]
-        labels[v] = label if found == 1 else LABEL_UNKNOWN
+        if axis == 2:
+            w_label = LABEL_TOP if sign > 0 else LABEL_BOTTOM
+        elif kind == DISC:
+            w_label = LABEL_MANTLE
+        elif axis == 0:
+            w_label = LABEL_XHI if sign > 0 else LABEL_XLO
+        else:
+            w_label = LABEL_YHI if sign > 0 else LABEL_YLO
+        labels[v] = vertex_label(t, t_exit, w_label, length, rs, re, ri, n)
+
+
+@njit(cache=True, nogil=True)
+def vertex_label(t, t_exit, w_label, length, rs, re, ri, n):  # pragma: no cover - compiled
+    """The one surface through the vertex at parameter t of an edge of ``length``: the
+    window part ``w_label`` if the window exit ``t_exit`` is there, or the particle ri[u]
+    one of whose chord ends rs[u], re[u] is; LABEL_UNKNOWN for none or several."""
+    tol = 1e-9 * length
+    label = LABEL_UNKNOWN
+    found = 0
+    if abs(t_exit - t) <= tol and t_exit < length - tol:
+        found += 1
+        label = w_label
+    for u in range(n):
+        if abs(rs[u] - t) <= tol or abs(re[u] - t) <= tol:
+            if found == 0 or label != ri[u]:
+                found += 1
+            label = ri[u]
+    return label if found == 1 else LABEL_UNKNOWN
 
 
 @njit(cache=True, nogil=True)

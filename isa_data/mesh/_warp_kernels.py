@@ -61,6 +61,7 @@ from ..generator._geometry_kernels import (
     _union_length,
     _vertex_edge,
     unit_ball_roots,
+    vertex_label,
 )
 
 
@@ -452,18 +453,7 @@ def place_warped(lo, hi, which, mids, verts, labels, field, g_origin, g_step, ph
         verts[v, 0] = e0 + u0 * t
         verts[v, 1] = e1 + u1 * t
         verts[v, 2] = e2 + u2 * t
-        tol = 1e-9 * length
-        label = LABEL_UNKNOWN
-        found = 0
-        if abs(t_exit - t) <= tol and t_exit < length - tol:
-            found += 1
-            label = w_label
-        for w in range(n):
-            if abs(rs[w] - t) <= tol or abs(re[w] - t) <= tol:
-                if found == 0 or label != ri[w]:
-                    found += 1
-                label = ri[w]
-        labels[v] = label if found == 1 else LABEL_UNKNOWN
+        labels[v] = vertex_label(t, t_exit, w_label, length, rs, re, ri, n)
 
 
 @njit(cache=True, nogil=True)
