@@ -22,7 +22,10 @@ volume V0 (``void_fraction``, fine lines) splits exactly into
 
 (c) is also split into edges near the disc mantle (within 1.5 h of it) and interior.
 "split" is the ``split=True`` mesh (every edge split at a point of the true surface), whose
-"split shape" is its own V_mesh - (L - c + e): c and e are the same for both meshes.
+"split shape" is its own V_mesh - (L - c + e): c and e are the same for both meshes. All
+of these are on the straight lattice (``warp=False``); "warped" and "warped split" are the
+totals of the default meshes, whose lattice points moved into the gaps that (c) counts
+(a warped lattice has no straight lines for the terms).
 The lattice term is a quadrature error of the lattice itself (the void concentrates in
 thin layers along flat walls, where the trapezoid rule over-counts); it is part of the
 mesh's error but vanishes on large cores (+0.005 % on the default one).
@@ -214,11 +217,20 @@ def budget(p, w, h, v0):
     vm = mesh.volume
     shape = vm - (L - c + e)
     chord, frac_same = chord_term(mesh, labels, q)
-    return {"split": split.volume - v0, "mesh": vm - v0, "lattice": L - v0, "c": -c,
+    closed = mesh.is_closed() and split.is_closed()
+    split_volume = split.volume
+    del mesh, split, labels, geometry
+    # the warped lattice (the default): its totals only, as its lattice is not straight
+    warped, labels, geometry = _placed_surface(p, w, "void", h, 2, True)
+    warped_volume = warped.volume
+    warped_split = _split_on_surface(warped, labels, geometry, 2)
+    closed = closed and warped.is_closed() and warped_split.is_closed()
+    return {"split": split_volume - v0, "mesh": vm - v0, "lattice": L - v0, "c": -c,
             "c_mantle": -c_near, "e": e,
-            "shape": shape, "split shape": split.volume - (L - c + e), "a": chord,
-            "b+d": shape - chord, "time": t_mesh,
-            "closed": mesh.is_closed() and split.is_closed(), "same": frac_same}
+            "shape": shape, "split shape": split_volume - (L - c + e), "a": chord,
+            "b+d": shape - chord, "warped": warped_volume - v0,
+            "warped split": warped_split.volume - v0, "time": t_mesh,
+            "closed": closed, "same": frac_same}
 
 
 def main() -> None:
@@ -250,7 +262,8 @@ def main() -> None:
         ("rect 16 x 16 x 8", isa_data.ISAParams(domain="rectangle", width=16, length=16,
                                                 height=8, eps=0.4)),
     ]
-    keys = ["split", "mesh", "lattice", "c", "c_mantle", "e", "shape", "a", "b+d", "split shape"]
+    keys = ["split", "mesh", "lattice", "c", "c_mantle", "e", "shape", "a", "b+d", "split shape",
+            "warped", "warped split"]
     print("all terms in % of the continuous void volume; mesh (marching cubes, exact "
           "vertices) = lattice + c + e + a + (b+d); split: every edge split on the surface")
     for name, prm in cases:
