@@ -238,7 +238,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--refine", type=int, nargs="+", default=[1, 2, 3, 4])
     ap.add_argument("--default", action="store_true",
-                    help="the default 100 x 60 mm core, seed 1, refine 2 only (~4 GB)")
+                    help="the default 100 x 60 mm core, seed 1, refine 2 only (~6.3 GB peak)")
     ap.add_argument("--floor", type=int, default=None, metavar="N",
                     help="with --default: only the lattice terms (no mesh) at refine N")
     args = ap.parse_args()
