@@ -307,3 +307,21 @@ def test_warp_on_ellipsoids_closed_and_adds_void():
     assert warped.is_closed() and matter.is_closed()
     assert void.volume + matter.volume == pytest.approx(f.window_volume, rel=1e-9)
     assert warped.volume > straight.volume
+
+
+def test_particle_mesh_reports_its_steps(tmp_path, capsys):
+    ds = isa_data.generate(isa_data.ISAParams(diameter=8, height=3), seed=1)
+    seen = []
+    particle_surface_mesh(ds, split=True, progress=lambda *a: seen.append(a))
+    assert [s for s, _, _ in seen] == [
+        "particle mesh: " + name for name in ("sampling the phase", "warping the lattice",
+                                              "marching cubes", "placing the vertices",
+                                              "splitting the edges", "done")]
+    assert [d for _, d, _ in seen] == [0, 1, 2, 3, 4, 5] and {t for *_, t in seen} == {5}
+    seen.clear()
+    particle_surface_mesh(ds, warp=False, progress=lambda *a: seen.append(a))
+    assert [d for _, d, _ in seen] == [0, 1, 2, 3] and seen[-1][0] == "particle mesh: done"
+    path = tmp_path / "s.nc"
+    isa_data.io.save(ds, path)
+    assert main(["mesh", str(path), "-o", str(tmp_path / "v.stl"), "--from", "particles"]) == 0
+    assert "particle mesh: done: 4/4" in capsys.readouterr().err

@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
                 "voxels (--from voxels, or an option or format only the voxels serve); leave "
                 f"{flag.split()[0]} out."
             )
-    progress = StageProgress(sys.stderr) if args.smooth else None
+    progress = StageProgress(sys.stderr) if args.smooth or source == "particles" else None
     out = export_mesh(
         ds,
         args.output,

@@ -78,7 +78,8 @@ def export_mesh(
     force : bool
         Accept more than :data:`~isa_data.mesh.surface.MAX_SMOOTH_ITERATIONS` iterations.
     progress : callable, optional
-        ``progress(stage, done, total)`` along the smoothing.
+        ``progress(stage, done, total)`` along the smoothing, and along the steps of a
+        mesh from the particles.
     source : {"voxels", "particles"}
         ``"voxels"``: mesh the sample's voxel field (default). ``"particles"``: build
         the surface from the particle table on a grid ``refine`` times finer, with the
@@ -155,7 +156,7 @@ def export_mesh(
         from .surface import taubin_smooth
 
         mesh = particle_surface_mesh(ds, phase, refine=2 if refine is None else refine,
-                                     split=split, warp=warp)
+                                     split=split, warp=warp, progress=progress)
         return write_surface(taubin_smooth(mesh, smooth, progress=progress), path, fmt)
     ds = prepare(
         ds, box=box, cylinder=cylinder, coarsen_by=coarsen_by, coarsen_rule=coarsen_rule, keep=keep

@@ -83,6 +83,7 @@ frame, and the phase at the grid points comes from the generator's own exact tes
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -91,6 +92,8 @@ from ..generator.particles import Particles
 from .surface import TriangleMesh, surface_from_field, taubin_smooth
 
 __all__ = ["particle_grid", "particle_surface", "particle_surface_mesh"]
+
+Progress = Callable[[str, int, int], None]
 
 
 def particle_grid(window: Window, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -138,6 +141,7 @@ def particle_surface(
     split: bool = False,
     warp: bool = True,
     threads: int | None = None,
+    progress: Progress | None = None,
 ) -> TriangleMesh:
     """Closed surface of the void (or matter) of a window, from a particle table.
 
@@ -165,6 +169,10 @@ def particle_surface(
         the straight lattice.
     threads : int, optional
         Worker threads (default: all CPUs); the mesh does not depend on it.
+    progress : callable, optional
+        ``progress(stage, done, total)`` at the start of every step (``"particle mesh:
+        sampling the phase"``, ... ``"particle mesh: done"`` with done = total); the
+        default sample takes about 10 to 15 s.
 
     Returns
     -------
@@ -194,11 +202,21 @@ def particle_surface(
     threads = resolve_threads(threads)
     z, y, x = particle_grid(window, float(spacing))
     _check_memory(z.size * y.size * x.size, float(spacing), split)
+    steps = ["sampling the phase"] + (["warping the lattice"] if warp else []) + [
+        "marching cubes", "placing the vertices"] + (["splitting the edges"] if split else [])
+
+    def step(name: str) -> None:
+        if progress is not None:
+            progress(f"particle mesh: {name}", steps.index(name) if name in steps
+                     else len(steps), len(steps))
+
     mesh, labels, geometry = _placed_surface(particles, window, phase, float(spacing), threads,
-                                             warp)
-    if not split:
-        return mesh
-    return _split_on_surface(mesh, labels, geometry, threads)
+                                             warp, step)
+    if split:
+        step("splitting the edges")
+        mesh = _split_on_surface(mesh, labels, geometry, threads)
+    step("done")
+    return mesh
 
 
 def _particle_cells(p: Particles, h: float):
@@ -267,7 +285,7 @@ def _hidden_gap_moves(void, g_origin, g_step, parts, rb, cells, win, threads):
 
 
 def _placed_surface(particles: Particles, window: Window, phase: str, h: float, threads: int,
-                    warp: bool = True):
+                    warp: bool = True, step: Callable[[str], None] = lambda name: None):
     """Marching cubes with exact vertices; also each vertex's surface label (particle
     index into the window's particles, or a window part: ``_geometry_kernels.LABEL_*``)
     and the geometry tuple of :func:`_split_on_surface`."""
@@ -278,6 +296,7 @@ def _placed_surface(particles: Particles, window: Window, phase: str, h: float, 
 
     z, y, x = particle_grid(window, h)
     p = _in_window(particles, window)
+    step("sampling the phase")
     matter = sample_particles(z, y, x, p, threads=threads)
     hx, hy = window.half_sides
     if window.kind == "disc":
@@ -292,28 +311,31 @@ def _placed_surface(particles: Particles, window: Window, phase: str, h: float, 
     field[~inside_z] = False
     if not field.any():
         raise ValueError(f"the {phase} phase has no point on the {h} mm grid; nothing to mesh.")
-    step = (z[2] - z[1], y[2] - y[1], x[2] - x[1])
+    spacing_zyx = (z[2] - z[1], y[2] - y[1], x[2] - x[1])
     cells = _particle_cells(p, h)
     start, items, c_lo, cs, nc = cells
     r = p.bounding_radius
     cos, sin = np.cos(p.angle), np.sin(p.angle)
     g_origin = np.array([x[0], y[0], z[0]])
-    g_step = np.array(step[::-1])
+    g_step = np.array(spacing_zyx[::-1])
     parts = (p.x, p.y, p.z, p.a, p.b, p.c, cos, sin, p.is_spherical)
     win = (window.height, window.code, hx, hy)
     moves = None
     if warp and len(p):
+        step("warping the lattice")
         void = field if phase == "void" else _void_of(field, section, inside_z)
         moves = _hidden_gap_moves(void, g_origin, g_step, parts, r, cells, win, threads)
         del void
         field.reshape(-1)[moves[0]] = phase == "void"
-    grid = {"spacing_zyx": step, "origin_zyx": (z[0], y[0], x[0]), "threads": threads}
+    grid = {"spacing_zyx": spacing_zyx, "origin_zyx": (z[0], y[0], x[0]), "threads": threads}
+    step("marching cubes")
     if phase == "matter":
         mesh = surface_from_field(field, **grid)
     else:
         mesh = _void_joined(field, (x, y, z), grid)
     verts = mesh.vertices
     labels = np.empty(verts.shape[0], np.int32)
+    step("placing the vertices")
     warped = mids = None
     if moves is not None and moves[0].size:
         moved = np.zeros(field.shape, bool)
@@ -440,6 +462,7 @@ def particle_surface_mesh(
     warp: bool = True,
     smooth: int = 0,
     threads: int | None = None,
+    progress: Progress | None = None,
 ) -> TriangleMesh:
     """Closed surface of one phase of a generated sample, from its particle table.
 
@@ -468,6 +491,9 @@ def particle_surface_mesh(
         vertices already lie on the surface, so smoothing is rarely wanted).
     threads : int, optional
         Worker threads.
+    progress : callable, optional
+        ``progress(stage, done, total)``: the steps of :func:`particle_surface`, then the
+        smoothing.
 
     Returns
     -------
@@ -491,5 +517,5 @@ def particle_surface_mesh(
         eps = float(abs(ds["x"].values[1] - ds["x"].values[0]))
         spacing = eps / refine
     mesh = particle_surface(particles, window, phase=phase, spacing=float(spacing), split=split,
-                            warp=warp, threads=threads)
-    return taubin_smooth(mesh, smooth)
+                            warp=warp, threads=threads, progress=progress)
+    return taubin_smooth(mesh, smooth, progress=progress)
