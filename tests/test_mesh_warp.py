@@ -8,6 +8,7 @@ independence).
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -325,3 +326,34 @@ def test_particle_mesh_reports_its_steps(tmp_path, capsys):
     isa_data.io.save(ds, path)
     assert main(["mesh", str(path), "-o", str(tmp_path / "v.stl"), "--from", "particles"]) == 0
     assert "particle mesh: done: 4/4" in capsys.readouterr().err
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(-0.5, 1.5), st.floats(1e-6, 1.0)), max_size=6),
+       st.floats(0.0, 0.4), st.floats(0.6, 1.0))
+def test_widest_gap_is_the_widest_uncovered_part(pairs, w0, w1):
+    """The gap search's interval kernel against a brute-force sweep of the same intervals
+    (of positive length, as the chords its callers pass are)."""
+    from isa_data.mesh._warp_kernels import _widest_gap
+
+    s = np.array([a for a, _ in pairs], float)
+    e = np.array([a + b for a, b in pairs], float)
+    g0, g1 = _widest_gap(s.copy(), e.copy(), len(pairs), w0, w1)
+    # brute force: the uncovered pieces of [w0, w1] between all interval ends
+    cuts = np.unique(np.clip(np.concatenate([[w0, w1], s, e]), w0, w1))
+    best = 0.0
+    run_start = None
+    for a, b in itertools.pairwise(cuts):
+        free = not np.any((s <= a) & (e >= b))
+        if free and run_start is None:
+            run_start = a
+        if not free and run_start is not None:
+            best = max(best, a - run_start)
+            run_start = None
+    if run_start is not None:
+        best = max(best, cuts[-1] - run_start)
+    assert g1 - g0 == pytest.approx(best, abs=1e-12)
+    assert w0 <= g0 <= g1 <= w1
+    mid = 0.5 * (g0 + g1)
+    if g1 > g0:
+        assert not np.any((s < mid) & (e > mid))  # the middle is uncovered
