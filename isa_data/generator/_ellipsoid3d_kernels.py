@@ -54,6 +54,7 @@ from ._direct3d_kernels import (
     _grid_min_gap,
     _index_insert,
     _level_for,
+    _margin_box,
 )
 from ._ellipse_kernels import (
     _EXACT_FIXED,
@@ -359,13 +360,8 @@ def _any_hit(px, py, pz, M, sphere, scale, reach, X, Y, Z, S, A, K, KC, CO, SI, 
             continue
         c = cs[L]
         gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
-        rr = reach + rmax[L]
-        x0 = max(int((px - rr + hx) / c), 0)
-        x1 = min(int((px + rr + hx) / c), gnx - 1)
-        y0 = max(int((py - rr + hy) / c), 0)
-        y1 = min(int((py + rr + hy) / c), gny - 1)
-        z0 = max(int((pz - rr) / c), 0)
-        z1 = min(int((pz + rr) / c), gnz - 1)
+        x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, c, gnx, gny, gnz, reach + rmax[L],
+                                             hx, hy)
         base = offsets[L]
         for cz in range(z0, z1 + 1):
             for cy in range(y0, y1 + 1):
