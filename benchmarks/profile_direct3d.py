@@ -17,9 +17,10 @@ from collections import defaultdict
 
 import numpy as np
 
-STAGES = ("screen_candidates", "accept_seeds", "file_seeds", "mates_grid", "static_limits",
-          "count_pairs", "fill_pairs", "grow_exact", "grow_stepwise", "refile", "file_all",
-          "new_index", "empty_grid")
+STAGES = ("prescreen", "screen_pooled", "build_snapshot", "merge_snapshot", "tile_order",
+          "file_range", "accept_seeds", "file_seeds", "mates_grid", "static_limits",
+          "count_pairs", "fill_pairs", "grow_exact", "grow_stepwise", "refile", "new_index",
+          "empty_grid")
 
 
 def main() -> None:

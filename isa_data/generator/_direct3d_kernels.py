@@ -195,6 +195,17 @@ def _grid_min_gap(px, py, pz, P, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax
 @njit(**_JIT)
 def new_index(hx, hy, h, c0, n_levels):
     """An empty level index of ``n_levels`` levels, the finest of cell ``c0``."""
+    offsets, dims, cs = level_grids(hx, hy, h, c0, n_levels)
+    # int32 links (heads here, ``nxt`` in the driver): half the bytes of the cache lines a
+    # query reads, measured 15 % faster screening; 2^31 spheres is beyond any volume.
+    heads = np.full(offsets[n_levels], -1, dtype=np.int32)
+    return heads, offsets, dims, cs, np.zeros(n_levels)
+
+
+@njit(**_JIT)
+def level_grids(hx, hy, h, c0, n_levels):
+    """(offsets, dims, cs) of the levels of an index whose finest cells are ``c0``: level
+    L has cells of c0 2^L, shape dims[L] and its cells at offsets[L]:offsets[L + 1]."""
     cs = np.empty(n_levels)
     dims = np.empty((n_levels, 3), dtype=np.int64)
     offsets = np.zeros(n_levels + 1, dtype=np.int64)
@@ -205,10 +216,7 @@ def new_index(hx, hy, h, c0, n_levels):
         dims[L, 1] = max(1, math.ceil(2.0 * hy / c))
         dims[L, 2] = max(1, math.ceil(h / c))
         offsets[L + 1] = offsets[L] + dims[L, 0] * dims[L, 1] * dims[L, 2]
-    # int32 links (heads here, ``nxt`` in the driver): half the bytes of the cache lines a
-    # query reads, measured 15 % faster screening; 2^31 spheres is beyond any volume.
-    heads = np.full(offsets[n_levels], -1, dtype=np.int32)
-    return heads, offsets, dims, cs, np.zeros(n_levels)
+    return offsets, dims, cs
 
 
 @njit(**_JIT)
@@ -270,8 +278,14 @@ def refile(X, Y, Z, R, P, lo, hi, index, nxt, lev, hx, hy):
 @njit(**_JIT)
 def file_all(X, Y, Z, R, P, n, index, nxt, lev, hx, hy):
     """File particles 0 <= i < n in an empty index, each in the level of its radius."""
+    file_range(X, Y, Z, R, P, 0, n, index, nxt, lev, hx, hy)
+
+
+@njit(**_JIT)
+def file_range(X, Y, Z, R, P, lo, n, index, nxt, lev, hx, hy):
+    """File particles lo <= i < n in an index, each in the level of its radius."""
     cs = index[3]
-    for i in range(n):
+    for i in range(lo, n):
         P[i, 3] = R[i]
         _index_insert(index, nxt, lev, i, _level_for(R[i], cs), X[i], Y[i], Z[i], R[i], hx,
                       hy)
@@ -408,41 +422,6 @@ def _screen_seed(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin, best):
 
 
 @njit(**_JIT)
-def screen_candidates(cand, c_lo, c_hi, ok, fixed, P, n, lo, index, nxt, margin, hx, hy, h,
-                      disc, r_max):
-    """ok[c] for candidates c_lo <= c < c_hi: does a sphere of radius ``margin`` at the
-    candidate (uniforms in [0, 1)^3 mapped to the bounding box) fit inside the volume
-    and clear of the n particles already placed?
-
-    For a candidate that fits, also fixed[c] = min(r_max, its wall gap, its gaps
-    d - R_j to the spheres j < lo of earlier generations): the part of its static limit
-    (:func:`static_limits`) that does not depend on its mates, found by the same search
-    of the index (:func:`_screen_seed`). Nothing is filed in the index between the
-    screening and the growth but the seeds of the generation [lo, n), which this
-    minimum leaves out.
-
-    Independent per candidate, so threads may screen disjoint ranges; the seeds of
-    the generation being placed are checked against each other by
-    :func:`accept_seeds`, in candidate order.
-    """
-    for c in range(c_lo, c_hi):
-        px = -hx + 2.0 * hx * cand[c, 0]
-        py = -hy + 2.0 * hy * cand[c, 1]
-        pz = h * cand[c, 2]
-        ok[c] = False
-        wall = boundary_gap(px, py, pz, hx, hy, h, disc)
-        if wall < margin:
-            continue
-        v = min(r_max, wall)
-        if n > 0:
-            v = _screen_seed(px, py, pz, P, index, nxt, lo, n, hx, hy, margin, v)
-            if v < 0.0:
-                continue
-        ok[c] = True
-        fixed[c] = v
-
-
-@njit(**_JIT)
 def accept_seeds(cand, ok, fixed, c_lo, c_hi, X, Y, Z, R, P, F, start, n, mates, mnxt, n_want,
                  r0, margin, hx, hy, h):
     """Accept screened candidates c_lo <= c < c_hi in order, each one only if it also
@@ -513,7 +492,7 @@ def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy):
 
     s[a] = min(L_a, nn_a): L_a = F[lo + a], the largest radius sphere lo + a may reach
     given r_max, the walls and every sphere of earlier generations (those no longer
-    grow; found when it was screened, see :func:`screen_candidates`), and nn_a, the
+    grow; found when it was screened, see :func:`screen_pooled`), and nn_a, the
     distance to its nearest generation mate b. Capping L_a at nn_a changes no contact:
     when L_a > nn_a the pair (a, b) is a candidate contact (nn_a < s_a + s_b) and b
     stops a before nn_a (at d/2, or at d - r_b > 0 away), in both growth rules.
@@ -616,3 +595,374 @@ def grow_stepwise(R, lo, hi, s, offsets, nb, nd, dr, volume, volume_stop):
     Returns (matter volume, reached the target).
     """
     return step_sweeps(R, lo, s[: hi - lo], offsets, nb, nd, dr, volume, volume_stop, 3)
+
+
+# ------------------------------------------------------------- the snapshot and the pool
+# Screening is memory-bound: a candidate that passes reads some 60 cells and 40 spheres
+# scattered over hundreds of megabytes. So the spheres are screened in two parts
+# (direct3d._Spheres): the spheres of finished generations below n1, frozen in a
+# snapshot whose spheres are stored in cell order (CSR, one run of rows per cell), and
+# the spheres since, in the small level index above. A pool of candidates drawn ahead
+# from the random stream is pre-screened against the snapshot in Morton order of their
+# cells, so that consecutive queries read neighbouring memory; each candidate's own
+# batch then only screens it against the spheres since n1. Spheres only grow and are
+# never removed, and a minimum over two sets is the minimum over their union, so the
+# two parts give exactly the gaps one search of everything gives.
+
+
+@njit(**_JIT)
+def build_snapshot(P, n1, offsets, dims, cs, hx, hy, start, cell, Ps):
+    """File the spheres 0 <= i < n1 (final radii in P) by level and cell, in cell order.
+
+    ``start`` (offsets[-1] + 1 entries), ``cell`` (n1) and ``Ps`` (n1 x 4) are buffers
+    the caller may reuse; on return sphere rows of global cell c are Ps[start[c]:start[c
+    + 1]], and the result is the snapshot tuple (start, Ps, offsets, dims, cs, rmax).
+    """
+    n_cells = offsets[-1]
+    rmax = np.zeros(cs.size)
+    start[: n_cells + 1] = 0
+    for i in range(n1):
+        L = _level_for(P[i, 3], cs)
+        ix, iy, iz = _cell_of(P[i, 0], P[i, 1], P[i, 2], hx, hy, cs[L], dims[L, 0], dims[L, 1],
+                              dims[L, 2])
+        c = offsets[L] + (iz * dims[L, 1] + iy) * dims[L, 0] + ix
+        cell[i] = c
+        start[c + 1] += 1
+        rmax[L] = max(rmax[L], P[i, 3])
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    # start[c] is the fill cursor of cell c; once filled it is the start of cell c + 1.
+    for i in range(n1):
+        c = cell[i]
+        j = start[c]
+        start[c] = j + 1
+        Ps[j, 0] = P[i, 0]
+        Ps[j, 1] = P[i, 1]
+        Ps[j, 2] = P[i, 2]
+        Ps[j, 3] = P[i, 3]
+    for c in range(n_cells, 0, -1):
+        start[c] = start[c - 1]
+    start[0] = 0
+    return start, Ps, offsets, dims, cs, rmax
+
+
+@njit(**_JIT)
+def _scan_run(a, b, px, py, pz, Ps, margin, best):
+    """min(best, gaps of the snapshot rows a <= j < b), or (best, True) at once if one
+    comes closer than ``margin`` (every row of a snapshot is of an earlier generation)."""
+    for j in range(a, b):
+        dx = Ps[j, 0] - px
+        dy = Ps[j, 1] - py
+        dz = Ps[j, 2] - pz
+        g = math.sqrt(dx * dx + dy * dy + dz * dz) - Ps[j, 3]
+        if g < margin:
+            return best, True
+        if g < best:
+            best = g
+    return best, False
+
+
+@njit(**_JIT)
+def _screen_snapshot(px, py, pz, snap, hx, hy, margin, best, top):
+    """:func:`_screen_seed` against the levels 0..top of a snapshot: -1.0 if a sphere
+    comes closer than ``margin``, else min(best, d - R_j over their spheres).
+
+    The same three parts, (a) coarse levels in the box of margin + rmax, (b) the finest
+    level by shells, (c) coarse levels in the box of the minimum's reach but for what
+    (a) read; a row of cells along x is one run of rows in the snapshot.
+    """
+    start, Ps, offsets, dims, cs, rmax = snap
+    for L in range(top, 0, -1):  # (a)
+        if rmax[L] <= 0.0:
+            continue
+        c = cs[L]
+        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+        x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, c, gnx, gny, gnz, margin + rmax[L],
+                                             hx, hy)
+        base = offsets[L]
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                row = base + (cz * gny + cy) * gnx
+                best, hit = _scan_run(start[row + x0], start[row + x1 + 1], px, py, pz, Ps,
+                                      margin, best)
+                if hit:
+                    return -1.0
+    if rmax[0] > 0.0:  # (b)
+        c = cs[0]
+        gnx, gny, gnz = dims[0, 0], dims[0, 1], dims[0, 2]
+        r0max = rmax[0]
+        ix, iy, iz = _cell_of(px, py, pz, hx, hy, c, gnx, gny, gnz)
+        k = 0
+        while True:
+            for cz in range(max(iz - k, 0), min(iz + k, gnz - 1) + 1):
+                gz = _axis_gap(pz, cz * c, c)
+                reach = best + r0max
+                if gz >= reach:
+                    continue
+                face_z = cz == iz - k or cz == iz + k
+                for cy in range(max(iy - k, 0), min(iy + k, gny - 1) + 1):
+                    gy = _axis_gap(py, -hy + cy * c, c)
+                    reach = best + r0max
+                    gzy = gz * gz + gy * gy
+                    far = reach * reach
+                    if gzy >= far:
+                        continue
+                    row = (cz * gny + cy) * gnx
+                    if face_z or cy == iy - k or cy == iy + k:
+                        # A face of the shell: the run of its cells within reach.
+                        a = max(ix - k, 0)
+                        b = min(ix + k, gnx - 1)
+                        while a <= b and gzy + _axis_gap(px, -hx + a * c, c) ** 2 >= far:
+                            a += 1
+                        while b >= a and gzy + _axis_gap(px, -hx + b * c, c) ** 2 >= far:
+                            b -= 1
+                        if a <= b:
+                            best, hit = _scan_run(start[row + a], start[row + b + 1], px, py,
+                                                  pz, Ps, margin, best)
+                            if hit:
+                                return -1.0
+                    else:
+                        for cx in (ix - k, ix + k):  # inside the shell's span: its x ends
+                            if 0 <= cx < gnx:
+                                gx = _axis_gap(px, -hx + cx * c, c)
+                                if gzy + gx * gx < far:
+                                    best, hit = _scan_run(start[row + cx], start[row + cx + 1],
+                                                          px, py, pz, Ps, margin, best)
+                                    if hit:
+                                        return -1.0
+            if k * c - r0max >= best:
+                break
+            if (ix - k <= 0 and iy - k <= 0 and iz - k <= 0 and ix + k >= gnx - 1
+                    and iy + k >= gny - 1 and iz + k >= gnz - 1):
+                break
+            k += 1
+    for L in range(1, top + 1):  # (c)
+        if rmax[L] <= 0.0:
+            continue
+        c = cs[L]
+        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+        a0, a1, b0, b1, d0, d1 = _margin_box(px, py, pz, c, gnx, gny, gnz, margin + rmax[L],
+                                             hx, hy)
+        x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, c, gnx, gny, gnz, best + rmax[L],
+                                             hx, hy)
+        base = offsets[L]
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                row = base + (cz * gny + cy) * gnx
+                if d0 <= cz <= d1 and b0 <= cy <= b1:  # (a) read [a0, a1] of this row
+                    best, hit = _scan_run(start[row + x0], start[row + min(a0, x1 + 1)], px,
+                                          py, pz, Ps, margin, best)
+                    if hit:
+                        return -1.0
+                    best, hit = _scan_run(start[row + max(a1 + 1, x0)], start[row + x1 + 1],
+                                          px, py, pz, Ps, margin, best)
+                else:
+                    best, hit = _scan_run(start[row + x0], start[row + x1 + 1], px, py, pz,
+                                          Ps, margin, best)
+                if hit:
+                    return -1.0
+    return best
+
+
+@njit(**_JIT)
+def tile_order(cand, hx, hy, h, t, order, tiles):
+    """Sort the candidates (uniforms in [0, 1)^3 mapped to the bounding box) by their tile,
+    a cube of side ``t`` (a counting sort, stable): order[j] is the j-th candidate and
+    tiles[j] its tile (row-major, x fastest). Returns the tile grid's (tx, ty)."""
+    tx = max(1, math.ceil(2.0 * hx / t))
+    ty = max(1, math.ceil(2.0 * hy / t))
+    tz = max(1, math.ceil(h / t))
+    m = cand.shape[0]
+    key = np.empty(m, dtype=np.int64)
+    for q in range(m):
+        ix = min(int(cand[q, 0] * 2.0 * hx / t), tx - 1)
+        iy = min(int(cand[q, 1] * 2.0 * hy / t), ty - 1)
+        iz = min(int(cand[q, 2] * h / t), tz - 1)
+        key[q] = (iz * ty + iy) * tx + ix
+    count = np.zeros(tx * ty * tz + 1, dtype=np.int64)
+    for q in range(m):
+        count[key[q] + 1] += 1
+    for b in range(tx * ty * tz):
+        count[b + 1] += count[b]
+    for q in range(m):
+        b = key[q]
+        order[count[b]] = q
+        tiles[count[b]] = b
+        count[b] += 1
+    return tx, ty
+
+
+@njit(**_JIT)
+def _gather_tile(snap, L_lo, bx0, bx1, by0, by1, bz0, bz1, cutoff, margin, hx, hy, S):
+    """The spheres of levels L_lo.. of the snapshot whose gap to the box is below
+    ``cutoff``, into the rows of S (grown as needed): (S, count), count -1 if one of them
+    leaves no room for a seed anywhere in the box (its farthest corner is within the
+    margin of it)."""
+    start, Ps, offsets, dims, cs, rmax = snap
+    m = 0
+    # Kept if the box comes within cutoff of it (a little more, never less: the test at a
+    # point of the box rounds differently).
+    near = cutoff * (1.0 + 1e-9) + 1e-12
+    for L in range(cs.size - 1, L_lo - 1, -1):  # large spheres first: most rejections
+        if rmax[L] <= 0.0:
+            continue
+        c = cs[L]
+        gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+        reach = cutoff + rmax[L]
+        x0 = max(int((bx0 - reach + hx) / c), 0)
+        x1 = min(int((bx1 + reach + hx) / c), gnx - 1)
+        y0 = max(int((by0 - reach + hy) / c), 0)
+        y1 = min(int((by1 + reach + hy) / c), gny - 1)
+        z0 = max(int((bz0 - reach) / c), 0)
+        z1 = min(int((bz1 + reach) / c), gnz - 1)
+        base = offsets[L]
+        for cz in range(z0, z1 + 1):
+            for cy in range(y0, y1 + 1):
+                row = base + (cz * gny + cy) * gnx
+                for j in range(start[row + x0], start[row + x1 + 1]):
+                    x, y, z, r = Ps[j, 0], Ps[j, 1], Ps[j, 2], Ps[j, 3]
+                    dx = max(bx0 - x, 0.0, x - bx1)
+                    dy = max(by0 - y, 0.0, y - by1)
+                    dz = max(bz0 - z, 0.0, z - bz1)
+                    if dx * dx + dy * dy + dz * dz >= (r + near) ** 2:
+                        continue
+                    fx = max(x - bx0, bx1 - x)
+                    fy = max(y - by0, by1 - y)
+                    fz = max(z - bz0, bz1 - z)
+                    if fx * fx + fy * fy + fz * fz < ((r + margin) * (1.0 - 1e-9)) ** 2:
+                        return S, -1
+                    if m == S.shape[0]:
+                        bigger = np.empty((2 * m, 4))
+                        bigger[:m] = S
+                        S = bigger
+                    S[m, 0] = x
+                    S[m, 1] = y
+                    S[m, 2] = z
+                    S[m, 3] = r
+                    m += 1
+    return S, m
+
+
+@njit(**_JIT)
+def prescreen(order, tiles, q_lo, q_hi, cand, ok, best, snap, margin, hx, hy, h, disc,
+              r_max, t, tx, ty, cutoff, L_tile):
+    """Candidates order[q], q_lo <= q < q_hi (sorted by tiles of side t: tile_order),
+    against the snapshot: ok[c] whether a sphere of radius ``margin`` at candidate c fits
+    inside the volume and clear of the snapshot's spheres, and if so best[c] = min(r_max,
+    its wall gap, its gaps d - R_j to them).
+
+    The coarse levels (L_tile and above) are read once a tile: their spheres within
+    ``cutoff`` of the tile, against which each of its candidates is tested one by one;
+    the finer levels by the search of each candidate (:func:`_screen_snapshot`). That is
+    exact for a minimum below ``cutoff`` (a coarse sphere left out is farther); a
+    candidate whose minimum is not below it is searched again in every level. Writes
+    only the rows of its candidates, so threads may take disjoint q (a tile cut in two
+    is read twice).
+    """
+    top = snap[4].size - 1
+    S = np.empty((64, 4))
+    q = q_lo
+    while q < q_hi:
+        tile = tiles[q]
+        e = q + 1
+        while e < q_hi and tiles[e] == tile:
+            e += 1
+        ix = tile % tx
+        iy = (tile // tx) % ty
+        iz = tile // (tx * ty)
+        bx0 = -hx + ix * t
+        by0 = -hy + iy * t
+        bz0 = iz * t
+        S, m = _gather_tile(snap, L_tile, bx0, min(bx0 + t, hx), by0, min(by0 + t, hy), bz0,
+                            min(bz0 + t, h), cutoff, margin, hx, hy, S)
+        for j in range(q, e):
+            c = order[j]
+            ok[c] = False
+            if m < 0:
+                continue
+            px = -hx + 2.0 * hx * cand[c, 0]
+            py = -hy + 2.0 * hy * cand[c, 1]
+            pz = h * cand[c, 2]
+            wall = boundary_gap(px, py, pz, hx, hy, h, disc)
+            if wall < margin:
+                continue
+            v0 = min(r_max, wall)
+            v, hit = _scan_run(0, m, px, py, pz, S, margin, v0)
+            if hit:
+                continue
+            v = _screen_snapshot(px, py, pz, snap, hx, hy, margin, v, L_tile - 1)
+            if v >= cutoff:  # a coarse sphere beyond the cutoff may be nearer: all levels
+                v = _screen_snapshot(px, py, pz, snap, hx, hy, margin, v0, top)
+            if v < 0.0:
+                continue
+            ok[c] = True
+            best[c] = v
+        q = e
+
+
+@njit(**_JIT)
+def screen_pooled(cand, c_lo, c_hi, pre_ok, pre_best, ok, fixed, P, n, lo, index, nxt, margin,
+                  hx, hy, h):
+    """:func:`screen_candidates` for candidates pre-screened against a snapshot of the
+    spheres below n1 (:func:`prescreen`): each one that passed it is screened against the
+    spheres n1 <= j < n of the level index (which holds no others), starting from its
+    snapshot minimum, so that ok[c] and fixed[c] are those of one search of all n."""
+    for c in range(c_lo, c_hi):
+        ok[c] = False
+        if not pre_ok[c]:
+            continue
+        px = -hx + 2.0 * hx * cand[c, 0]
+        py = -hy + 2.0 * hy * cand[c, 1]
+        pz = h * cand[c, 2]
+        v = _screen_seed(px, py, pz, P, index, nxt, lo, n, hx, hy, margin, pre_best[c])
+        if v < 0.0:
+            continue
+        ok[c] = True
+        fixed[c] = v
+
+
+@njit(**_JIT)
+def merge_snapshot(P, lo, hi, snap, hx, hy):
+    """Add the spheres lo <= i < hi (final radii in P) to the snapshot in place, on its
+    grid (its rows array must have room for them; its rmax grows). The same rows in the
+    same order as building it from scratch: in each cell the earlier spheres first, in
+    index order. The old rows move up in runs, from the last cell down, each to a
+    place at or after its own, so nothing is overwritten before it is read (a streaming
+    copy, where a build from scratch scatters every row)."""
+    start, Ps, offsets, dims, cs, rmax = snap
+    n_cells = offsets[-1]
+    m = hi - lo
+    cell = np.empty(m, dtype=np.int64)
+    for t in range(m):
+        i = lo + t
+        L = _level_for(P[i, 3], cs)
+        ix, iy, iz = _cell_of(P[i, 0], P[i, 1], P[i, 2], hx, hy, cs[L], dims[L, 0], dims[L, 1],
+                              dims[L, 2])
+        cell[t] = offsets[L] + (iz * dims[L, 1] + iy) * dims[L, 0] + ix
+        rmax[L] = max(rmax[L], P[i, 3])
+    order = np.argsort(cell, kind="mergesort")  # stable: index order within a cell
+    src = start[n_cells]  # old rows below src are not moved yet
+    dst = src + m  # rows from dst up are final
+    above = n_cells  # cells above ``above`` have their start final
+    for t in range(m - 1, -1, -1):
+        c = cell[order[t]]
+        # The old start of cell c + 1, read before it moves; none left between two new rows
+        # of one cell.
+        end = start[c + 1] if c < above else src
+        # Cells c + 1 .. above start after the t + 1 new rows in cells up to c.
+        for b in range(c + 1, above + 1):
+            start[b] += t + 1
+        above = c
+        for j in range(src - 1, end - 1, -1):  # the old rows of cells above c
+            dst -= 1
+            Ps[dst, 0] = Ps[j, 0]
+            Ps[dst, 1] = Ps[j, 1]
+            Ps[dst, 2] = Ps[j, 2]
+            Ps[dst, 3] = Ps[j, 3]
+        src = end
+        i = lo + order[t]
+        dst -= 1
+        Ps[dst, 0] = P[i, 0]
+        Ps[dst, 1] = P[i, 1]
+        Ps[dst, 2] = P[i, 2]
+        Ps[dst, 3] = P[i, 3]

@@ -140,6 +140,26 @@ _REGRID = 0.8
 #: screened in ranges of _SCREEN_MORE of it only while seeds are missing.
 _SCREEN_FIRST = 0.85
 _SCREEN_MORE = 0.05
+#: The pool of candidates screened ahead (see :class:`_Volume`): it holds about enough
+#: for _RECENT x n1 spheres more than its snapshot's n1 (at the acceptance rate of the
+#: last pool), never fewer than _POOL_MIN candidates, and is renewed once more than
+#: _RECENT_MAX x n1 spheres are placed since n1 (a pool drawn too large for the rate).
+_RECENT = 0.15
+_RECENT_MAX = 0.3
+_POOL_MIN = 4096
+#: ... and holds candidates for at most _POOL_SPARE x the spheres still expected.
+_POOL_SPARE = 1.3
+#: Pre-screening tile by tile (_direct3d_kernels.prescreen): tiles of _TILE_CELLS finest
+#: cells of the snapshot (larger when the pool would put fewer than _TILE_FILL candidates
+#: in one), whose spheres of level _TILE_LEVEL and up within _CUTOFF_CELLS finest cells
+#: are read once a tile. Measured on a 50 mm cube at void ratio 0.36 (4.7 M spheres,
+#: 1.6 M candidates, one thread): 0.42 us a candidate, against 0.58 us searching every
+#: level for each candidate in Morton order (the candidates' minima: 95 % below 0.10 mm;
+#: finest cells 0.23 mm).
+_TILE_CELLS = 8.0
+_TILE_FILL = 4.0
+_TILE_LEVEL = 2
+_CUTOFF_CELLS = 0.66
 #: Work items per thread-parallel kernel call below which one thread does it all.
 _MIN_PARALLEL = 2048
 
@@ -378,47 +398,69 @@ def grown(arrays: tuple[np.ndarray, ...], n: int, cap: int) -> tuple[np.ndarray,
 
 
 class _Volume:
-    """The spheres of one volume being packed, with their spatial index.
+    """The spheres of one volume being packed, with the structures that screen seeds.
 
     A thin owner of the arrays the numba kernels work on, as the 2D packer's
     PlaneState: spheres are appended in order, so a generation is the index range
-    [lo, n); the index decides speed only, never a result.
+    [lo, n). Screening works in two parts (see the pool in
+    :mod:`isa_data.generator._direct3d_kernels`): a snapshot of the spheres below n1, in
+    cell order, against which a pool of candidates drawn ahead from the random stream is
+    pre-screened, and a level index of the spheres n1 <= i < n, against which each
+    batch is screened. The pool, the snapshot and the index decide speed only, never a
+    result: the candidates are the random stream's, in its order.
     """
 
     def __init__(self, params: ISAParams, first: int, threads: int,
-                 pool: ThreadPoolExecutor | None, expected: int = 0) -> None:
+                 pool: ThreadPoolExecutor | None, rng: np.random.Generator,
+                 expected: int = 0) -> None:
         from . import _direct3d_kernels as k
 
         self.k = k
         self.params = params
         self.threads = threads
         self.pool = pool
+        self.rng = rng
+        self.first = first
         sx, sy = params.extent
         self.hx, self.hy, self.h = sx / 2.0, sy / 2.0, params.height
         self.disc = params.domain == "disc"
         self.volume = volume(params)
         self.base = (self.volume / first) ** (1.0 / 3.0)
-        self._build_index(first)
         # Room for the spheres expected, and some: each doubling copies every array.
         capacity = max(1024, 16 * first, min(expected + expected // 4, MAX_SPHERES))
-        # f: each sphere's static limit but for its mates (screen_candidates).
+        # f: each sphere's static limit but for its mates (screen_pooled).
         self.x, self.y, self.z, self.r, self.f = (np.empty(capacity) for _ in range(5))
         self.rows = np.empty((capacity, 4))  # (x, y, z, r) of each sphere, for the queries
         self.nxt = np.empty(capacity, dtype=np.int32)
         self.lev = np.empty(capacity, dtype=np.int64)
         self.n = 0
+        self.gen_lo = 0  # first sphere of the generation being seeded
+        self.matter = 0.0  # volume of the spheres below gen_lo
+        # The snapshot of the spheres below n1 (buffers reused from one to the next), the
+        # level index of those since, and the pool of candidates pre-screened.
+        self.n1 = 0
+        self.snap = None  # (start, rows, offsets, dims, cs, rmax): _direct3d_kernels
+        self._snap_n = 0
+        self.index = self._new_index(first)
+        self.cand = np.empty((0, 3))
+        self.pre_ok = np.empty(0, dtype=np.bool_)
+        self.pre_best = np.empty(0)
+        self.cursor = 0
+        self._used = self._placed = 0  # candidates used and seeds placed since the pool
 
     def _ideal_cell(self, n: int) -> float:
         p = self.params
         return max(_FINE_CELL * (self.volume / max(n, 1)) ** (1.0 / 3.0),
                    2.0 * (p.r0 + p.dr), (self.volume / _MAX_CELLS) ** (1.0 / 3.0))
 
-    def _build_index(self, n_expected: int) -> None:
-        """A new empty index sized for ``n_expected`` spheres."""
+    def _levels(self, n_expected: int) -> tuple[float, int]:
+        """(finest cell, levels) of an index sized for ``n_expected`` spheres."""
         c0 = self._ideal_cell(n_expected)
         largest = min(self.params.r_max, self.hx, self.hy, self.h / 2.0)
-        n_levels = 1 + max(0, math.ceil(math.log2(max(largest / c0, 1.0))))
-        self.index = self.k.new_index(self.hx, self.hy, self.h, c0, n_levels)
+        return c0, 1 + max(0, math.ceil(math.log2(max(largest / c0, 1.0))))
+
+    def _new_index(self, n_expected: int) -> tuple:
+        return self.k.new_index(self.hx, self.hy, self.h, *self._levels(n_expected))
 
     def _map(self, func: Callable[[int, int], None], n: int) -> None:
         map_on_pool(self.pool, self.threads, func, n)
@@ -429,41 +471,126 @@ class _Volume:
                 (self.x, self.y, self.z, self.r, self.f, self.nxt, self.lev, self.rows),
                 self.n, max(2 * self.x.size, self.n + extra))
 
-    def place_seeds(self, cand: np.ndarray, want: int, gen_lo: int) -> int:
-        """Accept up to ``want`` of the candidates (uniforms in [0, 1)^3) as seeds of the
-        generation starting at sphere ``gen_lo``; return how many candidates were used
-        (the 2D rule: in order, each against everything)."""
+    # ------------------------------------------------------------------ the pool
+    def draw(self, count: int) -> tuple[int, int]:
+        """The next ``count`` candidates of the random stream, as (offset, count) in the
+        pool, which is refilled (and pre-screened again) when it runs short or when the
+        spheres since its snapshot have grown too many."""
+        stale = self.gen_lo - self.n1 > _RECENT_MAX * max(self.n1, self.first)
+        if self.cursor + count > self.cand.shape[0] or stale:
+            self._refill(count)
+        off = self.cursor
+        self.cursor += count
+        return off, count
+
+    def _refill(self, count: int) -> None:
+        """A new snapshot of the finished generations, the level index of the spheres
+        since, and the pool's unused candidates and fresh ones pre-screened against it."""
+        k, p = self.k, self.params
+        n1 = self.n1 = self.gen_lo
+        # Size: enough candidates for about _RECENT x n1 more spheres at the recent rate.
+        per_seed = self._used / self._placed if self._placed else 1.5
+        spheres = _RECENT * max(n1, self.first)
+        if n1:
+            # Near the target, no more than the spheres still expected, by the fit's
+            # growth with the void ratio (estimated_spheres) from the count so far.
+            vr = 1.0 - self.matter / self.volume
+            target = target_void_ratio(self.params)
+            spheres = min(spheres, _POOL_SPARE * n1 * (_work_share(target) / _work_share(vr) - 1.0))
+        size = max(count, _POOL_MIN, math.ceil(spheres * per_seed))
+        left = self.cand[self.cursor:]
+        fresh = self.rng.random((max(size - left.shape[0], 0), 3))
+        self.cand = np.concatenate([left, fresh]) if left.shape[0] else fresh
+        self.cursor = self._used = self._placed = 0
+        self._snapshot(n1)
+        snap = self.snap
+        # The level index now holds only the seeds placed since n1 (the generation's).
+        self.index = self._new_index(_RECENT * max(n1, self.first))
+        k.file_range(self.x, self.y, self.z, self.r, self.rows, n1, self.n, self.index,
+                     self.nxt, self.lev, self.hx, self.hy)
+        # Pre-screen tile by tile: the coarse levels are read once a tile, and neighbours
+        # in that order read neighbouring cells and rows of the finer ones.
+        c0 = snap[4][0]
+        levels = snap[4].size
+        tile = _TILE_CELLS * c0
+        n_tiles = self.volume / tile**3
+        if self.cand.shape[0] < _TILE_FILL * n_tiles:  # too few to share a tile's reading
+            tile = max(c0, (self.volume / (self.cand.shape[0] / _TILE_FILL)) ** (1.0 / 3.0))
+        m = self.cand.shape[0]
+        order = np.empty(m, dtype=np.int64)
+        tiles = np.empty(m, dtype=np.int64)
+        tx, ty = k.tile_order(self.cand, self.hx, self.hy, self.h, tile, order, tiles)
+        self.pre_ok = np.empty(m, dtype=np.bool_)
+        self.pre_best = np.empty(m)
+        cand, ok, best, margin = self.cand, self.pre_ok, self.pre_best, p.r0 + p.dr
+        cutoff = _CUTOFF_CELLS * c0
+        coarse = min(_TILE_LEVEL, levels)
+        self._map(lambda a, b: k.prescreen(order, tiles, a, b, cand, ok, best, snap, margin,
+                                           self.hx, self.hy, self.h, self.disc, p.r_max, tile,
+                                           tx, ty, cutoff, coarse), m)
+
+    def _snapshot(self, n1: int) -> None:
+        """The snapshot of the spheres below n1: the last one with the spheres since
+        merged in, or built anew on a finer grid once the ideal finest cell has shrunk
+        below _REGRID x its own (the level index's rule)."""
+        k = self.k
+        snap = self.snap
+        if snap is not None and n1 == self._snap_n:
+            return
+        if snap is not None and self._ideal_cell(n1) >= _REGRID * snap[4][0]:
+            if snap[1].shape[0] < n1:  # room for the rows to come, as the arrays grow
+                rows = np.empty((2 * n1, 4))
+                rows[:self._snap_n] = snap[1][:self._snap_n]
+                snap = self.snap = (snap[0], rows, *snap[2:])
+            k.merge_snapshot(self.rows, self._snap_n, n1, snap, self.hx, self.hy)
+        else:
+            offsets, dims, cs = k.level_grids(self.hx, self.hy, self.h, *self._levels(n1))
+            self.snap = k.build_snapshot(self.rows, n1, offsets, dims, cs, self.hx, self.hy,
+                                         np.empty(int(offsets[-1]) + 1, dtype=np.int32),
+                                         np.empty(n1, dtype=np.int32),
+                                         np.empty((max(2 * n1, 16), 4)))
+        self._snap_n = n1
+
+    def place_seeds(self, off: int, count: int, want: int) -> int:
+        """Accept up to ``want`` of the pool's candidates [off, off + count) as seeds of
+        the generation starting at sphere ``gen_lo``; return how many candidates were
+        used (the 2D rule: in order, each against everything)."""
         k, p = self.k, self.params
         self._reserve(want)
         margin = p.r0 + p.dr
-        n_cand = cand.shape[0]
-        ok = np.empty(n_cand, dtype=np.bool_)
-        fixed = np.empty(n_cand)
+        cand = self.cand[off:off + count]
+        pre_ok = self.pre_ok[off:off + count]
+        pre_best = self.pre_best[off:off + count]
+        ok = np.empty(count, dtype=np.bool_)
+        fixed = np.empty(count)
         x, y, z, r, rows, start = self.x, self.y, self.z, self.r, self.rows, self.n
         mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
         mnxt = np.empty(max(want, 1), dtype=np.int64)
-        # Screen (against the index as it was when the batch was drawn: its seeds are
-        # filed once it is done) and accept range by range, in candidate order, until
+        # Screen (against the spheres as they were when the batch was drawn: its seeds
+        # are filed once it is done) and accept range by range, in candidate order, until
         # ``want`` are in: the same seeds as screening the whole batch, without the
         # search of the candidates after the last one needed.
         c_lo, used = 0, 0
-        c_hi = min(n_cand, max(1, math.ceil(_SCREEN_FIRST * n_cand)))
-        more = max(16, math.ceil(_SCREEN_MORE * n_cand))
+        c_hi = min(count, max(1, math.ceil(_SCREEN_FIRST * count)))
+        more = max(16, math.ceil(_SCREEN_MORE * count))
         while True:
-            self._map(lambda a, b, off=c_lo: k.screen_candidates(
-                cand, off + a, off + b, ok, fixed, rows, start, gen_lo, self.index, self.nxt,
-                margin, self.hx, self.hy, self.h, self.disc, p.r_max), c_hi - c_lo)
+            self._map(lambda a, b, o=c_lo: k.screen_pooled(
+                cand, o + a, o + b, pre_ok, pre_best, ok, fixed, rows, start, self.gen_lo,
+                self.index, self.nxt, margin, self.hx, self.hy, self.h), c_hi - c_lo)
             self.n, u = k.accept_seeds(cand, ok, fixed, c_lo, c_hi, x, y, z, r, rows, self.f,
                                        start, self.n, mates, mnxt, want, p.r0, margin, self.hx,
                                        self.hy, self.h)
             used += u
-            if self.n - start == want or c_hi == n_cand:
+            if self.n - start == want or c_hi == count:
                 break
-            c_lo, c_hi = c_hi, min(n_cand, c_hi + more)
+            c_lo, c_hi = c_hi, min(count, c_hi + more)
         k.file_seeds(x, y, z, start, self.n, self.index, self.nxt, self.lev, p.r0, self.hx,
                      self.hy)
+        self._used += used
+        self._placed += self.n - start
         return used
 
+    # ------------------------------------------------------------------ growth
     def _limits(self, lo: int, slack: float):
         """Static limits and CSR candidate contacts of generation [lo, n)."""
         k = self.k
@@ -496,13 +623,15 @@ class _Volume:
             s, offsets, nb, nd = self._limits(lo, p.dr)
             vol, reached = k.grow_stepwise(self.r, lo, self.n, s, offsets, nb, nd, p.dr, vol,
                                            vol_stop)
-        if self._ideal_cell(self.n) < _REGRID * self.index[3][0]:
-            self._build_index(self.n)
-            k.file_all(self.x, self.y, self.z, self.r, self.rows, self.n, self.index,
-                       self.nxt, self.lev, self.hx, self.hy)
+        if self._ideal_cell(self.n - self.n1) < _REGRID * self.index[3][0]:
+            self.index = self._new_index(self.n - self.n1)
+            k.file_range(self.x, self.y, self.z, self.r, self.rows, self.n1, self.n,
+                         self.index, self.nxt, self.lev, self.hx, self.hy)
         else:
             k.refile(self.x, self.y, self.z, self.r, self.rows, lo, self.n, self.index, self.nxt,
                      self.lev, self.hx, self.hy)
+        self.gen_lo = self.n  # the next generation starts after this one
+        self.matter = vol
         return vol, reached
 
 
@@ -602,7 +731,7 @@ def pack_direct3d(
 
             pack = EllipsoidVolume(params, first, threads, pool, rng)
         else:
-            pack = _Spheres(params, first, threads, pool, estimated_spheres(params))
+            pack = _Spheres(params, first, threads, pool, rng, estimated_spheres(params))
         done = run_generations(
             pack,
             domain=vol_domain,
@@ -611,7 +740,8 @@ def pack_direct3d(
             seeds_for=lambda vr: _seeds_for(schedule, vr),
             seed_measure=pack.seed_volume,
             new_measure=lambda lo, n: pack.seeds_volume(lo),
-            draw=lambda k: (rng.random((k, 3)),),
+            # Spheres draw from a pool of candidates screened ahead (_Volume.draw).
+            draw=pack.draw if isinstance(pack, _Spheres) else lambda k: (rng.random((k, 3)),),
             # Screening a candidate costs a search of the index: draw about as many as
             # the last acceptance rate says are needed, a quarter more.
             batch_size=lambda missing, vr, accept: max(1.25 * missing / max(accept, 1e-3), 16),
@@ -632,9 +762,7 @@ def pack_direct3d(
 
 class _Spheres(_Volume):
     """The sphere state with the members the generation loop and the ellipsoids' state
-    share beside ``place_seeds`` and ``grow``."""
-
-    _gen_lo = 0  # first sphere of the generation being seeded
+    share beside ``draw``, ``place_seeds`` and ``grow``."""
 
     @property
     def seed_volume(self) -> float:
@@ -644,14 +772,6 @@ class _Spheres(_Volume):
     def seeds_volume(self, lo: int) -> float:
         """Volume of the seeds [lo, n)."""
         return (self.n - lo) * self.seed_volume
-
-    def place_seeds(self, cand: np.ndarray, want: int) -> int:  # type: ignore[override]
-        return super().place_seeds(cand, want, self._gen_lo)
-
-    def grow(self, lo: int, vol: float, vol_stop: float) -> tuple[float, bool]:
-        out = super().grow(lo, vol, vol_stop)
-        self._gen_lo = self.n  # the next generation starts after this one
-        return out
 
     def table(self, generation: np.ndarray) -> Particles:
         n = self.n

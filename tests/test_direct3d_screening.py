@@ -1,0 +1,125 @@
+"""The direct 3D packer's screening structures (issue 11, item 3): the snapshot of the
+finished generations in cell order, its merge, the tiled pre-screen of a pool of
+candidates against it, and the pool's settings, each against an independent numpy
+answer or the packing it must not change."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from isa_data import ISAParams
+from isa_data.generator import _direct3d_kernels as k
+from isa_data.generator import direct3d
+from isa_data.generator.direct3d import pack_direct3d
+
+HX, HY, H = 3.0, 2.0, 4.0  # a 6 x 4 x 4 mm box
+
+
+def spheres(rng, n, r_lo=0.01, r_hi=0.8):
+    """n random spheres in the box, radii log-uniform (overlaps allowed: the screening
+    does not assume a packing)."""
+    P = np.empty((n, 4))
+    P[:, 0] = rng.uniform(-HX, HX, n)
+    P[:, 1] = rng.uniform(-HY, HY, n)
+    P[:, 2] = rng.uniform(0.0, H, n)
+    P[:, 3] = np.exp(rng.uniform(np.log(r_lo), np.log(r_hi), n))
+    return P
+
+
+def snapshot(P, n, c0, levels):
+    offsets, dims, cs = k.level_grids(HX, HY, H, c0, levels)
+    return k.build_snapshot(P, n, offsets, dims, cs, HX, HY,
+                            np.empty(offsets[-1] + 1, dtype=np.int32),
+                            np.empty(n, dtype=np.int32), np.empty((max(P.shape[0], 1), 4)))
+
+
+def brute_force(P, n, cand, margin, r_max):
+    """ok and best of every candidate by the formula every kernel uses, d - R."""
+    px = -HX + 2.0 * HX * cand[:, 0]
+    py = -HY + 2.0 * HY * cand[:, 1]
+    pz = H * cand[:, 2]
+    wall = np.minimum(np.minimum(HX - np.abs(px), HY - np.abs(py)), np.minimum(pz, H - pz))
+    best = np.minimum(r_max, wall)
+    ok = wall >= margin
+    for j in range(n):
+        dx, dy, dz = P[j, 0] - px, P[j, 1] - py, P[j, 2] - pz
+        g = np.sqrt(dx * dx + dy * dy + dz * dz) - P[j, 3]
+        ok &= g >= margin
+        best = np.minimum(best, g)
+    return ok, best
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31), n=st.integers(0, 300), c0=st.floats(0.05, 1.0),
+       tile=st.floats(0.05, 3.0), cutoff=st.floats(0.0, 0.5), coarse=st.integers(1, 6),
+       margin=st.floats(0.0, 0.1), r_max=st.floats(0.05, 5.0))
+def test_the_tiled_prescreen_is_the_brute_force(seed, n, c0, tile, cutoff, coarse, margin,
+                                                r_max):
+    rng = np.random.default_rng(seed)
+    P = spheres(rng, n)
+    levels = 1 + max(0, math.ceil(math.log2(max(HY / c0, 1.0))))
+    snap = snapshot(P, n, c0, levels)
+    cand = rng.random((400, 3))
+    order = np.empty(400, dtype=np.int64)
+    tiles = np.empty(400, dtype=np.int64)
+    tx, ty = k.tile_order(cand, HX, HY, H, tile, order, tiles)
+    assert sorted(order) == list(range(400)) and np.all(np.diff(tiles) >= 0)
+    ok = np.empty(400, dtype=np.bool_)
+    best = np.empty(400)
+    # Two ranges, as two threads would take them (the cut may split a tile).
+    cut = int(rng.integers(0, 401))
+    for a, b in ((0, cut), (cut, 400)):
+        k.prescreen(order, tiles, a, b, cand, ok, best, snap, margin, HX, HY, H, False, r_max,
+                    tile, tx, ty, cutoff, min(coarse, levels))
+    ok_ref, best_ref = brute_force(P, n, cand, margin, r_max)
+    np.testing.assert_array_equal(ok, ok_ref)
+    np.testing.assert_array_equal(best[ok], best_ref[ok_ref])
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 400), cuts=st.lists(
+    st.floats(0.0, 1.0), min_size=1, max_size=4), c0=st.floats(0.1, 1.0))
+def test_merging_in_steps_builds_the_same_snapshot(seed, n, cuts, c0):
+    rng = np.random.default_rng(seed)
+    P = spheres(rng, n)
+    levels = 1 + max(0, math.ceil(math.log2(max(HY / c0, 1.0))))
+    whole = snapshot(P, n, c0, levels)
+    bounds = sorted({0, n, *(int(f * n) for f in cuts)})
+    snap = snapshot(P, bounds[0], c0, levels)
+    for lo, hi in zip(bounds, bounds[1:], strict=False):
+        k.merge_snapshot(P, lo, hi, snap, HX, HY)
+    for a, b in zip(snap, whole, strict=True):
+        if a.ndim == 2 and a.shape[1] == 4:  # the rows: only the filled ones
+            a, b = a[:n], b[:n]
+        np.testing.assert_array_equal(a, b)
+    # Each cell's rows are its spheres, in index order.
+    start, rows, offsets, dims, cs = whole[:5]
+    for c in rng.integers(0, offsets[-1], 50):
+        got = rows[start[c]:start[c + 1]]
+        L = int(np.searchsorted(offsets, c, side="right") - 1)
+        mine = [i for i in range(n) if k._level_for(P[i, 3], cs) == L
+                and k._cell_index((None, offsets, dims, cs), L, *P[i, :3], HX, HY) == c]
+        np.testing.assert_array_equal(got, P[mine])
+
+
+@pytest.mark.parametrize("settings_", [
+    dict(_RECENT=0.01, _RECENT_MAX=0.02, _POOL_MIN=16),  # a new snapshot every few hundred
+    dict(_RECENT=3.0, _RECENT_MAX=6.0, _POOL_SPARE=10.0),  # one pool for nearly everything
+    dict(_TILE_CELLS=1.0, _CUTOFF_CELLS=0.0, _TILE_LEVEL=1),  # every minimum searched again
+    dict(_TILE_CELLS=40.0, _TILE_FILL=0.0, _CUTOFF_CELLS=5.0, _TILE_LEVEL=9),
+])
+def test_the_pool_never_changes_a_packing(monkeypatch, settings_):
+    params = ISAParams(domain="rectangle", width=9, length=9, height=9, target_pvr=0.5)
+    before = pack_direct3d(params, 2)
+    for name, value in settings_.items():
+        monkeypatch.setattr(direct3d, name, value)
+    monkeypatch.setattr(direct3d, "_MIN_PARALLEL", 1)  # the threads cut every kernel
+    after = pack_direct3d(params, 2, threads=2)
+    np.testing.assert_array_equal(after.centres, before.centres)
+    np.testing.assert_array_equal(after.r, before.r)
+    np.testing.assert_array_equal(after.generation, before.generation)
