@@ -5,6 +5,7 @@ answer or the packing it must not change."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -91,7 +92,7 @@ def test_merging_in_steps_builds_the_same_snapshot(seed, n, cuts, c0):
     whole = snapshot(P, n, c0, levels)
     bounds = sorted({0, n, *(int(f * n) for f in cuts)})
     snap = snapshot(P, bounds[0], c0, levels)
-    for lo, hi in zip(bounds, bounds[1:], strict=False):
+    for lo, hi in itertools.pairwise(bounds):
         k.merge_snapshot(P, lo, hi, snap, HX, HY)
     for a, b in zip(snap, whole, strict=True):
         if a.ndim == 2 and a.shape[1] == 4:  # the rows: only the filled ones

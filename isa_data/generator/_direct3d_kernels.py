@@ -16,15 +16,22 @@ best value found: after shell k every unvisited centre is farther than k * cs fr
 the query point, so its gap is at least k * cs - (largest radius in that grid). A
 one-level grid is the tuple (heads, cs, gnx, gny, gnz).
 
-Where the time goes (a 50 mm cube to void ratio 0.35, 6 million spheres, one thread,
-40 to 45 s of CPU time): three quarters in screening candidate seeds (22 million:
-3.6 a sphere, 1.06 of them pass; on a late state of a 25 mm cube one that fails cost
-0.5 us, one that passes 2.7 us, most of it cache misses on the cells of 7 or 8 levels
-and the finest level's spheres), then filing (index rebuilds 2.5 s, seeds 2 s),
-accepting seeds (2 s), mates' contacts (1 s), static limits (1 s), Python (2 s).
-A candidate's one search (:func:`_screen_seed`) both rejects it and, if it passes,
-gives the part of its static limit that the earlier spheres set, so that growth
-needs no search of the index.
+Screening works in two parts (the snapshot and the pool, below): candidates are
+pre-screened in bulk against the spheres of finished generations stored in cell order,
+and each batch only against the spheres placed since, in the level index. A
+candidate's search (:func:`_screen_snapshot`, :func:`_screen_seed`) both rejects it and,
+if it passes, gives the part of its static limit that the earlier spheres set, so that
+growth needs no search of the index.
+
+Where the time goes (a 50 mm cube to void ratio 0.35, 6.04 million spheres, one thread,
+28 s of CPU time, 4.6 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
+pre-screen 40 % (26 million candidates, 0.43 us each: the candidates of a batch past the
+last one it needs are drawn, and pre-screened, as well), the batches against the level
+index 18 %, snapshots 14 % (merges 8 %, 12 builds on finer grids 6 %), accepting seeds
+5 %, filing seeds 4 %, static limits and contacts 6 %, Python 8 %. Before the snapshot
+(one search of one level index for each candidate): 40 s, three quarters of it
+screening, most of that waiting on memory (here a dependent load past 32 MB takes 130
+to 200 ns).
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results

@@ -54,10 +54,11 @@ void-rich wall layers fill with small spheres: 1.10 million in a 25 mm cube at 0
 expected beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count (a 20 mm cube to 0.45:
 44,049 spheres at the default densities, 43,773 at half of them). A sphere costs
-about 7 us of CPU time (a 50 mm cube to 0.35: 40 to 46 s of CPU time on one thread
-or two, 30 s wall on two free cores, against 91 to 98 s of CPU time before one index
-search served both screening and static limits), three quarters of it in screening
-3.6 candidate seeds per sphere placed (1.06 of them pass); see
+about 4.6 us of CPU time (a 50 mm cube to 0.35: 28 s of CPU time on one thread, 22 to
+23 s wall on two cores, against 30 s before candidates were pre-screened in pools and 80
+s before one index search served both screening and static limits), most of it in
+screening: 4.3 candidate seeds are drawn per sphere placed, 3.6 of them reached by
+the batches and 1.06 passing; see
 :mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
@@ -124,14 +125,15 @@ Progress = Callable[[str, int, int], None]
 #: nearest-neighbour distance equals that of the 2D density n_A (see the module text).
 NEAREST_NEIGHBOUR_FACTOR = 6.0 * math.gamma(4.0 / 3.0) ** 3 / math.pi
 
-#: The level index (see :mod:`isa_data.generator._direct3d_kernels`): the finest cells
-#: are _FINE_CELL x the mean spacing of the spheres placed so far, never below
-#: 2 (r0 + dr) nor so small that the finest level would have more than _MAX_CELLS
-#: cells; levels double up to the largest radius possible in the volume. The index
-#: is rebuilt when its ideal finest cell has shrunk below _REGRID x the current one.
-#: Measured on a 25 mm cube to 0.35 (one thread, CPU time): _FINE_CELL 0.6 / 0.8 /
+#: The level grids (see :mod:`isa_data.generator._direct3d_kernels`), of the snapshot
+#: and of the level index of the spheres since: the finest cells are _FINE_CELL x the
+#: mean spacing of the spheres they hold, never below 2 (r0 + dr) nor so small that
+#: the finest level would have more than _MAX_CELLS cells; levels double up to the
+#: largest radius possible in the volume. A grid is built anew when its ideal finest
+#: cell has shrunk below _REGRID x the current one. Measured on a 25 mm cube to 0.35
+#: with one level index for all spheres (one thread, CPU time): _FINE_CELL 0.6 / 0.8 /
 #: 1.2 took 7.3 / 7.8 / 8.5 s (at 1.2 a passing candidate read 40 spheres of the
-#: finest level); 2^25 cells of int32 links are 128 MiB.
+#: finest level); 2^25 cells of int32 are 128 MiB.
 _FINE_CELL = 0.6
 _MAX_CELLS = 1 << 25
 _REGRID = 0.8
@@ -176,19 +178,20 @@ _PER_MM2 = 272.0
 _B1 = 23.6
 _B2 = 8.1
 #: Packings of more spheres are refused unless forced: 25 million is about 6 GiB while
-#: it packs (_BYTES_PER_SPHERE) and several minutes of CPU time (about 7 us a sphere).
+#: it packs (_BYTES_PER_SPHERE) and minutes of CPU time (about 4.6 us a sphere).
 MAX_SPHERES = 25_000_000
 #: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
-#: they double) and the particle table returned, bytes; and the level index at most.
-#: (bench_direct3d.py, 50 mm cube, 6.04 M spheres: 1.0 GB peak RSS for the whole run.)
-_BYTES_PER_SPHERE = 240
+#: they double), its row in the snapshot and the particle table returned, bytes; and
+#: the level grids at most. (A 50 mm cube, 6.04 M spheres, two threads: 1.20 GiB peak
+#: RSS for the whole run, 0.96 GiB before the snapshot.)
+_BYTES_PER_SPHERE = 290
 #: Ellipsoids (``shape = "ellipse"``), outside the fit of :func:`estimated_spheres`: a
 #: 20 mm cube to void ratio 0.45 at aspect ratio 2 (seed 1) held 139,684 of them,
 #: 3.2 x the 44,049 spheres of the same cube, at 46 us of CPU time and 236 bytes
 #: each (benchmarks/bench_ellipsoids3d.py; peak RSS above a warm-up packing).
 _ELLIPSOIDS_PER_SPHERE = 3.2
-_CPU_SECONDS = {"circle": 7e-6, "ellipse": 46e-6}
-_INDEX_BYTES = 4 * (_MAX_CELLS * 8 // 7)
+_CPU_SECONDS = {"circle": 4.6e-6, "ellipse": 46e-6}
+_INDEX_BYTES = 2 * 4 * (_MAX_CELLS * 8 // 7)  # the snapshot's and the level index's
 
 
 def volume(params: ISAParams) -> float:
