@@ -113,6 +113,7 @@ def test_merging_in_steps_builds_the_same_snapshot(seed, n, cuts, c0):
     dict(_RECENT=3.0, _RECENT_MAX=6.0, _POOL_SPARE=10.0),  # one pool for nearly everything
     dict(_TILE_CELLS=1.0, _CUTOFF_CELLS=0.0, _TILE_LEVEL=1),  # every minimum searched again
     dict(_TILE_CELLS=40.0, _TILE_FILL=0.0, _CUTOFF_CELLS=5.0, _TILE_LEVEL=9),
+    dict(_PIECE=7, _POOL_MIN=64),  # pools ahead in many pieces, taken by both threads
 ])
 def test_the_pool_never_changes_a_packing(monkeypatch, settings_):
     params = ISAParams(domain="rectangle", width=9, length=9, height=9, target_pvr=0.5)
@@ -124,3 +125,33 @@ def test_the_pool_never_changes_a_packing(monkeypatch, settings_):
     np.testing.assert_array_equal(after.centres, before.centres)
     np.testing.assert_array_equal(after.r, before.r)
     np.testing.assert_array_equal(after.generation, before.generation)
+
+
+def test_three_threads_pre_screen_ahead_in_pieces(monkeypatch):
+    params = ISAParams(domain="rectangle", width=9, length=9, height=9, target_pvr=0.5)
+    before = pack_direct3d(params, 4)
+    monkeypatch.setattr(direct3d, "_PIECE", 50)
+    after = pack_direct3d(params, 4, threads=3)
+    np.testing.assert_array_equal(after.r, before.r)
+    np.testing.assert_array_equal(after.centres, before.centres)
+
+
+def test_a_failure_ahead_is_raised_and_leaves_no_thread(monkeypatch):
+    import threading
+
+    calls = []
+    real = k.prescreen
+
+    def failing(*args):
+        calls.append(threading.current_thread().name)
+        if len(calls) > 3 and threading.current_thread() is not threading.main_thread():
+            raise RuntimeError("pre-screen failed")
+        return real(*args)
+
+    monkeypatch.setattr(k, "prescreen", failing)
+    monkeypatch.setattr(direct3d, "_PIECE", 50)
+    before = threading.active_count()
+    params = ISAParams(domain="rectangle", width=9, length=9, height=9, target_pvr=0.5)
+    with pytest.raises(RuntimeError, match="pre-screen failed"):
+        pack_direct3d(params, 4, threads=2)
+    assert threading.active_count() == before

@@ -88,6 +88,7 @@ thread count.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
@@ -162,6 +163,8 @@ _TILE_CELLS = 8.0
 _TILE_FILL = 4.0
 _TILE_LEVEL = 2
 _CUTOFF_CELLS = 0.66
+#: Candidates in a piece of a pool pre-screened ahead (the threads take pieces in turn).
+_PIECE = 16384
 #: Work items per thread-parallel kernel call below which one thread does it all.
 _MIN_PARALLEL = 2048
 
@@ -442,6 +445,11 @@ class _Volume:
         # The snapshot of the spheres below n1 (buffers reused from one to the next), the
         # level index of those since, and the pool of candidates pre-screened.
         self.n1 = 0
+        self._lag = 0  # spheres below gen_lo and above n1 when the pool came into use
+        # With more than one thread, the next pool is pre-screened on the others while
+        # this thread runs the generations (whose kernels then run on it alone).
+        self.bg = ThreadPoolExecutor(max_workers=threads - 1) if threads > 1 else None
+        self.ahead: _Ahead | None = None
         self.snap = None  # (start, rows, offsets, dims, cs, rmax): _direct3d_kernels
         self._snap_n = 0
         self.index = self._new_index(first)
@@ -479,60 +487,101 @@ class _Volume:
         """The next ``count`` candidates of the random stream, as (offset, count) in the
         pool, which is refilled (and pre-screened again) when it runs short or when the
         spheres since its snapshot have grown too many."""
-        stale = self.gen_lo - self.n1 > _RECENT_MAX * max(self.n1, self.first)
+        stale = self.gen_lo - self.n1 - self._lag > _RECENT_MAX * max(self.n1, self.first)
         if self.cursor + count > self.cand.shape[0] or stale:
             self._refill(count)
         off = self.cursor
         self.cursor += count
         return off, count
 
-    def _refill(self, count: int) -> None:
-        """A new snapshot of the finished generations, the level index of the spheres
-        since, and the pool's unused candidates and fresh ones pre-screened against it."""
-        k, p = self.k, self.params
-        n1 = self.n1 = self.gen_lo
-        # Size: enough candidates for about _RECENT x n1 more spheres at the recent rate.
+    def _pool_size(self, count: int, n1: int) -> int:
+        """Candidates for about _RECENT x n1 more spheres at the last pool's rate, and near
+        the target no more than the spheres still expected (by the fit's growth with the
+        void ratio, estimated_spheres, from the count so far)."""
         per_seed = self._used / self._placed if self._placed else 1.5
         spheres = _RECENT * max(n1, self.first)
         if n1:
-            # Near the target, no more than the spheres still expected, by the fit's
-            # growth with the void ratio (estimated_spheres) from the count so far.
             vr = 1.0 - self.matter / self.volume
             target = target_void_ratio(self.params)
             spheres = min(spheres, _POOL_SPARE * n1 * (_work_share(target) / _work_share(vr) - 1.0))
-        size = max(count, _POOL_MIN, math.ceil(spheres * per_seed))
+        return max(count, _POOL_MIN, math.ceil(spheres * per_seed))
+
+    def _refill(self, count: int) -> None:
+        """A pool of the random stream's next candidates pre-screened against the snapshot
+        of the spheres below n1, and the level index of the spheres since n1.
+
+        On one thread the snapshot is brought up to the generation being seeded and the
+        pool drawn and pre-screened now. On more, that is the pool pre-screened ahead,
+        while the last one was used, against the snapshot of the generation seeded then;
+        the unused candidates of the last pool are pre-screened again against that
+        snapshot, and the next pool is started."""
+        k = self.k
+        ahead, self.ahead = self.ahead, None
         left = self.cand[self.cursor:]
-        fresh = self.rng.random((max(size - left.shape[0], 0), 3))
-        self.cand = np.concatenate([left, fresh]) if left.shape[0] else fresh
+        if ahead is None:
+            n1 = self.gen_lo
+            size = self._pool_size(count, n1)
+            self._snapshot(n1, self.rows)
+            parts = [left, self.rng.random((max(size - left.shape[0], 0), 3))]
+        else:
+            ahead.finish()
+            n1 = ahead.n1  # the snapshot is at ahead.n1 now
+            more = max(count - left.shape[0] - ahead.cand.shape[0], 0)
+            parts = [left, ahead.cand, self.rng.random((more, 3))]
+        if ahead is None:
+            pre = [self._prescreened(c, self._map) for c in parts]
+        else:
+            pre = [self._prescreened(left, self._map), (ahead.ok, ahead.best),
+                   self._prescreened(parts[2], self._map)]
+        self.cand = np.concatenate(parts)
+        self.pre_ok = np.concatenate([o for o, _ in pre])
+        self.pre_best = np.concatenate([b for _, b in pre])
+        self.n1 = n1
+        self._lag = self.gen_lo - n1
+        if self.bg is not None:  # the next pool, against the snapshot of this generation
+            size = self._pool_size(0, self.gen_lo)
+            self.ahead = _Ahead(self, self.gen_lo, self.rng.random((size, 3)))
         self.cursor = self._used = self._placed = 0
-        self._snapshot(n1)
-        snap = self.snap
-        # The level index now holds only the seeds placed since n1 (the generation's).
-        self.index = self._new_index(_RECENT * max(n1, self.first))
+        # The level index holds the spheres since n1 (with the generation's seeds so far).
+        self.index = self._new_index(max(_RECENT * max(n1, self.first), self.n - n1))
         k.file_range(self.x, self.y, self.z, self.r, self.rows, n1, self.n, self.index,
                      self.nxt, self.lev, self.hx, self.hy)
-        # Pre-screen tile by tile: the coarse levels are read once a tile, and neighbours
-        # in that order read neighbouring cells and rows of the finer ones.
+
+    def _prescreened(self, cand: np.ndarray, run: Callable) -> tuple[np.ndarray, np.ndarray]:
+        """(ok, best) of candidates against the snapshot, tile by tile: the coarse levels
+        are read once a tile, and neighbours in that order read neighbouring cells and
+        rows of the finer ones. ``run(func, m)`` calls func(lo, hi) over range(m)."""
+        k, p = self.k, self.params
+        snap = self.snap
+        m = cand.shape[0]
+        ok = np.empty(m, dtype=np.bool_)
+        best = np.empty(m)
+        if m == 0:
+            return ok, best
         c0 = snap[4][0]
-        levels = snap[4].size
         tile = _TILE_CELLS * c0
-        n_tiles = self.volume / tile**3
-        if self.cand.shape[0] < _TILE_FILL * n_tiles:  # too few to share a tile's reading
-            tile = max(c0, (self.volume / (self.cand.shape[0] / _TILE_FILL)) ** (1.0 / 3.0))
-        m = self.cand.shape[0]
+        if m < _TILE_FILL * self.volume / tile**3:  # too few to share a tile's reading
+            tile = max(c0, (self.volume / (m / _TILE_FILL)) ** (1.0 / 3.0))
         order = np.empty(m, dtype=np.int64)
         tiles = np.empty(m, dtype=np.int64)
-        tx, ty = k.tile_order(self.cand, self.hx, self.hy, self.h, tile, order, tiles)
-        self.pre_ok = np.empty(m, dtype=np.bool_)
-        self.pre_best = np.empty(m)
-        cand, ok, best, margin = self.cand, self.pre_ok, self.pre_best, p.r0 + p.dr
+        tx, ty = k.tile_order(cand, self.hx, self.hy, self.h, tile, order, tiles)
+        margin = p.r0 + p.dr
         cutoff = _CUTOFF_CELLS * c0
-        coarse = min(_TILE_LEVEL, levels)
-        self._map(lambda a, b: k.prescreen(order, tiles, a, b, cand, ok, best, snap, margin,
-                                           self.hx, self.hy, self.h, self.disc, p.r_max, tile,
-                                           tx, ty, cutoff, coarse), m)
+        coarse = min(_TILE_LEVEL, snap[4].size)
+        run(lambda a, b: k.prescreen(order, tiles, a, b, cand, ok, best, snap, margin, self.hx,
+                                     self.hy, self.h, self.disc, p.r_max, tile, tx, ty, cutoff,
+                                     coarse), m)
+        return ok, best
 
-    def _snapshot(self, n1: int) -> None:
+    def close(self) -> None:
+        """Stop the pool being pre-screened ahead, if any (the packing is done)."""
+        if self.ahead is not None:
+            self.ahead.cancel()
+            self.ahead = None
+        if self.bg is not None:
+            self.bg.shutdown()
+
+    def _snapshot(self, n1: int, rows: np.ndarray) -> None:
         """The snapshot of the spheres below n1: the last one with the spheres since
         merged in, or built anew on a finer grid once the ideal finest cell has shrunk
         below _REGRID x its own (the level index's rule)."""
@@ -542,13 +591,13 @@ class _Volume:
             return
         if snap is not None and self._ideal_cell(n1) >= _REGRID * snap[4][0]:
             if snap[1].shape[0] < n1:  # room for the rows to come, as the arrays grow
-                rows = np.empty((2 * n1, 4))
-                rows[:self._snap_n] = snap[1][:self._snap_n]
-                snap = self.snap = (snap[0], rows, *snap[2:])
-            k.merge_snapshot(self.rows, self._snap_n, n1, snap, self.hx, self.hy)
+                room = np.empty((2 * n1, 4))
+                room[:self._snap_n] = snap[1][:self._snap_n]
+                snap = self.snap = (snap[0], room, *snap[2:])
+            k.merge_snapshot(rows, self._snap_n, n1, snap, self.hx, self.hy)
         else:
             offsets, dims, cs = k.level_grids(self.hx, self.hy, self.h, *self._levels(n1))
-            self.snap = k.build_snapshot(self.rows, n1, offsets, dims, cs, self.hx, self.hy,
+            self.snap = k.build_snapshot(rows, n1, offsets, dims, cs, self.hx, self.hy,
                                          np.empty(int(offsets[-1]) + 1, dtype=np.int32),
                                          np.empty(n1, dtype=np.int32),
                                          np.empty((max(2 * n1, 16), 4)))
@@ -636,6 +685,67 @@ class _Volume:
         self.gen_lo = self.n  # the next generation starts after this one
         self.matter = vol
         return vol, reached
+
+
+class _Ahead:
+    """The next pool, pre-screened in the background while the generations go on: the
+    snapshot brought up to ``n1``, then the candidates pre-screened against it in pieces,
+    which the generations' thread joins in taking once it needs the pool."""
+
+    def __init__(self, vol: _Volume, n1: int, cand: np.ndarray) -> None:
+        self.n1, self.cand = n1, cand
+        self.ok = self.best = None
+        self._vol = vol
+        self._lock = threading.Lock()
+        self._pieces: list[tuple[int, int]] = []
+        self._next = 0
+        self._cancelled = False
+        self._ready = threading.Event()  # the pieces are set (or the work failed)
+        # The rows below n1 are final: the array is read as it is now, even if the
+        # generations' thread moves the rows to a larger one meanwhile.
+        self._futures = [vol.bg.submit(self._start, vol.rows)]
+
+    def _start(self, rows: np.ndarray) -> None:
+        try:
+            self._vol._snapshot(self.n1, rows)
+            self.ok, self.best = self._vol._prescreened(self.cand, self._share)
+        finally:
+            self._ready.set()
+
+    def _share(self, func: Callable[[int, int], None], m: int) -> None:
+        with self._lock:
+            self._func = func
+            self._pieces = slabs(m, max(1, m // _PIECE))
+            if self._cancelled:
+                self._next = len(self._pieces)
+        for _ in range(self._vol.threads - 2):  # the other background threads join in
+            self._futures.append(self._vol.bg.submit(self._take))
+        self._ready.set()
+        self._take()
+
+    def _take(self) -> None:
+        while True:
+            with self._lock:
+                if self._next >= len(self._pieces):
+                    return
+                a, b = self._pieces[self._next]
+                self._next += 1
+            self._func(a, b)
+
+    def finish(self) -> None:
+        """Take pieces until none is left, then wait for the others' (re-raising)."""
+        self._ready.wait()
+        self._take()
+        for f in list(self._futures):
+            f.result()
+
+    def cancel(self) -> None:
+        """Take no more pieces; wait for those being worked on."""
+        with self._lock:
+            self._cancelled = True
+            self._next = len(self._pieces)
+        for f in list(self._futures):
+            f.result()
 
 
 def pack_direct3d(
@@ -727,14 +837,18 @@ def pack_direct3d(
             share = _work_share(1.0 - measure / vol_domain) / work_target
             progress("packing", min(round(1000 * share), 999), 1000)
 
-    pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 else None
+    # Ellipsoids screen each batch on a pool of threads; spheres pre-screen pools of
+    # candidates on threads of their own (_Volume).
+    pool = (ThreadPoolExecutor(max_workers=threads)
+            if threads > 1 and params.shape == "ellipse" else None)
+    pack = None
     try:
         if params.shape == "ellipse":
             from .ellipsoids3d import EllipsoidVolume
 
             pack = EllipsoidVolume(params, first, threads, pool, rng)
         else:
-            pack = _Spheres(params, first, threads, pool, rng, estimated_spheres(params))
+            pack = _Spheres(params, first, threads, None, rng, estimated_spheres(params))
         done = run_generations(
             pack,
             domain=vol_domain,
@@ -758,6 +872,8 @@ def pack_direct3d(
         if progress is not None:  # done: at the target, or as close as seeds could get
             progress("packing", 1000, 1000)
     finally:
+        if isinstance(pack, _Spheres):
+            pack.close()
         if pool is not None:
             pool.shutdown()
     return pack.table(generation_labels(done.starts, pack.n))
