@@ -82,7 +82,10 @@ Random stream. The packing draws every number from ``numpy.random.default_rng`` 
 the seed's ``SeedSequence``, in one order that does not depend on ``threads``: the
 threads only screen candidate seeds against the spheres already placed and compute
 per-sphere limits, each writing its own rows, so the packing is bit-identical for any
-thread count.
+thread count. Spheres draw their candidates ahead, a pool at a time (a prefix of the
+same stream: ``rng.random((a, 3))`` then ``rng.random((b, 3))`` gives the rows of
+``rng.random((a + b, 3))``), and with two threads or more the next pool is
+pre-screened on the other threads while the generations run on the caller's.
 """
 
 from __future__ import annotations
@@ -417,14 +420,13 @@ class _Volume:
     """
 
     def __init__(self, params: ISAParams, first: int, threads: int,
-                 pool: ThreadPoolExecutor | None, rng: np.random.Generator,
+                 rng: np.random.Generator,
                  expected: int = 0) -> None:
         from . import _direct3d_kernels as k
 
         self.k = k
         self.params = params
         self.threads = threads
-        self.pool = pool
         self.rng = rng
         self.first = first
         sx, sy = params.extent
@@ -474,7 +476,8 @@ class _Volume:
         return self.k.new_index(self.hx, self.hy, self.h, *self._levels(n_expected))
 
     def _map(self, func: Callable[[int, int], None], n: int) -> None:
-        map_on_pool(self.pool, self.threads, func, n)
+        # The generations' kernels run on this thread: the others pre-screen ahead.
+        func(0, n)
 
     def _reserve(self, extra: int) -> None:
         if self.n + extra > self.x.size:
@@ -775,8 +778,9 @@ def pack_direct3d(
     seed : int or numpy.random.SeedSequence
         Seed of the packing's random stream.
     threads : int
-        Threads for screening seeds and computing limits (default 1). The result does
-        not depend on it.
+        Threads (default 1). For spheres, the generations run on the caller's thread and
+        the others pre-screen the next pool of candidate seeds; for ellipsoids, all of
+        them screen seeds and compute limits. The result does not depend on it.
     progress : callable, optional
         Called as ``progress("packing", done, 1000)`` after each generation, ``done``
         the per mille of the work done: the spheres expected at the void ratio reached
@@ -848,7 +852,7 @@ def pack_direct3d(
 
             pack = EllipsoidVolume(params, first, threads, pool, rng)
         else:
-            pack = _Spheres(params, first, threads, None, rng, estimated_spheres(params))
+            pack = _Spheres(params, first, threads, rng, estimated_spheres(params))
         done = run_generations(
             pack,
             domain=vol_domain,
