@@ -120,7 +120,6 @@ def test_the_pool_never_changes_a_packing(monkeypatch, settings_):
     before = pack_direct3d(params, 2)
     for name, value in settings_.items():
         monkeypatch.setattr(direct3d, name, value)
-    monkeypatch.setattr(direct3d, "_MIN_PARALLEL", 1)  # the threads cut every kernel
     after = pack_direct3d(params, 2, threads=2)
     np.testing.assert_array_equal(after.centres, before.centres)
     np.testing.assert_array_equal(after.r, before.r)

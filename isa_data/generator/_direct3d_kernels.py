@@ -31,7 +31,9 @@ index 18 %, snapshots 14 % (merges 8 %, 12 builds on finer grids 6 %), accepting
 5 %, filing seeds 4 %, static limits and contacts 6 %, Python 8 %. Before the snapshot
 (one search of one level index for each candidate): 40 s, three quarters of it
 screening, most of that waiting on memory (here a dependent load past 32 MB takes 130
-to 200 ns).
+to 200 ns). On two threads the pre-screen and the snapshots run beside the rest: 17 to
+19 s wall, the generations' thread the longer of the two (the batches against the level
+index 6 s: it spans the spheres of one pool more).
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results

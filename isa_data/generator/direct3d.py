@@ -54,12 +54,12 @@ void-rich wall layers fill with small spheres: 1.10 million in a 25 mm cube at 0
 expected beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count (a 20 mm cube to 0.45:
 44,049 spheres at the default densities, 43,773 at half of them). A sphere costs
-about 4.6 us of CPU time (a 50 mm cube to 0.35: 28 s of CPU time on one thread, 22 to
-23 s wall on two cores, against 30 s before candidates were pre-screened in pools and 80
-s before one index search served both screening and static limits), most of it in
-screening: 4.3 candidate seeds are drawn per sphere placed, 3.6 of them reached by
-the batches and 1.06 passing; see
-:mod:`isa_data.generator._direct3d_kernels`.
+about 4.6 us of CPU time (a 50 mm cube to 0.35: 28 s of CPU time on one thread; 17 to
+19 s wall on two cores, where the second pre-screens the next pool of candidates while
+the first runs the generations; 30 to 34 s before the pools, 80 s before one index
+search served both screening and static limits), most of it in screening: 4.3
+candidate seeds are drawn per sphere placed, 3.6 of them reached by the batches and
+1.06 passing; see :mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
 run along it. In a cube the six faces are alike and the sampled voids are isotropic
@@ -168,7 +168,8 @@ _TILE_LEVEL = 2
 _CUTOFF_CELLS = 0.66
 #: Candidates in a piece of a pool pre-screened ahead (the threads take pieces in turn).
 _PIECE = 16384
-#: Work items per thread-parallel kernel call below which one thread does it all.
+#: Work items per thread-parallel kernel call below which one thread does it all (the
+#: ellipsoids' batches).
 _MIN_PARALLEL = 2048
 
 # The work of a packing: its number of spheres, fitted (least squares in log N, each
@@ -188,8 +189,8 @@ _B2 = 8.1
 MAX_SPHERES = 25_000_000
 #: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
 #: they double), its row in the snapshot and the particle table returned, bytes; and
-#: the level grids at most. (A 50 mm cube, 6.04 M spheres, two threads: 1.20 GiB peak
-#: RSS for the whole run, 0.96 GiB before the snapshot.)
+#: the level grids at most. (A 50 mm cube, 6.04 M spheres, two threads: 1.46 GiB peak
+#: RSS for the whole run with two pools alive, 0.96 GiB before the snapshot.)
 _BYTES_PER_SPHERE = 290
 #: Ellipsoids (``shape = "ellipse"``), outside the fit of :func:`estimated_spheres`: a
 #: 20 mm cube to void ratio 0.45 at aspect ratio 2 (seed 1) held 139,684 of them,
