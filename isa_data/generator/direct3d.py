@@ -524,19 +524,17 @@ class _Volume:
         left = self.cand[self.cursor:]
         if ahead is None:
             n1 = self.gen_lo
-            size = self._pool_size(count, n1)
             self._snapshot(n1, self.rows)
-            parts = [left, self.rng.random((max(size - left.shape[0], 0), 3))]
+            fresh = self.rng.random((max(self._pool_size(count, n1) - left.shape[0], 0), 3))
+            parts = [left, fresh]
+            pre = [self._prescreened(c, self._map) for c in parts]
         else:
             ahead.finish()
             n1 = ahead.n1  # the snapshot is at ahead.n1 now
-            more = max(count - left.shape[0] - ahead.cand.shape[0], 0)
-            parts = [left, ahead.cand, self.rng.random((more, 3))]
-        if ahead is None:
-            pre = [self._prescreened(c, self._map) for c in parts]
-        else:
+            more = self.rng.random((max(count - left.shape[0] - ahead.cand.shape[0], 0), 3))
+            parts = [left, ahead.cand, more]
             pre = [self._prescreened(left, self._map), (ahead.ok, ahead.best),
-                   self._prescreened(parts[2], self._map)]
+                   self._prescreened(more, self._map)]
         self.cand = np.concatenate(parts)
         self.pre_ok = np.concatenate([o for o, _ in pre])
         self.pre_best = np.concatenate([b for _, b in pre])
