@@ -94,6 +94,7 @@ def test_identical_to_the_numpy_reference(kw):
 def test_bit_identical_whatever_the_threads(monkeypatch):
     # Pools pre-screened ahead in small pieces, taken by every thread.
     monkeypatch.setattr(direct3d, "_PIECE", 64)
+    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)  # pools ahead even here
     params = box(8, target_pvr=0.55)
     runs = [pack_direct3d(params, 7, threads=t) for t in (1, 2, 3)]
     for other in runs[1:]:
@@ -122,6 +123,7 @@ def test_screening_in_ranges_never_changes_a_packing(monkeypatch, first, more):
     monkeypatch.setattr(direct3d, "_SCREEN_FIRST", first)
     monkeypatch.setattr(direct3d, "_SCREEN_MORE", more)
     monkeypatch.setattr(direct3d, "_PIECE", 64)  # the threads take the pools in pieces
+    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)  # pools ahead even here
     after = pack_direct3d(params, 2, threads=2)
     np.testing.assert_array_equal(after.centres, before.centres)
     np.testing.assert_array_equal(after.r, before.r)
@@ -302,6 +304,7 @@ PINNED = [
 @pytest.mark.parametrize("kw, seed, n, digest", PINNED)
 def test_packings_are_those_of_the_slower_packer(monkeypatch, kw, seed, n, digest):
     monkeypatch.setattr(direct3d, "_PIECE", 64)  # the threads' pieces too
+    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)  # pools ahead even here
     for threads in (1, 2):
         p = pack_direct3d(ISAParams(**kw), seed, threads=threads)
         assert len(p) == n

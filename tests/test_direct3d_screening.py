@@ -113,7 +113,7 @@ def test_merging_in_steps_builds_the_same_snapshot(seed, n, cuts, c0):
     dict(_RECENT=3.0, _RECENT_MAX=6.0, _POOL_SPARE=10.0),  # one pool for nearly everything
     dict(_TILE_CELLS=1.0, _CUTOFF_CELLS=0.0, _TILE_LEVEL=1),  # every minimum searched again
     dict(_TILE_CELLS=40.0, _TILE_FILL=0.0, _CUTOFF_CELLS=5.0, _TILE_LEVEL=9),
-    dict(_PIECE=7, _POOL_MIN=64),  # pools ahead in many pieces, taken by both threads
+    dict(_PIECE=7, _POOL_MIN=64, _AHEAD_MIN=0),  # pools ahead in many pieces, taken by both threads
 ])
 def test_the_pool_never_changes_a_packing(monkeypatch, settings_):
     params = ISAParams(domain="rectangle", width=9, length=9, height=9, target_pvr=0.5)
@@ -126,13 +126,39 @@ def test_the_pool_never_changes_a_packing(monkeypatch, settings_):
     np.testing.assert_array_equal(after.generation, before.generation)
 
 
+def count_pools_ahead(monkeypatch):
+    made = []
+    real = direct3d._Ahead.__init__
+
+    def counted(self, *args):
+        made.append(args[1])  # n1
+        real(self, *args)
+
+    monkeypatch.setattr(direct3d._Ahead, "__init__", counted)
+    return made
+
+
 def test_three_threads_pre_screen_ahead_in_pieces(monkeypatch):
     params = ISAParams(domain="rectangle", width=9, length=9, height=9, target_pvr=0.5)
     before = pack_direct3d(params, 4)
+    made = count_pools_ahead(monkeypatch)
     monkeypatch.setattr(direct3d, "_PIECE", 50)
+    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)  # pools ahead even here
     after = pack_direct3d(params, 4, threads=3)
+    assert len(made) > 10  # the pools were pre-screened ahead
     np.testing.assert_array_equal(after.r, before.r)
     np.testing.assert_array_equal(after.centres, before.centres)
+
+
+def test_small_pools_are_not_pre_screened_ahead(monkeypatch):
+    # Each hand-over between threads waits on the GIL: small packings stay on one thread.
+    made = count_pools_ahead(monkeypatch)
+    params = ISAParams(domain="rectangle", width=9, length=9, height=9, target_pvr=0.5)
+    pack_direct3d(params, 4, threads=2)
+    assert made == []
+    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 1000)
+    pack_direct3d(params, 4, threads=2)
+    assert made  # once pools reach 1,000 candidates
 
 
 def test_a_failure_ahead_is_raised_and_leaves_no_thread(monkeypatch):
@@ -149,6 +175,7 @@ def test_a_failure_ahead_is_raised_and_leaves_no_thread(monkeypatch):
 
     monkeypatch.setattr(k, "prescreen", failing)
     monkeypatch.setattr(direct3d, "_PIECE", 50)
+    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)  # pools ahead even here
     before = threading.active_count()
     params = ISAParams(domain="rectangle", width=9, length=9, height=9, target_pvr=0.5)
     with pytest.raises(RuntimeError, match="pre-screen failed"):

@@ -166,8 +166,12 @@ _TILE_CELLS = 8.0
 _TILE_FILL = 4.0
 _TILE_LEVEL = 2
 _CUTOFF_CELLS = 0.66
-#: Candidates in a piece of a pool pre-screened ahead (the threads take pieces in turn).
+#: Candidates in a piece of a pool pre-screened ahead (the threads take pieces in turn),
+#: and the fewest for which a pool is pre-screened ahead at all: each hand-over between
+#: the threads costs up to the interpreter's switch interval (5 ms) waiting for the GIL,
+#: so that small pools ahead made an 8 mm cube 4 times slower on two threads than on one.
 _PIECE = 16384
+_AHEAD_MIN = 1 << 17
 #: Work items per thread-parallel kernel call below which one thread does it all (the
 #: ellipsoids' batches).
 _MIN_PARALLEL = 2048
@@ -273,8 +277,8 @@ def estimated_spheres(params: ISAParams) -> int:
     spheres of one seed is itself a random quantity); other seed numbers, ``r0`` or
     ``dr`` are not in the fit. Ellipsoids (``shape = "ellipse"``) are not in it either:
     the one case measured, a 20 mm cube to void ratio 0.45 at aspect ratio 2, held 3.2
-    times the spheres' count, each particle about 7 times slower
-    (``benchmarks/bench_ellipsoids3d.py``), so for them the estimate and the limit of
+    times the spheres' count, each particle about 10 times slower (46 against 4.6 us of
+    CPU time; ``benchmarks/bench_ellipsoids3d.py``), so for them the estimate and the limit of
     :func:`check_work_3d` are lenient.
 
     Examples
@@ -540,8 +544,9 @@ class _Volume:
         self.pre_best = np.concatenate([b for _, b in pre])
         self.n1 = n1
         self._lag = self.gen_lo - n1
-        if self.bg is not None:  # the next pool, against the snapshot of this generation
-            size = self._pool_size(0, self.gen_lo)
+        size = self._pool_size(0, self.gen_lo)
+        if self.bg is not None and size >= _AHEAD_MIN:
+            # The next pool, against the snapshot of this generation.
             self.ahead = _Ahead(self, self.gen_lo, self.rng.random((size, 3)))
         self.cursor = self._used = self._placed = 0
         # The level index holds the spheres since n1 (with the generation's seeds so far).
