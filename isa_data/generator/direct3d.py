@@ -188,7 +188,7 @@ _PER_MM3 = 6.5
 _PER_MM2 = 272.0
 _B1 = 23.6
 _B2 = 8.1
-#: Packings of more spheres are refused unless forced: 25 million is about 6 GiB while
+#: Packings of more spheres are refused unless forced: 25 million is about 7 GiB while
 #: it packs (_BYTES_PER_SPHERE) and minutes of CPU time (about 4.6 us a sphere).
 MAX_SPHERES = 25_000_000
 #: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
