@@ -181,3 +181,39 @@ def test_a_failure_ahead_is_raised_and_leaves_no_thread(monkeypatch):
     with pytest.raises(RuntimeError, match="pre-screen failed"):
         pack_direct3d(params, 4, threads=2)
     assert threading.active_count() == before
+
+
+class EagerExecutor:
+    """An executor whose work runs inside submit: the worst case of a thread that starts
+    before submit returns."""
+
+    def __init__(self, max_workers):
+        pass
+
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+
+        f = Future()
+        try:
+            f.set_result(fn(*args))
+        except BaseException as e:  # handed to the caller, as a thread's would be
+            f.set_exception(e)
+        return f
+
+    def shutdown(self, wait=True):
+        pass
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_work_ahead_may_start_before_it_is_handed_over(monkeypatch, threads):
+    # A race seen once on a fresh machine: the work started, and with three threads
+    # submitted more, before the pool ahead had all its members.
+    params = ISAParams(domain="rectangle", width=9, length=9, height=9, target_pvr=0.5)
+    before = pack_direct3d(params, 4)
+    monkeypatch.setattr(direct3d, "ThreadPoolExecutor", EagerExecutor)
+    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)
+    monkeypatch.setattr(direct3d, "_PIECE", 50)
+    made = count_pools_ahead(monkeypatch)
+    after = pack_direct3d(params, 4, threads=threads)
+    assert made
+    np.testing.assert_array_equal(after.r, before.r)

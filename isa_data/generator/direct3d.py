@@ -93,7 +93,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
@@ -708,9 +708,11 @@ class _Ahead:
         self._next = 0
         self._cancelled = False
         self._ready = threading.Event()  # the pieces are set (or the work failed)
+        # Every member first: the work may start (and submit more) before submit returns.
+        self._futures: list[Future] = []
         # The rows below n1 are final: the array is read as it is now, even if the
         # generations' thread moves the rows to a larger one meanwhile.
-        self._futures = [vol.bg.submit(self._start, vol.rows)]
+        self._futures.append(vol.bg.submit(self._start, vol.rows))
 
     def _start(self, rows: np.ndarray) -> None:
         try:
