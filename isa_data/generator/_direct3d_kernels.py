@@ -612,9 +612,11 @@ def grow_stepwise(R, lo, hi, s, offsets, nb, nd, dr, volume, volume_stop):
 # (direct3d._Spheres): the spheres of finished generations below n1, frozen in a
 # snapshot whose spheres are stored in cell order (CSR, one run of rows per cell), and
 # the spheres since, in the small level index above. A pool of candidates drawn ahead
-# from the random stream is pre-screened against the snapshot in Morton order of their
-# cells, so that consecutive queries read neighbouring memory; each candidate's own
-# batch then only screens it against the spheres since n1. Spheres only grow and are
+# from the random stream is pre-screened against the snapshot tile by tile (the coarse
+# levels read once a tile, consecutive queries reading neighbouring memory); each
+# candidate's own batch then only screens it against the spheres since n1 (for a pool
+# pre-screened ahead, n1 is the generation seeded when it was drawn: the level index
+# then spans the spheres of one pool more). Spheres only grow and are
 # never removed, and a minimum over two sets is the minimum over their union, so the
 # two parts give exactly the gaps one search of everything gives.
 
