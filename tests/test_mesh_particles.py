@@ -498,10 +498,13 @@ def test_crease_newton_finds_the_nearest_point_of_two_spheres_circle(c2, r1, r2,
     d1 = (d * d + r1 * r1 - r2 * r2) / (2 * d)
     a = math.sqrt(r1 * r1 - d1 * d1)
     centre = d1 * n
-    # a start near the circle, off it by up to 0.2 in each coordinate
+    # a start near the circle, off it by up to 0.2 in each coordinate but never by more
+    # than half the circle's radius: near its axis every point of the circle is about as
+    # near, and the iteration may rightly find none (NaNs; seen with a = 0.19 and the
+    # start 0.04 from the axis)
     perp = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
     perp /= np.linalg.norm(perp)
-    m = centre + a * perp + np.asarray(start)
+    m = centre + a * perp + min(1.0, 0.5 * a / math.sqrt(3 * 0.2**2)) * np.asarray(start)
     W = np.zeros((3, 21))
     W[0, 0] = W[1, 0] = 0.0  # spheres
     W[0, 4], W[1, 1:4], W[1, 4] = r1, c2, r2
