@@ -285,12 +285,6 @@ def refile(X, Y, Z, R, P, lo, hi, index, nxt, lev, hx, hy):
 
 
 @njit(**_JIT)
-def file_all(X, Y, Z, R, P, n, index, nxt, lev, hx, hy):
-    """File particles 0 <= i < n in an empty index, each in the level of its radius."""
-    file_range(X, Y, Z, R, P, 0, n, index, nxt, lev, hx, hy)
-
-
-@njit(**_JIT)
 def file_range(X, Y, Z, R, P, lo, n, index, nxt, lev, hx, hy):
     """File particles lo <= i < n in an index, each in the level of its radius."""
     cs = index[3]

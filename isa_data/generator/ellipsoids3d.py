@@ -180,8 +180,8 @@ class EllipsoidVolume:
 
         if self._ideal_cell(self.n) < _REGRID * self.index[3][0]:
             self._build_index(self.n)
-            dk.file_all(self.x, self.y, self.z, self.a, self.rows, self.n, self.index, self.nxt,
-                        self.lev, self.hx, self.hy)
+            dk.file_range(self.x, self.y, self.z, self.a, self.rows, 0, self.n, self.index,
+                          self.nxt, self.lev, self.hx, self.hy)
         else:
             dk.refile(self.x, self.y, self.z, self.a, self.rows, lo, self.n, self.index,
                       self.nxt, self.lev, self.hx, self.hy)
