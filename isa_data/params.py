@@ -1,7 +1,7 @@
 """Parameters of an ISA virtual sample: one immutable, validated, serialisable object.
 
 All lengths are in millimetres. Defaults are those of the ISA papers (see
-``ISA-METHOD.md``); seed counts default to the author's numbers for a 100 x 100 mm
+``docs/method.md``); seed counts default to the author's numbers for a 100 x 100 mm
 square, scaled by the area of the domain so that seed *density* is the same.
 """
 
@@ -465,7 +465,7 @@ class ISAParams(_Section, _Seeds, _Grid):
         """Raise WorkLimitError if these parameters ask for absurd work before any is done.
 
         Refused (unless ``force``): more seeds per generation than circles of radius
-        ``r0 + dr`` fit in the domain, at least :data:`MAX_PLANES` planes or
+        ``r0 + dr`` fit in the domain, more than :data:`MAX_PLANES` planes or
         :data:`MAX_PARTICLES` particles for certain (lower bounds), or a target PVR below
         :data:`PVR_FLOOR`, where the packing of circles stalls (the last three for the
         stacked packing). The stacking checks its estimate again once the first planes

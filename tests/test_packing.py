@@ -173,7 +173,7 @@ def test_growth_rules_agree_statistically():
 
 
 def test_author_configuration_matches_the_papers():
-    """100 x 100 mm, N0 = 500, r0 = dr = 0.01 mm, target 30 % (ISA-METHOD.md, section 1)."""
+    """100 x 100 mm, N0 = 500, r0 = dr = 0.01 mm, target 30 % (docs/method.md, section 1)."""
     counts, medians, p90s, largest = [], [], [], []
     for s in range(6):
         p = pack_plane_arrays(AUTHOR, np.random.default_rng(s))

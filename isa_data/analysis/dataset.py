@@ -122,8 +122,8 @@ def analyse(
         Also add the grid-free measures from the particle table when the Dataset
         carries one (:func:`isa_data.analysis.continuous.continuous_measures`:
         ``continuous_air_voids``, ``continuous_surface_area``, ...). Default False:
-        on the default sample they cost about 2 s of CPU, 2.5 times the whole voxel
-        analysis (0.8 s). Recorded in ``analysis_options``.
+        on the default sample they cost about 1.7 s (1.9 s of CPU), about 3 times the
+        whole voxel analysis (0.5 s). Recorded in ``analysis_options``.
     threads : int, optional
         Worker threads (default: all usable CPUs).
 

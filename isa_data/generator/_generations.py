@@ -1,6 +1,6 @@
 """The generation loop that every touch-and-stop packer runs (private).
 
-The ISA packing (``ISA-METHOD.md`` section 1) is one loop whatever the particles and
+The ISA packing (``docs/method.md`` section 1) is one loop whatever the particles and
 the dimension: seed a generation in void space (the first with ``first`` seeds, later
 ones by the schedule of the void ratio reached), grow it, and stop as soon as the void
 ratio reaches the target, or when no new seed finds room. The 2D circle and ellipse

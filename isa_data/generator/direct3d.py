@@ -2,7 +2,7 @@
 volume itself.
 
 The ISA papers suggest, and do not build, the 3D counterpart of their 2D packing
-(``ISA-METHOD.md`` sections 1 and 2): spheres grown by touch-and-stop in the volume,
+(``docs/method.md`` sections 1 and 2): spheres grown by touch-and-stop in the volume,
 which gives an isotropic material where the stacked planes give a cross-anisotropic
 one. This module is that packing, with the 2D packer's model carried over rule by rule
 (:mod:`isa_data.generator.packing`):

@@ -1,6 +1,6 @@
 """Step 1 of the ISA method for ellipses: 2D touch-and-stop packing of ellipses.
 
-The circle packer (:mod:`.packing`, ``ISA-METHOD.md`` section 1) with the method's
+The circle packer (:mod:`.packing`, ``docs/method.md`` section 1) with the method's
 other particle shape. Everything but the shape is the same: generations of seeds
 drawn uniformly in the bounding box and kept in void space (the author's schedule by
 planar void ratio), only the newest generation grows, touch-and-stop against the other

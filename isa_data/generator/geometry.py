@@ -2,7 +2,7 @@
 
 The voxel analysis sees a sample through its grid; here the same sample is measured
 from its particles, with no grid, so that every voxel measure has a limit to converge
-to (``ISA-METHOD.md`` section 4; issue 10 item 4):
+to (``docs/method.md`` section 4; issue 10 item 4):
 
 * :func:`void_fraction`: the void volume fraction of the window. Along a vertical line
   the matter is an exact union of intervals (one per particle the line pierces), so

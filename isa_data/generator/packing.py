@@ -1,6 +1,6 @@
 """Step 1 of the ISA method: 2D touch-and-stop packing of circles in a plane.
 
-See ``ISA-METHOD.md`` section 1. Seeds of each generation are drawn uniformly in
+See ``docs/method.md`` section 1. Seeds of each generation are drawn uniformly in
 the bounding box of the domain and kept only where a circle of radius r0 + dr fits
 inside the domain without overlapping any particle (the first generation follows the
 same rule: in an empty plane it is the paper's binomial point process, except that

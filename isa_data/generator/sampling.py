@@ -1,6 +1,6 @@
 """Step 3 of the ISA method: sample the union of particles on a grid of spacing eps.
 
-See ``ISA-METHOD.md`` section 3. A grid point is matter when it lies in any particle
+See ``docs/method.md`` section 3. A grid point is matter when it lies in any particle
 (closed: on the surface counts as matter), void otherwise; points outside the
 sample's cross-section are not part of the sample (``mask`` false, ``void`` false).
 

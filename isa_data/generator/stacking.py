@@ -1,6 +1,6 @@
 """Step 2 of the ISA method: stack independently packed planes into a 3D particle set.
 
-See ``ISA-METHOD.md`` section 2. Plane i+1 lies at k_{i+1} = k_i + h_max_i (1 - mu),
+See ``docs/method.md`` section 2. Plane i+1 lies at k_{i+1} = k_i + h_max_i (1 - mu),
 with h_max_i the largest vertical semi-axis of plane i (its largest radius for
 circles), and every circle becomes a sphere of the same centre and radius, every
 ellipse an ellipsoid of the same centre and in-plane axes and the plane's stated

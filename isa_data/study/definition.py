@@ -74,7 +74,7 @@ ANALYSIS_KEYS = {"connectivity": int, "min_void_voxels": int, "radial_bin_mm": f
                  "weibull_resamples": int, "weibull_seed": int, "continuous": bool}
 _TABLES = ("study", "fixed", "sweep", "calibration", "analysis")
 DEFAULT_REALIZATIONS = 15
-#: Members a study may have unless forced: the paper's study has 75, a large one
+#: Members a study may have unless forced: the paper's study has 60, a large one
 #: thousands; 10^9 would make even ``study status`` (one file check each) run for hours.
 MAX_MEMBERS = 100_000
 
