@@ -105,11 +105,13 @@ def test_bit_identical_whatever_the_threads(monkeypatch):
     assert not np.array_equal(pack_direct3d(params, 8).r[:50], runs[0].r[:50])
 
 
-@pytest.mark.parametrize("fine, regrid", [(0.3, 0.9), (4.0, 0.2)])
-def test_the_index_never_changes_a_packing(monkeypatch, fine, regrid):
+@pytest.mark.parametrize("fine, snap, regrid", [(0.3, 0.3, 0.9), (4.0, 4.0, 0.2),
+                                                 (0.3, 4.0, 0.5), (4.0, 0.3, 0.5)])
+def test_the_index_never_changes_a_packing(monkeypatch, fine, snap, regrid):
     params = box(9, target_pvr=0.5)
     before = pack_direct3d(params, 2)
-    monkeypatch.setattr(direct3d, "_FINE_CELL", fine)
+    monkeypatch.setattr(direct3d, "_INDEX_CELL", fine)
+    monkeypatch.setattr(direct3d, "_SNAP_CELL", snap)
     monkeypatch.setattr(direct3d, "_REGRID", regrid)
     np.testing.assert_array_equal(pack_direct3d(params, 2).r, before.r)
 

@@ -129,16 +129,22 @@ Progress = Callable[[str, int, int], None]
 #: nearest-neighbour distance equals that of the 2D density n_A (see the module text).
 NEAREST_NEIGHBOUR_FACTOR = 6.0 * math.gamma(4.0 / 3.0) ** 3 / math.pi
 
-#: The level grids (see :mod:`isa_data.generator._direct3d_kernels`), of the snapshot
-#: and of the level index of the spheres since: the finest cells are _FINE_CELL x the
-#: mean spacing of the spheres they hold, never below 2 (r0 + dr) nor so small that
-#: the finest level would have more than _MAX_CELLS cells; levels double up to the
-#: largest radius possible in the volume. A grid is built anew when its ideal finest
-#: cell has shrunk below _REGRID x the current one. Measured on a 25 mm cube to 0.35
-#: with one level index for all spheres (one thread, CPU time): _FINE_CELL 0.6 / 0.8 /
-#: 1.2 took 7.3 / 7.8 / 8.5 s (at 1.2 a passing candidate read 40 spheres of the
-#: finest level); 2^25 cells of int32 are 128 MiB.
+#: The level grids (see :mod:`isa_data.generator._direct3d_kernels`): the finest cells
+#: are _SNAP_CELL (the snapshot's), _INDEX_CELL (the level index's of the spheres since)
+#: or _FINE_CELL (the ellipsoids' one index) x the mean spacing of the spheres they hold,
+#: never below 2 (r0 + dr) nor so small that the finest level would have more than
+#: _MAX_CELLS cells; levels double up to the largest radius possible in the volume. A
+#: grid is built anew when its ideal finest cell has shrunk below _REGRID x the current
+#: one. Measured with one level index for all spheres (a 25 mm cube to 0.35, one thread,
+#: CPU time): 0.6 / 0.8 / 1.2 took 7.3 / 7.8 / 8.5 s (at 1.2 a passing candidate read 40
+#: spheres of the finest level). With the snapshot and the pools, on a 50 mm cube to 0.35
+#: on two threads (the same session, load 1.0 to 1.5): (snapshot, index) 0.6, 0.6 took
+#: 20.8 s wall, 36.2 s CPU; 1.0, 1.0 18.1 s, 32.0 s; 1.0, 0.8 18.6 s; 1.2, 1.0 18.8 s;
+#: 0.8, 1.0 19.9 s; 1.0, 1.2 19.6 s. Tiles and their cutoff scale with the snapshot's
+#: cell. 2^25 cells of int32 are 128 MiB.
 _FINE_CELL = 0.6
+_SNAP_CELL = 1.0
+_INDEX_CELL = 1.0
 _MAX_CELLS = 1 << 25
 _REGRID = 0.8
 #: The first range of a batch of candidates screened, as a share of the batch (which
@@ -466,14 +472,15 @@ class _Volume:
         self.cursor = 0
         self._used = self._placed = 0  # candidates used and seeds placed since the pool
 
-    def _ideal_cell(self, n: int) -> float:
+    def _ideal_cell(self, n: int, snapshot: bool = False) -> float:
         p = self.params
-        return max(_FINE_CELL * (self.volume / max(n, 1)) ** (1.0 / 3.0),
+        fine = _SNAP_CELL if snapshot else _INDEX_CELL
+        return max(fine * (self.volume / max(n, 1)) ** (1.0 / 3.0),
                    2.0 * (p.r0 + p.dr), (self.volume / _MAX_CELLS) ** (1.0 / 3.0))
 
-    def _levels(self, n_expected: int) -> tuple[float, int]:
-        """(finest cell, levels) of an index sized for ``n_expected`` spheres."""
-        c0 = self._ideal_cell(n_expected)
+    def _levels(self, n_expected: int, snapshot: bool = False) -> tuple[float, int]:
+        """(finest cell, levels) of an index (or snapshot) sized for ``n_expected`` spheres."""
+        c0 = self._ideal_cell(n_expected, snapshot)
         largest = min(self.params.r_max, self.hx, self.hy, self.h / 2.0)
         return c0, 1 + max(0, math.ceil(math.log2(max(largest / c0, 1.0))))
 
@@ -596,14 +603,15 @@ class _Volume:
         snap = self.snap
         if snap is not None and n1 == self._snap_n:
             return
-        if snap is not None and self._ideal_cell(n1) >= _REGRID * snap[4][0]:
+        if snap is not None and self._ideal_cell(n1, snapshot=True) >= _REGRID * snap[4][0]:
             if snap[1].shape[0] < n1:  # room for the rows to come, as the arrays grow
                 room = np.empty((2 * n1, 4))
                 room[:self._snap_n] = snap[1][:self._snap_n]
                 snap = self.snap = (snap[0], room, *snap[2:])
             k.merge_snapshot(rows, self._snap_n, n1, snap, self.hx, self.hy)
         else:
-            offsets, dims, cs = k.level_grids(self.hx, self.hy, self.h, *self._levels(n1))
+            offsets, dims, cs = k.level_grids(self.hx, self.hy, self.h,
+                                              *self._levels(n1, snapshot=True))
             self.snap = k.build_snapshot(rows, n1, offsets, dims, cs, self.hx, self.hy,
                                          np.empty(int(offsets[-1]) + 1, dtype=np.int32),
                                          np.empty(n1, dtype=np.int32),
