@@ -333,8 +333,13 @@ def study_from_dict(
             raise fail(f"[sweep] {key}", "is also in [fixed]; give it in one table only.")
         if not isinstance(values, list) or not values:
             raise fail(f"[sweep] {key}", "must be a non-empty list of values, e.g. [0.5, 0.8].")
-        if len({repr(v) for v in values}) != len(values):
-            raise fail(f"[sweep] {key}", f"has repeated values {values}; give each value once.")
+        repeat = _repeated_value(values)
+        if repeat is not None:
+            raise fail(
+                f"[sweep] {key}",
+                f"has repeated values {values}: {repeat[1]!r} repeats {repeat[0]!r}; give "
+                "each value once.",
+            )
         if key == "schedule":
             raise fail("[sweep] schedule", "cannot be swept; fix it in [fixed].")
         sweep[key] = tuple(values)
@@ -402,6 +407,24 @@ def study_from_dict(
         analysis=analysis,
         force=force,
     )
+
+
+def _repeated_value(values: list[Any]) -> tuple[Any, Any] | None:
+    """The first value of ``values`` equal to an earlier one, with that one; else None.
+
+    Numbers compare by value, so that 8 and 8.0 (one height, though TOML reads one as
+    an integer) are a repeat: two sweep points of the same parameters would get two
+    random streams and collide on one coordinate of the opened study. Booleans and
+    other values compare by ``repr`` (True is not 1; lists and tables are unhashable).
+    """
+    seen: dict[Any, Any] = {}
+    for v in values:
+        number = isinstance(v, int | float) and not isinstance(v, bool)
+        key = ("number", v) if number else ("other", repr(v))
+        if key in seen:
+            return seen[key], v
+        seen[key] = v
+    return None
 
 
 def _analysis_options(table: Mapping[str, Any], fail: Any) -> dict[str, Any]:

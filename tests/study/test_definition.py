@@ -48,6 +48,9 @@ def test_defaults(tmp_path: Path) -> None:
         ("[study]\nseed = 1\n[sweep]\nmu = 0.5\n", "[sweep] mu", "non-empty list"),
         ("[study]\nseed = 1\n[sweep]\nmu = []\n", "[sweep] mu", "non-empty list"),
         ("[study]\nseed = 1\n[sweep]\nmu = [0.5, 0.5]\n", "[sweep] mu", "repeated"),
+        # 8 and 8.0 are one height: two sweep points of the same parameters.
+        ("[study]\nseed = 1\n[sweep]\nheight = [8, 4.0, 8.0]\n", "[sweep] height",
+         "8.0 repeats 8"),
         ("[study]\nseed = 1\n[fixed]\nmu = 0.5\n[sweep]\nmu = [0.6]\n", "[sweep] mu",
          "also in [fixed]"),
         ("[study]\nseed = 1\n[fixed]\ntarget_pvr = 0.3\n[sweep]\nair_voids = [0.1]\n",
