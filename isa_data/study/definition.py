@@ -361,6 +361,13 @@ def study_from_dict(
 
     shared = study.get("same_samples_across", [])
     for n in shared:
+        # Checked first: a list or table here is unhashable, and `in sweep` would raise.
+        if not isinstance(n, str):
+            raise fail(
+                "[study] same_samples_across",
+                f"{n!r} is a {type(n).__name__}; give swept names as strings, "
+                'e.g. same_samples_across = ["eps"].',
+            )
         if n not in sweep:
             raise fail(
                 "[study] same_samples_across",
