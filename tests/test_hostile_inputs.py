@@ -253,6 +253,8 @@ def test_a_vanishing_spacing_is_refused_in_one_line():
     ("tcp://127.0.0.1", "host and a port"),
     ("tcp://127.0.0.1:notaport", "host and a port"),
     ("localhost:8786", "not known"),
+    ("inproc://nothing", "in-process address"),
+    ("inproc://127.0.0.1/1/1", "no scheduler of this process listens there"),
 ])
 def test_a_bad_scheduler_address_fails_at_once_in_one_line(address, words):
     from isa_data.study.scheduler import check_scheduler
@@ -271,6 +273,20 @@ def test_run_study_checks_the_scheduler_before_anything(tmp_path):
     with pytest.raises(ValueError, match="cannot be reached"):
         run_study(path, scheduler="tcp://127.0.0.1:1", progress=False)
     assert not (tmp_path / "out" / "members").exists()
+
+
+@pytest.mark.timeout(20)
+def test_an_inproc_address_is_refused_before_anything_is_written(capsys, tmp_path):
+    # Client("inproc://...") waited 60 s and ended in a traceback, after the run had
+    # written study.json and members/ into the output folder.
+    path = tmp_path / "s.toml"
+    path.write_text('[study]\nseed = 1\nrealizations = 1\noutput = "out"\n'
+                    '[fixed]\ndiameter = 10.0\nheight = 3.0\neps = 0.5\n')
+    code, _, err = _cli(capsys, "study", "run", str(path), "--scheduler", "inproc://nothing",
+                        "--no-progress")
+    assert code == 2 and "no scheduler of this process listens there" in err
+    _one_line_error(err)
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.timeout(120)

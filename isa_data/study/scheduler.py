@@ -2,8 +2,12 @@
 
 ``distributed.Client("tcp://127.0.0.1:1")`` retries for its whole connect timeout (30 s)
 and then raises a bare OSError; ``Client("foo://x")`` waits 60 s for nothing. A study
-asks first: the scheme must be one dask can speak, and a network address must accept
-a TCP connection within a few seconds. Each refusal is one ValueError line.
+asks first: the scheme must be one dask can speak over a network, and the address must
+accept a TCP connection within a few seconds. An in-process address (``inproc://``) is
+taken only if a scheduler of this very process listens there (a
+``LocalCluster(processes=False)``): no other process can reach it
+(``Client("inproc://...")`` from the command line waited 60 s, then failed with an
+unpacking error). Each refusal is one ValueError line.
 """
 
 from __future__ import annotations
@@ -16,7 +20,8 @@ __all__ = ["LOCAL_SCHEDULERS", "check_scheduler"]
 
 #: Local dask schedulers, by name.
 LOCAL_SCHEDULERS = ("threads", "processes", "synchronous")
-#: Schemes dask.distributed speaks over a network (host:port), and in-process ones.
+#: Schemes dask.distributed speaks over a network (host:port), and in-process ones
+#: (refused as addresses: see the module's docstring).
 _NETWORK_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 _LOCAL_SCHEMES = ("inproc",)
 #: Seconds a study waits for a scheduler to accept a connection.
@@ -32,8 +37,8 @@ def check_scheduler(scheduler: Any, *, timeout: float = CONNECT_TIMEOUT) -> None
     Parameters
     ----------
     scheduler : str or distributed.Client
-        A local scheduler name, an address ``SCHEME://HOST:PORT``, or a Client (taken
-        as it is).
+        A local scheduler name, an address ``SCHEME://HOST:PORT``, the ``inproc://``
+        address of a scheduler in this process, or a Client (taken as it is).
     timeout : float
         Seconds to wait for a network address to accept a TCP connection.
 
@@ -55,6 +60,13 @@ of a running dask.distributed scheduler, e.g. tcp://HOST:8786.
         raise ValueError(f"scheduler {scheduler!r} is not known; {_USE}.")
     scheme = scheduler.split("://", 1)[0].lower()
     if scheme in _LOCAL_SCHEMES:
+        if not _listens_in_this_process(scheduler.split("://", 1)[1]):
+            raise ValueError(
+                f"scheduler {scheduler!r} is an in-process address, and no scheduler of "
+                "this process listens there (only the process holding an in-process "
+                "scheduler can use it); in Python pass the distributed.Client itself "
+                "(run_study(..., scheduler=client)), else give tcp://HOST:PORT."
+            )
         return
     if scheme not in _NETWORK_SCHEMES:
         known = ", ".join((*_NETWORK_SCHEMES, *_LOCAL_SCHEMES))
@@ -86,3 +98,15 @@ of a running dask.distributed scheduler, e.g. tcp://HOST:8786.
             f"scheduler {scheduler!r} cannot be reached ({cause}); start one with "
             "'dask scheduler' or give the address it prints."
         ) from None
+
+
+def _listens_in_this_process(address: str) -> bool:
+    """Whether an in-process scheduler of this process listens at ``address``
+    (``IP/PID/N``, the part after ``inproc://``)."""
+    try:
+        from distributed.comm.inproc import global_manager
+
+        # Raises ValueError for an address that is not IP/PID/N of this process.
+        return global_manager.get_listener_for(address) is not None
+    except Exception:  # not dask.distributed's layout (or an address not of here)
+        return False
