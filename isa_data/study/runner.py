@@ -394,9 +394,13 @@ def study_status(study: Study | str | Path, *, verify_values: bool = False) -> S
     lists); a member file that is not is corrupt, with the reason. With ``verify_values``,
     every member file is also read in full and compared with its checksums (finds
     values damaged behind the file's back, which the metadata cannot show).
+
+    Raises ValueError, as ``study run`` does, if the output folder was written by a
+    different definition: its members are not this study's, done or not.
     """
     if not isinstance(study, Study):
         study = load_study(study)
+    _refuse_other_definition(study)
     status = StudyStatus(study)
     for m in study.members():
         problem = member_problem(study, m, values=verify_values)
@@ -477,7 +481,15 @@ def _read_definition(path: Path) -> dict[str, Any]:
 
 
 def _check_definition(study: Study) -> None:
-    """Refuse to mix members of different definitions in one folder."""
+    """Refuse to mix members of different definitions in one folder; record this one."""
+    _refuse_other_definition(study)
+    with atomic_path(study.output / "study.json") as tmp:
+        tmp.write_text(json.dumps(_definition_record(study), indent=1))
+
+
+def _refuse_other_definition(study: Study) -> None:
+    """Raise ValueError (one line) if the folder's study.json records another definition
+    (more realizations of the same design are the same study). Writes nothing."""
     path = study.output / "study.json"
     record = _definition_record(study)
     if path.is_file():
@@ -492,8 +504,6 @@ def _check_definition(study: Study) -> None:
                     f"{old.get('name')!r} (changed: {', '.join(diff)}); use another output "
                     "folder or delete that one."
                 )
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(record, indent=1))
 
 
 _LOCK = ".lock"

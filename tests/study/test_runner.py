@@ -130,6 +130,24 @@ def test_changed_definition_in_the_same_folder_is_refused(tmp_path: Path) -> Non
         run_study(path, member_fn=standin_member, progress=False)
 
 
+def test_status_of_a_changed_definition_is_refused_as_run_refuses_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # status counted the old members as done for the new definition.
+    path = write_study(tmp_path, tiny_study_text())
+    run_study(path, member_fn=standin_member, progress=False)
+    path.write_text(tiny_study_text().replace("seed = 11", "seed = 12"))
+    with pytest.raises(ValueError, match=r"different definition.*seed"):
+        study_status(path)
+    assert main(["study", "status", str(path)]) == 2
+    assert "changed: seed" in capsys.readouterr().err
+    # More realizations of the same design: the old members stay valid, as in a run.
+    path.write_text(tiny_study_text(realizations=3))
+    status = study_status(path)
+    assert len(status.done) == 4 and len(status.missing) == 2
+    assert json.loads((tmp_path / "out" / "study.json").read_text())["realizations"] == 2
+
+
 def test_unknown_scheduler(tmp_path: Path) -> None:
     path = write_study(tmp_path, tiny_study_text())
     with pytest.raises(ValueError, match="scheduler 'gpu'"):
