@@ -134,7 +134,10 @@ def _member(args: argparse.Namespace) -> int:
             f"--index {args.index!r} is not a list of whole numbers; give e.g. 0,2,7."
         ) from None
     member = study.member(index)
-    params, _ = member_params(study, [member], log=lambda m: print(m, file=sys.stderr))
+    # The cached calibration as it is, never rewritten: this command does not hold the
+    # study's lock, and must give the member the run gave it.
+    params, _ = member_params(study, [member], log=lambda m: print(m, file=sys.stderr),
+                              write_cache=False)
     task = member_task(study, member, params[member.index], threads=args.threads)
     write_member(task, args.out)
     print(f"member {member.name} (index {args.index}) -> {args.out}")

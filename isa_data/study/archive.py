@@ -136,6 +136,32 @@ def _check_archive(study: Study) -> None:
             )
 
 
+def _check_same_params(
+    study: Study,
+    point: tuple[int, ...],
+    name: str,
+    params: ISAParams,
+    seen: dict[tuple[int, ...], tuple[ISAParams, str]],
+) -> None:
+    """Refuse a sweep point whose members were generated with different parameters.
+
+    The realizations of a point are one design; members of two calibrations of it
+    (written by versions that re-calibrated on resume) would be averaged as one level
+    and labelled with the ``target_pvr`` of whichever was read last.
+    """
+    first = seen.setdefault(point, (params, name))
+    if first[0] == params:
+        return
+    old, new = first[0].to_dict(), params.to_dict()
+    changed = ", ".join(f"{k} {old[k]!r} in {first[1]} but {new[k]!r} in {name}"
+                        for k in old if old[k] != new.get(k))
+    raise ValueError(
+        f"members of study {study.name!r} at one sweep point were generated with different "
+        f"parameters ({changed}); delete the members of that point (or the whole output "
+        "folder) and run the study again."
+    )
+
+
 def _read_shared(path: Path) -> tuple[xr.Dataset, dict[str, Any]]:
     """The analysed quantities of one member file, read, and the file closed.
 
@@ -198,11 +224,16 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
     SampleFileError
         If a member file is corrupt (truncated, empty, without its completion stamp, or
         with values that differ from their checksums): one line naming the file.
+    ValueError
+        If the members of one sweep point were generated with different parameters
+        (e.g. two calibrations of one level): one line naming them.
     """
     study = resolve_study(source)
     _check_archive(study)
     pieces = []
     pvr: dict[tuple[int, ...], float] = {}
+    # The parameters of each sweep point, and the member they were first read from.
+    point_params: dict[tuple[int, ...], tuple[ISAParams, str]] = {}
     for m in study.members():
         path = study.member_path(m)
         if not path.is_file():
@@ -226,12 +257,14 @@ def open_study(source: Study | str | Path) -> xr.Dataset:
         pieces.append(ds)
         if "isa_params" in member_attrs:
             try:
-                pvr[m.point] = ISAParams.from_json(member_attrs["isa_params"]).target_pvr
+                params = ISAParams.from_json(member_attrs["isa_params"])
             except ValueError as exc:
                 raise SampleFileError(
                     f"{path}: its isa_params attribute is not a parameter record ({exc}); "
                     f"delete the file and run the study again to regenerate member {m.name}."
                 ) from None
+            _check_same_params(study, m.point, m.name, params, point_params)
+            pvr[m.point] = params.target_pvr
     if not pieces:
         raise FileNotFoundError(
             f"study {study.name!r} has no completed member in {study.members_dir}; run it "

@@ -168,6 +168,8 @@ def calibrate(
     cache: str | Path | None = None,
     measure: MeasureFn | None = None,
     map_fn: MapFn | None = None,
+    keep_cached: bool = False,
+    write_cache: bool = True,
 ) -> Calibration:
     """Find the ``target_pvr`` giving each requested 3D air void content.
 
@@ -188,13 +190,24 @@ def calibrate(
         Root seed of the probe streams.
     cache : path-like, optional
         JSON file of calibrations keyed by :func:`calibration_key`; a cached result
-        covering the levels is returned at once, measured points are reused otherwise.
+        that converged and covers the levels is returned at once, measured points are
+        reused otherwise (a cached result that did not converge is probed further).
     measure : callable, optional
         ``measure(params, seed) -> air voids`` of one sample (default: generate one
         sample and count its void points).
     map_fn : callable, optional
         ``map_fn(fn, [args, ...]) -> [results]``, to run the probes of one round in
         parallel (the study runner passes a dask one); default: one after the other.
+    keep_cached : bool
+        Take the cached result as it is, converged or not: the levels it holds keep
+        their ``target_pvr`` and are not probed again; only levels it lacks are
+        calibrated (from its measured points). Studies pass True, since members
+        already written used the cached values, and a level whose members had
+        different ``target_pvr`` would mix two designs. To calibrate anew, delete
+        the cached record.
+    write_cache : bool
+        Store a new result in ``cache`` (False: read it only, as ``study member``
+        does, which must not write into a study's folder beside a running study).
 
     Returns
     -------
@@ -231,14 +244,20 @@ def calibrate(
     points: dict[float, list[float]] = {}
     requested = levels
     cached = _read_cache(cache).get(key) if cache is not None else None
+    # Levels whose target_pvr is taken from the cache as it is (keep_cached).
+    kept: dict[float, float] = {}
     if cached is not None:
         old = Calibration.from_dict(cached)
-        if all(any(abs(a - b) < 1e-12 for b in old.air_voids) for a in levels) and old.converged:
+        covered = all(any(abs(a - b) < 1e-12 for b in old.air_voids) for a in levels)
+        if covered and (old.converged or keep_cached):
             return _subset(old, levels)
         # Reuse what was measured and answer for the old levels too, so the cache
         # keeps one record per parameter set.
         points.update({float(k): list(v) for k, v in cached.get("_points", {}).items()})
         levels = sorted(set(levels) | set(old.air_voids))
+        if keep_cached:
+            kept = {a: p for a, p in zip(old.air_voids, old.target_pvr, strict=True)
+                    if p in points}
 
     def run(pvrs: Iterable[float]) -> None:
         todo = sorted({round(float(p), _PVR_DECIMALS) for p in pvrs} - set(points))
@@ -257,6 +276,8 @@ def calibrate(
             points[p] = [float(v) for v in values[i * realizations : (i + 1) * realizations]]
 
     def best(level: float) -> float:
+        if level in kept:
+            return kept[level]
         return min(points, key=lambda p: abs(np.mean(points[p]) - level))
 
     def ok(level: float) -> bool:
@@ -270,7 +291,7 @@ def calibrate(
     if not points:
         run(first)
     for _ in range(max_rounds):
-        missing = [a for a in levels if not ok(a)]
+        missing = [a for a in levels if not ok(a) and a not in kept]
         if not missing:
             break
         run([_invert(points, a) for a in missing])
@@ -300,7 +321,7 @@ def calibrate(
         curve_std=tuple(_std(points[p]) for p in curve),
         converged=all(ok(a) for a in levels),
     )
-    if cache is not None:
+    if cache is not None and write_cache:
         _write_cache(cache, key, result, points)
     return _subset(result, requested)
 
@@ -377,8 +398,10 @@ def is_cached(
     tolerance: float = 0.005,
     seed: int = 0,
     cache: str | Path | None = None,
+    keep_cached: bool = False,
 ) -> bool:
-    """Whether :func:`calibrate` would answer these levels from ``cache`` without a probe."""
+    """Whether :func:`calibrate` would answer these levels from ``cache`` without a probe
+    (``keep_cached`` as given to it)."""
     if cache is None:
         return False
     key = calibration_key(params, realizations=realizations, tolerance=tolerance, seed=seed)
@@ -386,7 +409,7 @@ def is_cached(
     if cached is None:
         return False
     old = Calibration.from_dict(cached)
-    return old.converged and all(
+    return (old.converged or keep_cached) and all(
         any(abs(float(a) - b) < 1e-12 for b in old.air_voids) for a in air_voids)
 
 

@@ -229,10 +229,17 @@ def member_params(
     member_fn: MemberFn | None = None,
     map_fn: Callable[..., list[Any]] | None = None,
     log: Callable[[str], None] | None = None,
+    write_cache: bool = True,
 ) -> tuple[dict[tuple[int, ...], ISAParams], list[Calibration]]:
     """ISAParams of each member, calibrating ``air_voids`` into ``target_pvr`` if asked.
 
-    Calibrations are cached in the study's ``calibration.json``, so this is cheap once done.
+    Calibrations are cached in the study's ``calibration.json``, so this is cheap once
+    done. A cached calibration is used as it is, even one that did not reach every
+    level: members already written used it, and one of a level regenerated later (after
+    a kill, or by ``study member``) must get the same ``target_pvr``. Each calibration
+    covers every level of the study, whichever ``members`` are asked for, so that it does
+    not depend on which members a run still had to do. ``write_cache=False`` reads the
+    cache only (``study member``: it does not hold the study's lock).
     """
     members = list(study.members()) if members is None else list(members)
     if member_fn is None or member_fn is default_member_fn:
@@ -241,25 +248,37 @@ def member_params(
             measure = functools.partial(measure_air_voids, force=True)
     else:
         measure = functools.partial(_measure_with, member_fn)
+    def uncalibrated(base: Mapping[str, Any]) -> str:
+        return ISAParams.from_dict({k: v for k, v in base.items() if k != AIR_VOIDS}).to_json()
+
+    # Every level of each parameter set, from the whole study (one member per point).
+    all_levels: dict[str, set[float]] = {}
+    if study.calibrated:
+        for m in study.members():
+            if m.realization == 0:
+                base = study.base_params(m)
+                all_levels.setdefault(uncalibrated(base), set()).add(float(base[AIR_VOIDS]))
     groups: dict[str, list[Member]] = {}
     out: dict[tuple[int, ...], ISAParams] = {}
     for m in members:
         base = study.base_params(m)
         if AIR_VOIDS in base:
-            base = {k: v for k, v in base.items() if k != AIR_VOIDS}
-            groups.setdefault(ISAParams.from_dict(base).to_json(), []).append(m)
+            groups.setdefault(uncalibrated(base), []).append(m)
         else:
             out[m.index] = ISAParams.from_dict(base)
     calibrations = []
     for params_json, group in groups.items():
         params = ISAParams.from_json(params_json)
-        levels = sorted({float(study.requested_air_voids(m)) for m in group})
+        levels = sorted(all_levels[params_json])
+        cached = is_cached(levels, params, realizations=study.calibration.realizations,
+                           tolerance=study.calibration.tolerance, seed=study.seed,
+                           cache=study.calibration_path, keep_cached=True)
         if log is not None:
-            cached = is_cached(levels, params, realizations=study.calibration.realizations,
-                               tolerance=study.calibration.tolerance, seed=study.seed,
-                               cache=study.calibration_path)
             verb = "calibration (cached) of" if cached else "calibrating"
-            log(f"{verb} target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}")
+            unsaved = "" if cached or write_cache else (
+                " (not saved: 'isa-data study run' saves the study's calibration)")
+            log(f"{verb} target_pvr for air voids {', '.join(f'{a:.1%}' for a in levels)}"
+                f"{unsaved}")
         cal = calibrate(
             levels,
             params,
@@ -270,10 +289,18 @@ def member_params(
             cache=study.calibration_path,
             measure=measure,
             map_fn=map_fn,
+            keep_cached=True,
+            write_cache=write_cache,
         )
         if not cal.converged and log is not None:
             for text in cal.shortfalls():
                 log(f"warning: calibration not within tolerance for {text}")
+            if cached:
+                log(f"warning: the calibration in {study.calibration_path} did not reach "
+                    "every level and is used as it is, so that the members of a level share "
+                    "one target_pvr; to calibrate again, delete it and the members written "
+                    "with it, or raise [calibration] max_rounds or realizations and run "
+                    "into a new output folder")
         calibrations.append(cal)
         for m in group:
             out[m.index] = params.replace(target_pvr=cal.target_for(study.requested_air_voids(m)))

@@ -55,6 +55,25 @@ def test_open_study_dims_coords_and_laziness(done_study: Path) -> None:
     assert ds["percolates"].dtype == np.float64
 
 
+def test_a_point_whose_members_have_different_parameters_is_refused(
+    done_study: Path,
+) -> None:
+    # open_study labelled each point with the target_pvr of the member read last, so
+    # members of two calibrations of one level were averaged unnoticed.
+    from isa_data import ISAParams
+    from isa_data.io import save
+
+    s = load_study(done_study)
+    path = s.member_path(s.member((1, 0, 2)))
+    member = open_sample(path)
+    params = ISAParams.from_json(member.attrs["isa_params"]).replace(target_pvr=0.5)
+    member.attrs["isa_params"] = params.to_json()
+    save(member, path)
+    with pytest.raises(ValueError, match=r"different parameters \(target_pvr 0\.45 in "
+                       r"m-1-0_r00 but 0\.5 in m-1-0_r02\)"):
+        open_study(done_study)
+
+
 def test_missing_members_are_nan_and_output_folder_opens(done_study: Path) -> None:
     s = load_study(done_study)
     s.member_path(s.member((0, 1, 1))).unlink()

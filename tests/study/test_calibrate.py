@@ -79,6 +79,33 @@ def test_level_below_the_floor_says_why_and_what_to_change() -> None:
     assert "larger mu" in text
 
 
+def test_keep_cached_takes_a_record_short_of_tolerance_as_it_is(tmp_path: Path) -> None:
+    # A study's members were written with the cached target_pvr: probing that record
+    # further (as calibrate does by default) moved it under the members on disk.
+    cache = tmp_path / "cal.json"
+    f = Counting()
+    cal = calibrate([0.05, 0.3], TINY, realizations=1, tolerance=1e-4, max_rounds=1,
+                    measure=f, cache=cache)
+    assert not cal.converged
+    record = cache.read_bytes()
+    calls = f.calls
+    kept = calibrate([0.3], TINY, realizations=1, tolerance=1e-4, max_rounds=1, measure=f,
+                     cache=cache, keep_cached=True)
+    assert f.calls == calls and cache.read_bytes() == record  # nothing probed or written
+    assert kept.target_pvr == (cal.target_pvr[1],) and not kept.converged
+    # A level the record lacks is calibrated; those it has keep their target_pvr.
+    more = calibrate([0.15], TINY, realizations=1, tolerance=1e-4, max_rounds=1, measure=f,
+                     cache=cache, keep_cached=True, write_cache=False)
+    assert f.calls > calls and cache.read_bytes() == record  # write_cache=False
+    full = calibrate([0.05, 0.15, 0.3], TINY, realizations=1, tolerance=1e-4, max_rounds=1,
+                     measure=f, cache=cache, keep_cached=True)
+    assert full.target_pvr[0::2] == cal.target_pvr and full.target_pvr[1] == more.target_pvr[0]
+    # By default a record short of tolerance is probed further.
+    calls = f.calls
+    calibrate([0.3], TINY, realizations=1, tolerance=1e-4, max_rounds=1, measure=f, cache=cache)
+    assert f.calls > calls
+
+
 def test_monotone_fit_pools_violators() -> None:
     x, y = _curve({0.2: [0.1], 0.3: [0.3], 0.4: [0.2], 0.5: [0.5]})
     np.testing.assert_allclose(y, [0.1, 0.25, 0.25, 0.5])

@@ -88,6 +88,41 @@ def test_member_command_regenerates_bit_identical(
     assert main(["study", "member", str(tiny_study), "--index", "x", "-o", str(out)]) == 2
 
 
+def test_a_calibration_short_of_tolerance_is_kept_on_resume_and_by_member(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from isa_data.study import runner
+
+    # Every resume and every 'study member' re-probed a calibration that had not
+    # converged: members regenerated after a kill got another target_pvr than their
+    # realizations on disk, and 'study member' rewrote calibration.json without the lock.
+    text = ('[study]\nseed = 5\nrealizations = 2\noutput = "out"\n'
+            f"[fixed]\n{TINY_FIXED}mu = 0.8\n[sweep]\nair_voids = [0.18, 0.40]\n"
+            "[calibration]\nrealizations = 1\ntolerance = 0.001\nmax_rounds = 1\n")
+    path = write_study(tmp_path, text)
+    report = run_study(path, member_fn=standin_member, progress=False)
+    assert not report.calibrations[0].converged
+    record = (tmp_path / "out" / "calibration.json").read_bytes()
+    members = _members(path)
+    uninterrupted = tmp_path / "uninterrupted.nc"
+    uninterrupted.write_bytes(members["m-0_r01"].read_bytes())
+    for _ in range(2):  # lost in a kill, run again
+        members["m-0_r01"].unlink()
+        again = run_study(path, member_fn=standin_member, progress=False)
+        assert len(again.results) == 1 and not again.calibrations[0].converged
+        assert (tmp_path / "out" / "calibration.json").read_bytes() == record
+        assert_same_member(uninterrupted, members["m-0_r01"])
+    monkeypatch.setattr(runner, "default_member_fn", standin_member)
+    monkeypatch.setattr(runner, "measure_air_voids",
+                        lambda p, s: runner._measure_with(standin_member, p, s))
+    out = tmp_path / "member.nc"
+    assert main(["study", "member", str(path), "--index", "0,1", "-o", str(out)]) == 0
+    assert_same_member(uninterrupted, out)
+    assert (tmp_path / "out" / "calibration.json").read_bytes() == record
+    err = capsys.readouterr().err
+    assert "calibration (cached)" in err and "is used as it is" in err
+
+
 def test_rerun_skips_complete_members(tmp_path: Path) -> None:
     path = write_study(tmp_path, tiny_study_text())
     first = run_study(path, member_fn=standin_member, progress=False)
