@@ -28,11 +28,13 @@ exceed the cores.
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import functools
 import json
 import os
 import re
+import shutil
 import sys
 import threading
 import time
@@ -159,6 +161,8 @@ class MemberResult:
     error: str | None
     compute_seconds: float
     total_seconds: float
+    #: Whether the failure record (``.failed.json``) of a failed member was written.
+    recorded: bool = True
 
     @property
     def ok(self) -> bool:
@@ -190,8 +194,45 @@ def write_member(task: MemberTask, path: str | os.PathLike[str] | None = None) -
     regenerated alone is the file the run wrote. Returns the seconds spent in the member
     function."""
     ds, compute = _member_dataset(task)
-    save(ds, task.path if path is None else path, complevel=MEMBER_COMPLEVEL)
+    target = task.path if path is None else path
+    try:
+        save(ds, target, complevel=MEMBER_COMPLEVEL)
+    except OSError as exc:
+        raise _write_failure(Path(target), ds, exc) from exc
     return compute
+
+
+def _write_failure(path: Path, ds: xr.Dataset, exc: OSError) -> OSError:
+    """The error of a member file that could not be written, with its likely cause.
+
+    netCDF-C/HDF5 report a full disk as, e.g., "Permission denied" on the temporary
+    file: when the folder has less room than the member takes in memory (an upper bound
+    of its file), say that the disk is probably full, with the writer's own words.
+    """
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return exc  # says so already
+    try:
+        free = shutil.disk_usage(path.parent).free
+    except OSError:
+        return exc
+    need = ds.nbytes
+    if free >= need:
+        return exc
+    said = exc.strerror or str(exc) or "no reason given"
+    return OSError(
+        errno.ENOSPC,
+        f"the disk is probably full: {_bytes(free)} free in {path.parent}, less than the "
+        f"{_bytes(need)} the member takes before compression; writing {path.name} failed "
+        f"with {type(exc).__name__}: {said}",
+    )
+
+
+def _bytes(n: int) -> str:
+    for unit in ("bytes", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} TiB"  # not reached
 
 
 def run_member_task(task: MemberTask) -> MemberResult:
@@ -207,9 +248,14 @@ def run_member_task(task: MemberTask) -> MemberResult:
             "error": message,
             "traceback": traceback.format_exc(),
         }
-        with contextlib.suppress(OSError), atomic_path(task.failure_path) as tmp:
-            tmp.write_text(json.dumps(record, indent=1))
-        return MemberResult(task.name, task.index, message, 0.0, time.perf_counter() - start)
+        try:
+            with atomic_path(task.failure_path) as tmp:
+                tmp.write_text(json.dumps(record, indent=1))
+            recorded = True
+        except OSError:  # a full disk takes the record too: the run's report says so
+            recorded = False
+        return MemberResult(task.name, task.index, message, 0.0, time.perf_counter() - start,
+                            recorded)
     with contextlib.suppress(FileNotFoundError):
         os.unlink(task.failure_path)
     return MemberResult(task.name, task.index, None, compute, time.perf_counter() - start)
@@ -806,7 +852,9 @@ def run_study(
     progress : bool
         Show a progress bar on stderr.
     log : callable, optional
-        Receives one-line messages (calibration, failures); default: stderr if ``progress``.
+        Receives one-line messages (calibration, failures). Default: member failures on
+        stderr always (``progress`` or not: a run that hid them said only how many
+        failed), the other messages on stderr if ``progress``.
     allow_foreign_files : bool
         Run although the output folder holds files that are not the study's (by default
         refused: a run writes there and removes its own temporary files). Those files
@@ -828,8 +876,12 @@ def run_study(
         workers = os.cpu_count() or 1
     if workers < 1:
         raise ValueError(f"workers = {workers}; allowed >= 1.")
+    def to_stderr(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    failure_log = log or to_stderr
     if log is None:
-        log = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
+        log = to_stderr if progress else (lambda msg: None)
     if isinstance(scheduler, str) and scheduler not in _LOCAL_SCHEDULERS and "://" not in scheduler:
         raise ValueError(
             f"scheduler {scheduler!r} is not known; use threads, processes, synchronous "
@@ -872,5 +924,9 @@ def run_study(
         study, results, skipped, time.perf_counter() - start, workers, calibrations
     )
     for r in report.failed:
-        log(f"member {r.name} (index {','.join(map(str, r.index))}) failed: {r.error}")
+        unrecorded = "" if r.recorded else (
+            "; its failure record could not be written either, so 'study status' lists it "
+            "as missing")
+        failure_log(f"member {r.name} (index {','.join(map(str, r.index))}) failed: "
+                    f"{r.error}{unrecorded}")
     return report

@@ -157,6 +157,53 @@ def test_failing_member_is_reported_and_the_others_go_on(
     assert st.complete and not list(load_study(path).members_dir.glob("*.failed.json"))
 
 
+def test_member_files_that_cannot_be_written_say_why_without_progress(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import contextlib
+    import errno
+    import shutil
+
+    from isa_data.study import runner
+
+    # On a full disk netCDF reports 'Permission denied' on the temporary file, the
+    # failure records cannot be written either, and --no-progress hid every cause.
+    def full_disk_save(ds, path, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied", f"{path}.tmp")
+
+    real_atomic_path = runner.atomic_path
+
+    @contextlib.contextmanager
+    def no_room_for_records(path):
+        if str(path).endswith(".failed.json"):
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        with real_atomic_path(path) as tmp:
+            yield tmp
+
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(runner, "save", full_disk_save)
+    monkeypatch.setattr(runner, "atomic_path", no_room_for_records)
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage._replace(free=512))
+    path = write_study(tmp_path, tiny_study_text())
+    report = run_study(path, member_fn=standin_member, progress=False, scheduler="synchronous")
+    assert len(report.failed) == 4
+    lines = [line for line in capsys.readouterr().err.splitlines() if "failed:" in line]
+    assert len(lines) == 4, lines
+    for line in lines:
+        assert "the disk is probably full: 512 bytes free in" in line
+        assert "PermissionError: Permission denied" in line
+        assert "its failure record could not be written either" in line
+        assert "'study status' lists it as missing" in line
+    # With room on the disk the writer's error is left as it is.
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage._replace(free=10**12))
+    monkeypatch.setattr(runner, "atomic_path", real_atomic_path)
+    report = run_study(path, member_fn=standin_member, progress=False, scheduler="synchronous")
+    assert report.failed[0].error.startswith("PermissionError: [Errno 13] Permission denied")
+    err = capsys.readouterr().err
+    assert err.count("failed:") == 4 and "probably full" not in err
+    assert len(study_status(path).failed) == 4
+
+
 def test_changed_definition_in_the_same_folder_is_refused(tmp_path: Path) -> None:
     path = write_study(tmp_path, tiny_study_text())
     run_study(path, member_fn=standin_member, progress=False)
