@@ -8,7 +8,8 @@ reading, and atomic replacement of the target file so that a killed process neve
 leaves a half-written sample behind. The last thing written into a file before its
 rename is a completion stamp (the variables, their shapes and CRC-32 checksums): a file
 without it, or that disagrees with it, is not a complete isa-data file
-(:func:`verify_sample` checks the metadata, :func:`open_sample` the values as it reads).
+(:func:`verify_sample` checks the metadata, :func:`open_sample` the values too, also when
+it opens lazily).
 """
 
 from __future__ import annotations
@@ -132,10 +133,22 @@ def _check_shapes(path: Path, stamp: Mapping[str, list[Any]],
 
 def _check_values(path: Path, stamp: Mapping[str, list[Any]],
                   variables: Mapping[Any, xr.Variable]) -> None:
-    """Compare the checksums of ``variables`` (read from ``path``) with the stamp's."""
+    """Compare the checksums of ``variables`` (read from ``path``) with the stamp's.
+
+    Lazily opened variables are read here, slab by slab: a damaged compressed chunk
+    fails in the reading itself, and is reported as damage too.
+    """
     for name, var in variables.items():
         entry = stamp.get(str(name))
-        if entry is not None and _checksum(var) != entry[1]:
+        if entry is None:
+            continue
+        try:
+            crc = _checksum(var)
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise SampleFileError(
+                f"{path} is damaged: the values of {str(name)!r} cannot be read ({exc})"
+            ) from None
+        if crc != entry[1]:
             raise SampleFileError(
                 f"{path} is damaged: the values of {str(name)!r} differ from those written "
                 "(checksum mismatch)"
@@ -457,7 +470,11 @@ def open_sample(
         File written by :func:`save`.
     chunks : mapping, optional
         Open lazily with dask chunks (e.g. ``{"z": 16}``); by default the whole file is
-        read into memory and closed, so that it may be replaced while in use.
+        read into memory and closed, so that it may be replaced while in use. Opened
+        lazily, the values are still checked against their checksums before this
+        returns: every variable is read once, slab by slab (a few tens of MiB of memory
+        at a time, whatever the size of the field; one pass over the file). What is
+        computed from the Dataset later is read again and not checked again.
 
     Raises
     ------
@@ -467,7 +484,8 @@ def open_sample(
         If the file is not NetCDF, is truncated, is not an isa-data file, was written
         with a newer schema version than this isa-data reads, or disagrees with its
         completion stamp (a variable missing, or values that differ from their
-        checksums). Files of older isa-data, which carry no stamp, open unchecked.
+        checksums or cannot be read). Files of older isa-data, which carry no stamp,
+        open unchecked.
     """
     path = Path(path)
     if not path.is_file():
@@ -542,6 +560,11 @@ def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
                 raise SampleFileError(f"{path} is damaged (truncated?): {exc}") from None
             if stamp is not None:
                 _check_values(path, stamp, ds.variables)
+        elif stamp is not None:
+            # A checksum is of a whole variable, and dask computes any part of one: the
+            # values are checked here, each variable read once slab by slab (the memory
+            # of one slab, never of a field), not when (or whether) they are computed.
+            _check_values(path, stamp, ds.variables)
     except SampleFileError:
         ds.close()
         raise

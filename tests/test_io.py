@@ -232,3 +232,50 @@ def test_leftovers_of_odd_names_are_found(tmp_path):
         (tmp_path / dead).write_bytes(b"")
         assert clean_leftovers(target) == [tmp_path / dead], name
     assert list(tmp_path.iterdir()) == []
+
+
+def _damage_first_void_chunk(sample, path) -> None:
+    """Flip 16 bytes in the middle of the void's first compressed chunk (found by
+    compressing it as HDF5's deflate filter does: zlib, the default level 4, no shuffle
+    for a byte-wide field)."""
+    import zlib
+
+    with netCDF4.Dataset(path) as nc:
+        step = nc.variables["void"].chunking()[0]
+    blob = zlib.compress(np.ascontiguousarray(sample.void.values[:step]).view(np.uint8), 4)
+    data = bytearray(path.read_bytes())
+    pos = data.find(blob)
+    assert pos > 0, "the void's first chunk is not where the test expects it"
+    for k in range(pos + len(blob) // 2, pos + len(blob) // 2 + 16):
+        data[k] ^= 1
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.filterwarnings("ignore:The specified chunks separate the stored chunks")
+@pytest.mark.parametrize("chunks", [{}, {"z": 4}])
+def test_lazy_open_checks_the_values_too(sample, tmp_path, chunks):
+    """Opened lazily, a file whose values differ from its stamp is refused as it is
+    eagerly: changed values (a table, a field) and a compressed chunk that cannot be
+    read, each in one line naming the file; the refused file is closed."""
+    path = save(sample, tmp_path / "s.nc")
+    good = path.read_bytes()
+    for name in ("air_voids", "void"):
+        path.write_bytes(good)
+        with netCDF4.Dataset(path, "a") as nc:
+            var = nc.variables[name]
+            if name == "void":
+                var[3, 0, 0] = not var[3, 0, 0]
+            else:
+                var[...] = 0.123456789
+        with pytest.raises(SampleFileError, match=rf"{path}.*'{name}' differ.*checksum"):
+            open_sample(path, chunks=chunks)
+        if os.path.isdir("/proc/self/fd"):
+            assert _open_fds_on(path) == 0
+    path.write_bytes(good)
+    _damage_first_void_chunk(sample, path)
+    with pytest.raises(SampleFileError, match=rf"{path} is damaged: .*'void' cannot be read"):
+        open_sample(path, chunks=chunks)
+    path.write_bytes(good)
+    lazy = open_sample(path, chunks=chunks)  # the intact file still opens lazily
+    assert lazy.void.chunks is not None and bool((lazy.void == sample.void).all())
+    lazy.close()
