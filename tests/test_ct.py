@@ -553,6 +553,33 @@ def test_generated_sample_file_reads_back_unchanged(tmp_path):
     assert ds.attrs["segmentation"] == "binary" and ds.attrs["void_value"] == 1
 
 
+@pytest.fixture(scope="module")
+def small_sample():
+    from isa_data import ISAParams, generate
+
+    return generate(ISAParams(diameter=6.0, height=1.0, eps=0.1), seed=2, threads=1)
+
+
+def test_a_damaged_sample_file_is_not_imported_again(tmp_path, small_sample, capsys):
+    """Values changed behind an isa-data sample's stamp (its mask, stored as one slice):
+    ct import refuses it instead of writing the damage out under a fresh stamp."""
+    import netCDF4
+
+    from isa_data import SampleFileError
+
+    path = save(small_sample, tmp_path / "virtual.nc")
+    with netCDF4.Dataset(path, "a") as nc:
+        mask = nc.variables["mask"]
+        assert mask.dimensions == ("y", "x")
+        mask[10, 10:30] = 1 - mask[10, 10:30]
+    with pytest.raises(SampleFileError, match=r"'mask' differ .*checksum"):
+        read_ct(path)
+    out = tmp_path / "again.nc"
+    assert main(["ct", "import", str(path), "--voxel-size", "0.1", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path} is damaged" in err and "Traceback" not in err and not out.exists()
+
+
 @pytest.mark.parametrize(("dtype", "high"), [(np.uint8, 255), (np.uint16, 65535)])
 def test_binary_detection_and_void_side(tmp_path, truth, dtype, high):
     arr = np.where(truth, 0, high).astype(dtype)

@@ -545,7 +545,9 @@ def _read_netcdf(path: Path, variable: str | None, lazy: bool | str) -> Stack:
         from ..io import open_sample
 
         ds.close()
-        sample = open_sample(path, chunks={})  # lazily, in the stored chunks
+        # Lazily, in the stored chunks; open_sample checks every value against the
+        # file's stamp first, so that damage is refused, not imported under a new stamp.
+        sample = open_sample(path, chunks={})
         void = sample["void"]
         voxel = _coord_spacing(sample, ("z", "y", "x"))
         use_lazy = _want_lazy(lazy, void.size)
