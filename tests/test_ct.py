@@ -580,6 +580,52 @@ def test_a_damaged_sample_file_is_not_imported_again(tmp_path, small_sample, cap
     assert f"{path} is damaged" in err and "Traceback" not in err and not out.exists()
 
 
+def _damage_compressed(path: Path, values: np.ndarray) -> None:
+    """Flip 8 bytes inside the compressed chunk holding ``values`` (a whole chunk, written
+    with zlib level 4 and no shuffle: the bytes HDF5's deflate filter stores)."""
+    import zlib
+
+    blob = zlib.compress(np.ascontiguousarray(values).view(np.uint8), 4)
+    data = bytearray(path.read_bytes())
+    pos = data.find(blob)
+    assert pos > 0, "the chunk is not where the test expects it"
+    for k in range(pos + len(blob) // 2, pos + len(blob) // 2 + 8):
+        data[k] ^= 1
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("kind", ["stamped sample", "unstamped sample", "plain"])
+def test_a_damaged_netcdf_chunk_is_one_line(tmp_path, small_sample, grey, kind, capsys):
+    """A compressed chunk the library cannot read: one line naming the file (exit 2),
+    not netCDF4's RuntimeError, for an isa-data sample (checked against its stamp, or,
+    written by an older isa-data, not) and for a plain NetCDF stack."""
+    import netCDF4
+
+    path = tmp_path / "scan.nc"
+    if kind == "plain":
+        xr.Dataset({"grey": (("z", "y", "x"), grey)}).to_netcdf(
+            path, engine="netcdf4", encoding={"grey": {
+                "zlib": True, "complevel": 4, "shuffle": False, "chunksizes": grey.shape}})
+        first = grey
+    else:
+        save(small_sample, path)
+        if kind == "unstamped sample":
+            with netCDF4.Dataset(path, "a") as nc:
+                nc.delncattr("isa_complete")
+        with netCDF4.Dataset(path) as nc:
+            first = small_sample.void.values[:nc.variables["void"].chunking()[0]]
+    _damage_compressed(path, first)
+    options = ["--threshold", "otsu"] if kind == "plain" else []
+    with pytest.raises(ValueError, match=rf"{path} is damaged: .*cannot be read"):
+        read_ct(path, voxel_size=0.1, threshold="otsu" if kind == "plain" else None)
+    out = tmp_path / "again.nc"
+    assert main(["ct", "import", str(path), "--voxel-size", "0.1", *options,
+                 "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path} is damaged" in err and "Traceback" not in err and not out.exists()
+    assert len(err.strip().splitlines()) == 1
+
+
 @pytest.mark.parametrize(("dtype", "high"), [(np.uint8, 255), (np.uint16, 65535)])
 def test_binary_detection_and_void_side(tmp_path, truth, dtype, high):
     arr = np.where(truth, 0, high).astype(dtype)

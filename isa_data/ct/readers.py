@@ -534,6 +534,18 @@ def _coord_spacing(ds: Any, dims: Sequence[str]) -> tuple[float, float, float] |
     return (out[0], out[1], out[2])
 
 
+def _netcdf_values(var: Any, path: Path, name: str) -> np.ndarray:
+    """All values of a NetCDF variable; a chunk the library cannot read (damaged, cut
+    short) is a one-line ValueError naming the file, not netCDF4's RuntimeError."""
+    try:
+        return np.asarray(var.values)
+    except (OSError, RuntimeError) as exc:
+        raise ValueError(
+            f"{path} is damaged: the values of {name!r} cannot be read ({exc}); import "
+            "a good copy of the file."
+        ) from None
+
+
 def _read_netcdf(path: Path, variable: str | None, lazy: bool | str) -> Stack:
     import xarray as xr
 
@@ -551,9 +563,15 @@ def _read_netcdf(path: Path, variable: str | None, lazy: bool | str) -> Stack:
         void = sample["void"]
         voxel = _coord_spacing(sample, ("z", "y", "x"))
         use_lazy = _want_lazy(lazy, void.size)
-        data = void.data if use_lazy else np.asarray(void.values)
+        try:
+            # A file of an older isa-data carries no stamp: its values were not checked.
+            data = void.data if use_lazy else _netcdf_values(void, path, "void")
+            mask = _netcdf_values(sample["mask"], path, "mask")
+        except ValueError:
+            sample.close()
+            raise
         return Stack(data, "netcdf", [path], voxel, "netcdf coordinates" if voxel else None,
-                     void_value=True, prior_mask=np.asarray(sample["mask"].values),
+                     void_value=True, prior_mask=mask,
                      lazy=use_lazy, notes=["isa-data sample file: void and mask taken as stored"])
     three_d = [str(n) for n, v in ds.data_vars.items() if v.ndim == 3]
     if variable is None:
@@ -581,8 +599,10 @@ def _read_netcdf(path: Path, variable: str | None, lazy: bool | str) -> Stack:
         step = _slab_len(int(np.prod(var.shape[1:])) * var.dtype.itemsize)
         data: Any = var.chunk({var.dims[0]: step, var.dims[1]: -1, var.dims[2]: -1}).data
     else:
-        data = np.asarray(var.values)
-        ds.close()
+        try:
+            data = _netcdf_values(var, path, variable)
+        finally:
+            ds.close()
     return Stack(data, "netcdf", [path], voxel, "netcdf coordinates" if voxel else None,
                  lazy=use_lazy, notes=[f"netcdf variable {variable!r} with dims {var.dims}"])
 
