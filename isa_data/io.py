@@ -15,6 +15,7 @@ it opens lazily).
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import glob
 import hashlib
@@ -377,6 +378,12 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
     -------
     pathlib.Path
         The path written.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written, naming ``path`` and the cause (``errno.ENOSPC``
+        for a full disk); no temporary file is left behind.
     """
     if "isa_schema_version" not in ds.attrs:
         raise ValueError(
@@ -394,13 +401,51 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
     _store_mask_as_slice(out)
     out.attrs.pop(COMPLETION_STAMP, None)  # a stale stamp is never written, not even first
     target = Path(path)
-    with atomic_path(target) as tmp:
-        with NETCDF_LOCK:
-            out.to_netcdf(
-                tmp, engine="netcdf4", format="NETCDF4", encoding=_encoding(out, complevel)
-            )
-            _write_stamp(out, tmp)
+    try:
+        with atomic_path(target) as tmp:
+            with NETCDF_LOCK:
+                try:
+                    out.to_netcdf(tmp, engine="netcdf4", format="NETCDF4",
+                                  encoding=_encoding(out, complevel))
+                    _write_stamp(out, tmp)
+                except (OSError, RuntimeError) as exc:
+                    # Judged before atomic_path removes the temporary, freeing its space.
+                    raise _write_error(target, tmp, exc) from None
+    except OSError as exc:
+        # Creating, syncing or renaming the temporary: name the file the caller asked for.
+        if exc.errno and (exc.filename is None or owned_temporary(exc.filename)):
+            raise OSError(exc.errno, exc.strerror, str(target)) from None
+        raise
     return target
+
+
+#: Free bytes below which a failed write is put down to a full disk: room for no more
+#: than a few chunks of a field (each at most ``_CHUNK_BYTES`` before compression).
+_FULL_BYTES = 4 * _CHUNK_BYTES
+
+
+def _write_error(target: Path, tmp: Path, exc: OSError | RuntimeError) -> OSError:
+    """A failed write of ``target`` as an OSError naming it and the cause.
+
+    netCDF-C reports any failed write, a full disk too, as "NetCDF: HDF error" (a
+    RuntimeError) or as an OSError naming the temporary file; the file system's free
+    space and inodes tell whether the disk is full.
+    """
+    # netCDF4's own OSErrors carry the library's (negative) status as errno.
+    code = getattr(exc, "errno", None)
+    code = code if isinstance(code, int) and code > 0 else None
+    if code not in (errno.ENOSPC, errno.EDQUOT):
+        try:
+            fs = os.statvfs(tmp.parent)
+        except OSError:
+            fs = None
+        if fs is not None and (fs.f_bavail * fs.f_frsize < _FULL_BYTES
+                               or (fs.f_files > 0 and fs.f_favail == 0)):
+            code = errno.ENOSPC
+    if code is None:
+        reason = getattr(exc, "strerror", None) or str(exc)  # without the temporary's name
+        return OSError(f"{str(target)!r} could not be written: {reason}")
+    return OSError(code, os.strerror(code), str(target))
 
 
 def _write_stamp(ds: xr.Dataset, path: Path) -> None:

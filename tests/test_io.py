@@ -279,3 +279,58 @@ def test_lazy_open_checks_the_values_too(sample, tmp_path, chunks):
     lazy = open_sample(path, chunks=chunks)  # the intact file still opens lazily
     assert lazy.void.chunks is not None and bool((lazy.void == sample.void).all())
     lazy.close()
+
+
+def _failing_write(monkeypatch, free_bytes: int) -> None:
+    """Make netCDF-C fail mid-write as it does on a full disk ("NetCDF: HDF error",
+    half a file left), on a file system with ``free_bytes`` left."""
+    import xarray as xr
+
+    def to_netcdf(self, path, *args, **kwargs):
+        with open(path, "wb") as fh:
+            fh.write(b"\x89HDF\r\n\x1a\n" + bytes(1000))
+        raise RuntimeError("NetCDF: HDF error")
+
+    real = os.statvfs
+
+    def statvfs(path):
+        fs = real(path)
+        fields = list(fs)
+        fields[4] = fields[5] = free_bytes // fs.f_bsize  # f_bfree, f_bavail
+        return os.statvfs_result(fields)
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", to_netcdf)
+    monkeypatch.setattr(os, "statvfs", statvfs)
+
+
+@pytest.mark.parametrize(("free_bytes", "cause"), [(0, "No space left"),
+                                                   (2**30, "could not be written: NetCDF")])
+def test_a_failed_write_names_the_target_and_the_cause(sample, tmp_path, monkeypatch,
+                                                       free_bytes, cause):
+    import errno
+
+    target = tmp_path / "s.nc"
+    save(sample, target)
+    before = target.read_bytes()
+    _failing_write(monkeypatch, free_bytes)
+    with pytest.raises(OSError, match=cause) as info:
+        save(sample, target)
+    assert not isinstance(info.value, RuntimeError)
+    assert str(target) in str(info.value) and ".tmp" not in str(info.value)
+    assert info.value.errno == (errno.ENOSPC if free_bytes == 0 else None)
+    assert target.read_bytes() == before  # the old file is untouched
+    assert [p.name for p in tmp_path.iterdir()] == ["s.nc"]  # and no temporary is left
+
+
+def test_generate_onto_a_full_disk_is_one_line(small_params, tmp_path, monkeypatch, capsys):
+    from isa_data.cli import main
+
+    _failing_write(monkeypatch, 0)
+    out = tmp_path / "g.nc"
+    p = small_params
+    assert main(["generate", "--diameter", str(p.diameter), "--height", str(p.height),
+                 "--eps", str(p.eps), "--quiet", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"isa-data generate: error: {str(out)!r}: the disk is full; free some " \
+                  "space or write elsewhere\n"
+    assert list(tmp_path.iterdir()) == []
