@@ -271,6 +271,50 @@ def test_npy_float_and_bright_void(tmp_path, grey, truth):
     assert ds.attrs["void_side"] == "bright"
 
 
+@pytest.mark.parametrize("lazy", [False, True])
+@pytest.mark.parametrize("kind", ["npy", "tiff", "raw", "slices"])
+def test_float16_stacks_are_read_as_float32(tmp_path, grey, kind, lazy, monkeypatch):
+    """float16 (half-precision) scans segment as their float32 values do, eagerly and by
+    slabs sized for the widened values, and the provenance says so."""
+    from isa_data.ct import readers
+
+    # Slabs of two float32 slices: four of the file's float16 ones would be twice that.
+    monkeypatch.setattr(readers, "SLAB_BYTES", 2 * grey[0].size * 4)
+    half = (grey / 255.0).astype(np.float16)
+    kwargs: dict = {}
+    if kind == "npy":
+        path = tmp_path / "scan.npy"
+        np.save(path, half)
+    elif kind == "tiff":
+        path = tmp_path / "scan.tif"
+        tifffile.imwrite(path, half)
+    elif kind == "raw":
+        path = tmp_path / "scan.raw"
+        path.write_bytes(half.astype(">f2").tobytes())
+        kwargs = dict(shape=half.shape, dtype="float16", byte_order="big")
+    else:
+        path = tmp_path / "slices"
+        path.mkdir()
+        for k, plane in enumerate(half):
+            tifffile.imwrite(path / f"s{k}.tif", plane)
+    stack = readers.load_stack(path, lazy=lazy, **kwargs)
+    assert stack.data.dtype == np.float32 and stack.lazy == lazy
+    np.testing.assert_array_equal(np.asarray(stack.data), half.astype(np.float32))
+    if lazy:
+        assert stack.data.chunks[0][0] == 2
+    ds = read_ct(path, voxel_size=0.1, threshold="otsu", roi="whole", lazy=lazy, **kwargs)
+    want = read_ct(_npy(tmp_path, half.astype(np.float32)), voxel_size=0.1,
+                   threshold="otsu", roi="whole")
+    np.testing.assert_array_equal(ds.void.values, want.void.values)
+    assert "float16 grey values widened to float32" in ds.attrs["import_notes"]
+
+
+def _npy(folder: Path, values: np.ndarray) -> Path:
+    path = folder / "reference.npy"
+    np.save(path, values)
+    return path
+
+
 def test_plain_netcdf_variable_choice(tmp_path, grey, truth):
     path = tmp_path / "plain.nc"
     coords = {"k": ("k", np.arange(grey.shape[0]) * 20.0, {"units": "um"}),

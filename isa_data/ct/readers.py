@@ -134,6 +134,21 @@ def _check_dtype(dtype: np.dtype, where: str) -> np.dtype:
     return dtype
 
 
+def _working_dtype(dtype: np.dtype) -> np.dtype:
+    """The dtype grey values are handed on in: float16 is widened to float32.
+
+    The segmentation's kernels are compiled for float32 and float64, and every float16
+    value is exact in float32. The widened values take twice the memory: the choice of
+    lazy reading and the size of the slabs go by them, not by the file's float16.
+    """
+    dtype = np.dtype(dtype)
+    return np.dtype(np.float32) if dtype.kind == "f" and dtype.itemsize == 2 else dtype
+
+
+#: Provenance note of a stack read as float32 from float16.
+_FLOAT16_NOTE = "float16 grey values widened to float32 (exactly) for the segmentation"
+
+
 def _want_lazy(lazy: bool | str, nbytes: int) -> bool:
     if lazy == "auto":
         return nbytes > LAZY_BYTES
@@ -265,21 +280,24 @@ def _read_tiff(path: Path, lazy: bool | str) -> Stack:
                     "is 3-d (slices, rows, columns). Export one channel and time point."
                 )
             _check_dtype(dtype, str(path))
-            nbytes = int(np.prod(shape)) * dtype.itemsize
-            use_lazy = _want_lazy(lazy, nbytes)
+            work = _working_dtype(dtype)
+            use_lazy = _want_lazy(lazy, int(np.prod(shape)) * work.itemsize)
             if not use_lazy:
-                data = series.asarray().reshape(shape)
+                data = series.asarray().reshape(shape).astype(work, copy=False)
     except tifffile.TiffFileError as exc:
         raise ValueError(f"{path} is not a readable TIFF file: {exc}") from None
     except OSError as exc:
         raise ValueError(f"{path} cannot be read: {exc}") from None
     if use_lazy:
-        data = _lazy_pages(path, shape, dtype)
+        data = _lazy_pages(path, shape, work)
+    if work != dtype:
+        notes.append(_FLOAT16_NOTE)
     return Stack(data, "tiff", [path], voxel, origin, lazy=use_lazy, notes=notes)
 
 
 def _lazy_pages(path: Path, shape: tuple[int, ...], dtype: np.dtype) -> Any:
-    """A dask array reading the TIFF's pages slab by slab (one task per slab)."""
+    """A dask array reading the TIFF's pages slab by slab (one task per slab), as
+    ``dtype`` (the working dtype, see :func:`_working_dtype`)."""
     import dask
     import dask.array as da
     import tifffile
@@ -289,7 +307,7 @@ def _lazy_pages(path: Path, shape: tuple[int, ...], dtype: np.dtype) -> Any:
 
     def read(z0: int, z1: int) -> np.ndarray:
         out = tifffile.imread(path, series=0, key=range(z0, z1))
-        return np.asarray(out).reshape(z1 - z0, ny, nx)
+        return np.asarray(out).reshape(z1 - z0, ny, nx).astype(dtype, copy=False)
 
     blocks = [
         da.from_delayed(dask.delayed(read)(z0, min(z0 + step, nz)),
@@ -411,6 +429,7 @@ def _read_slices(path: Any, lazy: bool | str) -> Stack:
                 f"{dtype}; export all slices with one bit depth."
             )
     _check_dtype(dtype0, str(files[0]))
+    work = _working_dtype(dtype0)
     voxel, origin, notes = None, None, []
     if files[0].suffix.lower() != ".png":
         import tifffile
@@ -419,25 +438,27 @@ def _read_slices(path: Any, lazy: bool | str) -> Stack:
             voxel, origin, notes = _tiff_voxel_size(tif)
         if origin is not None:
             origin = f"{origin} of the first slice"
+    if work != dtype0:
+        notes.append(_FLOAT16_NOTE)
     nz, (ny, nx) = len(files), shape0
-    use_lazy = _want_lazy(lazy, nz * ny * nx * dtype0.itemsize)
+    use_lazy = _want_lazy(lazy, nz * ny * nx * work.itemsize)
     if use_lazy:
         import dask
         import dask.array as da
 
-        step = _slab_len(ny * nx * dtype0.itemsize)
+        step = _slab_len(ny * nx * work.itemsize)
 
         def read(group: Sequence[Path]) -> np.ndarray:
-            return np.stack([_read_slice(f) for f in group]).astype(dtype0, copy=False)
+            return np.stack([_read_slice(f) for f in group]).astype(work, copy=False)
 
         blocks = [
             da.from_delayed(dask.delayed(read)(files[z0:z0 + step]),
-                            shape=(len(files[z0:z0 + step]), ny, nx), dtype=dtype0)
+                            shape=(len(files[z0:z0 + step]), ny, nx), dtype=work)
             for z0 in range(0, nz, step)
         ]
         data: Any = da.concatenate(blocks, axis=0)
     else:
-        data = np.empty((nz, ny, nx), dtype=dtype0)
+        data = np.empty((nz, ny, nx), dtype=work)
         for k, f in enumerate(files):
             data[k] = _read_slice(f)
     return Stack(data, "slices", files, voxel, origin, lazy=use_lazy, notes=notes)
@@ -465,13 +486,17 @@ def _raw_dtype(dtype: Any, byte_order: str) -> np.dtype:
 
 
 def _from_memmap(arr: np.ndarray, lazy: bool | str) -> tuple[Any, bool]:
-    use_lazy = _want_lazy(lazy, arr.nbytes)
+    """The memory-mapped values, whole or as a dask array by slabs, in the working dtype
+    (float16 widened slab by slab, or straight from the map: never a float16 copy)."""
+    work = _working_dtype(arr.dtype)
+    use_lazy = _want_lazy(lazy, arr.size * work.itemsize)
     if use_lazy:
         import dask.array as da
 
-        step = _slab_len(int(np.prod(arr.shape[1:])) * arr.dtype.itemsize)
-        return da.from_array(arr, chunks=(step, *arr.shape[1:]), lock=False), True
-    return np.array(arr), False
+        step = _slab_len(int(np.prod(arr.shape[1:])) * work.itemsize)
+        data = da.from_array(arr, chunks=(step, *arr.shape[1:]), lock=False)
+        return (data if work == arr.dtype else data.astype(work)), True
+    return np.array(arr, dtype=work), False
 
 
 def _read_raw(
@@ -497,9 +522,10 @@ def _read_raw(
         )
     arr = np.memmap(path, dtype=dt, mode="r", offset=offset, shape=shape)
     data, use_lazy = _from_memmap(arr, lazy)
-    if not use_lazy and dt.byteorder not in ("=", "|"):
-        data = data.astype(dt.newbyteorder("="))
-    return Stack(data, "raw", [path], lazy=use_lazy)
+    if not use_lazy and data.dtype.byteorder not in ("=", "|"):
+        data = data.astype(data.dtype.newbyteorder("="))
+    notes = [_FLOAT16_NOTE] if _working_dtype(dt) != dt else []
+    return Stack(data, "raw", [path], lazy=use_lazy, notes=notes)
 
 
 def _read_npy(path: Path, lazy: bool | str) -> Stack:
@@ -513,7 +539,8 @@ def _read_npy(path: Path, lazy: bool | str) -> Stack:
     if arr.ndim != 3:
         raise ValueError(f"{path} holds a {arr.ndim}-d array; a CT stack is 3-d (nz, ny, nx).")
     data, use_lazy = _from_memmap(arr, lazy)
-    return Stack(data, "npy", [path], lazy=use_lazy)
+    notes = [_FLOAT16_NOTE] if _working_dtype(arr.dtype) != arr.dtype else []
+    return Stack(data, "npy", [path], lazy=use_lazy, notes=notes)
 
 
 # --------------------------------------------------------------------------- NetCDF
