@@ -455,6 +455,8 @@ def bad_inputs(tmp_path: Path, grey: np.ndarray) -> dict[str, tuple[list[str], t
     """name -> (CLI arguments, exception type, message fragment)."""
     garbage = tmp_path / "garbage.tif"
     garbage.write_bytes(b"this is not a tiff at all")
+    damaged = tmp_path / "damaged.tif"
+    damaged.write_bytes(b"II*\0" + b"\xff" * 50)  # a TIFF header, then no page at all
     mixed = tmp_path / "mixed"
     mixed.mkdir()
     tifffile.imwrite(mixed / "s1.tif", grey[0])
@@ -469,6 +471,8 @@ def bad_inputs(tmp_path: Path, grey: np.ndarray) -> dict[str, tuple[list[str], t
         "missing": ([str(tmp_path / "nope.tif"), "--voxel-size", "0.1"], FileNotFoundError,
                     "no such"),
         "unreadable": ([str(garbage), "--voxel-size", "0.1"], ValueError, "not a readable TIFF"),
+        "damaged header": ([str(damaged), "--voxel-size", "0.1"], ValueError,
+                           "damaged.tif is not a readable TIFF file: its header is damaged"),
         "mixed sizes": ([str(mixed), "--voxel-size", "0.1"], ValueError, "differ in size"),
         "dtype": ([str(cplx), "--voxel-size", "0.1"], ValueError, "data type complex64"),
         "no voxel size": ([str(plain), "--threshold", "otsu"], ValueError, "voxel_size"),
@@ -483,8 +487,8 @@ def bad_inputs(tmp_path: Path, grey: np.ndarray) -> dict[str, tuple[list[str], t
     }
 
 
-CASES = ["missing", "unreadable", "mixed sizes", "dtype", "no voxel size", "empty mask",
-         "trim all", "no void", "raw size"]
+CASES = ["missing", "unreadable", "damaged header", "mixed sizes", "dtype", "no voxel size",
+         "empty mask", "trim all", "no void", "raw size"]
 
 
 def _api_kwargs(args: list[str]) -> tuple[str, dict]:

@@ -16,7 +16,8 @@ import hashlib
 import os
 import re
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -231,7 +232,25 @@ def _tiff_voxel_size(tif: Any) -> tuple[tuple[float, float, float] | None, str |
     return None, None, notes
 
 
-def _check_tiff_data(tif: Any, path: Path) -> None:
+#: What :func:`_check_tiff_data` needs of a page: index, shape, bytes per value, where
+#: its strips or tiles lie (offsets, byte counts) and its compression tag.
+_PageLayout = tuple[int, tuple[int, ...], int, tuple[int, ...], tuple[int, ...], int]
+
+
+def _tiff_layout(tif: Any) -> list[_PageLayout]:
+    """The layout of the first and the last page, as the header declares it."""
+    pages = tif.pages
+    out = []
+    for index in sorted({0, len(pages) - 1}):
+        page = pages[index]
+        itemsize = np.dtype(page.dtype).itemsize if page.dtype else 0
+        out.append((index, tuple(int(n) for n in page.shape), itemsize,
+                    tuple(page.dataoffsets), tuple(page.databytecounts),
+                    int(page.compression)))
+    return out
+
+
+def _check_tiff_data(layout: Sequence[_PageLayout], path: Path) -> None:
     """Refuse a TIFF whose header declares more image data than the file holds.
 
     A header is a few bytes: a forged or truncated one may declare a 60000 x 60000
@@ -240,16 +259,12 @@ def _check_tiff_data(tif: Any, path: Path) -> None:
     page must hold all the bytes its shape needs.
     """
     size = os.path.getsize(path)
-    pages = tif.pages
-    for index in sorted({0, len(pages) - 1}):
-        page = pages[index]
-        shape = tuple(int(n) for n in page.shape)
-        declared = int(np.prod(shape)) * np.dtype(page.dtype).itemsize if page.dtype else 0
-        held = int(sum(page.databytecounts))
-        beyond = any(o + c > size for o, c in zip(page.dataoffsets, page.databytecounts,
-                                                   strict=False))
+    for index, shape, itemsize, offsets, counts, compression in layout:
+        declared = int(np.prod(shape)) * itemsize
+        held = int(sum(counts))
+        beyond = any(o + c > size for o, c in zip(offsets, counts, strict=False))
         dims = " x ".join(f"{n:,}" for n in shape)
-        if beyond or (page.compression == 1 and held < declared):
+        if beyond or (compression == 1 and held < declared):
             raise ValueError(
                 f"{path}: the TIFF header of page {index} declares an image of {dims} "
                 f"({declared / 2**20:,.1f} MiB) but the file holds only "
@@ -258,38 +273,57 @@ def _check_tiff_data(tif: Any, path: Path) -> None:
             )
 
 
-def _read_tiff(path: Path, lazy: bool | str) -> Stack:
+@contextmanager
+def _tiff_errors(path: Path) -> Iterator[None]:
+    """tifffile's errors on a damaged or foreign file as one ValueError naming it.
+
+    tifffile raises many kinds on a damaged header, not only TiffFileError: a header
+    followed by 0xFF bytes (no page at all) gives ZeroDivisionError. Only isa-data's
+    own refusals, raised outside this block, say more precisely what is wrong.
+    """
     import tifffile
 
     try:
-        with tifffile.TiffFile(path) as tif:
-            _check_tiff_data(tif, path)
-            series = tif.series[0]
-            shape, axes, dtype = tuple(series.shape), series.axes, series.dtype
-            voxel, origin, notes = _tiff_voxel_size(tif)
-            if "S" in axes:
-                raise ValueError(
-                    f"{path} is a colour (RGB) TIFF with axes {axes!r}; convert it to one "
-                    "grey channel first."
-                )
-            if len(shape) == 2:
-                shape = (1, *shape)
-            if len(shape) != 3:
-                raise ValueError(
-                    f"{path} holds a {len(shape)}-d image series with axes {axes!r}; a CT stack "
-                    "is 3-d (slices, rows, columns). Export one channel and time point."
-                )
-            _check_dtype(dtype, str(path))
-            work = _working_dtype(dtype)
-            use_lazy = _want_lazy(lazy, int(np.prod(shape)) * work.itemsize)
-            if not use_lazy:
-                data = series.asarray().reshape(shape).astype(work, copy=False)
-    except tifffile.TiffFileError as exc:
-        raise ValueError(f"{path} is not a readable TIFF file: {exc}") from None
+        yield
+    except MemoryError:
+        raise
     except OSError as exc:
         raise ValueError(f"{path} cannot be read: {exc}") from None
+    except Exception as exc:
+        cause = (str(exc) if isinstance(exc, tifffile.TiffFileError) else
+                 f"its header is damaged ({type(exc).__name__}: {exc})")
+        raise ValueError(f"{path} is not a readable TIFF file: {cause}") from None
+
+
+def _read_tiff(path: Path, lazy: bool | str) -> Stack:
+    import tifffile
+
+    with _tiff_errors(path), tifffile.TiffFile(path) as tif:
+        layout = _tiff_layout(tif)
+        series = tif.series[0]
+        shape, axes, dtype = tuple(series.shape), series.axes, series.dtype
+        voxel, origin, notes = _tiff_voxel_size(tif)
+    _check_tiff_data(layout, path)
+    if "S" in axes:
+        raise ValueError(
+            f"{path} is a colour (RGB) TIFF with axes {axes!r}; convert it to one "
+            "grey channel first."
+        )
+    if len(shape) == 2:
+        shape = (1, *shape)
+    if len(shape) != 3:
+        raise ValueError(
+            f"{path} holds a {len(shape)}-d image series with axes {axes!r}; a CT stack "
+            "is 3-d (slices, rows, columns). Export one channel and time point."
+        )
+    _check_dtype(dtype, str(path))
+    work = _working_dtype(dtype)
+    use_lazy = _want_lazy(lazy, int(np.prod(shape)) * work.itemsize)
     if use_lazy:
         data = _lazy_pages(path, shape, work)
+    else:
+        with _tiff_errors(path):
+            data = tifffile.imread(path, series=0).reshape(shape).astype(work, copy=False)
     if work != dtype:
         notes.append(_FLOAT16_NOTE)
     return Stack(data, "tiff", [path], voxel, origin, lazy=use_lazy, notes=notes)
