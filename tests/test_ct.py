@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -521,6 +522,21 @@ def test_bad_input_cli_exit_2_and_no_output(tmp_path, grey, case, capsys):
     assert "Traceback" not in err
     assert not out.exists()
     assert not (out.parent.exists() and any(out.parent.iterdir())), "partial output left"
+
+
+@pytest.mark.parametrize(("shape", "what"), [((0, 32, 32), "no slices"),
+                                           ((4, 0, 32), "slices of no pixels")])
+def test_an_empty_stack_is_refused_as_empty(tmp_path, shape, what, capsys):
+    """An empty array is refused for what it is, not for a trim that removes nothing."""
+    path = tmp_path / "empty.npy"
+    np.save(path, np.zeros(shape, np.uint8))
+    text = f"{path} holds a stack of {what} (shape {' x '.join(map(str, shape))})"
+    with pytest.raises(ValueError, match=re.escape(text)):
+        read_ct(path, voxel_size=0.1, threshold="otsu")
+    assert main(["ct", "import", str(path), "--voxel-size", "0.1", "--threshold", "otsu",
+                 "-o", str(tmp_path / "out.nc")]) == 2
+    err = capsys.readouterr().err
+    assert text in err and "trim" not in err and not (tmp_path / "out.nc").exists()
 
 
 def test_all_void_is_refused(tmp_path, grey):

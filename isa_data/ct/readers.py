@@ -699,7 +699,32 @@ def load_stack(
     lazy : bool or "auto"
         Read as a dask array chunked by z slabs; "auto" does so above
         :data:`LAZY_BYTES`.
+
+    Raises
+    ------
+    ValueError
+        For unreadable files, an unsupported dtype, or a stack without a voxel (no
+        slices, or slices of no pixels).
     """
+    stack = _read_any(path, shape, dtype, byte_order, offset, variable, lazy)
+    if 0 in stack.data.shape:
+        # Said here: every later step (trim, ROI, segmentation) would blame itself.
+        nz, ny, nx = (int(n) for n in stack.data.shape)
+        where = (stack.sources[0] if len(stack.sources) == 1
+                 else f"the {len(stack.sources)} slice files")
+        what = "no slices" if nz == 0 else "slices of no pixels"
+        raise ValueError(
+            f"{where} holds a stack of {what} (shape {nz} x {ny} x {nx}); a CT stack needs "
+            "at least one slice of at least one pixel."
+        )
+    return stack
+
+
+def _read_any(
+    path: Any, shape: Sequence[int] | None, dtype: Any, byte_order: str, offset: int,
+    variable: str | None, lazy: bool | str,
+) -> Stack:
+    """Read ``path`` with the reader its suffix (or its being a folder) calls for."""
     if isinstance(path, list | tuple):
         if len(path) == 1:
             path = path[0]
