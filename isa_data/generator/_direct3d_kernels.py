@@ -24,16 +24,17 @@ if it passes, gives the part of its static limit that the earlier spheres set, s
 growth needs no search of the index.
 
 Where the time goes (a 50 mm cube to void ratio 0.35, 6.04 million spheres, one thread,
-28 s of CPU time, 4.6 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
-pre-screen 40 % (26 million candidates, 0.43 us each: the candidates of a batch past the
+24 s of CPU time, 3.95 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
+pre-screen 43 % (26 million candidates, 0.39 us each: the candidates of a batch past the
 last one it needs are drawn, and pre-screened, as well), the batches against the level
-index 18 %, snapshots 14 % (merges 8 %, 12 builds on finer grids 6 %), accepting seeds
-5 %, filing seeds 4 %, static limits and contacts 6 %, Python 8 %. Before the snapshot
+index 13 %, snapshots 11 % (merges 7 %, 12 builds on finer grids 4 %), accepting seeds
+7 %, filing seeds 4 %, static limits and contacts 7 %, Python 8 %. Before the snapshot
 (one search of one level index for each candidate): 40 s, three quarters of it
 screening, most of that waiting on memory (here a dependent load past 32 MB takes 130
-to 200 ns). On two threads the pre-screen and the snapshots run beside the rest: 17 to
-19 s wall, the generations' thread the longer of the two (the batches against the level
-index 6 s: it spans the spheres of one pool more).
+to 200 ns). On two threads the pre-screen and the snapshots run beside the rest: 16 s
+wall and 28 s of CPU time, the two threads busy 89 % of it (the batches against the
+level index take the generations' thread longer than on one: the index spans the
+spheres of one pool more).
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results

@@ -54,10 +54,11 @@ void-rich wall layers fill with small spheres: 1.10 million in a 25 mm cube at 0
 expected beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count (a 20 mm cube to 0.45:
 44,049 spheres at the default densities, 43,773 at half of them). A sphere costs
-about 4.6 us of CPU time (a 50 mm cube to 0.35: 28 s of CPU time on one thread; 17 to
-19 s wall on two cores, where the second pre-screens the next pool of candidates while
-the first runs the generations; 30 to 34 s before the pools, 80 s before one index
-search served both screening and static limits), most of it in screening: 4.3
+about 4 us of CPU time (a 50 mm cube to 0.35: 24 s of CPU time on one thread; 16 s
+wall on two cores, where the second pre-screens the next pool of candidates while the
+first runs the generations; 17 to 19 s with the finer grids of before, 30 to 34 s
+before the pools, 80 s before one index search served both screening and static
+limits), most of it in screening: 4.3
 candidate seeds are drawn per sphere placed, 3.6 of them reached by the batches and
 1.06 passing; see :mod:`isa_data.generator._direct3d_kernels`.
 
@@ -195,19 +196,19 @@ _PER_MM2 = 272.0
 _B1 = 23.6
 _B2 = 8.1
 #: Packings of more spheres are refused unless forced: 25 million is about 7 GiB while
-#: it packs (_BYTES_PER_SPHERE) and minutes of CPU time (about 4.6 us a sphere).
+#: it packs (_BYTES_PER_SPHERE) and minutes of CPU time (about 4 us a sphere).
 MAX_SPHERES = 25_000_000
 #: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
 #: they double), its row in the snapshot and the particle table returned, bytes; and
-#: the level grids at most. (A 50 mm cube, 6.04 M spheres, two threads: 1.46 GiB peak
-#: RSS for the whole run with two pools alive, 0.96 GiB before the snapshot.)
+#: the level grids at most. (A 50 mm cube, 6.04 M spheres, two threads: 1.30 GiB peak
+#: RSS for the whole run with two pools alive; 0.96 GiB before the snapshot.)
 _BYTES_PER_SPHERE = 290
 #: Ellipsoids (``shape = "ellipse"``), outside the fit of :func:`estimated_spheres`: a
 #: 20 mm cube to void ratio 0.45 at aspect ratio 2 (seed 1) held 139,684 of them,
 #: 3.2 x the 44,049 spheres of the same cube, at 46 us of CPU time and 236 bytes
 #: each (benchmarks/bench_ellipsoids3d.py; peak RSS above a warm-up packing).
 _ELLIPSOIDS_PER_SPHERE = 3.2
-_CPU_SECONDS = {"circle": 4.6e-6, "ellipse": 46e-6}
+_CPU_SECONDS = {"circle": 4.0e-6, "ellipse": 46e-6}
 _INDEX_BYTES = 2 * 4 * (_MAX_CELLS * 8 // 7)  # the snapshot's and the level index's
 
 
@@ -283,7 +284,7 @@ def estimated_spheres(params: ISAParams) -> int:
     spheres of one seed is itself a random quantity); other seed numbers, ``r0`` or
     ``dr`` are not in the fit. Ellipsoids (``shape = "ellipse"``) are not in it either:
     the one case measured, a 20 mm cube to void ratio 0.45 at aspect ratio 2, held 3.2
-    times the spheres' count, each particle about 10 times slower (46 against 4.6 us of
+    times the spheres' count, each particle about 11 times slower (46 against 4 us of
     CPU time; ``benchmarks/bench_ellipsoids3d.py``), so for them the estimate and the limit of
     :func:`check_work_3d` are lenient.
 
