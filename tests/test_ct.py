@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import tifffile
 import xarray as xr
+from damage import flip_in_compressed_chunk
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
@@ -644,20 +645,6 @@ def test_a_damaged_sample_file_is_not_imported_again(tmp_path, small_sample, cap
     assert f"{path} is damaged" in err and "Traceback" not in err and not out.exists()
 
 
-def _damage_compressed(path: Path, values: np.ndarray) -> None:
-    """Flip 8 bytes inside the compressed chunk holding ``values`` (a whole chunk, written
-    with zlib level 4 and no shuffle: the bytes HDF5's deflate filter stores)."""
-    import zlib
-
-    blob = zlib.compress(np.ascontiguousarray(values).view(np.uint8), 4)
-    data = bytearray(path.read_bytes())
-    pos = data.find(blob)
-    assert pos > 0, "the chunk is not where the test expects it"
-    for k in range(pos + len(blob) // 2, pos + len(blob) // 2 + 8):
-        data[k] ^= 1
-    path.write_bytes(bytes(data))
-
-
 @pytest.mark.parametrize("kind", ["stamped sample", "unstamped sample", "plain"])
 def test_a_damaged_netcdf_chunk_is_one_line(tmp_path, small_sample, grey, kind, capsys):
     """A compressed chunk the library cannot read: one line naming the file (exit 2),
@@ -678,7 +665,7 @@ def test_a_damaged_netcdf_chunk_is_one_line(tmp_path, small_sample, grey, kind, 
                 nc.delncattr("isa_complete")
         with netCDF4.Dataset(path) as nc:
             first = small_sample.void.values[:nc.variables["void"].chunking()[0]]
-    _damage_compressed(path, first)
+    flip_in_compressed_chunk(path, first, 8)
     options = ["--threshold", "otsu"] if kind == "plain" else []
     with pytest.raises(ValueError, match=rf"{path} is damaged: .*cannot be read"):
         read_ct(path, voxel_size=0.1, threshold="otsu" if kind == "plain" else None)

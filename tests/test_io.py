@@ -7,6 +7,7 @@ import os
 import netCDF4
 import numpy as np
 import pytest
+from damage import flip_in_compressed_chunk
 
 from isa_data import SampleFileError, generate, open_sample, save
 from isa_data.io import atomic_path
@@ -235,20 +236,10 @@ def test_leftovers_of_odd_names_are_found(tmp_path):
 
 
 def _damage_first_void_chunk(sample, path) -> None:
-    """Flip 16 bytes in the middle of the void's first compressed chunk (found by
-    compressing it as HDF5's deflate filter does: zlib, the default level 4, no shuffle
-    for a byte-wide field)."""
-    import zlib
-
+    """Flip 16 bytes in the middle of the void's first compressed chunk."""
     with netCDF4.Dataset(path) as nc:
         step = nc.variables["void"].chunking()[0]
-    blob = zlib.compress(np.ascontiguousarray(sample.void.values[:step]).view(np.uint8), 4)
-    data = bytearray(path.read_bytes())
-    pos = data.find(blob)
-    assert pos > 0, "the void's first chunk is not where the test expects it"
-    for k in range(pos + len(blob) // 2, pos + len(blob) // 2 + 16):
-        data[k] ^= 1
-    path.write_bytes(bytes(data))
+    flip_in_compressed_chunk(path, sample.void.values[:step], 16)
 
 
 @pytest.mark.filterwarnings("ignore:The specified chunks separate the stored chunks")
