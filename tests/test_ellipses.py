@@ -138,6 +138,18 @@ def test_disc_limit_on_the_minor_axis():
         assert ref.farthest((0.0, py, 3.0 * s, s, 0.0))[0] == pytest.approx(10.0, rel=1e-9)
 
 
+@pytest.mark.parametrize("off", [1e-300, 1e-68, 1e-30, 1e-12, 1e-7])
+def test_disc_limit_next_to_the_minor_axis(off):
+    """A centre a hair off the minor axis has (nearly) the room it has on it: the root of
+    the multiplier then lies orders of magnitude below the bracket's upper end (found by
+    hypothesis at 1e-68, where a quarter of the room was given)."""
+    t = math.asin(off)
+    s = ek.domain_limit(0.0, -1.5, 2.0, math.cos(t), math.sin(t), 5.0, 5.0, True)
+    far = ref.farthest((0.0, -1.5, 2.0 * s, s, t))[0]
+    assert far <= 5.0 * (1.0 + 1e-12)
+    assert far == pytest.approx(5.0, rel=1e-9)
+
+
 # ---------------------------------------------------------------------- packed planes
 def _ellipses(p, idx=None):
     sel = slice(None) if idx is None else idx

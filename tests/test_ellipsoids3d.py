@@ -137,6 +137,7 @@ def test_contact_with_a_fixed_ellipsoid_is_a_touch(e1, e2, r):
 @given(k=st.floats(1.0, 5.0), rule=st.sampled_from(["minor", "major", "mean"]),
        t=st.floats(0.0, math.pi), u=st.tuples(*(st.floats(0.02, 0.98) for _ in range(3))),
        disc=st.booleans())
+@example(k=2.0, rule="minor", t=1.4390024003535596e-68, u=(0.5, 0.25, 0.5), disc=True)
 def test_wall_limit_reaches_a_wall(k, rule, t, u, disc):
     """The largest ellipsoid at a point touches a wall (box face, cylinder side, top or
     bottom) and crosses none, by the extreme points of the dense surface samples."""

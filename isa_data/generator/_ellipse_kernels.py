@@ -228,6 +228,18 @@ def contact_fixed(rx, ry, m11, m12, m22, s11, s12, s22):
 
 # ---------------------------------------------------------------------- domain
 @njit(**_JIT)
+def _bracket_middle(w_lo, w_hi):
+    """The next multiplier to try in [w_lo, w_hi]: the middle, or, when the ends are many
+    orders of magnitude apart, their geometric mean. A centre within 1e-60 of the minor
+    axis puts the root near w_lo = k^2 q1 / radius; halving from w_hi would stop a
+    hundred halvings short of it (a seed at 1e-68 of the axis was given a quarter of its
+    room), while the geometric mean reaches any double in about 60 steps."""
+    if w_lo > 0.0 and w_hi > 1e6 * w_lo:
+        return math.sqrt(w_lo) * math.sqrt(w_hi)
+    return 0.5 * (w_lo + w_hi)
+
+
+@njit(**_JIT)
 def _disc_limit(px, py, k, c, s, radius):
     """Largest scale of an ellipse (aspect k, axis (c, s)) centred at (px, py) that
     stays inside the disc of ``radius`` about the origin.
@@ -257,7 +269,7 @@ def _disc_limit(px, py, k, c, s, radius):
     else:
         w_lo = k2 * q1 / radius  # g(w) >= (k^2 q1 / w)^2 >= radius^2 below it
     w_hi = k2 * dist / (radius - dist)  # g(w) <= ((k^2 + w) |q| / w)^2 <= radius^2 above it
-    w = 0.5 * (w_lo + w_hi) if w_lo > 0.0 else 0.5 * w_hi
+    w = _bracket_middle(w_lo, w_hi)
     for _ in range(_MAX_ITER):
         e1 = q1 / w
         e2 = q2 / (c1 + w)
@@ -270,7 +282,7 @@ def _disc_limit(px, py, k, c, s, radius):
             w_hi = w
         dg = -2.0 * (e1 * e1 / w + e2 * e2 / (c1 + w))
         dh = sg + (k2 + w) * dg / (2.0 * sg)
-        wn = 0.5 * (w_lo + w_hi)
+        wn = _bracket_middle(w_lo, w_hi)
         if dh < 0.0:
             cand = w - h / dh
             if w_lo < cand < w_hi:
