@@ -646,10 +646,12 @@ def test_a_damaged_sample_file_is_not_imported_again(tmp_path, small_sample, cap
 
 
 @pytest.mark.parametrize("kind", ["stamped sample", "unstamped sample", "plain"])
-def test_a_damaged_netcdf_chunk_is_one_line(tmp_path, small_sample, grey, kind, capsys):
+@pytest.mark.parametrize("lazy", [False, True])
+def test_a_damaged_netcdf_chunk_is_one_line(tmp_path, small_sample, grey, kind, lazy, capsys):
     """A compressed chunk the library cannot read: one line naming the file (exit 2),
     not netCDF4's RuntimeError, for an isa-data sample (checked against its stamp, or,
-    written by an older isa-data, not) and for a plain NetCDF stack."""
+    written by an older isa-data, not) and for a plain NetCDF stack, read at once or
+    lazily (then when the segmentation reads the slab)."""
     import netCDF4
 
     path = tmp_path / "scan.nc"
@@ -668,10 +670,11 @@ def test_a_damaged_netcdf_chunk_is_one_line(tmp_path, small_sample, grey, kind, 
     flip_in_compressed_chunk(path, first, 8)
     options = ["--threshold", "otsu"] if kind == "plain" else []
     with pytest.raises(ValueError, match=rf"{path} is damaged: .*cannot be read"):
-        read_ct(path, voxel_size=0.1, threshold="otsu" if kind == "plain" else None)
+        read_ct(path, voxel_size=0.1, threshold="otsu" if kind == "plain" else None,
+                lazy=lazy)
     out = tmp_path / "again.nc"
     assert main(["ct", "import", str(path), "--voxel-size", "0.1", *options,
-                 "-o", str(out)]) == 2
+                 "--lazy" if lazy else "--no-lazy", "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert f"{path} is damaged" in err and "Traceback" not in err and not out.exists()
     assert len(err.strip().splitlines()) == 1

@@ -607,6 +607,27 @@ def _netcdf_values(var: Any, path: Path, name: str) -> np.ndarray:
         ) from None
 
 
+class _NetcdfSlabs:
+    """A NetCDF variable read lazily, slab by slab, for ``dask.array.from_array``: a
+    chunk that cannot be read when a slab is computed (during the segmentation, long
+    after the file was opened) is the same one-line ValueError as for an eager read."""
+
+    def __init__(self, var: Any, path: Path, name: str) -> None:
+        self.var, self.path, self.name = var, path, name
+        self.shape, self.dtype, self.ndim = var.shape, var.dtype, var.ndim
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        return _netcdf_values(self.var[key], self.path, self.name)
+
+
+def _lazy_netcdf(var: Any, path: Path, name: str) -> Any:
+    import dask.array as da
+
+    step = _slab_len(int(np.prod(var.shape[1:])) * var.dtype.itemsize)
+    return da.from_array(_NetcdfSlabs(var, path, name), chunks=(step, -1, -1), asarray=False,
+                         meta=np.empty((0, 0, 0), dtype=var.dtype))
+
+
 def _read_netcdf(path: Path, variable: str | None, lazy: bool | str) -> Stack:
     import xarray as xr
 
@@ -626,7 +647,8 @@ def _read_netcdf(path: Path, variable: str | None, lazy: bool | str) -> Stack:
         use_lazy = _want_lazy(lazy, void.size)
         try:
             # A file of an older isa-data carries no stamp: its values were not checked.
-            data = void.data if use_lazy else _netcdf_values(void, path, "void")
+            data = (_lazy_netcdf(void, path, "void") if use_lazy
+                    else _netcdf_values(void, path, "void"))
             mask = _netcdf_values(sample["mask"], path, "mask")
         except ValueError:
             sample.close()
@@ -657,8 +679,7 @@ def _read_netcdf(path: Path, variable: str | None, lazy: bool | str) -> Stack:
     voxel = _coord_spacing(ds, var.dims)
     use_lazy = _want_lazy(lazy, var.size * var.dtype.itemsize)
     if use_lazy:
-        step = _slab_len(int(np.prod(var.shape[1:])) * var.dtype.itemsize)
-        data: Any = var.chunk({var.dims[0]: step, var.dims[1]: -1, var.dims[2]: -1}).data
+        data: Any = _lazy_netcdf(var, path, variable)
     else:
         try:
             data = _netcdf_values(var, path, variable)
