@@ -9,8 +9,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from ._kernel_cache import renew_quietly
 from ._lazy import attach
 from ._version import __version__
+
+# Before any kernel can be loaded from numba's cache: renew the caches if a kernel
+# source has changed since they were written (numba checks only each kernel's own file).
+renew_quietly()
 
 #: Public name -> module that defines it. The package imports these on first use
 #: (PEP 562), so that ``import isa_data`` and ``isa-data --help`` need neither
