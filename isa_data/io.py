@@ -410,7 +410,7 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
                     _write_stamp(out, tmp)
                 except (OSError, RuntimeError) as exc:
                     # Judged before atomic_path removes the temporary, freeing its space.
-                    raise _write_error(target, tmp, exc) from None
+                    raise _write_error(target, tmp, exc, out.nbytes) from None
     except OSError as exc:
         # Creating, syncing or renaming the temporary: name the file the caller asked for.
         if exc.errno and (exc.filename is None or owned_temporary(exc.filename)):
@@ -424,28 +424,50 @@ def save(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int = 4) ->
 _FULL_BYTES = 4 * _CHUNK_BYTES
 
 
-def _write_error(target: Path, tmp: Path, exc: OSError | RuntimeError) -> OSError:
+def _write_error(target: Path, tmp: Path, exc: OSError | RuntimeError, need: int) -> OSError:
     """A failed write of ``target`` as an OSError naming it and the cause.
 
     netCDF-C reports any failed write, a full disk too, as "NetCDF: HDF error" (a
-    RuntimeError) or as an OSError naming the temporary file; the file system's free
-    space and inodes tell whether the disk is full.
+    RuntimeError) or as an OSError naming the temporary file ("Permission denied", for
+    one): the file system's free space and inodes tell whether the disk is full. With
+    less room than a few chunks it is (ENOSPC); with less than the Dataset's ``need``
+    bytes before compression (an upper bound of its file) it probably is, which the
+    message says with the writer's own words.
     """
     # netCDF4's own OSErrors carry the library's (negative) status as errno.
     code = getattr(exc, "errno", None)
     code = code if isinstance(code, int) and code > 0 else None
-    if code not in (errno.ENOSPC, errno.EDQUOT):
-        try:
-            fs = os.statvfs(tmp.parent)
-        except OSError:
-            fs = None
-        if fs is not None and (fs.f_bavail * fs.f_frsize < _FULL_BYTES
-                               or (fs.f_files > 0 and fs.f_favail == 0)):
-            code = errno.ENOSPC
-    if code is None:
-        reason = getattr(exc, "strerror", None) or str(exc)  # without the temporary's name
-        return OSError(f"{str(target)!r} could not be written: {reason}")
-    return OSError(code, os.strerror(code), str(target))
+    reason = getattr(exc, "strerror", None) or str(exc)  # without the temporary's name
+    if code in (errno.ENOSPC, errno.EDQUOT):
+        return OSError(code, os.strerror(code), str(target))
+    try:
+        fs = os.statvfs(tmp.parent)
+    except OSError:
+        fs = None
+    if fs is not None:
+        free = fs.f_bavail * fs.f_frsize
+        if free < _FULL_BYTES or (fs.f_files > 0 and fs.f_favail == 0):
+            return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(target))
+        if free < need:
+            return OSError(
+                errno.ENOSPC,
+                f"the disk is probably full: {_bytes(free)} free in {tmp.parent}, less than "
+                f"the {_bytes(need)} the Dataset takes before compression (free some space "
+                f"or write elsewhere); writing failed with {type(exc).__name__}: {reason}",
+                str(target),
+            )
+    if code is not None:
+        return OSError(code, os.strerror(code), str(target))
+    return OSError(f"{str(target)!r} could not be written: {reason}")
+
+
+def _bytes(n: float) -> str:
+    """n bytes in the largest binary unit below it, e.g. "512 bytes", "3.2 MiB"."""
+    for unit in ("bytes", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} TiB"  # not reached
 
 
 def _write_stamp(ds: xr.Dataset, path: Path) -> None:

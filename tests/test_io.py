@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 
 import netCDF4
 import numpy as np
@@ -272,14 +273,19 @@ def test_lazy_open_checks_the_values_too(sample, tmp_path, chunks):
     lazy.close()
 
 
-def _failing_write(monkeypatch, free_bytes: int) -> None:
-    """Make netCDF-C fail mid-write as it does on a full disk ("NetCDF: HDF error",
-    half a file left), on a file system with ``free_bytes`` left."""
+def _failing_write(monkeypatch, free_bytes: int, permission: bool = False) -> None:
+    """Make netCDF-C fail mid-write as it does on a full disk ("NetCDF: HDF error", or
+    with ``permission`` "Permission denied" on the temporary; half a file left), on a
+    file system with ``free_bytes`` left."""
+    import errno
+
     import xarray as xr
 
     def to_netcdf(self, path, *args, **kwargs):
         with open(path, "wb") as fh:
             fh.write(b"\x89HDF\r\n\x1a\n" + bytes(1000))
+        if permission:
+            raise PermissionError(errno.EACCES, "Permission denied", str(path))
         raise RuntimeError("NetCDF: HDF error")
 
     real = os.statvfs
@@ -311,6 +317,38 @@ def test_a_failed_write_names_the_target_and_the_cause(sample, tmp_path, monkeyp
     assert info.value.errno == (errno.ENOSPC if free_bytes == 0 else None)
     assert target.read_bytes() == before  # the old file is untouched
     assert [p.name for p in tmp_path.iterdir()] == ["s.nc"]  # and no temporary is left
+
+
+def test_a_write_failing_with_less_room_than_the_dataset_says_the_disk_is_probably_full(
+        sample, tmp_path, monkeypatch):
+    import errno
+
+    from isa_data import io
+    from isa_data.cli._output import os_error_line
+
+    # Room for more than a few chunks (here 1 KiB) but less than the Dataset before
+    # compression: netCDF-C's "Permission denied" on the temporary is put down to the disk.
+    monkeypatch.setattr(io, "_FULL_BYTES", 1024)
+    target = tmp_path / "s.nc"
+    _failing_write(monkeypatch, 64 * 1024, permission=True)
+    with pytest.raises(OSError) as info:
+        save(sample, target)
+    exc = info.value
+    assert exc.errno == errno.ENOSPC and exc.filename == str(target)
+    assert re.search(r"the disk is probably full: [\d.]+ KiB free in .*, less than the "
+                     r"[\d.]+ KiB the Dataset takes before compression \(free some space or "
+                     r"write elsewhere\); writing failed with PermissionError: Permission "
+                     r"denied$", exc.strerror), exc.strerror
+    assert ".tmp" not in str(exc) and list(tmp_path.iterdir()) == []
+    # The CLI keeps that wording, where a plain full disk gets the hint.
+    assert os_error_line(exc) == f"{str(target)!r}: {exc.strerror}"
+    plain = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(target))
+    assert os_error_line(plain).endswith("the disk is full; free some space or write elsewhere")
+    # With more room than the Dataset takes, the writer's error stays what it was.
+    _failing_write(monkeypatch, 2**30, permission=True)
+    with pytest.raises(OSError) as info:
+        save(sample, target)
+    assert info.value.errno == errno.EACCES and info.value.filename == str(target)
 
 
 def test_generate_onto_a_full_disk_is_one_line(small_params, tmp_path, monkeypatch, capsys):

@@ -33,8 +33,15 @@ _HINTS = {
 
 
 def os_error_line(exc: OSError) -> str:
-    """One line naming the path of an OSError and its cause, with what to do."""
+    """One line naming the path of an OSError and its cause, with what to do.
+
+    A cause the system words in its standard text gets the hint of its errno; one
+    worded by isa-data itself (e.g. "the disk is probably full: ...") says more than the
+    hint and is kept.
+    """
     cause = _HINTS.get(exc.errno) if exc.errno is not None else None
+    if cause is not None and exc.strerror and exc.strerror != os.strerror(exc.errno):
+        cause = exc.strerror
     if cause is None:
         cause = exc.strerror or str(exc) or type(exc).__name__
     if exc.filename is not None:

@@ -28,13 +28,11 @@ exceed the cores.
 from __future__ import annotations
 
 import contextlib
-import errno
 import fcntl
 import functools
 import json
 import os
 import re
-import shutil
 import sys
 import threading
 import time
@@ -195,44 +193,8 @@ def write_member(task: MemberTask, path: str | os.PathLike[str] | None = None) -
     function."""
     ds, compute = _member_dataset(task)
     target = task.path if path is None else path
-    try:
-        save(ds, target, complevel=MEMBER_COMPLEVEL)
-    except OSError as exc:
-        raise _write_failure(Path(target), ds, exc) from exc
+    save(ds, target, complevel=MEMBER_COMPLEVEL)  # its OSError says why (a full disk too)
     return compute
-
-
-def _write_failure(path: Path, ds: xr.Dataset, exc: OSError) -> OSError:
-    """The error of a member file that could not be written, with its likely cause.
-
-    netCDF-C/HDF5 report a full disk as, e.g., "Permission denied" on the temporary
-    file: when the folder has less room than the member takes in memory (an upper bound
-    of its file), say that the disk is probably full, with the writer's own words.
-    """
-    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-        return exc  # says so already
-    try:
-        free = shutil.disk_usage(path.parent).free
-    except OSError:
-        return exc
-    need = ds.nbytes
-    if free >= need:
-        return exc
-    said = exc.strerror or str(exc) or "no reason given"
-    return OSError(
-        errno.ENOSPC,
-        f"the disk is probably full: {_bytes(free)} free in {path.parent}, less than the "
-        f"{_bytes(need)} the member takes before compression; writing {path.name} failed "
-        f"with {type(exc).__name__}: {said}",
-    )
-
-
-def _bytes(n: int) -> str:
-    for unit in ("bytes", "KiB", "MiB", "GiB"):
-        if n < 1024 or unit == "GiB":
-            return f"{n} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
-        n /= 1024
-    return f"{n:.1f} TiB"  # not reached
 
 
 def run_member_task(task: MemberTask) -> MemberResult:

@@ -162,14 +162,16 @@ def test_member_files_that_cannot_be_written_say_why_without_progress(
 ) -> None:
     import contextlib
     import errno
-    import shutil
+
+    import xarray as xr
 
     from isa_data.study import runner
 
     # On a full disk netCDF reports 'Permission denied' on the temporary file, the
     # failure records cannot be written either, and --no-progress hid every cause.
-    def full_disk_save(ds, path, **kwargs):
-        raise PermissionError(errno.EACCES, "Permission denied", f"{path}.tmp")
+    # The write goes through io.save, which judges the disk (statvfs) as for any file.
+    def denied(self, path, *args, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied", str(path))
 
     real_atomic_path = runner.atomic_path
 
@@ -180,27 +182,36 @@ def test_member_files_that_cannot_be_written_say_why_without_progress(
         with real_atomic_path(path) as tmp:
             yield tmp
 
-    usage = shutil.disk_usage(tmp_path)
-    monkeypatch.setattr(runner, "save", full_disk_save)
-    monkeypatch.setattr(runner, "atomic_path", no_room_for_records)
-    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage._replace(free=512))
+    real_statvfs = os.statvfs
+
+    def with_free(free: int):
+        def statvfs(p):
+            fs = real_statvfs(p)
+            fields = list(fs)
+            fields[4] = fields[5] = free // fs.f_frsize  # f_bfree, f_bavail
+            return os.statvfs_result(fields)
+        return statvfs
+
     path = write_study(tmp_path, tiny_study_text())
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", denied)
+    monkeypatch.setattr(runner, "atomic_path", no_room_for_records)
+    monkeypatch.setattr(os, "statvfs", with_free(0))
     report = run_study(path, member_fn=standin_member, progress=False, scheduler="synchronous")
     assert len(report.failed) == 4
     lines = [line for line in capsys.readouterr().err.splitlines() if "failed:" in line]
     assert len(lines) == 4, lines
     for line in lines:
-        assert "the disk is probably full: 512 bytes free in" in line
-        assert "PermissionError: Permission denied" in line
+        assert "OSError: [Errno 28] No space left on device: '" in line
+        assert ".nc'" in line and ".tmp" not in line  # the member file, not the temporary
         assert "its failure record could not be written either" in line
         assert "'study status' lists it as missing" in line
-    # With room on the disk the writer's error is left as it is.
-    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage._replace(free=10**12))
+    # With room on the disk the writer's error is left as it is, naming the member file.
+    monkeypatch.setattr(os, "statvfs", with_free(2**40))
     monkeypatch.setattr(runner, "atomic_path", real_atomic_path)
     report = run_study(path, member_fn=standin_member, progress=False, scheduler="synchronous")
-    assert report.failed[0].error.startswith("PermissionError: [Errno 13] Permission denied")
+    assert report.failed[0].error.startswith("PermissionError: [Errno 13] Permission denied: '")
     err = capsys.readouterr().err
-    assert err.count("failed:") == 4 and "probably full" not in err
+    assert err.count("failed:") == 4 and "No space left" not in err
     assert len(study_status(path).failed) == 4
 
 
