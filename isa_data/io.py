@@ -132,6 +132,21 @@ def _check_shapes(path: Path, stamp: Mapping[str, list[Any]],
             )
 
 
+def _unreadable_values(path: Path, name: Any, exc: Exception) -> str:
+    return f"{path} is damaged: the values of {str(name)!r} cannot be read ({exc})"
+
+
+def _load_values(path: Path, ds: xr.Dataset) -> xr.Dataset:
+    """``ds.load()``, one variable at a time, so that a damaged chunk (netCDF-C says only
+    "HDF error") is reported naming the variable it is in."""
+    for name, var in ds.variables.items():
+        try:
+            var.load()
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise SampleFileError(_unreadable_values(path, name, exc)) from None
+    return ds
+
+
 def _check_values(path: Path, stamp: Mapping[str, list[Any]],
                   variables: Mapping[Any, xr.Variable]) -> None:
     """Compare the checksums of ``variables`` (read from ``path``) with the stamp's.
@@ -146,9 +161,7 @@ def _check_values(path: Path, stamp: Mapping[str, list[Any]],
         try:
             crc = _checksum(var)
         except (OSError, ValueError, RuntimeError) as exc:
-            raise SampleFileError(
-                f"{path} is damaged: the values of {str(name)!r} cannot be read ({exc})"
-            ) from None
+            raise SampleFileError(_unreadable_values(path, name, exc)) from None
         if crc != entry[1]:
             raise SampleFileError(
                 f"{path} is damaged: the values of {str(name)!r} differ from those written "
@@ -621,10 +634,7 @@ def _open_sample(path: Path, chunks: Mapping[str, int] | None) -> xr.Dataset:
             refusal = load_refusal(ds, str(path), expanded=("mask",) if slice_mask else ())
             if refusal is not None:
                 raise SampleFileError(refusal)
-            try:
-                ds.load()
-            except (OSError, ValueError, RuntimeError) as exc:
-                raise SampleFileError(f"{path} is damaged (truncated?): {exc}") from None
+            _load_values(path, ds)
             if stamp is not None:
                 _check_values(path, stamp, ds.variables)
         elif stamp is not None:

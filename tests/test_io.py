@@ -273,6 +273,19 @@ def test_lazy_open_checks_the_values_too(sample, tmp_path, chunks):
     lazy.close()
 
 
+def test_a_damaged_chunk_read_eagerly_is_named_by_its_variable(sample, tmp_path):
+    """netCDF-C says only "HDF error": the eager open says which variable cannot be
+    read, as the lazy open does (it said "damaged (truncated?)", naming none)."""
+    path = save(sample, tmp_path / "s.nc")
+    _damage_first_void_chunk(sample, path)
+    with pytest.raises(SampleFileError) as info:
+        open_sample(path)
+    assert str(info.value) == (f"{path} is damaged: the values of 'void' cannot be read "
+                               "(NetCDF: HDF error)")
+    if os.path.isdir("/proc/self/fd"):
+        assert _open_fds_on(path) == 0
+
+
 def _failing_write(monkeypatch, free_bytes: int, permission: bool = False) -> None:
     """Make netCDF-C fail mid-write as it does on a full disk ("NetCDF: HDF error", or
     with ``permission`` "Permission denied" on the temporary; half a file left), on a

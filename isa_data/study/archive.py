@@ -175,6 +175,7 @@ def _read_shared(path: Path) -> tuple[xr.Dataset, dict[str, Any]]:
         _check_isa_version,
         _check_shapes,
         _check_values,
+        _load_values,
         _parse_stamp,
         _unreadable,
     )
@@ -190,10 +191,7 @@ def _read_shared(path: Path) -> tuple[xr.Dataset, dict[str, Any]]:
             _check_isa_version(path, attrs)
             stamp = _parse_stamp(path, attrs)
             _check_shapes(path, stamp, {str(n): v.shape for n, v in raw.variables.items()})
-            try:
-                ds = _drop_unshared(raw).load()
-            except (OSError, ValueError, RuntimeError) as exc:
-                raise SampleFileError(f"{path} is damaged (truncated?): {exc}") from None
+            ds = _load_values(path, _drop_unshared(raw))
             _check_values(path, stamp, {n: raw.variables[n] for n in ds.variables
                                         if n in raw.variables})
     attrs.pop(COMPLETION_STAMP, None)
