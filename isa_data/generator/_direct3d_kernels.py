@@ -24,17 +24,21 @@ if it passes, gives the part of its static limit that the earlier spheres set, s
 growth needs no search of the index.
 
 Where the time goes (a 50 mm cube to void ratio 0.35, 6.04 million spheres, one thread,
-24 s of CPU time, 3.95 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
-pre-screen 43 % (26 million candidates, 0.39 us each: the candidates of a batch past the
-last one it needs are drawn, and pre-screened, as well), the batches against the level
-index 13 %, snapshots 11 % (merges 7 %, 12 builds on finer grids 4 %), accepting seeds
-7 %, filing seeds 4 %, static limits and contacts 7 %, Python 8 %. Before the snapshot
-(one search of one level index for each candidate): 40 s, three quarters of it
-screening, most of that waiting on memory (here a dependent load past 32 MB takes 130
-to 200 ns). On two threads the pre-screen and the snapshots run beside the rest: 16 s
-wall and 28 s of CPU time, the two threads busy 89 % of it (the batches against the
-level index take the generations' thread longer than on one: the index spans the
-spheres of one pool more).
+20.6 s of CPU time, 3.41 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
+pre-screen 32 % (26 million candidates, 0.25 us each: the candidates of a batch past the
+last one it needs are drawn, and pre-screened, as well; 0.42 us, 24 s in all, before
+they were gathered in tile order), sorting them by tile 4 %, the batches against the
+level index 19 %, snapshots 14 % (merges 9 %, 12 builds on finer grids 5 %), accepting
+seeds 7 %, filing seeds 4 %, static limits and contacts 8 %, growth 3 %, Python 8 %.
+Before the snapshot (one search of one level index for each candidate): 40 s, three
+quarters of it screening, most of that waiting on memory (here a dependent load past
+32 MB takes 130 to 200 ns). On two threads the pre-screen and the snapshots run beside
+the rest: 14 to 17 s wall and 24 to 28 s of CPU time (16 to 21 s and 29 to 37 s before
+the pre-screen gathered its candidates), the generations' thread busy all the time and
+the other about two thirds of it: the generations are the longer part, as the batches
+against the level index take their thread longer than on one (about 0.9 against 0.55 us
+a search: the index spans the spheres of one pool more, and the snapshot minimum the
+searches start from is older).
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results
@@ -55,6 +59,8 @@ from ._packing_kernels import grow_events, step_sweeps
 _JIT = {"nogil": True, "cache": True}
 
 _SPHERE = 4.0 * math.pi / 3.0
+#: Candidates gathered at a time by prescreen (their copies stay in cache: 16384 are 0.5 MB).
+_GATHER = 16384
 
 
 @njit(**_JIT)
@@ -865,8 +871,31 @@ def prescreen(order, tiles, q_lo, q_hi, cand, ok, best, snap, margin, hx, hy, h,
     only the rows of its candidates, so threads may take disjoint q (a tile cut in two
     is read twice).
     """
+    # The candidates in tile order are scattered over the pool's arrays (tens of MB): they
+    # are gathered first and their results scattered last, _GATHER at a time, in tight
+    # loops whose independent loads and stores overlap, instead of a miss or three per
+    # candidate between the searches. Measured on a 50 mm cube to 0.35 on one thread (26
+    # million candidates): 6.5 to 7.0 s against 11.0 to 11.1 s reading them in place.
+    for a in range(q_lo, q_hi, _GATHER):
+        _prescreen_part(order, tiles, a, min(a + _GATHER, q_hi), cand, ok, best, snap, margin,
+                        hx, hy, h, disc, r_max, t, tx, ty, cutoff, L_tile)
+
+
+@njit(**_JIT)
+def _prescreen_part(order, tiles, q_lo, q_hi, cand, ok, best, snap, margin, hx, hy, h, disc,
+                    r_max, t, tx, ty, cutoff, L_tile):
+    """:func:`prescreen` of order[q_lo:q_hi], its candidates gathered first."""
     top = snap[4].size - 1
     S = np.empty((64, 4))
+    n_q = q_hi - q_lo
+    pts = np.empty((n_q, 3))
+    for j in range(n_q):
+        c = order[q_lo + j]
+        pts[j, 0] = -hx + 2.0 * hx * cand[c, 0]
+        pts[j, 1] = -hy + 2.0 * hy * cand[c, 1]
+        pts[j, 2] = h * cand[c, 2]
+    res_ok = np.zeros(n_q, dtype=np.bool_)
+    res_best = np.empty(n_q)
     q = q_lo
     while q < q_hi:
         tile = tiles[q]
@@ -881,14 +910,13 @@ def prescreen(order, tiles, q_lo, q_hi, cand, ok, best, snap, margin, hx, hy, h,
         bz0 = iz * t
         S, m = _gather_tile(snap, L_tile, bx0, min(bx0 + t, hx), by0, min(by0 + t, hy), bz0,
                             min(bz0 + t, h), cutoff, margin, hx, hy, S)
-        for j in range(q, e):
-            c = order[j]
-            ok[c] = False
-            if m < 0:
-                continue
-            px = -hx + 2.0 * hx * cand[c, 0]
-            py = -hy + 2.0 * hy * cand[c, 1]
-            pz = h * cand[c, 2]
+        if m < 0:
+            q = e
+            continue
+        for j in range(q - q_lo, e - q_lo):
+            px = pts[j, 0]
+            py = pts[j, 1]
+            pz = pts[j, 2]
             wall = boundary_gap(px, py, pz, hx, hy, h, disc)
             if wall < margin:
                 continue
@@ -901,9 +929,13 @@ def prescreen(order, tiles, q_lo, q_hi, cand, ok, best, snap, margin, hx, hy, h,
                 v = _screen_snapshot(px, py, pz, snap, hx, hy, margin, v0, top)
             if v < 0.0:
                 continue
-            ok[c] = True
-            best[c] = v
+            res_ok[j] = True
+            res_best[j] = v
         q = e
+    for j in range(n_q):
+        c = order[q_lo + j]
+        ok[c] = res_ok[j]
+        best[c] = res_best[j]
 
 
 @njit(**_JIT)

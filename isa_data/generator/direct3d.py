@@ -54,11 +54,12 @@ void-rich wall layers fill with small spheres: 1.10 million in a 25 mm cube at 0
 expected beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count (a 20 mm cube to 0.45:
 44,049 spheres at the default densities, 43,773 at half of them). A sphere costs
-about 4 us of CPU time (a 50 mm cube to 0.35: 24 s of CPU time on one thread; 16 s
-wall on two cores, where the second pre-screens the next pool of candidates while the
-first runs the generations; 17 to 19 s with the finer grids of before, 30 to 34 s
-before the pools, 80 s before one index search served both screening and static
-limits), most of it in screening: 4.3
+about 3.5 us of CPU time (a 50 mm cube to 0.35: 21 s of CPU time on one thread; 14 to
+17 s wall and 24 to 28 s of CPU time on two cores, where the second pre-screens the
+next pool of candidates while the first runs the generations; 16 to 21 s wall and 29 to
+37 s of CPU time before the pre-screen gathered its candidates in tile order, 17 to 19 s
+with the finer grids of before, 30 to 34 s before the pools, 80 s before one index search
+served both screening and static limits), most of it in screening: 4.3
 candidate seeds are drawn per sphere placed, 3.6 of them reached by the batches and
 1.06 passing; see :mod:`isa_data.generator._direct3d_kernels`.
 
@@ -166,9 +167,9 @@ _POOL_SPARE = 1.3
 #: cells of the snapshot (larger when the pool would put fewer than _TILE_FILL candidates
 #: in one), whose spheres of level _TILE_LEVEL and up within _CUTOFF_CELLS finest cells
 #: are read once a tile. Measured on a 50 mm cube at void ratio 0.36 (4.7 M spheres,
-#: 1.6 M candidates, one thread): 0.42 us a candidate, against 0.58 us searching every
-#: level for each candidate in Morton order (the candidates' minima: 95 % below 0.10 mm;
-#: finest cells 0.23 mm).
+#: 1.6 M candidates, one thread, before prescreen gathered its candidates): 0.42 us a
+#: candidate, against 0.58 us searching every level for each candidate in Morton order
+#: (the candidates' minima: 95 % below 0.10 mm; finest cells 0.23 mm).
 _TILE_CELLS = 8.0
 _TILE_FILL = 4.0
 _TILE_LEVEL = 2
@@ -196,7 +197,7 @@ _PER_MM2 = 272.0
 _B1 = 23.6
 _B2 = 8.1
 #: Packings of more spheres are refused unless forced: 25 million is about 7 GiB while
-#: it packs (_BYTES_PER_SPHERE) and minutes of CPU time (about 4 us a sphere).
+#: it packs (_BYTES_PER_SPHERE) and minutes of CPU time (about 3.5 us a sphere).
 MAX_SPHERES = 25_000_000
 #: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
 #: they double), its row in the snapshot and the particle table returned, bytes; and
@@ -208,7 +209,7 @@ _BYTES_PER_SPHERE = 290
 #: 3.2 x the 44,049 spheres of the same cube, at 46 us of CPU time and 236 bytes
 #: each (benchmarks/bench_ellipsoids3d.py; peak RSS above a warm-up packing).
 _ELLIPSOIDS_PER_SPHERE = 3.2
-_CPU_SECONDS = {"circle": 4.0e-6, "ellipse": 46e-6}
+_CPU_SECONDS = {"circle": 3.5e-6, "ellipse": 46e-6}
 _INDEX_BYTES = 2 * 4 * (_MAX_CELLS * 8 // 7)  # the snapshot's and the level index's
 
 
@@ -284,7 +285,7 @@ def estimated_spheres(params: ISAParams) -> int:
     spheres of one seed is itself a random quantity); other seed numbers, ``r0`` or
     ``dr`` are not in the fit. Ellipsoids (``shape = "ellipse"``) are not in it either:
     the one case measured, a 20 mm cube to void ratio 0.45 at aspect ratio 2, held 3.2
-    times the spheres' count, each particle about 11 times slower (46 against 4 us of
+    times the spheres' count, each particle about 13 times slower (46 against 3.5 us of
     CPU time; ``benchmarks/bench_ellipsoids3d.py``), so for them the estimate and the limit of
     :func:`check_work_3d` are lenient.
 
