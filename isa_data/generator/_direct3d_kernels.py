@@ -24,19 +24,19 @@ if it passes, gives the part of its static limit that the earlier spheres set, s
 growth needs no search of the index.
 
 Where the time goes (a 50 mm cube to void ratio 0.35, 6.04 million spheres, one thread,
-20.6 s of CPU time, 3.41 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
-pre-screen 32 % (26 million candidates, 0.25 us each: the candidates of a batch past the
+20.2 s of CPU time, 3.35 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
+pre-screen 34 % (26 million candidates, 0.26 us each: the candidates of a batch past the
 last one it needs are drawn, and pre-screened, as well; 0.42 us, 24 s in all, before
-they were gathered in tile order), sorting them by tile 4 %, the batches against the
-level index 19 %, snapshots 14 % (merges 9 %, 12 builds on finer grids 5 %), accepting
-seeds 7 %, filing seeds 4 %, static limits and contacts 8 %, growth 3 %, Python 8 %.
+they were gathered in tile order), sorting them by tile 3 %, the batches against the
+level index 16 %, snapshots 14 % (merges 9 %, 12 builds on finer grids 5 %), accepting
+seeds 7 %, filing seeds 4 %, static limits and contacts 8 %, growth 3 %, Python 10 %.
 Before the snapshot (one search of one level index for each candidate): 40 s, three
 quarters of it screening, most of that waiting on memory (here a dependent load past
 32 MB takes 130 to 200 ns). On two threads the pre-screen and the snapshots run beside
-the rest: 14 to 17 s wall and 24 to 28 s of CPU time (16 to 21 s and 29 to 37 s before
+the rest: 13 to 17 s wall and 22 to 29 s of CPU time (16 to 21 s and 29 to 37 s before
 the pre-screen gathered its candidates), the generations' thread busy all the time and
 the other about two thirds of it: the generations are the longer part, as the batches
-against the level index take their thread longer than on one (about 0.9 against 0.55 us
+against the level index take their thread longer than on one (0.8 to 0.9 against 0.5 us
 a search: the index spans the spheres of one pool more, and the snapshot minimum the
 searches start from is older).
 
@@ -61,6 +61,8 @@ _JIT = {"nogil": True, "cache": True}
 _SPHERE = 4.0 * math.pi / 3.0
 #: Candidates gathered at a time by prescreen (their copies stay in cache: 16384 are 0.5 MB).
 _GATHER = 16384
+#: Candidates whose first cells screen_pooled reads ahead of their searches.
+_TOUCH = 256
 
 
 @njit(**_JIT)
@@ -945,18 +947,48 @@ def screen_pooled(cand, c_lo, c_hi, pre_ok, pre_best, ok, fixed, P, n, lo, index
     spheres below n1 (:func:`prescreen`): each one that passed it is screened against the
     spheres n1 <= j < n of the level index (which holds no others), starting from its
     snapshot minimum, so that ok[c] and fixed[c] are those of one search of all n."""
-    for c in range(c_lo, c_hi):
-        ok[c] = False
-        if not pre_ok[c]:
-            continue
-        px = -hx + 2.0 * hx * cand[c, 0]
-        py = -hy + 2.0 * hy * cand[c, 1]
-        pz = h * cand[c, 2]
-        v = _screen_seed(px, py, pz, P, index, nxt, lo, n, hx, hy, margin, pre_best[c])
-        if v < 0.0:
-            continue
-        ok[c] = True
-        fixed[c] = v
+    heads, dims, cs = index[0], index[2], index[3]
+    gnx, gny, gnz = dims[0, 0], dims[0, 1], dims[0, 2]
+    c0 = cs[0]
+    touched = 0.0
+    for b_lo in range(c_lo, c_hi, _TOUCH):
+        b_hi = min(b_lo + _TOUCH, c_hi)
+        # Each search starts in the finest cells nearest its candidate: their heads and
+        # first spheres are read here first for _TOUCH candidates at once, loads
+        # independent of one another that overlap, where the searches' loads depend on
+        # the ones before (the results do not depend on it: these reads only warm the
+        # cache).
+        for c in range(b_lo, b_hi):
+            if not pre_ok[c]:
+                continue
+            fx = 2.0 * hx * cand[c, 0] / c0
+            fy = 2.0 * hy * cand[c, 1] / c0
+            fz = h * cand[c, 2] / c0
+            ix = min(int(fx), gnx - 1)
+            iy = min(int(fy), gny - 1)
+            iz = min(int(fz), gnz - 1)
+            jx = min(max(ix + (1 if fx - ix >= 0.5 else -1), 0), gnx - 1)
+            jy = min(max(iy + (1 if fy - iy >= 0.5 else -1), 0), gny - 1)
+            jz = min(max(iz + (1 if fz - iz >= 0.5 else -1), 0), gnz - 1)
+            for z in (iz, jz):
+                for y in (iy, jy):
+                    for x in (ix, jx):
+                        q = heads[(z * gny + y) * gnx + x]
+                        if q >= 0:
+                            touched += P[q, 3] + nxt[q]
+        for c in range(b_lo, b_hi):
+            ok[c] = False
+            if not pre_ok[c]:
+                continue
+            px = -hx + 2.0 * hx * cand[c, 0]
+            py = -hy + 2.0 * hy * cand[c, 1]
+            pz = h * cand[c, 2]
+            v = _screen_seed(px, py, pz, P, index, nxt, lo, n, hx, hy, margin, pre_best[c])
+            if v < 0.0:
+                continue
+            ok[c] = True
+            fixed[c] = v
+    return touched  # returned so that the compiler keeps the reads
 
 
 @njit(**_JIT)
