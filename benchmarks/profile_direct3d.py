@@ -17,8 +17,8 @@ from collections import defaultdict
 
 import numpy as np
 
-STAGES = ("prescreen", "screen_pooled", "build_snapshot", "merge_snapshot", "tile_order",
-          "file_range", "accept_seeds", "file_seeds", "mates_grid", "static_limits",
+STAGES = ("prescreen", "screen_and_accept", "build_snapshot", "merge_snapshot", "tile_order",
+          "file_range", "file_seeds", "mates_grid", "static_limits",
           "count_pairs", "fill_pairs", "grow_exact", "grow_stepwise", "refile", "new_index",
           "empty_grid")
 

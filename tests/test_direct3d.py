@@ -116,21 +116,6 @@ def test_the_index_never_changes_a_packing(monkeypatch, fine, snap, regrid):
     np.testing.assert_array_equal(pack_direct3d(params, 2).r, before.r)
 
 
-@pytest.mark.parametrize(("first", "more"), [(1.0, 0.05), (0.05, 0.001), (0.5, 0.3)])
-def test_screening_in_ranges_never_changes_a_packing(monkeypatch, first, more):
-    # A batch of candidates is screened range by range until enough seeds are in: how
-    # it is cut decides speed only.
-    params = box(9, target_pvr=0.5)
-    before = pack_direct3d(params, 2, threads=2)
-    monkeypatch.setattr(direct3d, "_SCREEN_FIRST", first)
-    monkeypatch.setattr(direct3d, "_SCREEN_MORE", more)
-    monkeypatch.setattr(direct3d, "_PIECE", 64)  # the threads take the pools in pieces
-    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)  # pools ahead even here
-    after = pack_direct3d(params, 2, threads=2)
-    np.testing.assert_array_equal(after.centres, before.centres)
-    np.testing.assert_array_equal(after.r, before.r)
-
-
 def test_exact_growth_touches_and_stops():
     """Every first-generation sphere stops on contact: with a wall, a mate or r_max."""
     params = box(8, target_pvr=0.7, n_first=40)  # the first generation grows in full

@@ -24,12 +24,14 @@ if it passes, gives the part of its static limit that the earlier spheres set, s
 growth needs no search of the index.
 
 Where the time goes (a 50 mm cube to void ratio 0.35, 6.04 million spheres, one thread,
-20.2 s of CPU time, 3.35 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
-pre-screen 34 % (26 million candidates, 0.26 us each: the candidates of a batch past the
-last one it needs are drawn, and pre-screened, as well; 0.42 us, 24 s in all, before
-they were gathered in tile order), sorting them by tile 3 %, the batches against the
-level index 16 %, snapshots 14 % (merges 9 %, 12 builds on finer grids 5 %), accepting
-seeds 7 %, filing seeds 4 %, static limits and contacts 8 %, growth 3 %, Python 10 %.
+19.1 to 19.6 s of CPU time, 3.2 us a sphere; ``benchmarks/profile_direct3d.py --side
+50``): the pre-screen 34 % (26 million candidates, 0.26 us each: the candidates of a
+batch past the last one it needs are drawn, and pre-screened, as well; 0.42 us, 24 s in
+all, before they were gathered in tile order), sorting them by tile 3 %, the batches
+screened against the level index and accepted 22 % (one pass since 2 passes, screening
+then accepting, took 4.4 to 4.7 s against 4.3 to 4.5 s), snapshots 14 % (merges 8 %, 12
+builds on finer grids 5 %), filing seeds 4 %, static limits and contacts 8 %, growth
+3 %, Python 10 %.
 Before the snapshot (one search of one level index for each candidate): 40 s, three
 quarters of it screening, most of that waiting on memory (here a dependent load past
 32 MB takes 130 to 200 ns). On two threads the pre-screen and the snapshots run beside
@@ -61,7 +63,7 @@ _JIT = {"nogil": True, "cache": True}
 _SPHERE = 4.0 * math.pi / 3.0
 #: Candidates gathered at a time by prescreen (their copies stay in cache: 16384 are 0.5 MB).
 _GATHER = 16384
-#: Candidates whose first cells screen_pooled reads ahead of their searches.
+#: Candidates whose first cells screen_and_accept reads ahead of their searches.
 _TOUCH = 256
 
 
@@ -434,52 +436,6 @@ def _screen_seed(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin, best):
 
 
 @njit(**_JIT)
-def accept_seeds(cand, ok, fixed, c_lo, c_hi, X, Y, Z, R, P, F, start, n, mates, mnxt, n_want,
-                 r0, margin, hx, hy, h):
-    """Accept screened candidates c_lo <= c < c_hi in order, each one only if it also
-    clears the seeds [start, n) accepted before it from the same batch (radius r0, gap
-    at least ``margin``), until ``n_want`` are in since ``start``.
-
-    ``mates`` is a grid of the batch's seeds (local indices, empty at first). The result
-    is the same as testing every candidate in order against everything, which is the 2D
-    packer's rule; a batch may be screened and accepted in consecutive ranges (the
-    candidates after the last one a batch needs are never screened). F[i] takes the
-    screening's ``fixed`` of each accepted seed i. The seeds are filed in the index by
-    :func:`file_seeds` once the batch is done. Returns (new particle count,
-    candidates consumed).
-    """
-    placed = n - start
-    used = 0
-    for c in range(c_lo, c_hi):
-        if placed == n_want:
-            break
-        used += 1
-        if not ok[c]:
-            continue
-        px = -hx + 2.0 * hx * cand[c, 0]
-        py = -hy + 2.0 * hy * cand[c, 1]
-        pz = h * cand[c, 2]
-        if placed > 0:
-            g = _grid_min_gap(px, py, pz, P[start:], True, mates, mnxt, 0, placed, -1, hx, hy,
-                              r0, margin, margin)
-            if g < margin:
-                continue
-        X[n] = px
-        Y[n] = py
-        Z[n] = pz
-        R[n] = r0
-        F[n] = fixed[c]
-        P[n, 0] = px
-        P[n, 1] = py
-        P[n, 2] = pz
-        P[n, 3] = r0
-        _grid_insert(mates, mnxt, placed, px, py, pz, hx, hy)
-        n += 1
-        placed += 1
-    return n, used
-
-
-@njit(**_JIT)
 def file_seeds(X, Y, Z, start, n, index, nxt, lev, r0, hx, hy):
     """File the seeds [start, n) of radius r0 in level 0 of the index."""
     for i in range(start, n):
@@ -504,7 +460,7 @@ def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy):
 
     s[a] = min(L_a, nn_a): L_a = F[lo + a], the largest radius sphere lo + a may reach
     given r_max, the walls and every sphere of earlier generations (those no longer
-    grow; found when it was screened, see :func:`screen_pooled`), and nn_a, the
+    grow; found when it was screened, see :func:`screen_and_accept`), and nn_a, the
     distance to its nearest generation mate b. Capping L_a at nn_a changes no contact:
     when L_a > nn_a the pair (a, b) is a candidate contact (nn_a < s_a + s_b) and b
     stops a before nn_a (at d/2, or at d - r_b > 0 away), in both growth rules.
@@ -941,54 +897,93 @@ def _prescreen_part(order, tiles, q_lo, q_hi, cand, ok, best, snap, margin, hx, 
 
 
 @njit(**_JIT)
-def screen_pooled(cand, c_lo, c_hi, pre_ok, pre_best, ok, fixed, P, n, lo, index, nxt, margin,
-                  hx, hy, h):
-    """:func:`screen_candidates` for candidates pre-screened against a snapshot of the
-    spheres below n1 (:func:`prescreen`): each one that passed it is screened against the
-    spheres n1 <= j < n of the level index (which holds no others), starting from its
-    snapshot minimum, so that ok[c] and fixed[c] are those of one search of all n."""
+def _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, hx, hy, h):
+    """Read the heads of the 2 x 2 x 2 finest cells nearest each candidate b_lo <= c <
+    b_hi that passed its pre-screen, and the row and link of each first sphere: loads
+    independent of one another, which overlap, where a search's loads each depend on the
+    one before; they warm the cells the searches read first and change no value (their
+    sum is returned only so that the compiler keeps them)."""
     heads, dims, cs = index[0], index[2], index[3]
     gnx, gny, gnz = dims[0, 0], dims[0, 1], dims[0, 2]
     c0 = cs[0]
     touched = 0.0
+    for c in range(b_lo, b_hi):
+        if not pre_ok[c]:
+            continue
+        fx = 2.0 * hx * cand[c, 0] / c0
+        fy = 2.0 * hy * cand[c, 1] / c0
+        fz = h * cand[c, 2] / c0
+        ix = min(int(fx), gnx - 1)
+        iy = min(int(fy), gny - 1)
+        iz = min(int(fz), gnz - 1)
+        jx = min(max(ix + (1 if fx - ix >= 0.5 else -1), 0), gnx - 1)
+        jy = min(max(iy + (1 if fy - iy >= 0.5 else -1), 0), gny - 1)
+        jz = min(max(iz + (1 if fz - iz >= 0.5 else -1), 0), gnz - 1)
+        for z in (iz, jz):
+            for y in (iy, jy):
+                for x in (ix, jx):
+                    q = heads[(z * gny + y) * gnx + x]
+                    if q >= 0:
+                        touched += P[q, 3] + nxt[q]
+    return touched
+
+
+@njit(**_JIT)
+def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, start, n, lo,
+                      index, nxt, mates, mnxt, n_want, r0, margin, hx, hy, h):
+    """Accept candidates c_lo <= c < c_hi in order, pre-screened against a snapshot of the
+    spheres below n1 (:func:`prescreen`), until ``n_want`` are in since ``start``: each
+    one that passed the pre-screen is screened against the spheres n1 <= j < start of the
+    level index (which holds no others), starting from its snapshot minimum, and then
+    against the seeds [start, n) accepted before it from the same batch (radius r0, gap
+    at least ``margin``; ``mates`` is a grid of them, local indices, empty at first).
+
+    The result is the same as testing every candidate in order against everything,
+    which is the 2D packer's rule, and the candidates after the last one needed are never
+    screened. F[i] takes each accepted seed's static limit but for its mates: its
+    minimum d - R_j over the spheres j < lo (earlier generations). The seeds are filed in
+    the index by :func:`file_seeds` once the batch is done. One pass does the screening
+    and the accepting: a second pass over the batch read every candidate again. Returns
+    (new particle count, candidates consumed, the value of the cache-warming reads).
+    """
+    placed = n - start
+    used = 0
+    touched = 0.0
     for b_lo in range(c_lo, c_hi, _TOUCH):
+        if placed == n_want:
+            break
         b_hi = min(b_lo + _TOUCH, c_hi)
-        # Each search starts in the finest cells nearest its candidate: their heads and
-        # first spheres are read here first for _TOUCH candidates at once, loads
-        # independent of one another that overlap, where the searches' loads depend on
-        # the ones before (the results do not depend on it: these reads only warm the
-        # cache).
+        touched += _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, hx, hy, h)
         for c in range(b_lo, b_hi):
-            if not pre_ok[c]:
-                continue
-            fx = 2.0 * hx * cand[c, 0] / c0
-            fy = 2.0 * hy * cand[c, 1] / c0
-            fz = h * cand[c, 2] / c0
-            ix = min(int(fx), gnx - 1)
-            iy = min(int(fy), gny - 1)
-            iz = min(int(fz), gnz - 1)
-            jx = min(max(ix + (1 if fx - ix >= 0.5 else -1), 0), gnx - 1)
-            jy = min(max(iy + (1 if fy - iy >= 0.5 else -1), 0), gny - 1)
-            jz = min(max(iz + (1 if fz - iz >= 0.5 else -1), 0), gnz - 1)
-            for z in (iz, jz):
-                for y in (iy, jy):
-                    for x in (ix, jx):
-                        q = heads[(z * gny + y) * gnx + x]
-                        if q >= 0:
-                            touched += P[q, 3] + nxt[q]
-        for c in range(b_lo, b_hi):
-            ok[c] = False
+            if placed == n_want:
+                break
+            used += 1
             if not pre_ok[c]:
                 continue
             px = -hx + 2.0 * hx * cand[c, 0]
             py = -hy + 2.0 * hy * cand[c, 1]
             pz = h * cand[c, 2]
-            v = _screen_seed(px, py, pz, P, index, nxt, lo, n, hx, hy, margin, pre_best[c])
+            v = _screen_seed(px, py, pz, P, index, nxt, lo, start, hx, hy, margin, pre_best[c])
             if v < 0.0:
                 continue
-            ok[c] = True
-            fixed[c] = v
-    return touched  # returned so that the compiler keeps the reads
+            if placed > 0:
+                g = _grid_min_gap(px, py, pz, P[start:], True, mates, mnxt, 0, placed, -1, hx,
+                                  hy, r0, margin, margin)
+                if g < margin:
+                    continue
+            X[n] = px
+            Y[n] = py
+            Z[n] = pz
+            R[n] = r0
+            F[n] = v
+            P[n, 0] = px
+            P[n, 1] = py
+            P[n, 2] = pz
+            P[n, 3] = r0
+            _grid_insert(mates, mnxt, placed, px, py, pz, hx, hy)
+            n += 1
+            placed += 1
+    return n, used, touched
 
 
 @njit(**_JIT)

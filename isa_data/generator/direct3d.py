@@ -61,8 +61,8 @@ next pool of candidates while the first runs the generations; 16 to 21 s wall an
 batches read their first cells ahead, 17 to 19 s with the finer grids of before, 30 to
 34 s before the pools, 80 s before one index search served both screening and static
 limits), most of it in screening: 4.3
-candidate seeds are drawn per sphere placed, 3.6 of them reached by the batches and
-1.06 passing; see :mod:`isa_data.generator._direct3d_kernels`.
+candidate seeds are drawn per sphere placed, 3.4 of them reached by the batches (up to
+the last one each needs) and 1.06 passing; see :mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
 run along it. In a cube the six faces are alike and the sampled voids are isotropic
@@ -150,11 +150,6 @@ _SNAP_CELL = 1.0
 _INDEX_CELL = 1.0
 _MAX_CELLS = 1 << 25
 _REGRID = 0.8
-#: The first range of a batch of candidates screened, as a share of the batch (which
-#: holds a quarter more than the last acceptance rate says are needed): the rest is
-#: screened in ranges of _SCREEN_MORE of it only while seeds are missing.
-_SCREEN_FIRST = 0.85
-_SCREEN_MORE = 0.05
 #: The pool of candidates screened ahead (see :class:`_Volume`): it holds about enough
 #: for _RECENT x n1 spheres more than its snapshot's n1 (at the acceptance rate of the
 #: last pool), never fewer than _POOL_MIN candidates, and is renewed once more than
@@ -450,7 +445,7 @@ class _Volume:
         self.base = (self.volume / first) ** (1.0 / 3.0)
         # Room for the spheres expected, and some: each doubling copies every array.
         capacity = max(1024, 16 * first, min(expected + expected // 4, MAX_SPHERES))
-        # f: each sphere's static limit but for its mates (screen_pooled).
+        # f: each sphere's static limit but for its mates (screen_and_accept).
         self.x, self.y, self.z, self.r, self.f = (np.empty(capacity) for _ in range(5))
         self.rows = np.empty((capacity, 4))  # (x, y, z, r) of each sphere, for the queries
         self.nxt = np.empty(capacity, dtype=np.int32)
@@ -628,32 +623,16 @@ class _Volume:
         k, p = self.k, self.params
         self._reserve(want)
         margin = p.r0 + p.dr
-        cand = self.cand[off:off + count]
-        pre_ok = self.pre_ok[off:off + count]
-        pre_best = self.pre_best[off:off + count]
-        ok = np.empty(count, dtype=np.bool_)
-        fixed = np.empty(count)
         x, y, z, r, rows, start = self.x, self.y, self.z, self.r, self.rows, self.n
         mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
         mnxt = np.empty(max(want, 1), dtype=np.int64)
-        # Screen (against the spheres as they were when the batch was drawn: its seeds
-        # are filed once it is done) and accept range by range, in candidate order, until
-        # ``want`` are in: the same seeds as screening the whole batch, without the
-        # search of the candidates after the last one needed.
-        c_lo, used = 0, 0
-        c_hi = min(count, max(1, math.ceil(_SCREEN_FIRST * count)))
-        more = max(16, math.ceil(_SCREEN_MORE * count))
-        while True:
-            self._map(lambda a, b, o=c_lo: k.screen_pooled(
-                cand, o + a, o + b, pre_ok, pre_best, ok, fixed, rows, start, self.gen_lo,
-                self.index, self.nxt, margin, self.hx, self.hy, self.h), c_hi - c_lo)
-            self.n, u = k.accept_seeds(cand, ok, fixed, c_lo, c_hi, x, y, z, r, rows, self.f,
-                                       start, self.n, mates, mnxt, want, p.r0, margin, self.hx,
-                                       self.hy, self.h)
-            used += u
-            if self.n - start == want or c_hi == count:
-                break
-            c_lo, c_hi = c_hi, min(count, c_hi + more)
+        # Screened (against the spheres as they were when the batch was drawn: its seeds
+        # are filed once it is done) and accepted in one pass, in candidate order, until
+        # ``want`` are in: the candidates after the last one needed are never searched.
+        self.n, used, _ = k.screen_and_accept(
+            self.cand, off, off + count, self.pre_ok, self.pre_best, x, y, z, r, rows, self.f,
+            start, self.n, self.gen_lo, self.index, self.nxt, mates, mnxt, want, p.r0, margin,
+            self.hx, self.hy, self.h)
         k.file_seeds(x, y, z, start, self.n, self.index, self.nxt, self.lev, p.r0, self.hx,
                      self.hy)
         self._used += used
