@@ -216,7 +216,12 @@ def test_any_packing_is_valid(domain, sides, target, r_max, growth, seed):
         warnings.simplefilter("ignore", PackingWarning)
         p = pack_direct3d(params, seed)
     check_packing(p, params)
-    assert void_ratio(p, params) >= target - 0.02
+    # The exact rule stops at the target; the stepwise one after the sweep that crosses
+    # it, which grew each sphere of the last generation by dr at most.
+    last = p.r[p.generation == p.generation.max()]
+    sweep = (4.0 / 3.0 * np.pi * (last**3 - np.maximum(last - params.dr, 0.0) ** 3)).sum()
+    overshoot = 1e-9 if growth == "exact" else sweep / direct3d.volume(params) + 1e-9
+    assert void_ratio(p, params) >= target - overshoot
 
 
 # ---------------------------------------------------------------------- through generate()
