@@ -303,6 +303,27 @@ def test_packings_are_those_of_the_slower_packer(monkeypatch, kw, seed, n, diges
         assert _digest(p) == digest
 
 
+def test_the_pools_arrays_never_change_a_packing(monkeypatch):
+    """A pool drawn ahead gets the unused candidates of the one before in front, in its
+    own reused arrays; where they do not fit the pools are concatenated. This packing
+    takes both ways, and packs the spheres of one thread."""
+    params = box(9, target_pvr=0.5)
+    before = pack_direct3d(params, 2)
+    monkeypatch.setattr(direct3d, "_PIECE", 64)
+    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)  # pools ahead even here
+    in_place = []  # whether each pool lies in the arrays of the pool drawn ahead
+    real = direct3d._Volume._refill
+
+    def refill(self, count):
+        real(self, count)
+        in_place.append(self._pool_arrays is not None)
+
+    monkeypatch.setattr(direct3d._Volume, "_refill", refill)
+    after = pack_direct3d(params, 2, threads=2)
+    assert _digest(after) == _digest(before)
+    assert any(in_place) and not all(in_place), in_place
+
+
 # ---------------------------------------------------------------------- work estimate
 def test_the_sphere_estimate_follows_measured_packings():
     # Packings not in the fit (other seeds), each within the fit's stated spread.

@@ -176,6 +176,12 @@ _CUTOFF_CELLS = 0.66
 #: so that small pools ahead made an 8 mm cube 4 times slower on two threads than on one.
 _PIECE = 16384
 _AHEAD_MIN = 1 << 17
+#: A pool pre-screened ahead is drawn into arrays with room in front for _HEAD_ROOM of its
+#: size (and _POOL_MIN more): the unused candidates of the pool before it are copied there
+#: at the hand-over, so that the two are one pool without a copy of the whole, and the
+#: arrays of a pool are reused for the one after the next (fresh arrays cost page faults:
+#: concatenating the pools took 0.76 s of the generations' thread on a 50 mm cube).
+_HEAD_ROOM = 0.25
 #: Work items per thread-parallel kernel call below which one thread does it all (the
 #: ellipsoids' batches).
 _MIN_PARALLEL = 2048
@@ -467,6 +473,10 @@ class _Volume:
         self.cand = np.empty((0, 3))
         self.pre_ok = np.empty(0, dtype=np.bool_)
         self.pre_best = np.empty(0)
+        # The (cand, ok, best) arrays the pool in use lies in, if they may be reused, and a
+        # free set for the next pool ahead.
+        self._pool_arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._spare: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.cursor = 0
         self._used = self._placed = 0  # candidates used and seeds placed since the pool
 
@@ -536,38 +546,70 @@ class _Volume:
             self._snapshot(n1, self.rows)
             fresh = self.rng.random((max(self._pool_size(count, n1) - left.shape[0], 0), 3))
             parts = [left, fresh]
-            pre = [self._prescreened(c, self._map) for c in parts]
+            used_arrays = self._pool_arrays
+            self._set_pool(parts, [self._prescreened(c, self._map) for c in parts])
+            self._spare = self._spare or used_arrays
         else:
             ahead.finish()
             n1 = ahead.n1  # the snapshot is at ahead.n1 now
-            more = self.rng.random((max(count - left.shape[0] - ahead.cand.shape[0], 0), 3))
-            parts = [left, ahead.cand, more]
-            pre = [self._prescreened(left, self._map), (ahead.ok, ahead.best),
-                   self._prescreened(more, self._map)]
-        self.cand = np.concatenate(parts)
-        self.pre_ok = np.concatenate([o for o, _ in pre])
-        self.pre_best = np.concatenate([b for _, b in pre])
+            more = max(count - left.shape[0] - ahead.cand.shape[0], 0)
+            used_arrays = self._pool_arrays
+            if more == 0 and left.shape[0] <= ahead.head:
+                # The unused candidates go in front of the pool ahead, in its arrays.
+                c, o, b = ahead.arrays
+                lo, end = ahead.head - left.shape[0], ahead.head + ahead.cand.shape[0]
+                c[lo:ahead.head] = left
+                self._prescreened(c[lo:ahead.head], self._map, o[lo:ahead.head],
+                                  b[lo:ahead.head])
+                self.cand, self.pre_ok, self.pre_best = c[lo:end], o[lo:end], b[lo:end]
+                self._pool_arrays = ahead.arrays
+                self._spare = used_arrays
+            else:
+                fresh = self.rng.random((more, 3))
+                parts = [left, ahead.cand, fresh]
+                pre = [self._prescreened(left, self._map), (ahead.ok, ahead.best),
+                       self._prescreened(fresh, self._map)]
+                self._set_pool(parts, pre)
+                self._spare = ahead.arrays
         self.n1 = n1
         self._lag = self.gen_lo - n1
         size = self._pool_size(0, self.gen_lo)
         if self.bg is not None and size >= _AHEAD_MIN:
             # The next pool, against the snapshot of this generation.
-            self.ahead = _Ahead(self, self.gen_lo, self.rng.random((size, 3)))
+            self.ahead = _Ahead(self, self.gen_lo, size)
         self.cursor = self._used = self._placed = 0
         # The level index holds the spheres since n1 (with the generation's seeds so far).
         self.index = self._new_index(max(_RECENT * max(n1, self.first), self.n - n1))
         k.file_range(self.x, self.y, self.z, self.r, self.rows, n1, self.n, self.index,
                      self.nxt, self.lev, self.hx, self.hy)
 
-    def _prescreened(self, cand: np.ndarray, run: Callable) -> tuple[np.ndarray, np.ndarray]:
+    def _set_pool(self, parts: list[np.ndarray], pre: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        self.cand = np.concatenate(parts)
+        self.pre_ok = np.concatenate([o for o, _ in pre])
+        self.pre_best = np.concatenate([b for _, b in pre])
+        self._pool_arrays = None
+
+    def pool_arrays(self, size: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], int]:
+        """Arrays (cand, ok, best) for a pool of ``size`` candidates drawn ahead, and the
+        room in front of it (see _HEAD_ROOM): the spare set if it is large enough."""
+        head = int(_HEAD_ROOM * size) + _POOL_MIN
+        spare, self._spare = self._spare, None
+        if spare is None or spare[0].shape[0] < head + size:
+            cap = (head + size) * 5 // 4  # pools grow as the packing goes on
+            spare = (np.empty((cap, 3)), np.empty(cap, dtype=np.bool_), np.empty(cap))
+        return spare, head
+
+    def _prescreened(self, cand: np.ndarray, run: Callable, ok: np.ndarray | None = None,
+                     best: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(ok, best) of candidates against the snapshot, tile by tile: the coarse levels
         are read once a tile, and neighbours in that order read neighbouring cells and
-        rows of the finer ones. ``run(func, m)`` calls func(lo, hi) over range(m)."""
+        rows of the finer ones. ``run(func, m)`` calls func(lo, hi) over range(m); ``ok``
+        and ``best``, if given, are written in place."""
         k, p = self.k, self.params
         snap = self.snap
         m = cand.shape[0]
-        ok = np.empty(m, dtype=np.bool_)
-        best = np.empty(m)
+        ok = np.empty(m, dtype=np.bool_) if ok is None else ok
+        best = np.empty(m) if best is None else best
         if m == 0:
             return ok, best
         c0 = snap[4][0]
@@ -689,9 +731,12 @@ class _Ahead:
     snapshot brought up to ``n1``, then the candidates pre-screened against it in pieces,
     which the generations' thread joins in taking once it needs the pool."""
 
-    def __init__(self, vol: _Volume, n1: int, cand: np.ndarray) -> None:
-        self.n1, self.cand = n1, cand
-        self.ok = self.best = None
+    def __init__(self, vol: _Volume, n1: int, size: int) -> None:
+        self.arrays, self.head = vol.pool_arrays(size)
+        c, o, b = self.arrays
+        self.n1 = n1
+        self.cand = c[self.head:self.head + size]  # drawn by _start
+        self.ok, self.best = o[self.head:self.head + size], b[self.head:self.head + size]
         self._vol = vol
         self._lock = threading.Lock()
         self._pieces: list[tuple[int, int]] = []
@@ -706,8 +751,11 @@ class _Ahead:
 
     def _start(self, rows: np.ndarray) -> None:
         try:
+            # The stream's next candidates: the generations' thread draws nothing more
+            # until it has waited for this pool (finish), so the stream keeps its order.
+            self._vol.rng.random(out=self.cand)
             self._vol._snapshot(self.n1, rows)
-            self.ok, self.best = self._vol._prescreened(self.cand, self._share)
+            self._vol._prescreened(self.cand, self._share, self.ok, self.best)
         finally:
             self._ready.set()
 
