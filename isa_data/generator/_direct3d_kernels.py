@@ -34,9 +34,10 @@ builds on finer grids 5 %), filing seeds 4 %, static limits and contacts 8 %, gr
 3 %, Python 10 %.
 Before the snapshot (one search of one level index for each candidate): 40 s, three
 quarters of it screening, most of that waiting on memory (here a dependent load past
-32 MB takes 130 to 200 ns). On two threads the pre-screen and the snapshots run beside
-the rest: 13 to 17 s wall and 22 to 29 s of CPU time (16 to 21 s and 29 to 37 s before
-the pre-screen gathered its candidates), the generations' thread busy all the time and
+32 MB takes 130 to 200 ns). On two threads drawing and pre-screening the pools and the
+snapshots run beside the rest: 12 to 14 s wall and 22 to 25 s of CPU time (16 to 21 s
+and 29 to 37 s before the pre-screen gathered its candidates), the generations' thread
+busy all the time and
 the other about two thirds of it: the generations are the longer part, as the batches
 against the level index take their thread longer than on one (0.8 to 0.9 against 0.5 us
 a search: the index spans the spheres of one pool more, and the snapshot minimum the

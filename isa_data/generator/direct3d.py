@@ -54,14 +54,13 @@ void-rich wall layers fill with small spheres: 1.10 million in a 25 mm cube at 0
 expected beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count (a 20 mm cube to 0.45:
 44,049 spheres at the default densities, 43,773 at half of them). A sphere costs
-about 3.5 us of CPU time (a 50 mm cube to 0.35: 20 s of CPU time on one thread; 13 to
-17 s wall and 22 to 29 s of CPU time on two cores, where the second pre-screens the
-next pool of candidates while the first runs the generations; 16 to 21 s wall and 29 to
-37 s of CPU time before the pre-screen gathered its candidates in tile order and the
-batches read their first cells ahead, 17 to 19 s with the finer grids of before, 30 to
-34 s before the pools, 80 s before one index search served both screening and static
-limits), most of it in screening: 4.3
-candidate seeds are drawn per sphere placed, 3.4 of them reached by the batches (up to
+about 3.5 us of CPU time (a 50 mm cube to 0.35: 19 to 20 s of CPU time on one thread;
+12 to 14 s wall and 22 to 25 s of CPU time on two cores, where the second draws and
+pre-screens the next pool of candidates while the first runs the generations; 16 to
+21 s wall and 29 to 37 s of CPU time before the pre-screen gathered its candidates in
+tile order and the batches read their first cells ahead, 17 to 19 s with the finer
+grids of before, 30 to 34 s before the pools, 80 s before one index search served both
+screening and static limits), most of it in screening: 4.3 candidate seeds are drawn per sphere placed, 3.4 of them reached by the batches (up to
 the last one each needs) and 1.06 passing; see :mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
