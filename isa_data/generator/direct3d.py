@@ -60,8 +60,9 @@ pre-screens the next pool of candidates while the first runs the generations; 16
 21 s wall and 29 to 37 s of CPU time before the pre-screen gathered its candidates in
 tile order and the batches read their first cells ahead, 17 to 19 s with the finer
 grids of before, 30 to 34 s before the pools, 80 s before one index search served both
-screening and static limits), most of it in screening: 4.3 candidate seeds are drawn per sphere placed, 3.4 of them reached by the batches (up to
-the last one each needs) and 1.06 passing; see :mod:`isa_data.generator._direct3d_kernels`.
+screening and static limits), most of it in screening: 4.3 candidate seeds are drawn
+per sphere placed, 3.4 of them reached by the batches (up to the last one each needs)
+and 1.06 passing; see :mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
 run along it. In a cube the six faces are alike and the sampled voids are isotropic
