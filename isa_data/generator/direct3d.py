@@ -589,7 +589,7 @@ class _Volume:
         self.pre_best = np.concatenate([b for _, b in pre])
         self._pool_arrays = None
 
-    def pool_arrays(self, size: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], int]:
+    def _arrays_for_pool(self, size: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], int]:
         """Arrays (cand, ok, best) for a pool of ``size`` candidates drawn ahead, and the
         room in front of it (see _HEAD_ROOM): the spare set if it is large enough."""
         head = int(_HEAD_ROOM * size) + _POOL_MIN
@@ -732,7 +732,7 @@ class _Ahead:
     which the generations' thread joins in taking once it needs the pool."""
 
     def __init__(self, vol: _Volume, n1: int, size: int) -> None:
-        self.arrays, self.head = vol.pool_arrays(size)
+        self.arrays, self.head = vol._arrays_for_pool(size)
         c, o, b = self.arrays
         self.n1 = n1
         self.cand = c[self.head:self.head + size]  # drawn by _start
