@@ -18,7 +18,7 @@ from collections import defaultdict
 import numpy as np
 
 STAGES = ("prescreen", "screen_and_accept", "build_snapshot", "merge_snapshot", "tile_order",
-          "file_range", "file_seeds", "mates_grid", "static_limits",
+          "file_range", "mates_grid", "static_limits",
           "count_pairs", "fill_pairs", "grow_exact", "grow_stepwise", "refile", "new_index",
           "empty_grid")
 

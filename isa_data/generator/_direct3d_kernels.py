@@ -30,8 +30,8 @@ batch past the last one it needs are drawn, and pre-screened, as well; 0.42 us, 
 all, before they were gathered in tile order), sorting them by tile 3 %, the batches
 screened against the level index and accepted 22 % (one pass since 2 passes, screening
 then accepting, took 4.4 to 4.7 s against 4.3 to 4.5 s), snapshots 14 % (merges 8 %, 12
-builds on finer grids 5 %), filing seeds 4 %, static limits and contacts 8 %, growth
-3 %, Python 10 %.
+builds on finer grids 5 %), filing each grown generation in the level index 4 %, static
+limits and contacts 8 %, growth 3 %, Python 10 %.
 Before the snapshot (one search of one level index for each candidate): 40 s, three
 quarters of it screening, most of that waiting on memory (here a dependent load past
 32 MB takes 130 to 200 ns). On two threads drawing and pre-screening the pools and the
@@ -283,7 +283,8 @@ def _index_remove(index, nxt, lev, i, px, py, pz, hx, hy):
 def refile(X, Y, Z, R, P, lo, hi, index, nxt, lev, hx, hy):
     """File the grown generation [lo, hi) in the level of its final radius (its seeds
     were filed in level 0 with radius r0; a generation's radii are final once grown),
-    and copy the radii into the query rows P."""
+    and copy the radii into the query rows P. The ellipsoids' state files its seeds as
+    it accepts them; the spheres' files a generation once grown (:func:`file_range`)."""
     cs = index[3]
     rmax = index[4]
     for i in range(lo, hi):
@@ -307,20 +308,19 @@ def file_range(X, Y, Z, R, P, lo, n, index, nxt, lev, hx, hy):
 
 
 @njit(**_JIT)
-def _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin, best):
-    """One cell's list for :func:`_screen_seed`: (min(best, gaps of its spheres j < lo),
-    does a sphere j < hi come closer than ``margin``)."""
+def _scan_seed(p, px, py, pz, P, nxt, margin, best):
+    """One cell's list for :func:`_screen_seed`: (min(best, gaps of its spheres), does one
+    of them come closer than ``margin``)."""
     while p >= 0:
-        if p < hi:
-            dx = P[p, 0] - px
-            dy = P[p, 1] - py
-            dz = P[p, 2] - pz
-            # d - R, as every test computes it: the same rounding whichever test decides.
-            g = math.sqrt(dx * dx + dy * dy + dz * dz) - P[p, 3]
-            if g < margin:
-                return best, True
-            if p < lo and g < best:
-                best = g
+        dx = P[p, 0] - px
+        dy = P[p, 1] - py
+        dz = P[p, 2] - pz
+        # d - R, as every test computes it: the same rounding whichever test decides.
+        g = math.sqrt(dx * dx + dy * dy + dz * dz) - P[p, 3]
+        if g < margin:
+            return best, True
+        if g < best:
+            best = g
         p = nxt[p]
     return best, False
 
@@ -333,9 +333,9 @@ def _margin_box(px, py, pz, c, gnx, gny, gnz, reach, hx, hy):
 
 
 @njit(**_JIT)
-def _screen_seed(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin, best):
-    """A candidate seed against the spheres j < hi of the index: -1.0 if one comes closer
-    than ``margin`` (d - R_j < margin), else min(best, d - R_j over j < lo).
+def _screen_seed(px, py, pz, P, index, nxt, hx, hy, margin, best):
+    """A candidate seed against the spheres of the index (all of finished generations):
+    -1.0 if one comes closer than ``margin`` (d - R_j < margin), else min(best, d - R_j).
 
     One search for both answers, each sphere read once:
     (a) the coarse levels, coarse first, in the box of cells within margin + rmax of p
@@ -362,7 +362,7 @@ def _screen_seed(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin, best):
                 for cx in range(x0, x1 + 1):
                     p = heads[row + cx]
                     if p >= 0:
-                        best, hit = _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin, best)
+                        best, hit = _scan_seed(p, px, py, pz, P, nxt, margin, best)
                         if hit:
                             return -1.0
     if rmax[0] > 0.0:  # (b)
@@ -394,8 +394,7 @@ def _screen_seed(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin, best):
                         if gzy + gx * gx < reach * reach:
                             p = heads[row + cx]
                             if p >= 0:
-                                best, hit = _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin,
-                                                       best)
+                                best, hit = _scan_seed(p, px, py, pz, P, nxt, margin, best)
                                 if hit:
                                     return -1.0
             if k * c - r0max >= best:
@@ -429,18 +428,10 @@ def _screen_seed(px, py, pz, P, index, nxt, lo, hi, hx, hy, margin, best):
                     if gzy + gx * gx < reach * reach:
                         p = heads[row + cx]
                         if p >= 0:
-                            best, hit = _scan_seed(p, px, py, pz, P, nxt, lo, hi, margin,
-                                                   best)
+                            best, hit = _scan_seed(p, px, py, pz, P, nxt, margin, best)
                             if hit:
                                 return -1.0
     return best
-
-
-@njit(**_JIT)
-def file_seeds(X, Y, Z, start, n, index, nxt, lev, r0, hx, hy):
-    """File the seeds [start, n) of radius r0 in level 0 of the index."""
-    for i in range(start, n):
-        _index_insert(index, nxt, lev, i, 0, X[i], Y[i], Z[i], r0, hx, hy)
 
 
 @njit(**_JIT)
@@ -934,29 +925,29 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
                       index, nxt, mates, mnxt, n_want, r0, margin, hx, hy, h):
     """Accept candidates c_lo <= c < c_hi in order, pre-screened against a snapshot of the
     spheres below n1 (:func:`prescreen`), until ``n_want`` are in since ``start``: each
-    one that passed the pre-screen is screened against the spheres n1 <= j < start of the
-    level index (which holds no others), starting from its snapshot minimum, and then
-    against the seeds [start, n) accepted before it from the same batch (radius r0, gap
-    at least ``margin``; ``mates`` is a grid of them, local indices, empty at first).
+    one that passed the pre-screen is screened against the spheres n1 <= j < lo of the
+    level index (finished generations: it holds no others), starting from its snapshot
+    minimum, and then against the seeds [lo, n) of its own generation accepted before it
+    (radius r0, gap at least ``margin``; ``mates`` is a grid of them, indices from lo,
+    kept from one batch of the generation to the next).
 
     The result is the same as testing every candidate in order against everything,
     which is the 2D packer's rule, and the candidates after the last one needed are never
     screened. F[i] takes each accepted seed's static limit but for its mates: its
-    minimum d - R_j over the spheres j < lo (earlier generations). The seeds are filed in
-    the index by :func:`file_seeds` once the batch is done. One pass does the screening
-    and the accepting: a second pass over the batch read every candidate again. Returns
-    (new particle count, candidates consumed, the value of the cache-warming reads).
+    minimum d - R_j over the spheres j < lo (earlier generations). A generation's spheres
+    enter the level index once grown, at their final radii (:func:`file_range`), so that
+    the index is never refiled. Returns (new particle count, candidates consumed, the
+    value of the cache-warming reads).
     """
-    placed = n - start
     used = 0
     touched = 0.0
     for b_lo in range(c_lo, c_hi, _TOUCH):
-        if placed == n_want:
+        if n - start == n_want:
             break
         b_hi = min(b_lo + _TOUCH, c_hi)
         touched += _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, hx, hy, h)
         for c in range(b_lo, b_hi):
-            if placed == n_want:
+            if n - start == n_want:
                 break
             used += 1
             if not pre_ok[c]:
@@ -964,12 +955,12 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
             px = -hx + 2.0 * hx * cand[c, 0]
             py = -hy + 2.0 * hy * cand[c, 1]
             pz = h * cand[c, 2]
-            v = _screen_seed(px, py, pz, P, index, nxt, lo, start, hx, hy, margin, pre_best[c])
+            v = _screen_seed(px, py, pz, P, index, nxt, hx, hy, margin, pre_best[c])
             if v < 0.0:
                 continue
-            if placed > 0:
-                g = _grid_min_gap(px, py, pz, P[start:], True, mates, mnxt, 0, placed, -1, hx,
-                                  hy, r0, margin, margin)
+            if n > lo:
+                g = _grid_min_gap(px, py, pz, P[lo:], True, mates, mnxt, 0, n - lo, -1, hx, hy,
+                                  r0, margin, margin)
                 if g < margin:
                     continue
             X[n] = px
@@ -981,9 +972,8 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
             P[n, 1] = py
             P[n, 2] = pz
             P[n, 3] = r0
-            _grid_insert(mates, mnxt, placed, px, py, pz, hx, hy)
+            _grid_insert(mates, mnxt, n - lo, px, py, pz, hx, hy)
             n += 1
-            placed += 1
     return n, used, touched
 
 

@@ -458,6 +458,10 @@ class _Volume:
         self.lev = np.empty(capacity, dtype=np.int64)
         self.n = 0
         self.gen_lo = 0  # first sphere of the generation being seeded
+        # The grid of that generation's seeds (screen_and_accept), made at its first batch.
+        self._mates_lo = -1
+        self._mates: tuple | None = None
+        self._mnxt = np.empty(0, dtype=np.int64)
         self.matter = 0.0  # volume of the spheres below gen_lo
         # The snapshot of the spheres below n1 (buffers reused from one to the next), the
         # level index of those since, and the pool of candidates pre-screened.
@@ -578,9 +582,10 @@ class _Volume:
             # The next pool, against the snapshot of this generation.
             self.ahead = _Ahead(self, self.gen_lo, size)
         self.cursor = self._used = self._placed = 0
-        # The level index holds the spheres since n1 (with the generation's seeds so far).
-        self.index = self._new_index(max(_RECENT * max(n1, self.first), self.n - n1))
-        k.file_range(self.x, self.y, self.z, self.r, self.rows, n1, self.n, self.index,
+        # The level index holds the spheres of finished generations since n1 (the seeds of
+        # the generation being seeded are in its mates grid).
+        self.index = self._new_index(max(_RECENT * max(n1, self.first), self.gen_lo - n1))
+        k.file_range(self.x, self.y, self.z, self.r, self.rows, n1, self.gen_lo, self.index,
                      self.nxt, self.lev, self.hx, self.hy)
 
     def _set_pool(self, parts: list[np.ndarray], pre: list[tuple[np.ndarray, np.ndarray]]) -> None:
@@ -666,17 +671,17 @@ class _Volume:
         self._reserve(want)
         margin = p.r0 + p.dr
         x, y, z, r, rows, start = self.x, self.y, self.z, self.r, self.rows, self.n
-        mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
-        mnxt = np.empty(max(want, 1), dtype=np.int64)
-        # Screened (against the spheres as they were when the batch was drawn: its seeds
-        # are filed once it is done) and accepted in one pass, in candidate order, until
-        # ``want`` are in: the candidates after the last one needed are never searched.
+        if self._mates_lo != self.gen_lo:  # the generation's first batch: want is all of it
+            self._mates = k.empty_grid(self.hx, self.hy, self.h, self.base)
+            self._mnxt = np.empty(max(want, 1), dtype=np.int64)
+            self._mates_lo = self.gen_lo
+        # Screened (against the finished generations, and the generation's own seeds in
+        # the mates grid) and accepted in one pass, in candidate order, until ``want`` are
+        # in: the candidates after the last one needed are never searched.
         self.n, used, _ = k.screen_and_accept(
             self.cand, off, off + count, self.pre_ok, self.pre_best, x, y, z, r, rows, self.f,
-            start, self.n, self.gen_lo, self.index, self.nxt, mates, mnxt, want, p.r0, margin,
-            self.hx, self.hy, self.h)
-        k.file_seeds(x, y, z, start, self.n, self.index, self.nxt, self.lev, p.r0, self.hx,
-                     self.hy)
+            start, self.n, self.gen_lo, self.index, self.nxt, self._mates, self._mnxt, want,
+            p.r0, margin, self.hx, self.hy, self.h)
         self._used += used
         self._placed += self.n - start
         return used
@@ -718,9 +723,9 @@ class _Volume:
             self.index = self._new_index(self.n - self.n1)
             k.file_range(self.x, self.y, self.z, self.r, self.rows, self.n1, self.n,
                          self.index, self.nxt, self.lev, self.hx, self.hy)
-        else:
-            k.refile(self.x, self.y, self.z, self.r, self.rows, lo, self.n, self.index, self.nxt,
-                     self.lev, self.hx, self.hy)
+        else:  # the grown generation joins the finished ones, at its final radii
+            k.file_range(self.x, self.y, self.z, self.r, self.rows, lo, self.n, self.index,
+                         self.nxt, self.lev, self.hx, self.hy)
         self.gen_lo = self.n  # the next generation starts after this one
         self.matter = vol
         return vol, reached
