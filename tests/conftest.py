@@ -26,3 +26,22 @@ def shared_dir() -> Path:
 def small_params() -> ISAParams:
     """A sample small enough for unit tests (about 0.1 s)."""
     return ISAParams(diameter=16, height=6, eps=0.4)
+
+
+@pytest.fixture
+def odd_batches(monkeypatch):
+    """``odd_batches(module)``: the module's ``run_generations`` draws batches of 1 to
+    5,000 candidates at random, unrelated to the seeds still wanted."""
+    import numpy as np
+
+    def install(module) -> None:
+        real = module.run_generations
+        sizes = np.random.default_rng(0)
+
+        def run(*args, **kw):
+            kw["batch_size"] = lambda missing, vr, accept: int(sizes.integers(1, 5000))
+            return real(*args, **kw)
+
+        monkeypatch.setattr(module, "run_generations", run)
+
+    return install

@@ -3,9 +3,9 @@
 It follows the model of :mod:`isa_data.generator.direct3d` rule by rule, with no index,
 no neighbour lists and no caps: every candidate is tested against every sphere, every
 event of the exact growth is found by checking every pair afresh, every step of the
-stepwise growth checks every other sphere. It draws the random numbers in the same
-order (the batch rule is part of how the stream maps to seeds) and writes every
-float expression the way the kernels do, so that the two give identical radii.
+stepwise growth checks every other sphere. It takes the candidates one at a time from
+the same stream, in order (the packer's batches decide its speed only), and writes
+every float expression the way the kernels do, so that the two give identical radii.
 """
 
 from __future__ import annotations
@@ -120,7 +120,6 @@ def pack_direct3d(params: ISAParams, seed: int) -> tuple[np.ndarray, np.ndarray,
     r = np.empty(0)
     gen: list[int] = []
     vol = 0.0
-    accept = 1.0
     n_gen = 0
     while True:
         vr = 1.0 - vol / vol_domain
@@ -135,26 +134,16 @@ def pack_direct3d(params: ISAParams, seed: int) -> tuple[np.ndarray, np.ndarray,
             break
         start = r.size
         tries = 0
-        max_tries = 2000 * want
-        while r.size - start < want and tries < max_tries:
-            missing = want - (r.size - start)
-            batch = int(min(max(1.25 * missing / max(accept, 1e-3), 16), max_tries - tries))
-            cand = rng.random((batch, 3))
-            before = r.size
-            used = 0
-            for u in cand:
-                if r.size - start == want:
-                    break
-                used += 1
-                p = np.array([-hx + 2.0 * hx * u[0], -hy + 2.0 * hy * u[1], h * u[2]])
-                if wall_gap(p, hx, hy, h, disc) < margin:
-                    continue
-                if r.size and np.any(dist(c, p) - r < margin):
-                    continue
-                c = np.vstack([c, p])
-                r = np.append(r, params.r0)
-            tries += used
-            accept = max((r.size - before) / used, 1e-3)
+        while r.size - start < want and tries < 2000 * want:
+            u = rng.random(3)  # the stream's rows one at a time: rng.random((k, 3))'s rows
+            tries += 1
+            p = np.array([-hx + 2.0 * hx * u[0], -hy + 2.0 * hy * u[1], h * u[2]])
+            if wall_gap(p, hx, hy, h, disc) < margin:
+                continue
+            if r.size and np.any(dist(c, p) - r < margin):
+                continue
+            c = np.vstack([c, p])
+            r = np.append(r, params.r0)
         if r.size == start:
             break
         gen += [n_gen] * (r.size - start)

@@ -282,14 +282,17 @@ def _digest(p):
     return h.hexdigest()
 
 
-# sha256 of (x, y, z, r, generation) of packings made by main at 75168cb, before the
-# packer was made faster (issue 11): the speed-ups must not change a sphere.
+# sha256 of (x, y, z, r, generation) of packings pinned when the candidates a batch does
+# not reach became the next batch's (issue 11; until then they were dropped, and these
+# packings held 27,303 and 5,815 spheres: 22,213 against 22,230 on average over seeds 1
+# to 12 of the first): later speed-ups must not change a sphere. The numpy reference
+# checks the rule itself (test_identical_to_the_numpy_reference).
 PINNED = [
     (dict(domain="rectangle", width=10, length=10, height=10, target_void_ratio=0.45,
-          packing="direct3d"), 11, 27303,
-     "77a64344b3a106f81fc7ccb3d8e7df23d78a7c817495c01d01bfa80cc92ac3cb"),
+          packing="direct3d"), 11, 20195,
+     "1e9ec58771cd600b3fa3195e41a976b0e59b0ff9c5793aff76b2af65e35f86a5"),
     (dict(domain="disc", diameter=8, height=7, target_pvr=0.5, growth="stepwise", dr=0.02),
-     3, 5815, "cc7776497acbfef04fde41de5fed19916a7a902af39d2f61756610bef0e72e86"),
+     3, 6998, "0984ca50236e9bd8c1a445f5679c0a95244c3081a38ae42ea9eb072d68a1c1e5"),
 ]
 
 
@@ -314,14 +317,25 @@ def test_the_pools_arrays_never_change_a_packing(monkeypatch):
     in_place = []  # whether each pool lies in the arrays of the pool drawn ahead
     real = direct3d._Volume._refill
 
-    def refill(self, count):
-        real(self, count)
+    def refill(self):
+        real(self)
         in_place.append(self._pool_arrays is not None)
 
     monkeypatch.setattr(direct3d._Volume, "_refill", refill)
     after = pack_direct3d(params, 2, threads=2)
     assert _digest(after) == _digest(before)
     assert any(in_place) and not all(in_place), in_place
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_batches_never_change_a_packing(monkeypatch, odd_batches, threads):
+    """Every candidate of the stream is tried once, in order: those a batch does not reach
+    go to the next, so batches of any size give the same spheres."""
+    params = box(9, target_pvr=0.5)
+    before = pack_direct3d(params, 2)
+    monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)  # pools ahead even here
+    odd_batches(direct3d)
+    assert _digest(pack_direct3d(params, 2, threads=threads)) == _digest(before)
 
 
 # ---------------------------------------------------------------------- work estimate

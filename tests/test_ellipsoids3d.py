@@ -278,6 +278,17 @@ def test_bit_identical_whatever_the_threads(monkeypatch):
     assert not np.array_equal(pack_direct3d(params, 8).a[:20], runs[0].a[:20])
 
 
+def test_the_batches_never_change_a_packing(odd_batches):
+    """Candidates a batch does not reach go to the next with their shapes, and each shape
+    stream gives one value a candidate: batches of any size give the same ellipsoids."""
+    params = box(4.0, target_pvr=0.65, orientation=20.0, orientation_spread=15.0, **ELL)
+    before = pack_direct3d(params, 3)
+    odd_batches(direct3d)
+    after = pack_direct3d(params, 3)
+    for name in ("x", "y", "z", "a", "b", "c", "angle", "generation"):
+        np.testing.assert_array_equal(getattr(after, name), getattr(before, name))
+
+
 @pytest.mark.parametrize("fine, regrid", [(0.3, 0.9), (4.0, 0.2)])
 def test_the_index_never_changes_a_packing(monkeypatch, fine, regrid):
     params = box(3.5, target_pvr=0.65, **ELL)
@@ -481,10 +492,10 @@ def _two_generations(domain, seed, growth):
                        dr=0.02, third_axis="mean", **ELL)
     rng = np.random.default_rng(seed)
     state = EllipsoidVolume(params, 20, 1, None, rng)
-    state.place_seeds(rng.random((4000, 3)), 20)
+    state.place_seeds(*state.draw(4000), want=20)
     state.grow(0, 0.0, np.inf)
     lo = state.n
-    state.place_seeds(rng.random((4000, 3)), 25)
+    state.place_seeds(*state.draw(4000), want=25)
     assert lo == 20 and state.n == 45
     return state, lo
 

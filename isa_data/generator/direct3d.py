@@ -511,17 +511,18 @@ class _Volume:
 
     # ------------------------------------------------------------------ the pool
     def draw(self, count: int) -> tuple[int, int]:
-        """The next ``count`` candidates of the random stream, as (offset, count) in the
-        pool, which is refilled (and pre-screened again) when it runs short or when the
-        spheres since its snapshot have grown too many."""
+        """Up to ``count`` of the random stream's next candidates, as (offset, count) in
+        the pool, which is refilled (and pre-screened again) when it is used up or when
+        the spheres since its snapshot have grown too many. A batch ends at the end of
+        the pool, and the candidates a batch does not reach stay for the next one
+        (:meth:`place_seeds`): every candidate is tried once, in the stream's order, so
+        that how the batches are cut decides speed only."""
         stale = self.gen_lo - self.n1 - self._lag > _RECENT_MAX * max(self.n1, self.first)
-        if self.cursor + count > self.cand.shape[0] or stale:
-            self._refill(count)
-        off = self.cursor
-        self.cursor += count
-        return off, count
+        if self.cursor == self.cand.shape[0] or stale:
+            self._refill()
+        return self.cursor, min(count, self.cand.shape[0] - self.cursor)
 
-    def _pool_size(self, count: int, n1: int) -> int:
+    def _pool_size(self, n1: int) -> int:
         """Candidates for about _RECENT x n1 more spheres at the last pool's rate, and near
         the target no more than the spheres still expected (by the fit's growth with the
         void ratio, estimated_spheres, from the count so far)."""
@@ -531,9 +532,9 @@ class _Volume:
             vr = 1.0 - self.matter / self.volume
             target = target_void_ratio(self.params)
             spheres = min(spheres, _POOL_SPARE * n1 * (_work_share(target) / _work_share(vr) - 1.0))
-        return max(count, _POOL_MIN, math.ceil(spheres * per_seed))
+        return max(_POOL_MIN, math.ceil(spheres * per_seed))
 
-    def _refill(self, count: int) -> None:
+    def _refill(self) -> None:
         """A pool of the random stream's next candidates pre-screened against the snapshot
         of the spheres below n1, and the level index of the spheres since n1.
 
@@ -548,7 +549,7 @@ class _Volume:
         if ahead is None:
             n1 = self.gen_lo
             self._snapshot(n1, self.rows)
-            fresh = self.rng.random((max(self._pool_size(count, n1) - left.shape[0], 0), 3))
+            fresh = self.rng.random((max(self._pool_size(n1) - left.shape[0], 0), 3))
             parts = [left, fresh]
             used_arrays = self._pool_arrays
             self._set_pool(parts, [self._prescreened(c, self._map) for c in parts])
@@ -556,9 +557,8 @@ class _Volume:
         else:
             ahead.finish()
             n1 = ahead.n1  # the snapshot is at ahead.n1 now
-            more = max(count - left.shape[0] - ahead.cand.shape[0], 0)
             used_arrays = self._pool_arrays
-            if more == 0 and left.shape[0] <= ahead.head:
+            if left.shape[0] <= ahead.head:
                 # The unused candidates go in front of the pool ahead, in its arrays.
                 c, o, b = ahead.arrays
                 lo, end = ahead.head - left.shape[0], ahead.head + ahead.cand.shape[0]
@@ -569,15 +569,12 @@ class _Volume:
                 self._pool_arrays = ahead.arrays
                 self._spare = used_arrays
             else:
-                fresh = self.rng.random((more, 3))
-                parts = [left, ahead.cand, fresh]
-                pre = [self._prescreened(left, self._map), (ahead.ok, ahead.best),
-                       self._prescreened(fresh, self._map)]
-                self._set_pool(parts, pre)
+                self._set_pool([left, ahead.cand],
+                               [self._prescreened(left, self._map), (ahead.ok, ahead.best)])
                 self._spare = ahead.arrays
         self.n1 = n1
         self._lag = self.gen_lo - n1
-        size = self._pool_size(0, self.gen_lo)
+        size = self._pool_size(self.gen_lo)
         if self.bg is not None and size >= _AHEAD_MIN:
             # The next pool, against the snapshot of this generation.
             self.ahead = _Ahead(self, self.gen_lo, size)
@@ -682,6 +679,7 @@ class _Volume:
             self.cand, off, off + count, self.pre_ok, self.pre_best, x, y, z, r, rows, self.f,
             start, self.n, self.gen_lo, self.index, self.nxt, self._mates, self._mnxt, want,
             p.r0, margin, self.hx, self.hy, self.h)
+        self.cursor = off + used  # the candidates not reached stay for the next batch
         self._used += used
         self._placed += self.n - start
         return used
@@ -910,10 +908,11 @@ def pack_direct3d(
             seeds_for=lambda vr: _seeds_for(schedule, vr),
             seed_measure=pack.seed_volume,
             new_measure=lambda lo, n: pack.seeds_volume(lo),
-            # Spheres draw from a pool of candidates screened ahead (_Volume.draw).
-            draw=pack.draw if isinstance(pack, _Spheres) else lambda k: (rng.random((k, 3)),),
-            # Screening a candidate costs a search of the index: draw about as many as
-            # the last acceptance rate says are needed, a quarter more.
+            # Spheres draw from a pool of candidates screened ahead (_Volume.draw); both
+            # states keep the candidates a batch did not reach for the next.
+            draw=pack.draw,
+            # The batches decide speed only: about as many as the last acceptance rate
+            # says are needed, a quarter more (the ellipsoids screen a whole batch).
             batch_size=lambda missing, vr, accept: max(1.25 * missing / max(accept, 1e-3), 16),
             stalled=lambda vr, tries, g: (
                 f"direct 3D packing stopped at void ratio {vr:.4f} before the target "

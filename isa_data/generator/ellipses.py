@@ -99,17 +99,22 @@ def _shape_stream(rng: np.random.Generator) -> np.random.Generator:
 
 
 def draw_shapes(params: PackingParams | ISAParams, rng: np.random.Generator,
-                n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Aspect ratios and major-axis directions (cos, sin) of ``n`` candidate seeds."""
+                n: int, directions: np.random.Generator | None = None,
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Aspect ratios and major-axis directions (cos, sin) of ``n`` candidate seeds.
+
+    The directions come from ``directions`` if given, else from ``rng`` after the aspect
+    ratios (the 2D packers' order, a batch at a time)."""
     if params.aspect_ratio_max is None or params.aspect_ratio_max == params.aspect_ratio:
         k = np.full(n, params.aspect_ratio)
     else:
         k = params.aspect_ratio + (params.aspect_ratio_max - params.aspect_ratio) * rng.random(n)
+    d = rng if directions is None else directions
     if params.orientation is None:
-        theta = math.pi * rng.random(n)
+        theta = math.pi * d.random(n)
     else:
         theta = math.radians(params.orientation) + math.radians(
-            params.orientation_spread) * rng.standard_normal(n)
+            params.orientation_spread) * d.standard_normal(n)
     return k, np.cos(theta), np.sin(theta)
 
 

@@ -31,10 +31,11 @@ would change the shape of a particle (``unit_shape``) and the cylinder-side limi
 (which uses the vertical c axis), not the contact solvers.
 
 Random numbers: candidate centres come from the packing's stream exactly as for
-spheres; the shapes from a second stream derived from the same seed (a fixed spawn
-key, the 2D packer's), drawn for every batch of candidates. An aspect ratio of 1
-therefore repeats the sphere packing (two spheres take the sphere packer's closed-form
-contacts).
+spheres, each tried once in order (those a batch does not reach go to the next); the
+aspect ratios and the directions each from a stream of its own, derived from the same
+seed (children of the 2D packer's shape stream), one value a candidate, so that how
+the batches are cut never changes a packing. An aspect ratio of 1 therefore repeats the
+sphere packing (two spheres take the sphere packer's closed-form contacts).
 """
 
 from __future__ import annotations
@@ -72,7 +73,10 @@ class EllipsoidVolume:
         self.params = params
         self.threads = threads
         self.pool = pool
-        self.shapes = _shape_stream(rng)
+        self.rng = rng
+        # The shapes' streams (see draw), derived without touching the centres' stream.
+        self._aspects, self._directions = _shape_stream(rng).spawn(2)
+        self._left = (np.empty((0, 3)), np.empty(0), np.empty(0), np.empty(0))
         sx, sy = params.extent
         self.hx, self.hy, self.h = sx / 2.0, sy / 2.0, params.height
         self.disc = params.domain == "disc"
@@ -131,14 +135,29 @@ class EllipsoidVolume:
         return (self.x, self.y, self.z, self.s, self.a, self.kk, self.kc, self.co, self.si)
 
     # ------------------------------------------------------------------ the loop's members
-    def place_seeds(self, cand: np.ndarray, want: int) -> int:
-        """Accept up to ``want`` of the candidate centres (uniforms in [0, 1)^3), each
-        with a shape drawn for it; return how many candidates were used."""
+    def draw(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The next ``count`` candidates: centres (uniforms in [0, 1)^3) and shapes (aspect
+        ratio, major-axis cos and sin), those the last batch did not reach first.
+
+        Centres come from the packing's stream, aspect ratios and directions each from a
+        stream of its own, one value a candidate: every candidate is tried once, in
+        order, with the same shape however the batches are cut."""
         from .ellipses import draw_shapes
 
+        left = self._left
+        fresh = max(count - left[0].shape[0], 0)
+        drawn = (self.rng.random((fresh, 3)),
+                 *draw_shapes(self.params, self._aspects, fresh, self._directions))
+        if left[0].shape[0] == 0:
+            return drawn
+        return tuple(np.concatenate([a, b]) for a, b in zip(left, drawn, strict=True))
+
+    def place_seeds(self, cand: np.ndarray, ck: np.ndarray, cco: np.ndarray, csi: np.ndarray,
+                    want: int) -> int:
+        """Accept up to ``want`` of the candidates (centres as uniforms in [0, 1)^3, and
+        their shapes); return how many were used (those after stay for the next batch)."""
         k, p = self.k, self.params
         self._reserve(want)
-        ck, cco, csi = draw_shapes(p, self.shapes, cand.shape[0])
         ckc = self._third(ck)
         margin = p.r0 + p.dr
         ok = np.empty(cand.shape[0], dtype=np.bool_)
@@ -149,6 +168,7 @@ class EllipsoidVolume:
         self.n, used = k.accept_seeds(cand, ck, ckc, cco, csi, ok, *arrays, self.rows, n,
                                       self.index, self.nxt, self.lev, want, p.r0, margin,
                                       self.hx, self.hy, self.h)
+        self._left = (cand[used:], ck[used:], cco[used:], csi[used:])
         return used
 
     def seeds_volume(self, lo: int) -> float:
