@@ -173,9 +173,12 @@ _CUTOFF_CELLS = 0.66
 #: Candidates in a piece of a pool pre-screened ahead (the threads take pieces in turn),
 #: and the fewest for which a pool is pre-screened ahead at all: each hand-over between
 #: the threads costs up to the interpreter's switch interval (5 ms) waiting for the GIL,
-#: so that small pools ahead made an 8 mm cube 4 times slower on two threads than on one.
+#: so that pools ahead of any size once made an 8 mm cube 4 times slower on two threads
+#: than on one. Two threads, cubes to 0.35 (seed 1, alternating runs): 2^15 took 1.65 /
+#: 1.07 / 2.42 and 2.21 s for 6 / 8 / 25 mm, 2^17 2.09 / 1.15 / 3.16 and 2.58 s, 2^13
+#: 1.75 / 1.00 / 2.54 and 2.29 s; the 50 mm cube within the noise.
 _PIECE = 16384
-_AHEAD_MIN = 1 << 17
+_AHEAD_MIN = 1 << 15
 #: A pool pre-screened ahead is drawn into arrays with room in front for _HEAD_ROOM of its
 #: size (and _POOL_MIN more): the unused candidates of the pool before it are copied there
 #: at the hand-over, so that the two are one pool without a copy of the whole, and the
