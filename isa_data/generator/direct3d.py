@@ -154,7 +154,12 @@ _REGRID = 0.8
 #: for _RECENT x n1 spheres more than its snapshot's n1 (at the acceptance rate of the
 #: last pool), never fewer than _POOL_MIN candidates, and is renewed once more than
 #: _RECENT_MAX x n1 spheres are placed since n1 (a pool drawn too large for the rate).
-_RECENT = 0.15
+#: Smaller pools keep the level index small (its searches are the generations' thread's
+#: largest part) at the cost of more snapshots: a 50 mm cube to 0.35, two threads, five
+#: alternating pairs: 0.07 took 10.7 to 11.6 s against 11.6 to 12.7 s at 0.15 (0.05 no
+#: better); one thread 18.0 s either way. (Before the batches kept their unused
+#: candidates, the pre-screen had no time to spare for more snapshots, and 0.15 was best.)
+_RECENT = 0.07
 _RECENT_MAX = 0.3
 _POOL_MIN = 4096
 #: ... and holds candidates for at most _POOL_SPARE x the spheres still expected.
