@@ -299,10 +299,19 @@ def refile(X, Y, Z, R, P, lo, hi, index, nxt, lev, hx, hy):
 
 @njit(**_JIT)
 def file_range(X, Y, Z, R, P, lo, n, index, nxt, lev, hx, hy):
-    """File particles lo <= i < n in an index, each in the level of its radius."""
-    cs = index[3]
+    """File particles lo <= i < n in an index, each in the level of its radius, and copy
+    their radii into the query rows P."""
     for i in range(lo, n):
         P[i, 3] = R[i]
+    link_range(X, Y, Z, R, lo, n, index, nxt, lev, hx, hy)
+
+
+@njit(**_JIT)
+def link_range(X, Y, Z, R, lo, n, index, nxt, lev, hx, hy):
+    """:func:`file_range` without the rows: for particles whose rows are final (and may be
+    read by another thread meanwhile)."""
+    cs = index[3]
+    for i in range(lo, n):
         _index_insert(index, nxt, lev, i, _level_for(R[i], cs), X[i], Y[i], Z[i], R[i], hx,
                       hy)
 
