@@ -17,10 +17,9 @@ from collections import defaultdict
 
 import numpy as np
 
+# grow_generation: a generation's mates grid, static limits, contacts and growth, one call.
 STAGES = ("prescreen", "screen_and_accept", "build_snapshot", "merge_snapshot", "tile_order",
-          "file_range", "mates_grid", "static_limits",
-          "count_pairs", "fill_pairs", "grow_exact", "grow_stepwise", "refile", "new_index",
-          "empty_grid")
+          "file_range", "grow_generation", "new_index", "empty_grid")
 
 
 def main() -> None:

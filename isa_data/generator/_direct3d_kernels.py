@@ -540,6 +540,31 @@ def fill_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, 
 
 
 @njit(**_JIT)
+def grow_generation(X, Y, Z, R, P, F, lo, hi, exact, dr, hx, hy, h, volume, volume_stop):
+    """Grow the generation [lo, hi) by either rule (``exact``, else stepwise sweeps of dr):
+    its mates grid, static limits (:func:`static_limits`), candidate contacts
+    (:func:`count_pairs`, :func:`fill_pairs`) and growth in one call, as the generations'
+    thread runs them one after the other (thousands of generations: one call each instead
+    of six with their Python between). Returns (matter volume, reached target)."""
+    n_g = hi - lo
+    mates, mnxt = mates_grid(X, Y, Z, lo, hi, hx, hy, h)
+    s = np.empty(n_g)
+    static_limits(0, n_g, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy)
+    s_max = s.max() if n_g else 0.0
+    slack = 0.0 if exact else dr
+    offsets = np.zeros(n_g + 1, dtype=np.int64)
+    count_pairs(0, n_g, s, s_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets)
+    for a in range(n_g):
+        offsets[a + 1] += offsets[a]
+    nb = np.empty(offsets[n_g], dtype=np.int64)
+    nd = np.empty(offsets[n_g])
+    fill_pairs(0, n_g, s, s_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets, nb, nd)
+    if exact:
+        return grow_exact(R, lo, hi, s, offsets, nb, nd, volume, volume_stop)
+    return grow_stepwise(R, lo, hi, s, offsets, nb, nd, dr, volume, volume_stop)
+
+
+@njit(**_JIT)
 def grow_exact(R, lo, hi, s, offsets, nb, nd, volume, volume_stop):
     """Grow generation [lo, hi) in the continuous limit dr -> 0.
 

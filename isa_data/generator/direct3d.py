@@ -707,38 +707,12 @@ class _Volume:
         return used
 
     # ------------------------------------------------------------------ growth
-    def _limits(self, lo: int, slack: float):
-        """Static limits and CSR candidate contacts of generation [lo, n)."""
-        k = self.k
-        hi = self.n
-        n_g = hi - lo
-        x, y, z = self.x, self.y, self.z
-        mates, mnxt = k.mates_grid(x, y, z, lo, hi, self.hx, self.hy, self.h)
-        s = np.empty(n_g)
-        self._map(lambda a, b: k.static_limits(
-            a, b, s, x, y, z, self.rows, self.f, lo, hi, mates, mnxt, self.hx, self.hy), n_g)
-        sp = s
-        sp_max = float(sp.max()) if n_g else 0.0
-        offsets = np.zeros(n_g + 1, dtype=np.int64)
-        self._map(lambda a, b: k.count_pairs(a, b, sp, sp_max, slack, x, y, z, lo, mates,
-                                             mnxt, self.hx, self.hy, offsets), n_g)
-        np.cumsum(offsets, out=offsets)
-        nb = np.empty(offsets[-1], dtype=np.int64)
-        nd = np.empty(offsets[-1])
-        self._map(lambda a, b: k.fill_pairs(a, b, sp, sp_max, slack, x, y, z, lo, mates,
-                                            mnxt, self.hx, self.hy, offsets, nb, nd), n_g)
-        return s, offsets, nb, nd
-
     def grow(self, lo: int, vol: float, vol_stop: float) -> tuple[float, bool]:
         """Grow the generation [lo, n) by the parameters' rule; (matter volume, reached)."""
         k, p = self.k, self.params
-        if p.growth == "exact":
-            s, offsets, nb, nd = self._limits(lo, 0.0)
-            vol, reached = k.grow_exact(self.r, lo, self.n, s, offsets, nb, nd, vol, vol_stop)
-        else:
-            s, offsets, nb, nd = self._limits(lo, p.dr)
-            vol, reached = k.grow_stepwise(self.r, lo, self.n, s, offsets, nb, nd, p.dr, vol,
-                                           vol_stop)
+        vol, reached = k.grow_generation(self.x, self.y, self.z, self.r, self.rows, self.f, lo,
+                                         self.n, p.growth == "exact", p.dr, self.hx, self.hy,
+                                         self.h, vol, vol_stop)
         if self._ideal_cell(self.n - self.n1) < _REGRID * self.index[3][0]:
             self.index = self._new_index(self.n - self.n1)
             k.file_range(self.x, self.y, self.z, self.r, self.rows, self.n1, self.n,
