@@ -108,6 +108,24 @@ def test_merging_in_steps_builds_the_same_snapshot(seed, n, cuts, c0):
         np.testing.assert_array_equal(got, P[mine])
 
 
+def test_a_build_files_every_sphere_in_its_cell_in_index_order():
+    """Every cell of a fine grid (hundreds of thousands of cells): the rows are the spheres
+    sorted by cell, stably (a numpy argsort), and each cell starts where they say."""
+    rng = np.random.default_rng(5)
+    n = 20000
+    P = spheres(rng, n, r_hi=0.2)
+    c0 = 0.05  # 120 x 80 x 80 finest cells
+    snap = snapshot(P, n, c0, 1 + math.ceil(math.log2(HY / c0)))
+    start, rows, offsets, dims, cs = snap[:5]
+    assert offsets[-1] > 500_000
+    cells = np.array([k._cell_index((None, offsets, dims, cs), k._level_for(P[i, 3], cs),
+                                    *P[i, :3], HX, HY) for i in range(n)])
+    order = np.argsort(cells, kind="stable")
+    np.testing.assert_array_equal(rows[:n], P[order])
+    np.testing.assert_array_equal(start, np.searchsorted(cells[order],
+                                                         np.arange(offsets[-1] + 1)))
+
+
 @pytest.mark.parametrize("settings_", [
     dict(_RECENT=0.01, _RECENT_MAX=0.02, _POOL_MIN=16),  # a new snapshot every few hundred
     dict(_RECENT=3.0, _RECENT_MAX=6.0, _POOL_SPARE=10.0),  # one pool for nearly everything
