@@ -8,4 +8,4 @@ from importlib.metadata import PackageNotFoundError, version
 try:
     __version__ = version("isa-data")
 except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.1.0+unknown"
+    __version__ = "0.2.0+unknown"

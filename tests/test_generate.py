@@ -258,5 +258,10 @@ def test_the_same_seed_gives_the_sample_of_version_4a2e36e():
     assert set(old.variables) == set(new.variables)
     for name in old.variables:
         np.testing.assert_array_equal(new[name].values, old[name].values, err_msg=name)
-    for key in set(old.attrs) - {"isa_params"}:
+    # The provenance names the version that wrote each (0.1.0 then); the rest is equal.
+    from isa_data import __version__
+
+    assert new.attrs["isa_data_version"] == __version__
+    assert new.attrs["history"] == f"isa-data {__version__}: isa_data.generate"
+    for key in set(old.attrs) - {"isa_params", "isa_data_version", "history"}:
         assert new.attrs[key] == old.attrs[key], key
