@@ -23,25 +23,25 @@ candidate's search (:func:`_screen_snapshot`, :func:`_screen_seed`) both rejects
 if it passes, gives the part of its static limit that the earlier spheres set, so that
 growth needs no search of the index.
 
-Where the time goes (a 50 mm cube to void ratio 0.35, 6.04 million spheres, one thread,
-19.1 to 19.6 s of CPU time, 3.2 us a sphere; ``benchmarks/profile_direct3d.py --side
-50``): the pre-screen 34 % (26 million candidates, 0.26 us each: the candidates of a
-batch past the last one it needs are drawn, and pre-screened, as well; 0.42 us, 24 s in
-all, before they were gathered in tile order), sorting them by tile 3 %, the batches
-screened against the level index and accepted 22 % (one pass since 2 passes, screening
-then accepting, took 4.4 to 4.7 s against 4.3 to 4.5 s), snapshots 14 % (merges 8 %, 12
-builds on finer grids 5 %), filing each grown generation in the level index 4 %, static
-limits and contacts 8 %, growth 3 %, Python 10 %.
+Where the time goes (a 50 mm cube to void ratio 0.35, 5.91 million spheres, one thread,
+18.0 to 19.6 s of CPU time, 3.1 to 3.3 us a sphere; ``benchmarks/profile_direct3d.py
+--side 50``): the pre-screen 32 % (about 20 million candidates, 0.3 us each; 26 million
+when each batch dropped the candidates past the last one it needed, 0.42 us each before
+they were gathered in tile order), sorting them by tile 3 %, the batches screened
+against the level index and accepted 24 % (one pass since 2 passes, screening then
+accepting, took 4.4 to 4.7 s against 4.3 to 4.5 s), snapshots 17 % (80 merges 9 %, 13
+builds on finer grids 8 %), filing each grown generation in the level index 5 %, growing
+the generations (static limits, contacts, growth: one call each) 12 %, Python 6 %.
 Before the snapshot (one search of one level index for each candidate): 40 s, three
-quarters of it screening, most of that waiting on memory (here a dependent load past
-32 MB takes 130 to 200 ns). On two threads drawing and pre-screening the pools and the
-snapshots run beside the rest: 12 to 14 s wall and 22 to 25 s of CPU time (16 to 21 s
-and 29 to 37 s before the pre-screen gathered its candidates), the generations' thread
-busy all the time and
-the other about two thirds of it: the generations are the longer part, as the batches
-against the level index take their thread longer than on one (0.8 to 0.9 against 0.5 us
-a search: the index spans the spheres of one pool more, and the snapshot minimum the
-searches start from is older).
+quarters of it screening, most of that waiting on memory (here a dependent load past 32
+MB takes 130 to 200 ns). On two threads drawing and pre-screening the pools, the
+snapshots and filing the next pool's level index run beside the rest: 11.9 to 14.8 s
+wall and 22 to 27 s of CPU time, the generations' thread busy all the time and the other
+most of it: the generations are the longer part, as the batches against the level index
+take their thread longer than on one (1.0 to 1.2 against 0.77 us a search: the index
+spans the spheres of about one pool more, 10 against 3.5 % of the snapshot's, and the
+other thread's streaming through memory slows each miss: another process copying 200 MB
+arrays in a loop took a one-thread packing's searches from 0.79 to 0.94 us).
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results

@@ -45,24 +45,26 @@ void ratio is above 0.45 / 0.35 / below. Two things carry over to a volume:
 
 Cost. In 3D touch-and-stop fills space much less well than in a plane: the first
 generation fills about 15 % of a cube (34 % of the author's plane), and later
-generations land in ever finer pores, each adding little volume. The number of
-spheres rises steeply as the target falls, about x3 per 0.05 of void ratio: 6.04
-million in a 50 mm cube at void ratio 0.35, 1.1 x 10^5 in a 40 mm cube at 0.50.
-Up to a 50 mm cube it grows with the wall area more than with the volume (the
-void-rich wall layers fill with small spheres: 1.10 million in a 25 mm cube at 0.35,
-1.81 million in a 30 mm one); :func:`estimated_spheres` is the fit, and packings
-expected beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
-(:func:`check_work_3d`). Coarser seeds barely change the count (a 20 mm cube to 0.45:
-44,049 spheres at the default densities, 43,773 at half of them). A sphere costs
-about 3.5 us of CPU time (a 50 mm cube to 0.35: 19 to 20 s of CPU time on one thread;
-12 to 14 s wall and 22 to 25 s of CPU time on two cores, where the second draws and
-pre-screens the next pool of candidates while the first runs the generations; 16 to
-21 s wall and 29 to 37 s of CPU time before the pre-screen gathered its candidates in
-tile order and the batches read their first cells ahead, 17 to 19 s with the finer
-grids of before, 30 to 34 s before the pools, 80 s before one index search served both
-screening and static limits), most of it in screening: 4.3 candidate seeds are drawn
-per sphere placed, 3.4 of them reached by the batches (up to the last one each needs)
-and 1.06 passing; see :mod:`isa_data.generator._direct3d_kernels`.
+generations land in ever finer pores, each adding little volume. The number of spheres
+rises steeply as the target falls, about x3 per 0.05 of void ratio: 5.91 million in a 50
+mm cube at void ratio 0.35, 1.1 x 10^5 in a 40 mm cube at 0.50 (seed 1). Up to a 50 mm
+cube it grows with the wall area more than with the volume (the void-rich wall layers
+fill with small spheres: 1.13 million in a 25 mm cube at 0.35, 1.73 million in a 30 mm
+one); :func:`estimated_spheres` is the fit (to packings made before the rule of the
+batches below, which changes each packing and not the statistics), and packings expected
+beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
+(:func:`check_work_3d`). Coarser seeds barely change the count, given its spread from
+seed to seed (a 20 mm cube to 0.45: 50,714 spheres at the default densities, 41,917 at
+half of them). A sphere costs about 3 us of CPU time (a 50 mm cube to 0.35, 5.91 million
+spheres: 18.0 to 19.6 s of CPU time on one thread; 11.9 to 14.8 s wall and 22 to 27 s of
+CPU time on two cores, where the second draws and pre-screens the next pool of
+candidates and files the spheres since in that pool's level index while the first runs
+the generations; 13.5 to 14.3 s wall alternating with the packer before the batches kept
+their unused candidates and the other changes of that round, 16 to 21 s before the
+pre-screen gathered its candidates in tile order, 30 to 34 s before the pools, 80 s
+before one index search served both screening and static limits), most of it in
+screening: 3.4 candidate seeds are tried per sphere placed and about 1.0 pass the
+pre-screen; see :mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
 run along it. In a cube the six faces are alike and the sampled voids are isotropic
@@ -78,17 +80,23 @@ aspect ratio and a horizontal orientation as 2D ellipses do, grows self-similarl
 (:mod:`isa_data.generator._ellipsoid3d_kernels`) in both growth rules. The c axis is
 vertical (the particle table has no tilt), so such a packing is not isotropic in
 general: with aspect ratio 2 and c = b, a 10 mm cube at void ratio 0.5 has delta_z
-4.9 % below the mean of delta_x and delta_y (benchmarks/bench_ellipsoids3d.py). An
+5.5 % below the mean of delta_x and delta_y (benchmarks/bench_ellipsoids3d.py --side 10
+--target 0.5; 4.9 % before the batches kept their unused candidates). An
 aspect ratio of 1 gives the sphere packing bit for bit.
 
-Random stream. The packing draws every number from ``numpy.random.default_rng`` of
-the seed's ``SeedSequence``, in one order that does not depend on ``threads``: the
-threads only screen candidate seeds against the spheres already placed and compute
-per-sphere limits, each writing its own rows, so the packing is bit-identical for any
-thread count. Spheres draw their candidates ahead, a pool at a time (a prefix of the
-same stream: ``rng.random((a, 3))`` then ``rng.random((b, 3))`` gives the rows of
-``rng.random((a + b, 3))``), and with two threads or more the next pool is
-pre-screened on the other threads while the generations run on the caller's.
+Random stream. The packing draws every number from ``numpy.random.default_rng`` of the
+seed's ``SeedSequence``, in one order that does not depend on ``threads``: the threads
+only screen candidate seeds against the spheres already placed and compute per-sphere
+limits, each writing its own rows, so the packing is bit-identical for any thread count.
+Candidates are tried one by one in the stream's order, each once, in the generation
+seeding when it comes up: a batch stops at the last seed it needs and the candidates
+after it are the next batch's, so that how the loop cuts its batches decides speed only
+(until then each batch dropped them: a 6 mm cube, with about 4 seeds a generation, drew
+and pre-screened 15.8 million candidates to try 0.94 million, and took 5.4 s on one
+thread; now 1.9 s). Spheres draw their candidates ahead, a pool at a time (a prefix of
+the same stream: ``rng.random((a, 3))`` then ``rng.random((b, 3))`` gives the rows of
+``rng.random((a + b, 3))``), and with two threads or more the next pool is pre-screened
+on the other threads while the generations run on the caller's.
 """
 
 from __future__ import annotations
@@ -204,7 +212,10 @@ _MIN_PARALLEL = 2048
 # target, S the wall area. The wall layers hold most spheres up to a 50 mm cube (the
 # area term is 5 / 6 of it there); about x3 per 0.05 of void ratio less. Measured
 # packings lie within 0.61 to 1.8 times the fit (a 50 mm cube to 0.35: 6.04 million,
-# 1.24 times; 20 mm cubes to 0.35: 0.48 to 0.76 million with seeds 1 to 3).
+# 1.24 times; 20 mm cubes to 0.35: 0.48 to 0.76 million with seeds 1 to 3), packed
+# before the batches kept their unused candidates (the same statistics: a 10 mm cube to
+# 0.45, seeds 1 to 12, 22,213 spheres on average then and 22,230 since; the 50 mm cube
+# of seed 1 holds 5.91 million since, 1.21 times the fit).
 _PER_MM3 = 6.5
 _PER_MM2 = 272.0
 _B1 = 23.6
@@ -213,14 +224,19 @@ _B2 = 8.1
 #: it packs (_BYTES_PER_SPHERE) and minutes of CPU time (about 3.5 us a sphere).
 MAX_SPHERES = 25_000_000
 #: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
-#: they double), its row in the snapshot and the particle table returned, bytes; and
-#: the level grids at most. (A 50 mm cube, 6.04 M spheres, two threads: 1.30 GiB peak
-#: RSS for the whole run with two pools alive; 0.96 GiB before the snapshot.)
-_BYTES_PER_SPHERE = 290
+#: they double, with a second pair of index links for the level index filed ahead), its
+#: row in the snapshot and the particle table returned, bytes; and the level grids at
+#: most. (A 50 mm cube, 5.91 M spheres, two threads: 1.27 GiB peak RSS for the whole
+#: run with two pools alive; 6.04 M and 1.30 GiB before the second links and the
+#: smaller pools; 0.96 GiB before the snapshot.)
+_BYTES_PER_SPHERE = 302
 #: Ellipsoids (``shape = "ellipse"``), outside the fit of :func:`estimated_spheres`: a
 #: 20 mm cube to void ratio 0.45 at aspect ratio 2 (seed 1) held 139,684 of them,
 #: 3.2 x the 44,049 spheres of the same cube, at 46 us of CPU time and 236 bytes
-#: each (benchmarks/bench_ellipsoids3d.py; peak RSS above a warm-up packing).
+#: each (benchmarks/bench_ellipsoids3d.py; peak RSS above a warm-up packing); since
+#: the batches keep their unused candidates, 133,360 in 5.97 s, 2.6 x the 50,714
+#: spheres of seed 1 then (the counts of one seed spread widely): the larger ratio is
+#: kept, the limit errs on the lenient side.
 _ELLIPSOIDS_PER_SPHERE = 3.2
 _CPU_SECONDS = {"circle": 3.5e-6, "ellipse": 46e-6}
 _INDEX_BYTES = 2 * 4 * (_MAX_CELLS * 8 // 7)  # the snapshot's and the level index's
@@ -307,7 +323,7 @@ def estimated_spheres(params: ISAParams) -> int:
     >>> from isa_data import ISAParams
     >>> p = ISAParams(domain="rectangle", width=50, length=50, height=50,
     ...               packing="direct3d", target_void_ratio=0.35)
-    >>> 3_000_000 < estimated_spheres(p) < 9_000_000  # 6,043,696 with seed 1
+    >>> 3_000_000 < estimated_spheres(p) < 9_000_000  # 5,910,631 with seed 1
     True
     """
     target = target_void_ratio(params)
