@@ -108,6 +108,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
+from .._pages import without_huge_pages
 from .._threads import resolve_threads, slabs
 from ..params import (
     AUTHOR_AREA,
@@ -937,42 +938,45 @@ def pack_direct3d(
     pool = (ThreadPoolExecutor(max_workers=threads)
             if threads > 1 and params.shape == "ellipse" else None)
     pack = None
-    try:
-        if params.shape == "ellipse":
-            from .ellipsoids3d import EllipsoidVolume
+    # Hundreds of large arrays come and go: faulting them in as huge pages cost more
+    # than it saved (isa_data._pages).
+    with without_huge_pages():
+        try:
+            if params.shape == "ellipse":
+                from .ellipsoids3d import EllipsoidVolume
 
-            pack = EllipsoidVolume(params, first, threads, pool, rng)
-        else:
-            pack = _Spheres(params, first, threads, rng, estimated_spheres(params))
-        done = run_generations(
-            pack,
-            domain=vol_domain,
-            target=target,
-            first=first,
-            seeds_for=lambda vr: _seeds_for(schedule, vr),
-            seed_measure=pack.seed_volume,
-            new_measure=lambda lo, n: pack.seeds_volume(lo),
-            # Spheres draw from a pool of candidates screened ahead (_Volume.draw); both
-            # states keep the candidates a batch did not reach for the next.
-            draw=pack.draw,
-            # The batches decide speed only: about as many as the last acceptance rate
-            # says are needed, a quarter more (the ellipsoids screen a whole batch).
-            batch_size=lambda missing, vr, accept: max(1.25 * missing / max(accept, 1e-3), 16),
-            stalled=lambda vr, tries, g: (
-                f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
-                f"{target}: no seed found room in {tries} tries (generation {g})."),
-            warn=True,
-            stacklevel=2,
-            progress=report,
-        )
-        if progress is not None:  # done: at the target, or as close as seeds could get
-            progress("packing", 1000, 1000)
-    finally:
-        if isinstance(pack, _Spheres):
-            pack.close()
-        if pool is not None:
-            pool.shutdown()
-    return pack.table(generation_labels(done.starts, pack.n))
+                pack = EllipsoidVolume(params, first, threads, pool, rng)
+            else:
+                pack = _Spheres(params, first, threads, rng, estimated_spheres(params))
+            done = run_generations(
+                pack,
+                domain=vol_domain,
+                target=target,
+                first=first,
+                seeds_for=lambda vr: _seeds_for(schedule, vr),
+                seed_measure=pack.seed_volume,
+                new_measure=lambda lo, n: pack.seeds_volume(lo),
+                # Spheres draw from a pool of candidates screened ahead (_Volume.draw); both
+                # states keep the candidates a batch did not reach for the next.
+                draw=pack.draw,
+                # The batches decide speed only: about as many as the last acceptance rate
+                # says are needed, a quarter more (the ellipsoids screen a whole batch).
+                batch_size=lambda missing, vr, accept: max(1.25 * missing / max(accept, 1e-3), 16),
+                stalled=lambda vr, tries, g: (
+                    f"direct 3D packing stopped at void ratio {vr:.4f} before the target "
+                    f"{target}: no seed found room in {tries} tries (generation {g})."),
+                warn=True,
+                stacklevel=2,
+                progress=report,
+            )
+            if progress is not None:  # done: at the target, or as close as seeds could get
+                progress("packing", 1000, 1000)
+        finally:
+            if isinstance(pack, _Spheres):
+                pack.close()
+            if pool is not None:
+                pool.shutdown()
+        return pack.table(generation_labels(done.starts, pack.n))
 
 
 class _Spheres(_Volume):
