@@ -35,13 +35,14 @@ the generations (static limits, contacts, growth: one call each) 12 %, Python 6 
 Before the snapshot (one search of one level index for each candidate): 40 s, three
 quarters of it screening, most of that waiting on memory (here a dependent load past 32
 MB takes 130 to 200 ns). On two threads drawing and pre-screening the pools, the
-snapshots and filing the next pool's level index run beside the rest: 11.9 to 14.8 s
-wall and 22 to 27 s of CPU time, the generations' thread busy all the time and the other
-most of it: the generations are the longer part, as the batches against the level index
-take their thread longer than on one (1.0 to 1.2 against 0.77 us a search: the index
-spans the spheres of about one pool more, 10 against 3.5 % of the snapshot's, and the
-other thread's streaming through memory slows each miss: another process copying 200 MB
-arrays in a loop took a one-thread packing's searches from 0.79 to 0.94 us).
+snapshots and filing the next pool's level index run beside the rest: 10.9 to 12.9 s
+wall and 20 to 24 s of CPU time (numpy's huge pages off: 2.2 to 3.3 s of page faults in
+the kernel otherwise), the generations' thread busy all the time and the other most of
+it: the generations are the longer part, as the batches against the level index take
+their thread longer than on one (1.0 to 1.2 against 0.77 us a search: the index spans
+the spheres of about one pool more, 10 against 3.5 % of the snapshot's, and the other
+thread's streaming through memory slows each miss: another process copying 200 MB arrays
+in a loop took a one-thread packing's searches from 0.79 to 0.94 us).
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results
