@@ -59,7 +59,7 @@ half of them). A sphere costs about 3 us of CPU time (a 50 mm cube to 0.35, 5.91
 spheres: 18.0 to 19.6 s of CPU time on one thread; 10.9 to 12.9 s wall and 20 to 24 s of
 CPU time on two cores, where the second draws and pre-screens the next pool of
 candidates and files the spheres since in that pool's level index while the first runs
-the generations, numpy's arrays without huge pages (isa_data._pages; 12.7 to 14.1 s with
+the generations, numpy's arrays without huge pages (isa_data._pages; 12.7 to 14.8 s with
 them, alternating); 13.5 to 14.3 s wall alternating with the packer before the batches
 kept their unused candidates and the other changes of that round, 16 to 21 s before the
 pre-screen gathered its candidates in tile order, 30 to 34 s before the pools, 80 s
