@@ -317,16 +317,22 @@ def link_range(X, Y, Z, R, lo, n, index, nxt, lev, hx, hy):
                       hy)
 
 
+@njit(inline="always", **_JIT)
+def _gap(P, j, px, py, pz):
+    """d - R of the sphere in row j of P from (px, py, pz): one expression for every
+    screening test (inlined), so that the same rounding decides whichever test meets it."""
+    dx = P[j, 0] - px
+    dy = P[j, 1] - py
+    dz = P[j, 2] - pz
+    return math.sqrt(dx * dx + dy * dy + dz * dz) - P[j, 3]
+
+
 @njit(**_JIT)
 def _scan_seed(p, px, py, pz, P, nxt, margin, best):
     """One cell's list for :func:`_screen_seed`: (min(best, gaps of its spheres), does one
     of them come closer than ``margin``)."""
     while p >= 0:
-        dx = P[p, 0] - px
-        dy = P[p, 1] - py
-        dz = P[p, 2] - pz
-        # d - R, as every test computes it: the same rounding whichever test decides.
-        g = math.sqrt(dx * dx + dy * dy + dz * dz) - P[p, 3]
+        g = _gap(P, p, px, py, pz)
         if g < margin:
             return best, True
         if g < best:
@@ -648,10 +654,7 @@ def _scan_run(a, b, px, py, pz, Ps, margin, best):
     """min(best, gaps of the snapshot rows a <= j < b), or (best, True) at once if one
     comes closer than ``margin`` (every row of a snapshot is of an earlier generation)."""
     for j in range(a, b):
-        dx = Ps[j, 0] - px
-        dy = Ps[j, 1] - py
-        dz = Ps[j, 2] - pz
-        g = math.sqrt(dx * dx + dy * dy + dz * dz) - Ps[j, 3]
+        g = _gap(Ps, j, px, py, pz)
         if g < margin:
             return best, True
         if g < best:
