@@ -530,6 +530,11 @@ class _Volume:
     def _new_index(self, n_expected: int) -> tuple:
         return self.k.new_index(self.hx, self.hy, self.h, *self._levels(n_expected))
 
+    def _index_since(self, n1: int, done: int) -> tuple:
+        """An empty level index for the spheres since n1 of a pool's use: the finished ones
+        below ``done`` and the _RECENT x n1 the pool is drawn for, whichever is more."""
+        return self._new_index(max(_RECENT * max(n1, self.first), done - n1))
+
     def _map(self, func: Callable[[int, int], None], n: int) -> None:
         # The generations' kernels run on this thread: the others pre-screen ahead.
         func(0, n)
@@ -610,7 +615,7 @@ class _Volume:
         # thread filed while it had time, in links of its own, and the rest.
         built = ahead.built if ahead is not None else None
         if built is None:
-            self.index = self._new_index(max(_RECENT * max(n1, self.first), self.gen_lo - n1))
+            self.index = self._index_since(n1, self.gen_lo)
             filed = n1
         else:
             self.index, nxt, lev, filed = built
@@ -795,7 +800,7 @@ class _Ahead:
         links, vol._links = vol._links, None
         if links is None or links[0].shape[0] < x.shape[0]:
             links = (np.empty(x.shape[0], dtype=np.int32), np.empty(x.shape[0], dtype=np.int64))
-        index = vol._new_index(max(_RECENT * max(self.n1, vol.first), done - self.n1))
+        index = vol._index_since(self.n1, done)
         filed = self.n1
         while filed < done:
             with self._lock:
