@@ -327,25 +327,20 @@ def test_the_pools_arrays_never_change_a_packing(monkeypatch):
     assert any(in_place) and not all(in_place), in_place
 
 
-def test_an_index_built_ahead_never_changes_a_packing(monkeypatch):
-    """The thread of the pool ahead files the spheres since its snapshot in a level index
-    of its own, in pieces, until the hand-over; the generations' thread files the rest.
-    Pieces of 7 spheres here, so that some indices are handed over part-filed."""
+def test_one_level_index_serves_every_pool(monkeypatch):
+    """The level index is filed once, as the generations grow, and each pool's searches
+    stop at its snapshot: many small pools ahead (their snapshots move up often) and one
+    thread (every pool at the generation seeded) pack the same spheres, and so does a
+    level index built anew at every generation (regridded: only the spheres since the
+    snapshot in it)."""
     params = box(9, target_pvr=0.5)
     before = pack_direct3d(params, 2)
     monkeypatch.setattr(direct3d, "_AHEAD_MIN", 0)
-    monkeypatch.setattr(direct3d, "_LINK_PIECE", 7)
-    filed = []  # spheres each pool ahead's thread filed
-    real = direct3d._Ahead._link
-
-    def link(self):
-        real(self)
-        if self.built is not None:
-            filed.append(self.built[3] - self.n1)
-
-    monkeypatch.setattr(direct3d._Ahead, "_link", link)
+    monkeypatch.setattr(direct3d, "_RECENT", 0.01)
+    monkeypatch.setattr(direct3d, "_POOL_MIN", 64)
     assert _digest(pack_direct3d(params, 2, threads=2)) == _digest(before)
-    assert sum(filed) > 0, filed
+    monkeypatch.setattr(direct3d, "_REGRID", 1e9)
+    assert _digest(pack_direct3d(params, 2, threads=2)) == _digest(before)
 
 
 @pytest.mark.parametrize("threads", [1, 2])

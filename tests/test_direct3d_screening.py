@@ -108,6 +108,39 @@ def test_merging_in_steps_builds_the_same_snapshot(seed, n, cuts, c0):
         np.testing.assert_array_equal(got, P[mine])
 
 
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(0, 300), lim=st.floats(0.0, 1.0),
+       c0=st.floats(0.05, 1.0), margin=st.floats(0.0, 0.1))
+def test_a_level_index_search_stops_at_its_limit(seed, n, lim, c0, margin):
+    """The level index's search (screening a seed of the generations' batches) sees the
+    spheres lim <= j of the index, and none below: -1 if one comes closer than the margin,
+    else the least d - R, as the brute force over those spheres."""
+    rng = np.random.default_rng(seed)
+    P = spheres(rng, n)
+    lim = int(lim * n)
+    levels = 1 + max(0, math.ceil(math.log2(max(HY / c0, 1.0))))
+    index = k.new_index(HX, HY, H, c0, levels)
+    nxt, lev = np.empty(max(n, 1), dtype=np.int32), np.empty(max(n, 1), dtype=np.int64)
+    rows = P.copy()
+    # Filed in two steps, as generations are; the radii of the spheres below lim only
+    # widen the search (their rows are never read).
+    half = n // 2
+    for a, b in ((0, half), (half, n)):
+        k.file_range(P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy(), P[:, 3].copy(), rows, a, b,
+                     index, nxt, lev, HX, HY)
+    cand = rng.random((100, 3))
+    start = rng.uniform(margin, 3.0, 100)  # the snapshot's minimum the search starts from
+    for c in range(100):
+        px, py, pz = -HX + 2 * HX * cand[c, 0], -HY + 2 * HY * cand[c, 1], H * cand[c, 2]
+        d = P[lim:n, :3] - (px, py, pz)
+        gaps = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]) - P[lim:n, 3]
+        got = k._screen_seed(px, py, pz, rows, index, nxt, lim, HX, HY, margin, start[c])
+        if np.any(gaps < margin):
+            assert got == -1.0
+        else:
+            assert got == min(start[c], gaps.min(initial=np.inf))
+
+
 def test_a_build_files_every_sphere_in_its_cell_in_index_order():
     """Every cell of a fine grid (hundreds of thousands of cells): the rows are the spheres
     sorted by cell, stably (a numpy argsort), and each cell starts where they say."""

@@ -300,21 +300,24 @@ def refile(X, Y, Z, R, P, lo, hi, index, nxt, lev, hx, hy):
 
 @njit(**_JIT)
 def file_range(X, Y, Z, R, P, lo, n, index, nxt, lev, hx, hy):
-    """File particles lo <= i < n in an index, each in the level of its radius, and copy
-    their radii into the query rows P."""
+    """File particles lo <= i < n in an index, each in the level of its radius at the head
+    of its cell's list (so that every list runs from its newest particle to its oldest),
+    and copy their radii into the query rows P."""
+    cs = index[3]
     for i in range(lo, n):
         P[i, 3] = R[i]
-    link_range(X, Y, Z, R, lo, n, index, nxt, lev, hx, hy)
+        _index_insert(index, nxt, lev, i, _level_for(R[i], cs), X[i], Y[i], Z[i], R[i], hx,
+                      hy)
 
 
 @njit(**_JIT)
-def link_range(X, Y, Z, R, lo, n, index, nxt, lev, hx, hy):
-    """:func:`file_range` without the rows: for particles whose rows are final (and may be
-    read by another thread meanwhile)."""
-    cs = index[3]
-    for i in range(lo, n):
-        _index_insert(index, nxt, lev, i, _level_for(R[i], cs), X[i], Y[i], Z[i], R[i], hx,
-                      hy)
+def level_maxima(R, lo, hi, cs, rmax):
+    """rmax[L] = the largest radius of the particles lo <= i < hi in level L of an index
+    of cells cs (0 where none)."""
+    rmax[:] = 0.0
+    for i in range(lo, hi):
+        L = _level_for(R[i], cs)
+        rmax[L] = max(rmax[L], R[i])
 
 
 @njit(inline="always", **_JIT)
@@ -328,10 +331,10 @@ def _gap(P, j, px, py, pz):
 
 
 @njit(**_JIT)
-def _scan_seed(p, px, py, pz, P, nxt, margin, best):
-    """One cell's list for :func:`_screen_seed`: (min(best, gaps of its spheres), does one
-    of them come closer than ``margin``)."""
-    while p >= 0:
+def _scan_seed(p, px, py, pz, P, nxt, lim, margin, best):
+    """One cell's list for :func:`_screen_seed`, down to sphere ``lim``: (min(best, gaps of
+    its spheres), does one of them come closer than ``margin``)."""
+    while p >= lim:
         g = _gap(P, p, px, py, pz)
         if g < margin:
             return best, True
@@ -349,9 +352,15 @@ def _margin_box(px, py, pz, c, gnx, gny, gnz, reach, hx, hy):
 
 
 @njit(**_JIT)
-def _screen_seed(px, py, pz, P, index, nxt, hx, hy, margin, best):
-    """A candidate seed against the spheres of the index (all of finished generations):
-    -1.0 if one comes closer than ``margin`` (d - R_j < margin), else min(best, d - R_j).
+def _screen_seed(px, py, pz, P, index, nxt, lim, hx, hy, margin, best):
+    """A candidate seed against the spheres j >= ``lim`` of the index (all of finished
+    generations): -1.0 if one comes closer than ``margin`` (d - R_j < margin), else
+    min(best, d - R_j).
+
+    Each cell's list runs from its newest sphere to its oldest (spheres are filed in
+    order, each at the head), so the spheres below ``lim`` are its tail, and the walk
+    stops at the first of them without reading its row: an index filed once serves every
+    pool, whatever its snapshot (see :func:`screen_and_accept`).
 
     One search for both answers, each sphere read once:
     (a) the coarse levels, coarse first, in the box of cells within margin + rmax of p
@@ -377,8 +386,8 @@ def _screen_seed(px, py, pz, P, index, nxt, hx, hy, margin, best):
                 row = base + (cz * gny + cy) * gnx
                 for cx in range(x0, x1 + 1):
                     p = heads[row + cx]
-                    if p >= 0:
-                        best, hit = _scan_seed(p, px, py, pz, P, nxt, margin, best)
+                    if p >= lim:
+                        best, hit = _scan_seed(p, px, py, pz, P, nxt, lim, margin, best)
                         if hit:
                             return -1.0
     if rmax[0] > 0.0:  # (b)
@@ -409,8 +418,8 @@ def _screen_seed(px, py, pz, P, index, nxt, hx, hy, margin, best):
                         reach = best + r0max
                         if gzy + gx * gx < reach * reach:
                             p = heads[row + cx]
-                            if p >= 0:
-                                best, hit = _scan_seed(p, px, py, pz, P, nxt, margin, best)
+                            if p >= lim:
+                                best, hit = _scan_seed(p, px, py, pz, P, nxt, lim, margin, best)
                                 if hit:
                                     return -1.0
             if k * c - r0max >= best:
@@ -443,8 +452,8 @@ def _screen_seed(px, py, pz, P, index, nxt, hx, hy, margin, best):
                     reach = best + rmax[L]
                     if gzy + gx * gx < reach * reach:
                         p = heads[row + cx]
-                        if p >= 0:
-                            best, hit = _scan_seed(p, px, py, pz, P, nxt, margin, best)
+                        if p >= lim:
+                            best, hit = _scan_seed(p, px, py, pz, P, nxt, lim, margin, best)
                             if hit:
                                 return -1.0
     return best
@@ -608,7 +617,11 @@ def grow_stepwise(R, lo, hi, s, offsets, nb, nd, dr, volume, volume_stop):
 # levels read once a tile, consecutive queries reading neighbouring memory); each
 # candidate's own batch then only screens it against the spheres since n1 (for a pool
 # pre-screened ahead, n1 is the generation seeded when it was drawn: the level index
-# then spans the spheres of one pool more). Spheres only grow and are
+# then spans the spheres of one pool more). The level index is filed once, each
+# generation as it is grown, and never refiled for a new pool: its lists run from the
+# newest sphere to the oldest and a search stops at n1, so the spheres a later snapshot
+# holds are never read again (filing them anew for each pool took 0.8 s of the
+# generations' thread on a 50 mm cube). Spheres only grow and are
 # never removed, and a minimum over two sets is the minimum over their union, so the
 # two parts give exactly the gaps one search of everything gives.
 
@@ -927,7 +940,7 @@ def _prescreen_part(order, tiles, q_lo, q_hi, cand, ok, best, snap, margin, hx, 
 
 
 @njit(**_JIT)
-def _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, hx, hy, h):
+def _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, lim, hx, hy, h):
     """Read the heads of the 2 x 2 x 2 finest cells nearest each candidate b_lo <= c <
     b_hi that passed its pre-screen, and the row and link of each first sphere: loads
     independent of one another, which overlap, where a search's loads each depend on the
@@ -953,28 +966,30 @@ def _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, hx, hy, h):
             for y in (iy, jy):
                 for x in (ix, jx):
                     q = heads[(z * gny + y) * gnx + x]
-                    if q >= 0:
+                    if q >= lim:
                         touched += P[q, 3] + nxt[q]
     return touched
 
 
 @njit(**_JIT)
 def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, start, n, lo,
-                      index, nxt, mates, mnxt, n_want, r0, margin, hx, hy, h):
+                      n1, index, nxt, mates, mnxt, n_want, r0, margin, hx, hy, h):
     """Accept candidates c_lo <= c < c_hi in order, pre-screened against a snapshot of the
     spheres below n1 (:func:`prescreen`), until ``n_want`` are in since ``start``: each
     one that passed the pre-screen is screened against the spheres n1 <= j < lo of the
-    level index (finished generations: it holds no others), starting from its snapshot
-    minimum, and then against the seeds [lo, n) of its own generation accepted before it
-    (radius r0, gap at least ``margin``; ``mates`` is a grid of them, indices from lo,
-    kept from one batch of the generation to the next).
+    level index (finished generations: it holds no others, and those below n1 end its
+    lists, unread), starting from its snapshot minimum, and then against the seeds
+    [lo, n) of its own generation accepted before it (radius r0, gap at least
+    ``margin``; ``mates`` is a grid of them, indices from lo, kept from one batch of the
+    generation to the next).
 
     The result is the same as testing every candidate in order against everything,
     which is the 2D packer's rule, and the candidates after the last one needed are never
     screened. F[i] takes each accepted seed's static limit but for its mates: its
     minimum d - R_j over the spheres j < lo (earlier generations). A generation's spheres
     enter the level index once grown, at their final radii (:func:`file_range`), so that
-    the index is never refiled. Returns (new particle count, candidates consumed, the
+    the index is never refiled, not even when a pool of a later snapshot comes into use
+    (n1 moves up). Returns (new particle count, candidates consumed, the
     value of the cache-warming reads).
     """
     used = 0
@@ -983,7 +998,7 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
         if n - start == n_want:
             break
         b_hi = min(b_lo + _TOUCH, c_hi)
-        touched += _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, hx, hy, h)
+        touched += _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, n1, hx, hy, h)
         for c in range(b_lo, b_hi):
             if n - start == n_want:
                 break
@@ -993,7 +1008,7 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
             px = -hx + 2.0 * hx * cand[c, 0]
             py = -hy + 2.0 * hy * cand[c, 1]
             pz = h * cand[c, 2]
-            v = _screen_seed(px, py, pz, P, index, nxt, hx, hy, margin, pre_best[c])
+            v = _screen_seed(px, py, pz, P, index, nxt, n1, hx, hy, margin, pre_best[c])
             if v < 0.0:
                 continue
             if n > lo:

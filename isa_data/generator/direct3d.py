@@ -193,9 +193,6 @@ _CUTOFF_CELLS = 0.66
 #: 1.07 / 2.42 and 2.21 s for 6 / 8 / 25 mm, 2^17 2.09 / 1.15 / 3.16 and 2.58 s, 2^13
 #: 1.75 / 1.00 / 2.54 and 2.29 s; the 50 mm cube within the noise.
 _PIECE = 16384
-#: Spheres filed at a time by the thread that builds the next level index (it stops
-#: between pieces once the generations' thread wants the pool: 2^15 take about 5 ms).
-_LINK_PIECE = 1 << 15
 _AHEAD_MIN = 1 << 15
 #: A pool pre-screened ahead is drawn into arrays with room in front for _HEAD_ROOM of its
 #: size (and _POOL_MIN more): the unused candidates of the pool before it are copied there
@@ -458,9 +455,10 @@ class _Volume:
     [lo, n). Screening works in two parts (see the pool in
     :mod:`isa_data.generator._direct3d_kernels`): a snapshot of the spheres below n1, in
     cell order, against which a pool of candidates drawn ahead from the random stream is
-    pre-screened, and a level index of the spheres n1 <= i < n, against which each
-    batch is screened. The pool, the snapshot and the index decide speed only, never a
-    result: the candidates are the random stream's, in its order.
+    pre-screened, and a level index of the finished spheres, against which each batch
+    is screened from n1 up (:func:`_direct3d_kernels.screen_and_accept`). The pool,
+    the snapshot and the index decide speed only, never a result: the candidates are
+    the random stream's, in its order.
     """
 
     def __init__(self, params: ISAParams, first: int, threads: int,
@@ -510,8 +508,6 @@ class _Volume:
         # free set for the next pool ahead.
         self._pool_arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._spare: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        # Free links (nxt, lev) for the level index a pool ahead's thread builds.
-        self._links: tuple[np.ndarray, np.ndarray] | None = None
         self.cursor = 0
         self._used = self._placed = 0  # candidates used and seeds placed since the pool
 
@@ -529,11 +525,6 @@ class _Volume:
 
     def _new_index(self, n_expected: int) -> tuple:
         return self.k.new_index(self.hx, self.hy, self.h, *self._levels(n_expected))
-
-    def _index_since(self, n1: int, done: int) -> tuple:
-        """An empty level index for the spheres since n1 of a pool's use: the finished ones
-        below ``done`` and the _RECENT x n1 the pool is drawn for, whichever is more."""
-        return self._new_index(max(_RECENT * max(n1, self.first), done - n1))
 
     def _map(self, func: Callable[[int, int], None], n: int) -> None:
         # The generations' kernels run on this thread: the others pre-screen ahead.
@@ -572,7 +563,7 @@ class _Volume:
 
     def _refill(self) -> None:
         """A pool of the random stream's next candidates pre-screened against the snapshot
-        of the spheres below n1, and the level index of the spheres since n1.
+        of the spheres below n1 (the level index is searched from n1 up).
 
         On one thread the snapshot is brought up to the generation being seeded and the
         pool drawn and pre-screened now. On more, that is the pool pre-screened ahead,
@@ -610,25 +601,17 @@ class _Volume:
                 self._spare = ahead.arrays
         self.n1 = n1
         self._lag = self.gen_lo - n1
-        # The level index holds the spheres of finished generations since n1 (the seeds of
-        # the generation being seeded are in its mates grid): those the pool ahead's
-        # thread filed while it had time, in links of its own, and the rest.
-        built = ahead.built if ahead is not None else None
-        if built is None:
-            self.index = self._index_since(n1, self.gen_lo)
-            filed = n1
-        else:
-            self.index, nxt, lev, filed = built
-            if nxt.shape[0] < self.x.shape[0]:  # the arrays grew meanwhile
-                nxt, lev = grown((nxt, lev), filed, self.x.shape[0])
-            self._links, self.nxt, self.lev = (self.nxt, self.lev), nxt, lev
+        # The level index holds every finished generation since n1 already (the seeds of
+        # the one being seeded are in its mates grid), filed as each was grown: its
+        # searches stop at n1 (screen_and_accept), so a pool's spheres stay in it for the
+        # next. They reach as far as the largest radius of a level requires: that of the
+        # spheres since n1 (the older ones are larger, and unread).
+        k.level_maxima(self.r, n1, self.gen_lo, self.index[3], self.index[4])
         size = self._pool_size(self.gen_lo)
         if self.bg is not None and size >= _AHEAD_MIN:
             # The next pool, against the snapshot of this generation.
             self.ahead = _Ahead(self, self.gen_lo, size)
         self.cursor = self._used = self._placed = 0
-        k.file_range(self.x, self.y, self.z, self.r, self.rows, filed, self.gen_lo, self.index,
-                     self.nxt, self.lev, self.hx, self.hy)
 
     def _set_pool(self, parts: list[np.ndarray], pre: list[tuple[np.ndarray, np.ndarray]]) -> None:
         self.cand = np.concatenate(parts)
@@ -722,8 +705,8 @@ class _Volume:
         # in: the candidates after the last one needed are never searched.
         self.n, used, _ = k.screen_and_accept(
             self.cand, off, off + count, self.pre_ok, self.pre_best, x, y, z, r, rows, self.f,
-            start, self.n, self.gen_lo, self.index, self.nxt, self._mates, self._mnxt, want,
-            p.r0, margin, self.hx, self.hy, self.h)
+            start, self.n, self.gen_lo, self.n1, self.index, self.nxt, self._mates,
+            self._mnxt, want, p.r0, margin, self.hx, self.hy, self.h)
         self.cursor = off + used  # the candidates not reached stay for the next batch
         self._used += used
         self._placed += self.n - start
@@ -764,10 +747,6 @@ class _Ahead:
         self._pieces: list[tuple[int, int]] = []
         self._next = 0
         self._cancelled = False
-        self._handover = False  # the generations' thread wants the pool
-        #: (index, nxt, lev, filed): the level index of the spheres n1 <= i < filed, filed
-        #: by this thread once the pool is pre-screened, or None.
-        self.built: tuple | None = None
         self._ready = threading.Event()  # the pieces are set (or the work failed)
         # Every member first: the work may start (and submit more) before submit returns.
         self._futures: list[Future] = []
@@ -782,34 +761,8 @@ class _Ahead:
             self._vol.rng.random(out=self.cand)
             self._vol._snapshot(self.n1, rows)
             self._vol._prescreened(self.cand, self._share, self.ok, self.best)
-            self._link()
         finally:
             self._ready.set()
-
-    def _link(self) -> None:
-        """File the finished spheres since n1 in a level index of their own, in pieces, until
-        the generations' thread wants the pool: the hand-over then files only the rest
-        (it filed them all before, 0.75 s of that thread on a 50 mm cube)."""
-        vol = self._vol
-        with self._lock:
-            if self._handover:
-                return
-        # Every row below gen_lo is final, and in every array the state holds from now on.
-        done = vol.gen_lo
-        x, y, z, r = vol.x, vol.y, vol.z, vol.r
-        links, vol._links = vol._links, None
-        if links is None or links[0].shape[0] < x.shape[0]:
-            links = (np.empty(x.shape[0], dtype=np.int32), np.empty(x.shape[0], dtype=np.int64))
-        index = vol._index_since(self.n1, done)
-        filed = self.n1
-        while filed < done:
-            with self._lock:
-                if self._handover:
-                    break
-            end = min(filed + _LINK_PIECE, done)
-            vol.k.link_range(x, y, z, r, filed, end, index, *links, vol.hx, vol.hy)
-            filed = end
-        self.built = (index, *links, filed)
 
     def _share(self, func: Callable[[int, int], None], m: int) -> None:
         with self._lock:
@@ -833,8 +786,6 @@ class _Ahead:
 
     def finish(self) -> None:
         """Take pieces until none is left, then wait for the others' (re-raising)."""
-        with self._lock:
-            self._handover = True
         self._ready.wait()
         self._take()
         for f in list(self._futures):
@@ -843,7 +794,7 @@ class _Ahead:
     def cancel(self) -> None:
         """Take no more pieces; wait for those being worked on."""
         with self._lock:
-            self._cancelled = self._handover = True
+            self._cancelled = True
             self._next = len(self._pieces)
         for f in list(self._futures):
             f.result()
