@@ -153,13 +153,23 @@ NEAREST_NEIGHBOUR_FACTOR = 6.0 * math.gamma(4.0 / 3.0) ** 3 / math.pi
 #: spheres of the finest level). With the snapshot and the pools, on a 50 mm cube to 0.35
 #: on two threads (the same session, load 1.0 to 1.5): (snapshot, index) 0.6, 0.6 took
 #: 20.8 s wall, 36.2 s CPU; 1.0, 1.0 18.1 s, 32.0 s; 1.0, 0.8 18.6 s; 1.2, 1.0 18.8 s;
-#: 0.8, 1.0 19.9 s; 1.0, 1.2 19.6 s. Tiles and their cutoff scale with the snapshot's
-#: cell. 2^25 cells of int32 are 128 MiB.
+#: 0.8, 1.0 19.9 s; 1.0, 1.2 19.6 s. Since the level index is filed once for every pool
+#: (searched from the pool's snapshot up), finer index cells pay: its searches took 5.5
+#: to 5.9 s of the generations' thread at 0.7 and 0.85 against 5.9 to 6.1 s at 1.0 (three
+#: rounds alternating 0.6 / 0.7 / 0.85 / 1.0; 0.6 6.1 s, filing 1.2 against 1.0 s), and
+#: snapshots 0.8 / 1.0 / 1.2 with index 0.8 within the noise. Tiles and their cutoff
+#: scale with the snapshot's cell. 2^25 cells of int32 are 128 MiB.
 _FINE_CELL = 0.6
 _SNAP_CELL = 1.0
-_INDEX_CELL = 1.0
+_INDEX_CELL = 0.8
 _MAX_CELLS = 1 << 25
 _REGRID = 0.8
+#: ... and the snapshot below _SNAP_REGRID x: a snapshot built anew scatters every row
+#: (where a merge streams them), and the generations' thread waits for it at a
+#: hand-over; three rounds alternating: 0.6 built for 0.53 to 0.55 s against 0.85 to
+#: 0.91 s at 0.8 (7 builds instead of 13), the pre-screen as fast (5.97 to 5.99 s
+#: against 5.91 to 6.05 s), 10.16 to 10.28 s wall against 10.18 to 10.58 s.
+_SNAP_REGRID = 0.6
 #: The pool of candidates screened ahead (see :class:`_Volume`): it holds about enough
 #: for _RECENT x n1 spheres more than its snapshot's n1 (at the acceptance rate of the
 #: last pool), never fewer than _POOL_MIN candidates, and is renewed once more than
@@ -673,7 +683,7 @@ class _Volume:
         snap = self.snap
         if snap is not None and n1 == self._snap_n:
             return
-        if snap is not None and self._ideal_cell(n1, snapshot=True) >= _REGRID * snap[4][0]:
+        if snap is not None and self._ideal_cell(n1, snapshot=True) >= _SNAP_REGRID * snap[4][0]:
             if snap[1].shape[0] < n1:  # room for the rows to come, as the arrays grow
                 room = np.empty((2 * n1, 4))
                 room[:self._snap_n] = snap[1][:self._snap_n]
