@@ -141,6 +141,31 @@ def test_a_level_index_search_stops_at_its_limit(seed, n, lim, c0, margin):
             assert got == min(start[c], gaps.min(initial=np.inf))
 
 
+def test_filing_in_steps_links_every_list_newest_first():
+    """file_range (two passes: the cells, then the links) leaves in every cell the list of
+    its spheres from the newest to the oldest, whatever the steps it was called in."""
+    rng = np.random.default_rng(3)
+    n = 5000
+    P = spheres(rng, n, r_hi=0.3)
+    X, Y, Z, R = (P[:, j].copy() for j in range(4))
+    index = k.new_index(HX, HY, H, 0.2, 5)
+    nxt, lev = np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int64)
+    for a, b in itertools.pairwise([0, 1, 7, 1000, 1001, 3500, n]):
+        k.file_range(X, Y, Z, R, P.copy(), a, b, index, nxt, lev, HX, HY)
+    heads, offsets, _, cs, rmax = index
+    cells = np.array([k._cell_index(index, k._level_for(R[i], cs), X[i], Y[i], Z[i], HX, HY)
+                      for i in range(n)])
+    for c in np.unique(np.concatenate([cells[:50], rng.integers(0, offsets[-1], 50)])):
+        walk, p = [], heads[c]
+        while p >= 0:
+            walk.append(p)
+            p = nxt[p]
+        assert walk == sorted(np.flatnonzero(cells == c), reverse=True)
+    for L in range(cs.size):
+        in_level = [R[i] for i in range(n) if k._level_for(R[i], cs) == L]
+        assert rmax[L] == max(in_level, default=0.0)
+
+
 def test_a_build_files_every_sphere_in_its_cell_in_index_order():
     """Every cell of a fine grid (hundreds of thousands of cells): the rows are the spheres
     sorted by cell, stably (a numpy argsort), and each cell starts where they say."""
