@@ -141,6 +141,16 @@ def test_a_level_index_search_stops_at_its_limit(seed, n, lim, c0, margin):
             assert got == min(start[c], gaps.min(initial=np.inf))
 
 
+@settings(max_examples=40, deadline=None)
+@given(keys=st.lists(st.integers(0, 2**40), max_size=3000), bound_extra=st.integers(1, 5))
+def test_the_radix_order_is_a_stable_argsort(keys, bound_extra):
+    """The merge's sort of new spheres by cell keeps index order within a cell."""
+    keys = np.array(keys, dtype=np.int64)
+    bound = (int(keys.max()) if keys.size else 0) + bound_extra
+    np.testing.assert_array_equal(k._stable_order(keys, bound),
+                                  np.argsort(keys, kind="stable"))
+
+
 def test_filing_in_steps_links_every_list_newest_first():
     """file_range (two passes: the cells, then the links) leaves in every cell the list of
     its spheres from the newest to the oldest, whatever the steps it was called in."""
