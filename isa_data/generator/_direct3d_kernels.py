@@ -959,10 +959,12 @@ def _prescreen_part(order, tiles, q_lo, q_hi, cand, ok, best, snap, margin, hx, 
 @njit(**_JIT)
 def _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, lim, hx, hy, h):
     """Read the heads of the 2 x 2 x 2 finest cells nearest each candidate b_lo <= c <
-    b_hi that passed its pre-screen, and the row and link of each first sphere: loads
-    independent of one another, which overlap, where a search's loads each depend on the
-    one before; they warm the cells the searches read first and change no value (their
-    sum is returned only so that the compiler keeps them)."""
+    b_hi that passed its pre-screen, and the rows and links of the first two spheres of
+    each: loads independent of one another, which overlap, where a search's loads each
+    depend on the one before; they warm the cells the searches read first and change no
+    value (their sum is returned only so that the compiler keeps them). Two spheres
+    since the level index's cells are 0.8 of the spacing: the batches took 5.52 to 5.68
+    against 5.73 to 6.52 s with one (six alternating pairs, 50 mm cube)."""
     heads, dims, cs = index[0], index[2], index[3]
     gnx, gny, gnz = dims[0, 0], dims[0, 1], dims[0, 2]
     c0 = cs[0]
@@ -984,7 +986,10 @@ def _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, lim, hx, hy, h):
                 for x in (ix, jx):
                     q = heads[(z * gny + y) * gnx + x]
                     if q >= lim:
-                        touched += P[q, 3] + nxt[q]
+                        touched += P[q, 3]
+                        q = nxt[q]
+                        if q >= lim:
+                            touched += P[q, 3] + nxt[q]
     return touched
 
 
