@@ -960,6 +960,20 @@ class _Spheres(_Volume):
         return (self.n - lo) * self.seed_volume
 
     def table(self, generation: np.ndarray) -> Particles:
-        n = self.n
-        return Particles.spheres(self.x[:n].copy(), self.y[:n].copy(), self.z[:n].copy(),
-                                 self.r[:n].copy(), generation=generation)
+        """The packed spheres; the state's coordinate arrays become the table's (call once,
+        at the end)."""
+        return Particles.spheres(*(self._trimmed(name) for name in "xyzr"),
+                                 generation=generation)
+
+    def _trimmed(self, name: str) -> np.ndarray:
+        """The first n rows of the array ``name``, its room beyond given back in place (a
+        large block shrinks without a copy: copying the 5.9 million coordinates of a 50
+        mm cube took 0.13 to 0.19 s an array, most of it faulting in fresh pages), or a
+        copy if anything else refers to the array."""
+        a, n = getattr(self, name), self.n
+        setattr(self, name, None)  # the state's reference would block the resize
+        try:
+            a.resize(n, refcheck=True)
+        except ValueError:
+            return a[:n].copy()
+        return a
