@@ -56,11 +56,12 @@ beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count, given its spread from
 seed to seed (a 20 mm cube to 0.45: 50,714 spheres at the default densities, 41,917 at
 half of them). A sphere costs about 3 us of CPU time (a 50 mm cube to 0.35, 5.91 million
-spheres: 18.0 to 19.6 s of CPU time on one thread; 10.9 to 12.9 s wall and 20 to 24 s of
-CPU time on two cores, where the second draws and pre-screens the next pool of
-candidates and files the spheres since in that pool's level index while the first runs
-the generations, numpy's arrays without huge pages (isa_data._pages; 12.7 to 14.8 s with
-them, alternating); 13.5 to 14.3 s wall alternating with the packer before the batches
+spheres: 17.4 s of CPU time on one thread; 9.3 to 11.7 s wall and 18 to 22 s of CPU
+time on two cores as the machine's speed drifts, where the second draws and pre-screens
+the next pool of candidates while the first runs the generations, numpy's arrays
+without huge pages (isa_data._pages; 12.7 to 14.8 s with them, alternating); 10.9 to
+12.9 s before one level index served every pool (and the other speed-ups with it, the
+same spheres), 13.5 to 14.3 s wall alternating with the packer before the batches
 kept their unused candidates and the other changes of that round, 16 to 21 s before the
 pre-screen gathered its candidates in tile order, 30 to 34 s before the pools, 80 s
 before one index search served both screening and static limits), most of it in
@@ -233,12 +234,13 @@ _B2 = 8.1
 #: it packs (_BYTES_PER_SPHERE) and minutes of CPU time (about 3.5 us a sphere).
 MAX_SPHERES = 25_000_000
 #: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
-#: they double, with a second pair of index links for the level index filed ahead), its
-#: row in the snapshot and the particle table returned, bytes; and the level grids at
-#: most. (A 50 mm cube, 5.91 M spheres, two threads: 1.27 GiB peak RSS for the whole
-#: run with two pools alive; 6.04 M and 1.30 GiB before the second links and the
+#: they double; the table returned takes four of them) and its row in the snapshot,
+#: bytes; and the level grids at most. (A 50 mm cube, 5.91 M spheres, two threads: 1.08
+#: GiB peak RSS for the whole run with two pools alive, 0.20 GiB of it before the
+#: packing; 1.22 GiB with a second pair of index links filed ahead and the table
+#: copied, which took 44 bytes more a sphere here; 6.04 M and 1.30 GiB before the
 #: smaller pools; 0.96 GiB before the snapshot.)
-_BYTES_PER_SPHERE = 302
+_BYTES_PER_SPHERE = 258
 #: Ellipsoids (``shape = "ellipse"``), outside the fit of :func:`estimated_spheres`: a
 #: 20 mm cube to void ratio 0.45 at aspect ratio 2 (seed 1) held 139,684 of them,
 #: 3.2 x the 44,049 spheres of the same cube, at 46 us of CPU time and 236 bytes
