@@ -456,3 +456,19 @@ def test_ellipsoid_work_is_estimated_as_ellipsoids(monkeypatch):
     direct3d.check_work_3d(box(20.0, target_pvr=0.45))
     with pytest.raises(WorkLimitError, match=f"about {round(3.2 * spheres):,} ellipsoids"):
         direct3d.check_work_3d(p)
+
+
+def test_the_table_takes_the_packing_arrays_trimmed():
+    """The sphere table owns exactly its rows: the state's arrays shrunk in place, or
+    copied when something else still refers to them (never a view of the larger array)."""
+    params = box(8, target_pvr=0.5)
+    table = pack_direct3d(params, 1)
+    for a in (table.x, table.y, table.z):
+        assert a.base is None and a.size == len(table)
+    state = direct3d._Spheres(params, 10, 1, np.random.default_rng(0))
+    state.n = 7
+    state.x[:7] = np.arange(7.0)
+    held = state.x[:3]  # a view: the resize would invalidate it, so the rows are copied
+    x = state._trimmed("x")
+    assert x.size == 7 and x.base is None and not np.shares_memory(x, held)
+    np.testing.assert_array_equal(x, np.arange(7.0))

@@ -680,7 +680,7 @@ class _Volume:
     def _snapshot(self, n1: int, rows: np.ndarray) -> None:
         """The snapshot of the spheres below n1: the last one with the spheres since
         merged in, or built anew on a finer grid once the ideal finest cell has shrunk
-        below _REGRID x its own (the level index's rule)."""
+        below _SNAP_REGRID x its own."""
         k = self.k
         snap = self.snap
         if snap is not None and n1 == self._snap_n:
