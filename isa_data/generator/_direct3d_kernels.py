@@ -519,6 +519,8 @@ def _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy,
     """
     heads, cs, gnx, gny, gnz = mates
     for a in range(a_lo, a_hi):
+        if not count_only and offsets[a + 1] == offsets[a]:
+            continue  # counted none: most seeds of a late generation, in their small pores
         xa = X[lo + a]
         ya = Y[lo + a]
         za = Z[lo + a]
