@@ -176,6 +176,32 @@ def test_filing_in_steps_links_every_list_newest_first():
         assert rmax[L] == max(in_level, default=0.0)
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(0, 200), cs=st.floats(0.05, 3.0),
+       use_r=st.booleans(), start=st.floats(0.001, 5.0))
+def test_a_grid_search_is_the_brute_force(seed, n, cs, use_r, start):
+    """The one-level grids' search (a generation's mates: screening its seeds, their
+    static limits) stops once the block of cells searched is far enough, and gives the
+    brute-force minimum of d - R (or d) over the particles but the one excluded."""
+    rng = np.random.default_rng(seed)
+    P = spheres(rng, n, r_hi=0.3)
+    X, Y, Z = (P[:, j].copy() for j in range(3))
+    grid = k.empty_grid(HX, HY, H, cs)
+    mnxt = np.empty(max(n, 1), dtype=np.int64)
+    for i in range(n):
+        k._grid_insert(grid, mnxt, i, X[i], Y[i], Z[i], HX, HY)
+    rmax = float(P[:, 3].max(initial=0.0)) if use_r else 0.0
+    for q in rng.random((30, 3)):
+        px, py, pz = -HX + 2 * HX * q[0], -HY + 2 * HY * q[1], H * q[2]
+        exclude = int(rng.integers(-1, n)) if n else -1
+        got = k._grid_min_gap(px, py, pz, P, use_r, grid, mnxt, 0, n, exclude, HX, HY, rmax,
+                              start, -np.inf)
+        d = np.sqrt((X - px) ** 2 + (Y - py) ** 2 + (Z - pz) ** 2) - (P[:, 3] if use_r else 0.0)
+        keep = np.arange(n) != exclude
+        assert got == pytest.approx(min(start, d[keep].min(initial=np.inf)), rel=1e-12,
+                                    abs=1e-12)
+
+
 def test_a_build_files_every_sphere_in_its_cell_in_index_order():
     """Every cell of a fine grid (hundreds of thousands of cells): the rows are the spheres
     sorted by cell, stably (a numpy argsort), and each cell starts where they say."""

@@ -142,7 +142,9 @@ def _heads_min_gap(px, py, pz, P, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo
 
     Cubic shells of cells outwards from p's cell; a cell (or a slab of them) whose
     nearest point is ``best + rmax`` or farther cannot improve ``best`` and is
-    skipped; after shell k every unvisited centre is farther than k * cs. Starts from
+    skipped; after shell k every unvisited centre is as far as the nearest face of the
+    block searched (k * cs or more: p's own cell often settles it, where a seed's mates
+    are a few millimetres apart and its reach a fraction of that). Starts from
     ``best`` (values above it are not wanted) and returns as soon as the minimum drops
     below ``stop_below`` (an overlap test needs no exact minimum).
     """
@@ -187,7 +189,12 @@ def _heads_min_gap(px, py, pz, P, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo
                                                   hi, exclude, best)
                 if best < stop_below:
                     return best
-        if k * cs - rmax >= best:
+        # Every centre not visited lies outside the block of cells searched, at least the
+        # distance from p to the block's nearest face away (k * cs or more).
+        edge = min(px + hx - (ix - k) * cs, (ix + k + 1) * cs - px - hx,
+                   py + hy - (iy - k) * cs, (iy + k + 1) * cs - py - hy,
+                   pz - (iz - k) * cs, (iz + k + 1) * cs - pz)
+        if edge - rmax >= best:
             return best
         if (ix - k <= 0 and iy - k <= 0 and iz - k <= 0 and ix + k >= gnx - 1
                 and iy + k >= gny - 1 and iz + k >= gnz - 1):
