@@ -669,10 +669,11 @@ def build_snapshot(P, n1, offsets, dims, cs, hx, hy, start, cell, Ps):
         L = _level_for(P[i, 3], cs)
         ix, iy, iz = _cell_of(P[i, 0], P[i, 1], P[i, 2], hx, hy, cs[L], dims[L, 0], dims[L, 1],
                               dims[L, 2])
-        c = offsets[L] + (iz * dims[L, 1] + iy) * dims[L, 0] + ix
-        cell[i] = c
-        start[c + 1] += 1
+        cell[i] = offsets[L] + (iz * dims[L, 1] + iy) * dims[L, 0] + ix
         rmax[L] = max(rmax[L], P[i, 3])
+    # The counts in a loop of their own: its scattered increments overlap (see file_range).
+    for i in range(n1):
+        start[cell[i] + 1] += 1
     for c in range(n_cells):
         start[c + 1] += start[c]
     # start[c] is the fill cursor of cell c; once filled it is the start of cell c + 1.
