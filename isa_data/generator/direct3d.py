@@ -55,8 +55,8 @@ batches below, which changes each packing and not the statistics), and packings 
 beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count, given its spread from
 seed to seed (a 20 mm cube to 0.45: 50,714 spheres at the default densities, 41,917 at
-half of them). A sphere costs about 3 us of CPU time (a 50 mm cube to 0.35, 5.91 million
-spheres: 17.4 s of CPU time on one thread; 9.3 to 11.7 s wall and 18 to 22 s of CPU
+half of them). A sphere costs about 2.5 us of CPU time (a 50 mm cube to 0.35, 5.91 million
+spheres: 15.0 s of CPU time on one thread; 8.9 to 10.3 s wall and 17 to 20 s of CPU
 time on two cores as the machine's speed drifts, where the second draws and pre-screens
 the next pool of candidates while the first runs the generations, numpy's arrays
 without huge pages (isa_data._pages; 12.7 to 14.8 s with them, alternating); 10.9 to
@@ -235,9 +235,9 @@ _B2 = 8.1
 MAX_SPHERES = 25_000_000
 #: Memory of one sphere while the volume is packed: its arrays (up to twice filled, as
 #: they double; the table returned takes four of them) and its row in the snapshot,
-#: bytes; and the level grids at most. (A 50 mm cube, 5.91 M spheres, two threads: 1.08
-#: GiB peak RSS for the whole run with two pools alive, 0.20 GiB of it before the
-#: packing; 1.22 GiB with a second pair of index links filed ahead and the table
+#: bytes; and the level grids at most. (A 50 mm cube, 5.91 M spheres, two threads: 1.03
+#: to 1.08 GiB peak RSS for the whole run with two pools alive, 0.20 GiB of it before
+#: the packing; 1.22 GiB with a second pair of index links filed ahead and the table
 #: copied, which took 44 bytes more a sphere here; 6.04 M and 1.30 GiB before the
 #: smaller pools; 0.96 GiB before the snapshot.)
 _BYTES_PER_SPHERE = 258
