@@ -34,8 +34,8 @@ two passes), growing the generations (static limits, contacts, growth: one call 
 11 %, Python 5 %. Before the snapshot (one search of one level index for each
 candidate): 40 s, three quarters of it screening, most of that waiting on memory (here
 a dependent load past 32 MB takes 130 to 200 ns). On two threads drawing and
-pre-screening the pools, the snapshots run beside the rest: 8.9 to 10.3 s wall and 17
-to 20 s of CPU time (the machine's speed drifts by a quarter within minutes; numpy's huge
+pre-screening the pools, the snapshots run beside the rest: 8.9 to 13.2 s wall and 17
+to 24 s of CPU time (the machine's speed drifts by a quarter within minutes; numpy's huge
 pages off: 2.2 to 3.3 s of page faults in the kernel otherwise), both threads busy most
 of the time: the generations' thread the longer (9.45 of 9.60 s in one run: the batches
 5.7, growth 1.8, filing 0.4, pre-screening pieces of a pool the other thread had not
