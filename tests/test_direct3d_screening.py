@@ -202,6 +202,36 @@ def test_a_grid_search_is_the_brute_force(seed, n, cs, use_r, start):
                                     abs=1e-12)
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 150), scale=st.floats(0.01, 2.0),
+       slack=st.sampled_from([0.0, 0.01]), ties=st.booleans())
+def test_static_limits_and_mate_pairs_are_the_brute_force(seed, n, scale, slack, ties):
+    """A generation's static limits (read from a seed's own cell of the mates grid unless
+    a mate beyond it could be nearer) are min(F, nearest mate), and its candidate
+    contacts (each pair found by its member of the larger limit) are every pair with
+    d < s_a + s_b + slack, both ways, with their distances: limits from a fraction of
+    the mates' spacing to many times it, equal limits included (the tie rule)."""
+    rng = np.random.default_rng(seed)
+    P = spheres(rng, n, r_lo=0.01, r_hi=0.02)
+    X, Y, Z = (P[:, j].copy() for j in range(3))
+    F = scale * rng.uniform(0.1, 1.0, n)
+    if ties:
+        F = np.round(F / scale, 1) * scale + 1e-3  # many equal limits
+    mates, mnxt = k.mates_grid(X, Y, Z, 0, n, HX, HY, H)
+    s = np.empty(n)
+    k.static_limits(0, n, s, X, Y, Z, P, F, 0, n, mates, mnxt, HX, HY)
+    d = np.sqrt((X[:, None] - X) ** 2 + (Y[:, None] - Y) ** 2 + (Z[:, None] - Z) ** 2)
+    np.fill_diagonal(d, np.inf)
+    np.testing.assert_array_equal(s, np.minimum(F, d.min(axis=1)))
+    offsets, nb, nd = k.mate_pairs(s, slack, X, Y, Z, 0, n, mates, mnxt, HX, HY)
+    for a in range(n):
+        row = sorted(zip(nb[offsets[a]:offsets[a + 1]].tolist(),
+                         nd[offsets[a]:offsets[a + 1]].tolist(), strict=True))
+        want = [(b, pytest.approx(d[a, b], rel=1e-12)) for b in range(n)
+                if b != a and d[a, b] < s[a] + s[b] + slack]
+        assert row == want
+
+
 def test_a_build_files_every_sphere_in_its_cell_in_index_order():
     """Every cell of a fine grid (hundreds of thousands of cells): the rows are the spheres
     sorted by cell, stably (a numpy argsort), and each cell starts where they say."""

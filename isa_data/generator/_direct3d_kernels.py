@@ -498,6 +498,16 @@ def mates_grid(X, Y, Z, lo, hi, hx, hy, h):
 
 
 @njit(**_JIT)
+def _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz):
+    """(ix, iy, iz, distance from p to the nearest face of that cell) in a one-level grid:
+    no centre outside the cell is nearer than that."""
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    edge = min(px + hx - ix * cs, (ix + 1) * cs - px - hx, py + hy - iy * cs,
+               (iy + 1) * cs - py - hy, pz - iz * cs, (iz + 1) * cs - pz)
+    return ix, iy, iz, edge
+
+
+@njit(**_JIT)
 def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy):
     """s[a] for members a_lo <= a < a_hi of the generation [lo, hi).
 
@@ -507,102 +517,136 @@ def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy):
     distance to its nearest generation mate b. Capping L_a at nn_a changes no contact:
     when L_a > nn_a the pair (a, b) is a candidate contact (nn_a < s_a + s_b) and b
     stops a before nn_a (at d/2, or at d - r_b > 0 away), in both growth rules.
+
+    A seed's own cell of the mates grid mostly settles it (its limit is a fraction of
+    the cell, the grid's spacing of the seeds): that cell is read first and the search
+    of :func:`_grid_min_gap` made only if a nearer mate could lie beyond its faces
+    (24 against 105 ns a seed, 1,200 seeds in a 50 mm cube with limits of 0.05 mm).
     """
     n_g = hi - lo
     Pg = P[lo:hi]
-    for a in range(a_lo, a_hi):
-        i = lo + a
-        s[a] = _grid_min_gap(X[i], Y[i], Z[i], Pg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0,
-                             F[i], -np.inf)
-
-
-@njit(**_JIT)
-def _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, count_only,
-                offsets, nb, nd):
-    """Mates b of a (a_lo <= a < a_hi) that may ever touch it: d_ab < sp_a + sp_b + slack.
-
-    With ``count_only`` writes offsets[a + 1] = their number; else fills nb (absolute
-    indices) and nd (distances) from offsets[a], in the mates grid's order.
-    """
     heads, cs, gnx, gny, gnz = mates
     for a in range(a_lo, a_hi):
-        if not count_only and offsets[a + 1] == offsets[a]:
-            continue  # counted none: most seeds of a late generation, in their small pores
-        xa = X[lo + a]
-        ya = Y[lo + a]
-        za = Z[lo + a]
-        reach = sp[a] + sp_max + slack
-        ix, iy, iz = _cell_of(xa, ya, za, hx, hy, cs, gnx, gny, gnz)
-        kmax = int(reach / cs) + 1
-        m = 0 if count_only else offsets[a]
-        # A cell farther than the reach holds no possible contact: skipped (the rounding
-        # margin keeps every cell the exact test could accept a mate in).
-        far = reach * reach * (1.0 + 1e-9) + 1e-12
-        for cz in range(max(iz - kmax, 0), min(iz + kmax, gnz - 1) + 1):
-            gz = _axis_gap(za, cz * cs, cs)
-            for cy in range(max(iy - kmax, 0), min(iy + kmax, gny - 1) + 1):
-                gy = _axis_gap(ya, -hy + cy * cs, cs)
-                gzy = gz * gz + gy * gy
-                if gzy > far:
+        i = lo + a
+        px, py, pz = X[i], Y[i], Z[i]
+        ix, iy, iz, edge = _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+        best = _scan_cell(heads[(iz * gny + iy) * gnx + ix], px, py, pz, Pg, False, mnxt, 0, n_g,
+                          a, F[i])
+        if edge < best:  # a mate beyond the cell's faces may be nearer: the whole search
+            best = _grid_min_gap(px, py, pz, Pg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0,
+                                 F[i], -np.inf)
+        s[a] = best
+
+
+@njit(inline="always", **_JIT)
+def _owned_mates(a, s, slack, X, Y, Z, lo, mates, mnxt, hx, hy, count_only, pb, pd, m):
+    """The possible contacts (a, b) that mate a owns (see :func:`mate_pairs`): their number,
+    or with ``count_only`` false, b and d_ab written to pb, pd from row m."""
+    heads, cs, gnx, gny, gnz = mates
+    xa = X[lo + a]
+    ya = Y[lo + a]
+    za = Z[lo + a]
+    reach = 2.0 * s[a] + slack
+    # A cell farther than the reach holds no possible contact: skipped (the rounding
+    # margin keeps every cell the exact test could accept a mate in).
+    far = reach * reach * (1.0 + 1e-9) + 1e-12
+    # (ix, iy, iz from the coordinates, not by // and % of a cell index: numba's
+    # Python-rounding integer division made this search three times slower.)
+    ix, iy, iz, edge = _own_cell(xa, ya, za, hx, hy, cs, gnx, gny, gnz)
+    kmax = 0 if edge * edge > far else int(reach / cs) + 1
+    found = 0
+    for cz in range(max(iz - kmax, 0), min(iz + kmax, gnz - 1) + 1):
+        gz = _axis_gap(za, cz * cs, cs)
+        for cy in range(max(iy - kmax, 0), min(iy + kmax, gny - 1) + 1):
+            gy = _axis_gap(ya, -hy + cy * cs, cs)
+            gzy = gz * gz + gy * gy
+            if gzy > far:
+                continue
+            for cx in range(max(ix - kmax, 0), min(ix + kmax, gnx - 1) + 1):
+                gx = _axis_gap(xa, -hx + cx * cs, cs)
+                if gzy + gx * gx > far:
                     continue
-                for cx in range(max(ix - kmax, 0), min(ix + kmax, gnx - 1) + 1):
-                    gx = _axis_gap(xa, -hx + cx * cs, cs)
-                    if gzy + gx * gx > far:
-                        continue
-                    b = heads[(cz * gny + cy) * gnx + cx]
-                    while b >= 0:
-                        if b != a:
-                            dx = X[lo + b] - xa
-                            dy = Y[lo + b] - ya
-                            dz = Z[lo + b] - za
-                            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                            if d < sp[a] + sp[b] + slack:
-                                if not count_only:
-                                    nb[m] = lo + b
-                                    nd[m] = d
-                                m += 1
-                        b = mnxt[b]
-        if count_only:
-            offsets[a + 1] = m
+                b = heads[(cz * gny + cy) * gnx + cx]
+                while b >= 0:
+                    if s[b] < s[a] or (s[b] == s[a] and b > a):
+                        dx = X[lo + b] - xa
+                        dy = Y[lo + b] - ya
+                        dz = Z[lo + b] - za
+                        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                        if d < s[a] + s[b] + slack:
+                            if not count_only:
+                                pb[m + found] = b
+                                pd[m + found] = d
+                            found += 1
+                    b = mnxt[b]
+    return found
 
 
 @njit(**_JIT)
-def count_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets):
-    """offsets[a + 1] = number of possible contacts of mate a (see _mate_pairs)."""
-    dummy_i = np.empty(0, dtype=np.int64)
-    dummy_f = np.empty(0)
-    _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, True,
-                offsets, dummy_i, dummy_f)
+def mate_pairs(s, slack, X, Y, Z, lo, hi, mates, mnxt, hx, hy):
+    """The pairs of mates of the generation [lo, hi) that may ever touch, d_ab < s_a + s_b
+    + slack, as CSR rows (offsets, nb: absolute indices, nd: distances).
 
-
-@njit(**_JIT)
-def fill_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets, nb,
-               nd):
-    """Fill the CSR rows of mates a_lo <= a < a_hi (offsets already summed)."""
-    _mate_pairs(a_lo, a_hi, sp, sp_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, False,
-                offsets, nb, nd)
+    Each pair is found by its member of the larger limit (the lower index on a tie),
+    whose search reaches 2 s + slack: most seeds of a late generation sit in pores much
+    smaller than the seeds' spacing, so that a search mostly reads the seed's own cell
+    (a search of reach s_a + max s read its 27 nearest cells: 37 against 46 ns a seed,
+    1,200 seeds in a 50 mm cube with limits of 0.05 mm; with the static limits' own
+    cell, a 50 mm cube's growth took 1.38 to 1.67 s against 2.15 to 2.30 s, three
+    alternating runs on two threads). Counted first, then filled for the seeds that own
+    some. The order of a row's pairs is immaterial to both growth rules (a minimum over
+    them, an any-of test)."""
+    n_g = hi - lo
+    owned = np.empty(n_g, dtype=np.int64)
+    empty_i = np.empty(0, dtype=np.int64)
+    empty_f = np.empty(0)
+    m = 0
+    for a in range(n_g):
+        owned[a] = _owned_mates(a, s, slack, X, Y, Z, lo, mates, mnxt, hx, hy, True, empty_i,
+                                empty_f, 0)
+        m += owned[a]
+    pa = np.empty(m, dtype=np.int64)
+    pb = np.empty(m, dtype=np.int64)
+    pd = np.empty(m)
+    offsets = np.zeros(n_g + 1, dtype=np.int64)
+    t = 0
+    for a in range(n_g):
+        if owned[a]:
+            _owned_mates(a, s, slack, X, Y, Z, lo, mates, mnxt, hx, hy, False, pb, pd, t)
+            for q in range(t, t + owned[a]):
+                pa[q] = a
+                offsets[a + 1] += 1
+                offsets[pb[q] + 1] += 1
+            t += owned[a]
+    for a in range(n_g):
+        offsets[a + 1] += offsets[a]
+    nb = np.empty(2 * m, dtype=np.int64)
+    nd = np.empty(2 * m)
+    fill = offsets[:n_g].copy()
+    for q in range(m):
+        a, b = pa[q], pb[q]
+        nb[fill[a]] = lo + b
+        nd[fill[a]] = pd[q]
+        fill[a] += 1
+        nb[fill[b]] = lo + a
+        nd[fill[b]] = pd[q]
+        fill[b] += 1
+    return offsets, nb, nd
 
 
 @njit(**_JIT)
 def grow_generation(X, Y, Z, R, P, F, lo, hi, exact, dr, hx, hy, h, volume, volume_stop):
     """Grow the generation [lo, hi) by either rule (``exact``, else stepwise sweeps of dr):
     its mates grid, static limits (:func:`static_limits`), candidate contacts
-    (:func:`count_pairs`, :func:`fill_pairs`) and growth in one call, as the generations'
-    thread runs them one after the other (thousands of generations: one call each instead
-    of six with their Python between). Returns (matter volume, reached target)."""
+    (:func:`mate_pairs`) and growth in one call, as the generations' thread runs them
+    one after the other (thousands of generations: one call each instead of four with
+    their Python between). Returns (matter volume, reached target)."""
     n_g = hi - lo
     mates, mnxt = mates_grid(X, Y, Z, lo, hi, hx, hy, h)
     s = np.empty(n_g)
     static_limits(0, n_g, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy)
-    s_max = s.max() if n_g else 0.0
-    slack = 0.0 if exact else dr
-    offsets = np.zeros(n_g + 1, dtype=np.int64)
-    count_pairs(0, n_g, s, s_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets)
-    for a in range(n_g):
-        offsets[a + 1] += offsets[a]
-    nb = np.empty(offsets[n_g], dtype=np.int64)
-    nd = np.empty(offsets[n_g])
-    fill_pairs(0, n_g, s, s_max, slack, X, Y, Z, lo, mates, mnxt, hx, hy, offsets, nb, nd)
+    offsets, nb, nd = mate_pairs(s, 0.0 if exact else dr, X, Y, Z, lo, hi, mates, mnxt, hx,
+                                 hy)
     if exact:
         return grow_exact(R, lo, hi, s, offsets, nb, nd, volume, volume_stop)
     return grow_stepwise(R, lo, hi, s, offsets, nb, nd, dr, volume, volume_stop)
