@@ -232,6 +232,32 @@ def test_static_limits_and_mate_pairs_are_the_brute_force(seed, n, scale, slack,
         assert row == want
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(0, 200), cs=st.floats(0.05, 3.0),
+       margin=st.floats(0.001, 0.5))
+def test_a_seed_is_clear_of_its_mates_as_by_brute_force(seed, n, cs, margin):
+    """The batches' test of a candidate against the seeds of its generation (its own cell
+    of their grid first, the whole search when a seed beyond it could be near enough):
+    d - r0 >= margin for every seed, candidates drawn near the seeds and anywhere."""
+    rng = np.random.default_rng(seed)
+    r0 = 0.01
+    P = spheres(rng, n, r_lo=r0, r_hi=r0)
+    grid = k.empty_grid(HX, HY, H, cs)
+    mnxt = np.empty(max(n, 1), dtype=np.int64)
+    for i in range(n):
+        k._grid_insert(grid, mnxt, i, P[i, 0], P[i, 1], P[i, 2], HX, HY)
+    points = [(-HX + 2 * HX * q[0], -HY + 2 * HY * q[1], H * q[2]) for q in rng.random((20, 3))]
+    for i in rng.integers(0, max(n, 1), 20 if n else 0):  # near a seed, on either side
+        d = rng.normal(size=3)
+        d *= (r0 + margin * rng.uniform(0.5, 1.5)) / np.linalg.norm(d)
+        points.append(tuple(np.clip(P[i, :3] + d, [-HX, -HY, 0.0], [HX - 1e-9, HY - 1e-9,
+                                                                   H - 1e-9])))
+    for px, py, pz in points:
+        g = np.sqrt((P[:, 0] - px) ** 2 + (P[:, 1] - py) ** 2 + (P[:, 2] - pz) ** 2) - r0
+        want = bool(np.all(g >= margin))
+        assert k._clear_of_mates(px, py, pz, P, n, grid, mnxt, HX, HY, r0, margin) == want
+
+
 def test_a_build_files_every_sphere_in_its_cell_in_index_order():
     """Every cell of a fine grid (hundreds of thousands of cells): the rows are the spheres
     sorted by cell, stably (a numpy argsort), and each cell starts where they say."""

@@ -1050,6 +1050,27 @@ def _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, lim, hx, hy, h):
 
 
 @njit(**_JIT)
+def _clear_of_mates(px, py, pz, Pm, n_m, mates, mnxt, hx, hy, r0, margin):
+    """Whether a seed at p keeps ``margin`` from the n_m seeds of its generation accepted
+    before it (rows Pm, radius r0, in the grid ``mates``): d - r0 >= margin for each.
+
+    The candidate's own cell first: the seeds are a few millimetres apart and the margin
+    a fraction of a millimetre, so that it settles the test unless a seed beyond its
+    faces could come within the margin (the whole search of :func:`_grid_min_gap` then,
+    which gives the same answer: it took 130 ns a candidate in the batches, and the
+    batches of a 50 mm cube 5.2 to 6.1 against 5.7 to 6.6 s, three alternating runs on
+    two threads)."""
+    heads, cs, gnx, gny, gnz = mates
+    ix, iy, iz, edge = _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    g = _scan_cell(heads[(iz * gny + iy) * gnx + ix], px, py, pz, Pm, True, mnxt, 0, n_m, -1,
+                   margin)
+    if g >= margin and edge - r0 < margin:
+        g = _grid_min_gap(px, py, pz, Pm, True, mates, mnxt, 0, n_m, -1, hx, hy, r0, margin,
+                          margin)
+    return g >= margin
+
+
+@njit(**_JIT)
 def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, start, n, lo,
                       n1, index, nxt, mates, mnxt, n_want, r0, margin, hx, hy, h):
     """Accept candidates c_lo <= c < c_hi in order, pre-screened against a snapshot of the
@@ -1072,6 +1093,7 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
     """
     used = 0
     touched = 0.0
+    Pm = P[lo:]
     for b_lo in range(c_lo, c_hi, _TOUCH):
         if n - start == n_want:
             break
@@ -1089,11 +1111,9 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
             v = _screen_seed(px, py, pz, P, index, nxt, n1, hx, hy, margin, pre_best[c])
             if v < 0.0:
                 continue
-            if n > lo:
-                g = _grid_min_gap(px, py, pz, P[lo:], True, mates, mnxt, 0, n - lo, -1, hx, hy,
-                                  r0, margin, margin)
-                if g < margin:
-                    continue
+            if n > lo and not _clear_of_mates(px, py, pz, Pm, n - lo, mates, mnxt, hx, hy, r0,
+                                              margin):
+                continue
             X[n] = px
             Y[n] = py
             Z[n] = pz
