@@ -112,9 +112,10 @@ def test_merging_in_steps_builds_the_same_snapshot(seed, n, cuts, c0):
 @given(seed=st.integers(0, 2**31), n=st.integers(0, 300), lim=st.floats(0.0, 1.0),
        c0=st.floats(0.05, 1.0), margin=st.floats(0.0, 0.1))
 def test_a_level_index_search_stops_at_its_limit(seed, n, lim, c0, margin):
-    """The level index's search (screening a seed of the generations' batches) sees the
-    spheres lim <= j of the index, and none below: -1 if one comes closer than the margin,
-    else the least d - R, as the brute force over those spheres."""
+    """The level index's searches (screening the seeds of the generations' batches, a block
+    at a time, or one by one in a large pore) see the spheres lim <= j of the index, and
+    none below: -1 if one comes closer than the margin, else the least d - R, as the
+    brute force over those spheres."""
     rng = np.random.default_rng(seed)
     P = spheres(rng, n)
     lim = int(lim * n)
@@ -128,17 +129,61 @@ def test_a_level_index_search_stops_at_its_limit(seed, n, lim, c0, margin):
     for a, b in ((0, half), (half, n)):
         k.file_range(P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy(), P[:, 3].copy(), rows, a, b,
                      index, nxt, lev, HX, HY)
-    cand = rng.random((100, 3))
-    start = rng.uniform(margin, 3.0, 100)  # the snapshot's minimum the search starts from
-    for c in range(100):
+    cand = rng.random((300, 3))
+    # The snapshot's minimum the searches start from: small (a few cells, searched by
+    # blocks) or large (a large pore: left to the search of each candidate).
+    start = np.where(rng.random(300) < 0.7, rng.uniform(margin, 0.3, 300),
+                     rng.uniform(margin, 3.0, 300))
+    pre_ok = rng.random(300) < 0.6
+    buffers = k.block_buffers()
+    blocked = {}
+    c = 0
+    while c < 300:  # blocks of up to _BLOCK candidates that passed, as the batches cut them
+        e = c + int(rng.integers(1, 2 * k._BLOCK))
+        e = min(e, 300, c + int(np.searchsorted(np.cumsum(pre_ok[c:]), k._BLOCK, "right")))
+        K = k._screen_block(cand, c, e, pre_ok, start, rows, index, nxt, lim, HX, HY, H, margin,
+                            buffers)
+        assert K == pre_ok[c:e].sum()
+        blocked.update(zip(np.flatnonzero(pre_ok[c:e]) + c, buffers[1][:K].copy(), strict=True))
+        c = e
+    for c in range(300):
         px, py, pz = -HX + 2 * HX * cand[c, 0], -HY + 2 * HY * cand[c, 1], H * cand[c, 2]
         d = P[lim:n, :3] - (px, py, pz)
         gaps = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]) - P[lim:n, 3]
-        got = k._screen_seed(px, py, pz, rows, index, nxt, lim, HX, HY, margin, start[c])
-        if np.any(gaps < margin):
-            assert got == -1.0
-        else:
-            assert got == min(start[c], gaps.min(initial=np.inf))
+        want = -1.0 if np.any(gaps < margin) else min(start[c], gaps.min(initial=np.inf))
+        assert k._screen_seed(px, py, pz, rows, index, nxt, lim, HX, HY, margin,
+                              start[c]) == want
+        if pre_ok[c] and not np.isnan(blocked[c]):  # NaN: left to the search
+            assert blocked[c] == want
+
+
+def test_blocks_leave_only_large_pores_to_the_search():
+    """In a level index of many small spheres the candidates of small minima are screened
+    in blocks, each against the brute force, and those of a large one are left to the
+    search (NaN): both ways are taken."""
+    rng = np.random.default_rng(3)
+    n = 20000
+    P = spheres(rng, n, r_lo=0.01, r_hi=0.05)
+    index = k.new_index(HX, HY, H, 0.1, 5)
+    nxt, lev = np.empty(n, dtype=np.int32), np.empty(n, dtype=np.int64)
+    rows = P.copy()
+    k.file_range(*(P[:, j].copy() for j in range(4)), rows, 0, n, index, nxt, lev, HX, HY)
+    m = 8 * k._BLOCK
+    cand = rng.random((m, 3))
+    start = np.full(m, 0.1)
+    start[::10] = 2.0  # a large pore: hundreds of cells within reach
+    buffers = k.block_buffers()
+    v = np.empty(m)
+    for c in range(0, m, k._BLOCK):
+        assert k._screen_block(cand, c, c + k._BLOCK, np.ones(m, dtype=np.bool_), start, rows,
+                               index, nxt, 0, HX, HY, H, 0.01, buffers) == k._BLOCK
+        v[c:c + k._BLOCK] = buffers[1][:k._BLOCK]
+    assert np.isnan(v[::10]).all() and np.isfinite(np.delete(v, np.s_[::10])).all()
+    for c in np.flatnonzero(np.isfinite(v)):
+        px, py, pz = -HX + 2 * HX * cand[c, 0], -HY + 2 * HY * cand[c, 1], H * cand[c, 2]
+        g = np.sqrt(((P[:, :3] - (px, py, pz)) ** 2).sum(axis=1)) - P[:, 3]
+        assert v[c] == (-1.0 if np.any(g < 0.01) else min(0.1, g.min()))
+    assert (v == -1.0).any() and ((v > 0.0) & (v < 0.1)).any()
 
 
 @settings(max_examples=40, deadline=None)

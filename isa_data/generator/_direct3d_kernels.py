@@ -67,8 +67,10 @@ _JIT = {"nogil": True, "cache": True}
 _SPHERE = 4.0 * math.pi / 3.0
 #: Candidates gathered at a time by prescreen (their copies stay in cache: 16384 are 0.5 MB).
 _GATHER = 16384
-#: Candidates whose first cells screen_and_accept reads ahead of their searches.
-_TOUCH = 256
+#: Pre-screened candidates screened against the level index at a time (screen_and_accept),
+#: and the most cells one of them may read there (more go to the search of _screen_seed).
+_BLOCK = 128
+_BLOCK_CELLS = 64
 
 
 @njit(**_JIT)
@@ -1012,41 +1014,104 @@ def _prescreen_part(order, tiles, q_lo, q_hi, cand, ok, best, snap, margin, hx, 
         best[c] = res_best[j]
 
 
+def block_buffers():
+    """Work arrays of :func:`screen_and_accept` (points, minima, cells, two link lists),
+    made once per packing."""
+    n_cells = _BLOCK * _BLOCK_CELLS
+    return (np.empty((_BLOCK, 3)), np.empty(_BLOCK), np.empty((n_cells, 2), dtype=np.int32),
+            np.empty((n_cells, 2), dtype=np.int32), np.empty((n_cells, 2), dtype=np.int32))
+
+
 @njit(**_JIT)
-def _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, lim, hx, hy, h):
-    """Read the heads of the 2 x 2 x 2 finest cells nearest each candidate b_lo <= c <
-    b_hi that passed its pre-screen, and the rows and links of the first two spheres of
-    each: loads independent of one another, which overlap, where a search's loads each
-    depend on the one before; they warm the cells the searches read first and change no
-    value (their sum is returned only so that the compiler keeps them). Two spheres
-    since the level index's cells are 0.8 of the spacing: the batches took 5.52 to 5.68
-    against 5.73 to 6.52 s with one (six alternating pairs, 50 mm cube)."""
-    heads, dims, cs = index[0], index[2], index[3]
-    gnx, gny, gnz = dims[0, 0], dims[0, 1], dims[0, 2]
-    c0 = cs[0]
-    touched = 0.0
-    for c in range(b_lo, b_hi):
+def _screen_block(cand, c_lo, c_hi, pre_ok, pre_best, P, index, nxt, lim, hx, hy, h, margin,
+                  buffers):
+    """The candidates of [c_lo, c_hi) that passed their pre-screen (at most _BLOCK) against
+    the spheres j >= ``lim`` of the level index, all at once: for the k-th of them,
+    v[k] = -1.0 if one comes closer than ``margin``, else min(pre_best, d - R_j) (what
+    :func:`_screen_seed` gives), or NaN if its search would read more than
+    _BLOCK_CELLS cells (it is left to :func:`_screen_seed`). Returns their number.
+
+    Breadth first, where a search walks cell by cell, each load waiting for the one
+    before: the cells every candidate may need are listed first (in each level, those
+    nearer than pre_best + rmax: every sphere that could lower its minimum, or come
+    within the margin, lies in one), then their heads are read in one loop, then the
+    lists one link a round over all of them. The loads of a loop are independent of one
+    another, so that the memory serves many at once. A minimum over more spheres than a
+    search reads (it narrows its reach as its minimum falls) is the same minimum.
+    """
+    pts, v, cells, items, other = buffers
+    heads, offsets, dims, cs, rmax = index
+    K = 0
+    nc = 0
+    for c in range(c_lo, c_hi):
         if not pre_ok[c]:
             continue
-        fx = 2.0 * hx * cand[c, 0] / c0
-        fy = 2.0 * hy * cand[c, 1] / c0
-        fz = h * cand[c, 2] / c0
-        ix = min(int(fx), gnx - 1)
-        iy = min(int(fy), gny - 1)
-        iz = min(int(fz), gnz - 1)
-        jx = min(max(ix + (1 if fx - ix >= 0.5 else -1), 0), gnx - 1)
-        jy = min(max(iy + (1 if fy - iy >= 0.5 else -1), 0), gny - 1)
-        jz = min(max(iz + (1 if fz - iz >= 0.5 else -1), 0), gnz - 1)
-        for z in (iz, jz):
-            for y in (iy, jy):
-                for x in (ix, jx):
-                    q = heads[(z * gny + y) * gnx + x]
-                    if q >= lim:
-                        touched += P[q, 3]
-                        q = nxt[q]
-                        if q >= lim:
-                            touched += P[q, 3] + nxt[q]
-    return touched
+        px = -hx + 2.0 * hx * cand[c, 0]
+        py = -hy + 2.0 * hy * cand[c, 1]
+        pz = h * cand[c, 2]
+        pts[K, 0] = px
+        pts[K, 1] = py
+        pts[K, 2] = pz
+        best = pre_best[c]
+        v[K] = best
+        boxes = 0
+        for L in range(cs.size):
+            if rmax[L] > 0.0:
+                x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, cs[L], dims[L, 0], dims[L, 1],
+                                                     dims[L, 2], best + rmax[L], hx, hy)
+                boxes += (x1 - x0 + 1) * (y1 - y0 + 1) * (z1 - z0 + 1)
+        if boxes > _BLOCK_CELLS:  # a large pore (early generations): searched alone
+            v[K] = np.nan
+            K += 1
+            continue
+        for L in range(cs.size):
+            if rmax[L] <= 0.0:
+                continue
+            cl = cs[L]
+            gnx, gny, gnz = dims[L, 0], dims[L, 1], dims[L, 2]
+            reach = best + rmax[L]
+            far = reach * reach
+            x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, cl, gnx, gny, gnz, reach, hx, hy)
+            for cz in range(z0, z1 + 1):
+                gz = _axis_gap(pz, cz * cl, cl)
+                for cy in range(y0, y1 + 1):
+                    gy = _axis_gap(py, -hy + cy * cl, cl)
+                    gzy = gz * gz + gy * gy
+                    if gzy >= far:
+                        continue
+                    row = offsets[L] + (cz * gny + cy) * gnx
+                    for cx in range(x0, x1 + 1):
+                        gx = _axis_gap(px, -hx + cx * cl, cl)
+                        if gzy + gx * gx < far:
+                            cells[nc, 0] = K
+                            cells[nc, 1] = row + cx
+                            nc += 1
+        K += 1
+    m = 0
+    for t in range(nc):  # the heads
+        p = heads[cells[t, 1]]
+        if p >= lim:
+            items[m, 0] = cells[t, 0]
+            items[m, 1] = p
+            m += 1
+    while m > 0:  # the lists, a link a round
+        m_next = 0
+        for t in range(m):
+            q = items[t, 0]
+            p = items[t, 1]
+            g = _gap(P, p, pts[q, 0], pts[q, 1], pts[q, 2])
+            if g < margin:
+                v[q] = -1.0
+            elif g < v[q]:
+                v[q] = g
+            p = nxt[p]
+            if p >= lim:
+                other[m_next, 0] = q
+                other[m_next, 1] = p
+                m_next += 1
+        items, other = other, items
+        m = m_next
+    return K
 
 
 @njit(**_JIT)
@@ -1072,7 +1137,7 @@ def _clear_of_mates(px, py, pz, Pm, n_m, mates, mnxt, hx, hy, r0, margin):
 
 @njit(**_JIT)
 def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, start, n, lo,
-                      n1, index, nxt, mates, mnxt, n_want, r0, margin, hx, hy, h):
+                      n1, index, nxt, mates, mnxt, n_want, r0, margin, hx, hy, h, buffers):
     """Accept candidates c_lo <= c < c_hi in order, pre-screened against a snapshot of the
     spheres below n1 (:func:`prescreen`), until ``n_want`` are in since ``start``: each
     one that passed the pre-screen is screened against the spheres n1 <= j < lo of the
@@ -1088,28 +1153,40 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
     minimum d - R_j over the spheres j < lo (earlier generations). A generation's spheres
     enter the level index once grown, at their final radii (:func:`file_range`), so that
     the index is never refiled, not even when a pool of a later snapshot comes into use
-    (n1 moves up). Returns (new particle count, candidates consumed, the
-    value of the cache-warming reads).
+    (n1 moves up). The candidates are screened against the level index a block at a
+    time (:func:`_screen_block`; ``buffers`` from :func:`block_buffers`), in order
+    against the mates. Returns (new particle count, candidates consumed).
     """
     used = 0
-    touched = 0.0
     Pm = P[lo:]
-    for b_lo in range(c_lo, c_hi, _TOUCH):
-        if n - start == n_want:
-            break
-        b_hi = min(b_lo + _TOUCH, c_hi)
-        touched += _touch_first_cells(cand, b_lo, b_hi, pre_ok, P, index, nxt, n1, hx, hy, h)
+    pts, v = buffers[0], buffers[1]
+    b_lo = c_lo
+    while b_lo < c_hi and n - start < n_want:
+        # A block: as many pre-screened candidates as seeds are still wanted (nearly all
+        # pass), at most _BLOCK, screened against the level index together.
+        need = min(n_want - (n - start), _BLOCK)
+        b_hi = b_lo
+        got = 0
+        while b_hi < c_hi and got < need:
+            got += pre_ok[b_hi]
+            b_hi += 1
+        _screen_block(cand, b_lo, b_hi, pre_ok, pre_best, P, index, nxt, n1, hx, hy, h, margin,
+                      buffers)
+        q = -1
         for c in range(b_lo, b_hi):
             if n - start == n_want:
                 break
             used += 1
             if not pre_ok[c]:
                 continue
-            px = -hx + 2.0 * hx * cand[c, 0]
-            py = -hy + 2.0 * hy * cand[c, 1]
-            pz = h * cand[c, 2]
-            v = _screen_seed(px, py, pz, P, index, nxt, n1, hx, hy, margin, pre_best[c])
-            if v < 0.0:
+            q += 1
+            px = pts[q, 0]
+            py = pts[q, 1]
+            pz = pts[q, 2]
+            vq = v[q]
+            if math.isnan(vq):
+                vq = _screen_seed(px, py, pz, P, index, nxt, n1, hx, hy, margin, pre_best[c])
+            if vq < 0.0:
                 continue
             if n > lo and not _clear_of_mates(px, py, pz, Pm, n - lo, mates, mnxt, hx, hy, r0,
                                               margin):
@@ -1118,14 +1195,15 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
             Y[n] = py
             Z[n] = pz
             R[n] = r0
-            F[n] = v
+            F[n] = vq
             P[n, 0] = px
             P[n, 1] = py
             P[n, 2] = pz
             P[n, 3] = r0
             _grid_insert(mates, mnxt, n - lo, px, py, pz, hx, hy)
             n += 1
-    return n, used, touched
+        b_lo = b_hi
+    return n, used
 
 
 @njit(**_JIT)

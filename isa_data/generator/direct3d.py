@@ -501,6 +501,7 @@ class _Volume:
         self._mates_lo = -1
         self._mates: tuple | None = None
         self._mnxt = np.empty(0, dtype=np.int64)
+        self._block = k.block_buffers()  # the batches' work arrays
         self.matter = 0.0  # volume of the spheres below gen_lo
         # The snapshot of the spheres below n1 (buffers reused from one to the next), the
         # level index of those since, and the pool of candidates pre-screened.
@@ -715,10 +716,10 @@ class _Volume:
         # Screened (against the finished generations, and the generation's own seeds in
         # the mates grid) and accepted in one pass, in candidate order, until ``want`` are
         # in: the candidates after the last one needed are never searched.
-        self.n, used, _ = k.screen_and_accept(
+        self.n, used = k.screen_and_accept(
             self.cand, off, off + count, self.pre_ok, self.pre_best, x, y, z, r, rows, self.f,
             start, self.n, self.gen_lo, self.n1, self.index, self.nxt, self._mates,
-            self._mnxt, want, p.r0, margin, self.hx, self.hy, self.h)
+            self._mnxt, want, p.r0, margin, self.hx, self.hy, self.h, self._block)
         self.cursor = off + used  # the candidates not reached stay for the next batch
         self._used += used
         self._placed += self.n - start
