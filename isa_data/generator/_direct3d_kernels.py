@@ -833,17 +833,20 @@ def _screen_snapshot(px, py, pz, snap, hx, hy, margin, best, top):
                                              hx, hy)
         x0, x1, y0, y1, z0, z1 = _margin_box(px, py, pz, c, gnx, gny, gnz, best + rmax[L],
                                              hx, hy)
+        if x0 >= a0 and x1 <= a1 and y0 >= b0 and y1 <= b1 and z0 >= d0 and z1 <= d1:
+            continue  # (a) read the whole box (most candidates: their minimum is small)
         base = offsets[L]
         for cz in range(z0, z1 + 1):
             for cy in range(y0, y1 + 1):
                 row = base + (cz * gny + cy) * gnx
                 if d0 <= cz <= d1 and b0 <= cy <= b1:  # (a) read [a0, a1] of this row
-                    best, hit = _scan_run(start[row + x0], start[row + min(a0, x1 + 1)], px,
-                                          py, pz, Ps, margin, best)
-                    if hit:
-                        return -1.0
-                    best, hit = _scan_run(start[row + max(a1 + 1, x0)], start[row + x1 + 1],
-                                          px, py, pz, Ps, margin, best)
+                    hit = False
+                    if x0 < a0:
+                        best, hit = _scan_run(start[row + x0], start[row + min(a0, x1 + 1)],
+                                              px, py, pz, Ps, margin, best)
+                    if a1 < x1 and not hit:
+                        best, hit = _scan_run(start[row + max(a1 + 1, x0)],
+                                              start[row + x1 + 1], px, py, pz, Ps, margin, best)
                 else:
                     best, hit = _scan_run(start[row + x0], start[row + x1 + 1], px, py, pz,
                                           Ps, margin, best)
