@@ -363,8 +363,13 @@ def grow_events(R, lo, hi, s, offsets, nb, nd, measure, measure_stop, dim):
 
     ``s`` holds each particle's static limit (r_max, the domain, earlier particles) and
     the CSR rows ``offsets, nb, nd`` its mates and centre distances. All growing
-    particles share one radius; contacts are processed in radius order from a heap
-    (:func:`_next_contact`). If the matter area or volume reaches ``measure_stop``
+    particles share one radius; contacts are processed in radius order: a particle with
+    no mate to touch stops at its static limit, taken in sorted order, and the others'
+    contacts come from a heap (:func:`_next_contact`), as they change when a mate
+    stops (a heap of every particle took 98 against 33 ns a sphere, 1,200 spheres with
+    five pairs: most particles of a late generation have no mate within reach). Equal
+    radii may be taken in either order: a stop adds the same volume and changes only
+    its mates' contacts. If the matter area or volume reaches ``measure_stop``
     between two events, the common radius is solved for exactly and everything stops.
     Returns (matter measure, reached the target).
     """
@@ -372,20 +377,39 @@ def grow_events(R, lo, hi, s, offsets, nb, nd, measure, measure_stop, dim):
     r0 = R[lo]
     growing = np.ones(n_g, dtype=np.bool_)
     e = np.empty(n_g)
-    cap = n_g + offsets[n_g] + 1
+    n_free = 0
+    for a in range(n_g):
+        n_free += offsets[a + 1] == offsets[a]
+    free = np.empty(n_free, dtype=np.int64)
+    free_keys = np.empty(n_free)
+    cap = n_g - n_free + offsets[n_g] + 1
     keys = np.empty(cap)
     vals = np.empty(cap, dtype=np.int64)
     size = 0
+    f = 0
     for a in range(n_g):
-        e[a] = _next_contact(a, lo, s, offsets, nb, nd, growing, R)
-        size = _heap_push(keys, vals, size, e[a], a)
+        if offsets[a + 1] == offsets[a]:  # no mate: it stops at its static limit
+            e[a] = s[a]
+            free[f] = a
+            free_keys[f] = s[a]
+            f += 1
+        else:
+            e[a] = _next_contact(a, lo, s, offsets, nb, nd, growing, R)
+            size = _heap_push(keys, vals, size, e[a], a)
+    order = np.argsort(free_keys)
+    f = 0
     n_grow = n_g
     fixed = measure - _content(n_g, r0, dim)
     r_now = r0
-    while size > 0:
-        key, a, size = _heap_pop(keys, vals, size)
-        if not growing[a] or key != e[a]:
-            continue
+    while size > 0 or f < n_free:
+        if f < n_free and (size == 0 or free_keys[order[f]] <= keys[0]):
+            key = free_keys[order[f]]
+            a = free[order[f]]
+            f += 1
+        else:
+            key, a, size = _heap_pop(keys, vals, size)
+            if not growing[a] or key != e[a]:
+                continue
         if fixed + _content(n_grow, key, dim) >= measure_stop:
             r_star = _radius_of(max(measure_stop - fixed, 0.0), n_grow, dim)
             r_star = max(r_star, r_now)
