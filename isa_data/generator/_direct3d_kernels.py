@@ -864,7 +864,7 @@ def tile_order(cand, hx, hy, h, t, order, tiles):
     ty = max(1, math.ceil(2.0 * hy / t))
     tz = max(1, math.ceil(h / t))
     m = cand.shape[0]
-    key = np.empty(m, dtype=np.int64)
+    key = np.empty(m, dtype=np.int32)
     for q in range(m):
         ix = min(int(cand[q, 0] * 2.0 * hx / t), tx - 1)
         iy = min(int(cand[q, 1] * 2.0 * hy / t), ty - 1)

@@ -659,8 +659,8 @@ class _Volume:
         tile = _TILE_CELLS * c0
         if m < _TILE_FILL * self.volume / tile**3:  # too few to share a tile's reading
             tile = max(c0, (self.volume / (m / _TILE_FILL)) ** (1.0 / 3.0))
-        order = np.empty(m, dtype=np.int64)
-        tiles = np.empty(m, dtype=np.int64)
+        order = np.empty(m, dtype=np.int32)
+        tiles = np.empty(m, dtype=np.int32)
         tx, ty = k.tile_order(cand, self.hx, self.hy, self.h, tile, order, tiles)
         margin = p.r0 + p.dr
         cutoff = _CUTOFF_CELLS * c0
