@@ -252,7 +252,8 @@ def test_a_grid_search_is_the_brute_force(seed, n, cs, use_r, start):
        slack=st.sampled_from([0.0, 0.01]), ties=st.booleans())
 def test_static_limits_and_mate_pairs_are_the_brute_force(seed, n, scale, slack, ties):
     """A generation's static limits (read from a seed's own cell of the mates grid unless
-    a mate beyond it could be nearer) are min(F, nearest mate), and its candidate
+    a mate beyond it could be nearer) are min(F, nearest mate), the seeds found alone
+    there have no mate within reach, and its candidate
     contacts (each pair found by its member of the larger limit) are every pair with
     d < s_a + s_b + slack, both ways, with their distances: limits from a fraction of
     the mates' spacing to many times it, equal limits included (the tie rule)."""
@@ -264,11 +265,17 @@ def test_static_limits_and_mate_pairs_are_the_brute_force(seed, n, scale, slack,
         F = np.round(F / scale, 1) * scale + 1e-3  # many equal limits
     mates, mnxt = k.mates_grid(X, Y, Z, 0, n, HX, HY, H)
     s = np.empty(n)
-    k.static_limits(0, n, s, X, Y, Z, P, F, 0, n, mates, mnxt, HX, HY)
+    alone = np.empty(n, dtype=np.bool_)
+    k.static_limits(0, n, s, X, Y, Z, P, F, 0, n, mates, mnxt, HX, HY, slack, alone)
     d = np.sqrt((X[:, None] - X) ** 2 + (Y[:, None] - Y) ** 2 + (Z[:, None] - Z) ** 2)
     np.fill_diagonal(d, np.inf)
     np.testing.assert_array_equal(s, np.minimum(F, d.min(axis=1)))
-    offsets, nb, nd = k.mate_pairs(s, slack, X, Y, Z, 0, n, mates, mnxt, HX, HY)
+    # "alone": no mate within 2 s + slack (so no contact to own); most seeds, when the
+    # limits are small against the mates' spacing.
+    assert not np.any(alone & (d.min(axis=1) <= 2 * s + slack))
+    if scale < 0.05 and n > 20:
+        assert alone.mean() > 0.5
+    offsets, nb, nd = k.mate_pairs(s, alone, slack, X, Y, Z, 0, n, mates, mnxt, HX, HY)
     for a in range(n):
         row = sorted(zip(nb[offsets[a]:offsets[a + 1]].tolist(),
                          nd[offsets[a]:offsets[a + 1]].tolist(), strict=True))

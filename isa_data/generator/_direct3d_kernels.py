@@ -510,8 +510,10 @@ def _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz):
 
 
 @njit(**_JIT)
-def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy):
-    """s[a] for members a_lo <= a < a_hi of the generation [lo, hi).
+def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy, slack, alone):
+    """s[a] for members a_lo <= a < a_hi of the generation [lo, hi), and alone[a]: whether
+    no mate lies within 2 s_a + slack, so that a owns no possible contact (see
+    :func:`mate_pairs`; found from the same cell, most seeds of a late generation).
 
     s[a] = min(L_a, nn_a): L_a = F[lo + a], the largest radius sphere lo + a may reach
     given r_max, the walls and every sphere of earlier generations (those no longer
@@ -532,12 +534,17 @@ def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy):
         i = lo + a
         px, py, pz = X[i], Y[i], Z[i]
         ix, iy, iz, edge = _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz)
-        best = _scan_cell(heads[(iz * gny + iy) * gnx + ix], px, py, pz, Pg, False, mnxt, 0, n_g,
-                          a, F[i])
+        near = _scan_cell(heads[(iz * gny + iy) * gnx + ix], px, py, pz, Pg, False, mnxt, 0, n_g,
+                          a, np.inf)
+        best = min(F[i], near)
         if edge < best:  # a mate beyond the cell's faces may be nearer: the whole search
             best = _grid_min_gap(px, py, pz, Pg, False, mates, mnxt, 0, n_g, a, hx, hy, 0.0,
                                  F[i], -np.inf)
         s[a] = best
+        # Every mate is at least min(near, edge) away (the rounding margin as in
+        # _owned_mates, on the safe side).
+        reach = 2.0 * best + slack
+        alone[a] = min(near, edge) > reach * (1.0 + 1e-9) + 1e-12
 
 
 @njit(inline="always", **_JIT)
@@ -585,7 +592,7 @@ def _owned_mates(a, s, slack, X, Y, Z, lo, mates, mnxt, hx, hy, count_only, pb, 
 
 
 @njit(**_JIT)
-def mate_pairs(s, slack, X, Y, Z, lo, hi, mates, mnxt, hx, hy):
+def mate_pairs(s, alone, slack, X, Y, Z, lo, hi, mates, mnxt, hx, hy):
     """The pairs of mates of the generation [lo, hi) that may ever touch, d_ab < s_a + s_b
     + slack, as CSR rows (offsets, nb: absolute indices, nd: distances).
 
@@ -604,8 +611,8 @@ def mate_pairs(s, slack, X, Y, Z, lo, hi, mates, mnxt, hx, hy):
     empty_f = np.empty(0)
     m = 0
     for a in range(n_g):
-        owned[a] = _owned_mates(a, s, slack, X, Y, Z, lo, mates, mnxt, hx, hy, True, empty_i,
-                                empty_f, 0)
+        owned[a] = 0 if alone[a] else _owned_mates(a, s, slack, X, Y, Z, lo, mates, mnxt, hx,
+                                                   hy, True, empty_i, empty_f, 0)
         m += owned[a]
     pa = np.empty(m, dtype=np.int64)
     pb = np.empty(m, dtype=np.int64)
@@ -646,9 +653,10 @@ def grow_generation(X, Y, Z, R, P, F, lo, hi, exact, dr, hx, hy, h, volume, volu
     n_g = hi - lo
     mates, mnxt = mates_grid(X, Y, Z, lo, hi, hx, hy, h)
     s = np.empty(n_g)
-    static_limits(0, n_g, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy)
-    offsets, nb, nd = mate_pairs(s, 0.0 if exact else dr, X, Y, Z, lo, hi, mates, mnxt, hx,
-                                 hy)
+    alone = np.empty(n_g, dtype=np.bool_)
+    slack = 0.0 if exact else dr
+    static_limits(0, n_g, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy, slack, alone)
+    offsets, nb, nd = mate_pairs(s, alone, slack, X, Y, Z, lo, hi, mates, mnxt, hx, hy)
     if exact:
         return grow_exact(R, lo, hi, s, offsets, nb, nd, volume, volume_stop)
     return grow_stepwise(R, lo, hi, s, offsets, nb, nd, dr, volume, volume_stop)
