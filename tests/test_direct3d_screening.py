@@ -332,7 +332,7 @@ def test_a_build_files_every_sphere_in_its_cell_in_index_order():
     dict(_RECENT=0.01, _RECENT_MAX=0.02, _POOL_MIN=16),  # a new snapshot every few hundred
     dict(_RECENT=3.0, _RECENT_MAX=6.0, _POOL_SPARE=10.0),  # one pool for nearly everything
     dict(_TILE_CELLS=1.0, _CUTOFF_CELLS=0.0, _TILE_LEVEL=1),  # every minimum searched again
-    dict(_TILE_CELLS=40.0, _TILE_FILL=0.0, _CUTOFF_CELLS=5.0, _TILE_LEVEL=9),
+    dict(_TILE_CELLS=40.0, _TILE_FILL=1e9, _CUTOFF_CELLS=5.0, _TILE_LEVEL=9),  # huge tiles
     dict(_PIECE=7, _POOL_MIN=64, _AHEAD_MIN=0),  # pools ahead in many pieces, taken by both threads
 ])
 def test_the_pool_never_changes_a_packing(monkeypatch, settings_):

@@ -185,15 +185,19 @@ _RECENT_MAX = 0.3
 _POOL_MIN = 4096
 #: ... and holds candidates for at most _POOL_SPARE x the spheres still expected.
 _POOL_SPARE = 1.3
-#: Pre-screening tile by tile (_direct3d_kernels.prescreen): tiles of _TILE_CELLS finest
-#: cells of the snapshot (larger when the pool would put fewer than _TILE_FILL candidates
-#: in one), whose spheres of level _TILE_LEVEL and up within _CUTOFF_CELLS finest cells
+#: Pre-screening tile by tile (_direct3d_kernels.prescreen): tiles that hold about
+#: _TILE_FILL of the pool's candidates, of one to _TILE_CELLS finest cells of the
+#: snapshot, whose spheres of level _TILE_LEVEL and up within _CUTOFF_CELLS finest cells
 #: are read once a tile. Measured on a 50 mm cube at void ratio 0.36 (4.7 M spheres,
 #: 1.6 M candidates, one thread, before prescreen gathered its candidates): 0.42 us a
 #: candidate, against 0.58 us searching every level for each candidate in Morton order
-#: (the candidates' minima: 95 % below 0.10 mm; finest cells 0.23 mm).
-_TILE_CELLS = 8.0
-_TILE_FILL = 4.0
+#: (the candidates' minima: 95 % below 0.10 mm; finest cells 0.23 mm). Tiles of 8 cells
+#: put 274 candidates in one in the middle of that packing and 20 in its last pools;
+#: 75 a tile pre-screened pools of its snapshots at 0.43, 1.6, 3.9 and 5.9 million
+#: spheres in 0.91 to 0.95 x the time (45 and 110: 0.93 to 0.98 x; min of 8 alternating
+#: runs in one process).
+_TILE_CELLS = 16.0
+_TILE_FILL = 75.0
 _TILE_LEVEL = 2
 _CUTOFF_CELLS = 0.66
 #: Candidates in a piece of a pool pre-screened ahead (the threads take pieces in turn),
@@ -656,9 +660,8 @@ class _Volume:
         if m == 0:
             return ok, best
         c0 = snap[4][0]
-        tile = _TILE_CELLS * c0
-        if m < _TILE_FILL * self.volume / tile**3:  # too few to share a tile's reading
-            tile = max(c0, (self.volume / (m / _TILE_FILL)) ** (1.0 / 3.0))
+        # About _TILE_FILL candidates a tile, in tiles of one to _TILE_CELLS finest cells.
+        tile = min(max((_TILE_FILL * self.volume / m) ** (1.0 / 3.0), c0), _TILE_CELLS * c0)
         order = np.empty(m, dtype=np.int32)
         tiles = np.empty(m, dtype=np.int32)
         tx, ty = k.tile_order(cand, self.hx, self.hy, self.h, tile, order, tiles)
