@@ -701,7 +701,10 @@ class _Volume:
             self.snap = k.build_snapshot(rows, n1, offsets, dims, cs, self.hx, self.hy,
                                          np.empty(int(offsets[-1]) + 1, dtype=np.int32),
                                          np.empty(n1, dtype=np.int32),
-                                         np.empty((max(2 * n1, 16), 4)))
+                                         # room for every sphere the arrays hold (the
+                                         # estimate): merges then never move the rows
+                                         # to a larger array (pages untouched cost nothing)
+                                         np.empty((max(2 * n1, self.x.size, 16), 4)))
         self._snap_n = n1
 
     def place_seeds(self, off: int, count: int, want: int) -> int:
