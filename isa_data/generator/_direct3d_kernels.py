@@ -24,27 +24,26 @@ if it passes, gives the part of its static limit that the earlier spheres set, s
 growth needs no search of the index.
 
 Where the time goes (a 50 mm cube to void ratio 0.35, 5.91 million spheres, one thread,
-15.0 s of CPU time, 2.54 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
-pre-screen 43 % (about 20 million candidates, 0.32 us each; 26 million when each batch
+14.6 s of CPU time, 2.47 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
+pre-screen 50 % (about 20 million candidates, 0.37 us each; 26 million when each batch
 dropped the candidates past the last one it needed, 0.42 us each before they were
 gathered in tile order), sorting them by tile 3 %, the batches screened against the
-level index and accepted 25 %, snapshots 11 % (86 merges 8 %, 7 builds on finer grids
-3 %), filing each grown generation in the level index 2 % (5 % before it was filed in
-two passes), growing the generations (static limits, contacts, growth: one call each)
-11 %, Python 5 %. Before the snapshot (one search of one level index for each
-candidate): 40 s, three quarters of it screening, most of that waiting on memory (here
-a dependent load past 32 MB takes 130 to 200 ns). On two threads drawing and
-pre-screening the pools, the snapshots run beside the rest: 8.9 to 13.2 s wall and 17
-to 24 s of CPU time (the machine's speed drifts by a quarter within minutes; numpy's huge
-pages off: 2.2 to 3.3 s of page faults in the kernel otherwise), both threads busy most
-of the time: the generations' thread the longer (9.45 of 9.60 s in one run: the batches
-5.7, growth 1.8, filing 0.4, pre-screening pieces of a pool the other thread had not
-finished 1.1, Python 0.4), as the batches against the level index take it longer than on
-one thread (the index spans the spheres of about one pool more, and a search's time
-follows the spheres it reads: 0.98 us reading all of 10 % of a snapshot's spheres, 0.50
-us reading its newer half, static; the other thread's streaming through memory slows
-each miss too: another process copying 200 MB arrays in a loop took a one-thread
-packing's searches from 0.79 to 0.94 us).
+level index and accepted 17 % (25 % before a block of candidates was searched breadth
+first, :func:`_screen_block`), snapshots 15 % (86 merges 12 %, streaming the rows at
+about the speed of a copy, 7 builds on finer grids 3 %), filing each grown generation
+in the level index 2 %, growing the generations (static limits, contacts, growth: one
+call each) 7 % (11 % before a seed's own cell settled its limit and its contacts),
+Python 6 %. Before the snapshot (one search of one level index for each candidate):
+40 s, three quarters of it screening, most of that waiting on memory (here a dependent
+load past 32 MB takes 130 to 200 ns). On two threads drawing and pre-screening the
+pools, the snapshots run beside the rest: 7.6 to 11.0 s wall and 14.2 to 20.5 s of CPU
+time as the machine's speed drifts (a Python loop's time varied 0.8 to 1.7 s within
+minutes; numpy's huge pages off: 2.2 to 3.3 s of page faults in the kernel otherwise),
+both threads busy most of the time: in one run of 8.35 s the generations' thread spent
+3.4 s on the batches, 1.2 s growing, 0.4 s filing, 2.7 s pre-screening pieces of a pool
+the other thread had not finished and 0.3 s in Python, the other 7.3 s pre-screening
+(4.8), merging (1.6), sorting by tile (0.5) and building (0.4). The batches take longer
+than on one thread, as the level index spans the spheres of about one pool more.
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results

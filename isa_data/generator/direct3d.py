@@ -56,16 +56,18 @@ beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count, given its spread from
 seed to seed (a 20 mm cube to 0.45: 50,714 spheres at the default densities, 41,917 at
 half of them). A sphere costs about 2.5 us of CPU time (a 50 mm cube to 0.35, 5.91 million
-spheres: 15.0 s of CPU time on one thread; 8.9 to 13.2 s wall and 17 to 24 s of CPU
-time on two cores as the machine's speed drifts, where the second draws and pre-screens
+spheres: 14.6 s of CPU time on one thread; 7.6 to 11.0 s wall and 14.2 to 20.5 s of
+CPU time on two cores as the machine's speed drifts, where the second draws and pre-screens
 the next pool of candidates while the first runs the generations, numpy's arrays
-without huge pages (isa_data._pages; 12.7 to 14.8 s with them, alternating); 10.9 to
-12.9 s before one level index served every pool (and the other speed-ups with it, the
-same spheres), 13.5 to 14.3 s wall alternating with the packer before the batches
-kept their unused candidates and the other changes of that round, 16 to 21 s before the
-pre-screen gathered its candidates in tile order, 30 to 34 s before the pools, 80 s
-before one index search served both screening and static limits), most of it in
-screening: 3.4 candidate seeds are tried per sphere placed and about 1.0 pass the
+without huge pages (isa_data._pages; 12.7 to 14.8 s with them, alternating, before the
+last round); 8.9 to 13.2 s before the batches searched the level index a block at a
+time and the growth settled most seeds from their own cell (alternating: 7.7 to 8.1
+against 8.9 to 9.0 s for the first; the same spheres), 10.9 to 12.9 s before one level
+index served every pool, 13.5 to 14.3 s wall alternating with the packer before the
+batches kept their unused candidates and the other changes of that round, 16 to 21 s
+before the pre-screen gathered its candidates in tile order, 30 to 34 s before the
+pools, 80 s before one index search served both screening and static limits), most of
+it in screening: 3.4 candidate seeds are tried per sphere placed and about 1.0 pass the
 pre-screen; see :mod:`isa_data.generator._direct3d_kernels`.
 
 Walls. Spheres stop at the walls, so a void-rich layer lines every wall and its voids
