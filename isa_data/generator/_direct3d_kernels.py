@@ -601,9 +601,11 @@ def mate_pairs(s, alone, slack, X, Y, Z, lo, hi, mates, mnxt, hx, hy):
     (a search of reach s_a + max s read its 27 nearest cells: 37 against 46 ns a seed,
     1,200 seeds in a 50 mm cube with limits of 0.05 mm; with the static limits' own
     cell, a 50 mm cube's growth took 1.38 to 1.67 s against 2.15 to 2.30 s, three
-    alternating runs on two threads). Counted first, then filled for the seeds that own
-    some. The order of a row's pairs is immaterial to both growth rules (a minimum over
-    them, an any-of test)."""
+    alternating runs on two threads). A seed found ``alone`` by :func:`static_limits`
+    (no mate within its reach, from the same cell) is not searched again: 18 to 30
+    against 61 to 68 ns a seed for a late generation of 1,360. Counted first, then
+    filled for the seeds that own some. The order of a row's pairs is immaterial to both
+    growth rules (a minimum over them, an any-of test)."""
     n_g = hi - lo
     owned = np.empty(n_g, dtype=np.int64)
     empty_i = np.empty(0, dtype=np.int64)
