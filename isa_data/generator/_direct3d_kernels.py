@@ -36,7 +36,7 @@ call each) 7 % (11 % before a seed's own cell settled its limit and its contacts
 Python 6 %. Before the snapshot (one search of one level index for each candidate):
 40 s, three quarters of it screening, most of that waiting on memory (here a dependent
 load past 32 MB takes 130 to 200 ns). On two threads drawing and pre-screening the
-pools, the snapshots run beside the rest: 7.6 to 11.0 s wall and 14.2 to 20.5 s of CPU
+pools, the snapshots run beside the rest: 7.6 to 11.7 s wall and 14.2 to 21.8 s of CPU
 time as the machine's speed drifts (a Python loop's time varied 0.8 to 1.7 s within
 minutes; numpy's huge pages off: 2.2 to 3.3 s of page faults in the kernel otherwise),
 both threads busy most of the time: in one run of 8.35 s the generations' thread spent

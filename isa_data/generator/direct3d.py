@@ -56,7 +56,7 @@ beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count, given its spread from
 seed to seed (a 20 mm cube to 0.45: 50,714 spheres at the default densities, 41,917 at
 half of them). A sphere costs about 2.5 us of CPU time (a 50 mm cube to 0.35, 5.91 million
-spheres: 14.6 s of CPU time on one thread; 7.6 to 11.0 s wall and 14.2 to 20.5 s of
+spheres: 14.6 s of CPU time on one thread; 7.6 to 11.7 s wall and 14.2 to 21.8 s of
 CPU time on two cores as the machine's speed drifts, where the second draws and pre-screens
 the next pool of candidates while the first runs the generations, numpy's arrays
 without huge pages (isa_data._pages; 12.7 to 14.8 s with them, alternating, before the
