@@ -136,6 +136,15 @@ def _axis_gap(p, lo, cs):
 
 
 @njit(**_JIT)
+def _block_edge(px, py, pz, hx, hy, cs, ix, iy, iz, k):
+    """Distance from p to the nearest face of the block of cells within k of cell (ix, iy,
+    iz) (k = 0: the cell itself): no centre outside the block is nearer than that."""
+    return min(px + hx - (ix - k) * cs, (ix + k + 1) * cs - px - hx,
+               py + hy - (iy - k) * cs, (iy + k + 1) * cs - py - hy,
+               pz - (iz - k) * cs, (iz + k + 1) * cs - pz)
+
+
+@njit(**_JIT)
 def _heads_min_gap(px, py, pz, P, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo,
                    hi, exclude, hx, hy, rmax, best, stop_below):
     """min over the particles lo <= j < hi, j != exclude of one grid (cells
@@ -192,9 +201,7 @@ def _heads_min_gap(px, py, pz, P, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo
                     return best
         # Every centre not visited lies outside the block of cells searched, at least the
         # distance from p to the block's nearest face away (k * cs or more).
-        edge = min(px + hx - (ix - k) * cs, (ix + k + 1) * cs - px - hx,
-                   py + hy - (iy - k) * cs, (iy + k + 1) * cs - py - hy,
-                   pz - (iz - k) * cs, (iz + k + 1) * cs - pz)
+        edge = _block_edge(px, py, pz, hx, hy, cs, ix, iy, iz, k)
         if edge - rmax >= best:
             return best
         if (ix - k <= 0 and iy - k <= 0 and iz - k <= 0 and ix + k >= gnx - 1
@@ -206,8 +213,19 @@ def _heads_min_gap(px, py, pz, P, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo
 @njit(**_JIT)
 def _grid_min_gap(px, py, pz, P, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax,
                   best, stop_below):
-    """:func:`_heads_min_gap` on a one-level grid tuple."""
+    """:func:`_heads_min_gap` on a one-level grid tuple, p's own cell read first: a
+    generation's seeds are millimetres apart and the gaps asked for a fraction of that,
+    so that the cell settles most searches (its shell k = 0 and exit, without the
+    shells' loops: 24 against 105 ns a seed's static limit, 1,200 seeds in a 50 mm cube
+    with limits of 0.05 mm; the test of a batch's candidate against its generation's
+    seeds took 130 ns the whole way). Otherwise the whole search, which reads the cell
+    again."""
     heads, cs, gnx, gny, gnz = grid
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    first = _scan_cell(heads[(iz * gny + iy) * gnx + ix], px, py, pz, P, use_r, nxt, lo, hi,
+                       exclude, best)
+    if first < stop_below or _block_edge(px, py, pz, hx, hy, cs, ix, iy, iz, 0) - rmax >= first:
+        return first
     return _heads_min_gap(px, py, pz, P, use_r, heads, 0, cs, gnx, gny, gnz, nxt, lo,
                           hi, exclude, hx, hy, rmax, best, stop_below)
 
@@ -503,9 +521,7 @@ def _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz):
     """(ix, iy, iz, distance from p to the nearest face of that cell) in a one-level grid:
     no centre outside the cell is nearer than that."""
     ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
-    edge = min(px + hx - ix * cs, (ix + 1) * cs - px - hx, py + hy - iy * cs,
-               (iy + 1) * cs - py - hy, pz - iz * cs, (iz + 1) * cs - pz)
-    return ix, iy, iz, edge
+    return ix, iy, iz, _block_edge(px, py, pz, hx, hy, cs, ix, iy, iz, 0)
 
 
 @njit(**_JIT)
@@ -522,9 +538,9 @@ def static_limits(a_lo, a_hi, s, X, Y, Z, P, F, lo, hi, mates, mnxt, hx, hy, sla
     stops a before nn_a (at d/2, or at d - r_b > 0 away), in both growth rules.
 
     A seed's own cell of the mates grid mostly settles it (its limit is a fraction of
-    the cell, the grid's spacing of the seeds): that cell is read first and the search
-    of :func:`_grid_min_gap` made only if a nearer mate could lie beyond its faces
-    (24 against 105 ns a seed, 1,200 seeds in a 50 mm cube with limits of 0.05 mm).
+    the cell, the grid's spacing of the seeds), as in :func:`_grid_min_gap`; the cell is
+    read here, as the nearest mate in it, beyond L_a too, tells whether the seed is
+    alone, and the whole search is made only if a nearer mate could lie beyond its faces.
     """
     n_g = hi - lo
     Pg = P[lo:hi]
@@ -1129,22 +1145,10 @@ def _screen_block(cand, c_lo, c_hi, pre_ok, pre_best, P, index, nxt, lim, hx, hy
 @njit(**_JIT)
 def _clear_of_mates(px, py, pz, Pm, n_m, mates, mnxt, hx, hy, r0, margin):
     """Whether a seed at p keeps ``margin`` from the n_m seeds of its generation accepted
-    before it (rows Pm, radius r0, in the grid ``mates``): d - r0 >= margin for each.
-
-    The candidate's own cell first: the seeds are a few millimetres apart and the margin
-    a fraction of a millimetre, so that it settles the test unless a seed beyond its
-    faces could come within the margin (the whole search of :func:`_grid_min_gap` then,
-    which gives the same answer: it took 130 ns a candidate in the batches, and the
-    batches of a 50 mm cube 5.2 to 6.1 against 5.7 to 6.6 s, three alternating runs on
-    two threads)."""
-    heads, cs, gnx, gny, gnz = mates
-    ix, iy, iz, edge = _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz)
-    g = _scan_cell(heads[(iz * gny + iy) * gnx + ix], px, py, pz, Pm, True, mnxt, 0, n_m, -1,
-                   margin)
-    if g >= margin and edge - r0 < margin:
-        g = _grid_min_gap(px, py, pz, Pm, True, mates, mnxt, 0, n_m, -1, hx, hy, r0, margin,
-                          margin)
-    return g >= margin
+    before it (rows Pm, radius r0, in the grid ``mates``): d - r0 >= margin for each (its
+    own cell settles nearly every test, :func:`_grid_min_gap`)."""
+    return _grid_min_gap(px, py, pz, Pm, True, mates, mnxt, 0, n_m, -1, hx, hy, r0, margin,
+                         margin) >= margin
 
 
 @njit(**_JIT)
