@@ -61,7 +61,13 @@ from numba import njit
 # for the circle and the sphere packers.
 from ._packing_kernels import grow_events, step_sweeps
 
-_JIT = {"nogil": True, "cache": True}
+# error_model "numpy": numba's default ("python") tests every division for a zero divisor
+# and raises; those raise paths keep its reference-count pruning from removing the
+# atomic incref / decref of each array a helper is given, on every call (12 a call of
+# _screen_snapshot, 14 % of the pre-screen's time in a perf profile of the 50 mm cube;
+# with it none, and the pre-screen takes 0.92 x the time). No divisor here can be zero
+# (cell and tile sizes, positive counts); the results are the same bit for bit.
+_JIT = {"nogil": True, "cache": True, "error_model": "numpy"}
 
 _SPHERE = 4.0 * math.pi / 3.0
 #: Candidates gathered at a time by prescreen (their copies stay in cache: 16384 are 0.5 MB).

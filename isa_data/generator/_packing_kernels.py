@@ -20,7 +20,10 @@ import math
 import numpy as np
 from numba import njit
 
-_JIT = {"nogil": True, "cache": True}
+# error_model "numpy": no zero-divisor checks, whose raise paths keep numba from pruning
+# the reference counting of array arguments (see _direct3d_kernels); no divisor here
+# can be zero.
+_JIT = {"nogil": True, "cache": True, "error_model": "numpy"}
 #: Volume of the unit sphere over r^3.
 _SPHERE = 4.0 * math.pi / 3.0
 
