@@ -150,7 +150,10 @@ def _block_edge(px, py, pz, hx, hy, cs, ix, iy, iz, k):
                pz - (iz - k) * cs, (iz + k + 1) * cs - pz)
 
 
-@njit(**_JIT)
+# Inlined in _grid_min_gap, its one caller: a call to it kept that function's array
+# arguments reference-counted, three atomic pairs a call (the batches' test against the
+# mates and every static limit make one).
+@njit(inline="always", **_JIT)
 def _heads_min_gap(px, py, pz, P, use_r, heads, base, cs, gnx, gny, gnz, nxt, lo,
                    hi, exclude, hx, hy, rmax, best, stop_below):
     """min over the particles lo <= j < hi, j != exclude of one grid (cells
@@ -1148,7 +1151,9 @@ def _screen_block(cand, c_lo, c_hi, pre_ok, pre_best, P, index, nxt, lim, hx, hy
     return K
 
 
-@njit(**_JIT)
+# Inlined in screen_and_accept, once a candidate (with _heads_min_gap inlined, the
+# batches replayed in 0.89 x the time).
+@njit(inline="always", **_JIT)
 def _clear_of_mates(px, py, pz, Pm, n_m, mates, mnxt, hx, hy, r0, margin):
     """Whether a seed at p keeps ``margin`` from the n_m seeds of its generation accepted
     before it (rows Pm, radius r0, in the grid ``mates``): d - r0 >= margin for each (its
