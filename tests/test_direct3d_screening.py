@@ -307,7 +307,10 @@ def test_a_seed_is_clear_of_its_mates_as_by_brute_force(seed, n, cs, margin):
     for px, py, pz in points:
         g = np.sqrt((P[:, 0] - px) ** 2 + (P[:, 1] - py) ** 2 + (P[:, 2] - pz) ** 2) - r0
         want = bool(np.all(g >= margin))
-        assert k._clear_of_mates(px, py, pz, P, n, grid, mnxt, HX, HY, r0, margin) == want
+        # screen_and_accept's test, as it calls it
+        clear = k._grid_min_gap(px, py, pz, P, True, grid, mnxt, 0, n, -1, HX, HY, r0, margin,
+                                margin) >= margin
+        assert clear == want
 
 
 def test_a_build_files_every_sphere_in_its_cell_in_index_order():

@@ -1151,17 +1151,6 @@ def _screen_block(cand, c_lo, c_hi, pre_ok, pre_best, P, index, nxt, lim, hx, hy
     return K
 
 
-# Inlined in screen_and_accept, once a candidate (with _heads_min_gap inlined, the
-# batches replayed in 0.89 x the time).
-@njit(inline="always", **_JIT)
-def _clear_of_mates(px, py, pz, Pm, n_m, mates, mnxt, hx, hy, r0, margin):
-    """Whether a seed at p keeps ``margin`` from the n_m seeds of its generation accepted
-    before it (rows Pm, radius r0, in the grid ``mates``): d - r0 >= margin for each (its
-    own cell settles nearly every test, :func:`_grid_min_gap`)."""
-    return _grid_min_gap(px, py, pz, Pm, True, mates, mnxt, 0, n_m, -1, hx, hy, r0, margin,
-                         margin) >= margin
-
-
 @njit(**_JIT)
 def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, start, n, lo,
                       n1, index, nxt, mates, mnxt, n_want, r0, margin, hx, hy, h, buffers):
@@ -1215,8 +1204,10 @@ def screen_and_accept(cand, c_lo, c_hi, pre_ok, pre_best, X, Y, Z, R, P, F, star
                 vq = _screen_seed(px, py, pz, P, index, nxt, n1, hx, hy, margin, pre_best[c])
             if vq < 0.0:
                 continue
-            if n > lo and not _clear_of_mates(px, py, pz, Pm, n - lo, mates, mnxt, hx, hy, r0,
-                                              margin):
+            # Clear of the seeds of its generation accepted before it (radius r0) by
+            # margin; its own cell settles nearly every test (_grid_min_gap).
+            if n > lo and _grid_min_gap(px, py, pz, Pm, True, mates, mnxt, 0, n - lo, -1, hx, hy,
+                                        r0, margin, margin) < margin:
                 continue
             X[n] = px
             Y[n] = py
