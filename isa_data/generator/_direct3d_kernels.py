@@ -814,14 +814,16 @@ def _screen_snapshot(px, py, pz, snap, hx, hy, margin, best, top):
         gnx, gny, gnz = dims[0, 0], dims[0, 1], dims[0, 2]
         r0max = rmax[0]
         ix, iy, iz = _cell_of(px, py, pz, hx, hy, c, gnx, gny, gnz)
-        k = 0
+        # Shells 0 and 1 at once (shell 0 alone never ends a search): each row of the
+        # block of 3 x 3 x 3 cells is one run, where the shells read its middle row in three.
+        k = 1
         while True:
             for cz in range(max(iz - k, 0), min(iz + k, gnz - 1) + 1):
                 gz = _axis_gap(pz, cz * c, c)
                 reach = best + r0max
                 if gz >= reach:
                     continue
-                face_z = cz == iz - k or cz == iz + k
+                face_z = k == 1 or cz == iz - k or cz == iz + k
                 for cy in range(max(iy - k, 0), min(iy + k, gny - 1) + 1):
                     gy = _axis_gap(py, -hy + cy * c, c)
                     reach = best + r0max
