@@ -24,26 +24,31 @@ if it passes, gives the part of its static limit that the earlier spheres set, s
 growth needs no search of the index.
 
 Where the time goes (a 50 mm cube to void ratio 0.35, 5.91 million spheres, one thread,
-14.6 s of CPU time, 2.47 us a sphere; ``benchmarks/profile_direct3d.py --side 50``): the
-pre-screen 50 % (about 20 million candidates, 0.37 us each; 26 million when each batch
-dropped the candidates past the last one it needed, 0.42 us each before they were
-gathered in tile order), sorting them by tile 3 %, the batches screened against the
-level index and accepted 17 % (25 % before a block of candidates was searched breadth
-first, :func:`_screen_block`), snapshots 15 % (86 merges 12 %, streaming the rows at
-about the speed of a copy, 7 builds on finer grids 3 %), filing each grown generation
-in the level index 2 %, growing the generations (static limits, contacts, growth: one
-call each) 7 % (11 % before a seed's own cell settled its limit and its contacts),
-Python 6 %. Before the snapshot (one search of one level index for each candidate):
-40 s, three quarters of it screening, most of that waiting on memory (here a dependent
-load past 32 MB takes 130 to 200 ns). On two threads drawing and pre-screening the
-pools, the snapshots run beside the rest: 7.6 to 11.7 s wall and 14.2 to 21.8 s of CPU
-time as the machine's speed drifts (a Python loop's time varied 0.8 to 1.7 s within
-minutes; numpy's huge pages off: 2.2 to 3.3 s of page faults in the kernel otherwise),
-both threads busy most of the time: in one run of 8.35 s the generations' thread spent
-3.4 s on the batches, 1.2 s growing, 0.4 s filing, 2.7 s pre-screening pieces of a pool
-the other thread had not finished and 0.3 s in Python, the other 7.3 s pre-screening
-(4.8), merging (1.6), sorting by tile (0.5) and building (0.4). The batches take longer
-than on one thread, as the level index spans the spheres of about one pool more.
+``benchmarks/profile_direct3d.py --side 50``: 10.3 to 10.6 s of CPU time, 1.7 to 1.8 us a
+sphere, in a fast spell of this machine, where the code before the numpy error model
+below took 11.2 s; 15.2 to 18.5 s in slow spells, and 14.6 s when the last round
+measured): the pre-screen 50 % (about 20 million candidates, 0.26 us each; 26
+million when each batch dropped the candidates past the last one it needed, before they
+were gathered in tile order), sorting them by tile 4 %, the batches screened against
+the level index and accepted 15 % (before a block of candidates was searched breadth
+first, :func:`_screen_block`, a quarter), snapshots 13 % (86 merges 10 %, streaming the
+rows at about the speed of a copy, 7 builds on finer grids 3 %), filing each grown
+generation in the level index 1 %, growing the generations (static limits, contacts,
+growth: one call each) 8 %, Python 8 %. A ninth of the CPU time of two threads used to
+go to numba's reference counting of the arrays handed to helpers (a perf profile with
+the JIT symbols mapped: NRT_incref and NRT_decref 11.5 %, before the error model and
+the inlining that let numba prune them; under 1 % since). Before the snapshot (one search of
+one level index for each candidate): 40 s, three quarters of it screening, most of that
+waiting on memory (here a dependent load past 32 MB takes 130 to 200 ns). On two threads
+drawing and pre-screening the pools, the snapshots run beside the rest: 6.0 to 15.1 s
+wall and 11.1 to 28.2 s of CPU time as the machine's speed drifts (a pure Python loop
+took 1.8 to 3.7 s within the hour; numpy's huge pages off: 2.2 to 3.3 s of page faults
+in the kernel otherwise), both threads busy most of the time: in one run of 8.35 s, the
+round before, the generations' thread spent 3.4 s on the batches, 1.2 s growing, 0.4 s
+filing, 2.7 s pre-screening pieces of a pool the other thread had not finished and 0.3 s
+in Python, the other 7.3 s pre-screening (4.8), merging (1.6), sorting by tile (0.5) and
+building (0.4). The batches take longer than on one thread, as the level index spans the
+spheres of about one pool more.
 
 Every kernel that works on a range of particles ``[a_lo, a_hi)`` and writes only
 their rows can run on disjoint ranges in threads (they release the GIL); results

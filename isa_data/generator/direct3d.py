@@ -55,12 +55,14 @@ batches below, which changes each packing and not the statistics), and packings 
 beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 (:func:`check_work_3d`). Coarser seeds barely change the count, given its spread from
 seed to seed (a 20 mm cube to 0.45: 50,714 spheres at the default densities, 41,917 at
-half of them). A sphere costs about 2.5 us of CPU time (a 50 mm cube to 0.35, 5.91 million
-spheres: 14.6 s of CPU time on one thread; 7.6 to 11.7 s wall and 14.2 to 21.8 s of
-CPU time on two cores as the machine's speed drifts, where the second draws and pre-screens
-the next pool of candidates while the first runs the generations, numpy's arrays
-without huge pages (isa_data._pages; 12.7 to 14.8 s with them, alternating, before the
-last round); 8.9 to 13.2 s before the batches searched the level index a block at a
+half of them). A sphere costs about 2 to 3 us of CPU time as this machine's speed drifts
+(a 50 mm cube to 0.35, 5.91 million spheres: 10.3 to 18.5 s of CPU time on one thread;
+6.0 to 15.1 s wall and 11.1 to 28.2 s of CPU time on two cores, where the second draws
+and pre-screens the next pool of candidates while the first runs the generations,
+numpy's arrays without huge pages (isa_data._pages; 12.7 to 14.8 s with them,
+alternating, two rounds ago); the code before the kernels' numpy error model, 6.9 to
+12.4 s in the same spells, slower in 12 of 13 alternating pairs, by 2 to 21 %, median
+8 %; 8.9 to 13.2 s before the batches searched the level index a block at a
 time and the growth settled most seeds from their own cell (alternating: 7.7 to 8.1
 against 8.9 to 9.0 s for the first; the same spheres), 10.9 to 12.9 s before one level
 index served every pool, 13.5 to 14.3 s wall alternating with the packer before the
