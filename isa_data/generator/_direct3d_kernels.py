@@ -40,8 +40,8 @@ the JIT symbols mapped: NRT_incref and NRT_decref 11.5 %, before the error model
 the inlining that let numba prune them; under 1 % since). Before the snapshot (one search of
 one level index for each candidate): 40 s, three quarters of it screening, most of that
 waiting on memory (here a dependent load past 32 MB takes 130 to 200 ns). On two threads
-drawing and pre-screening the pools, the snapshots run beside the rest: 6.0 to 15.1 s
-wall and 11.1 to 28.2 s of CPU time as the machine's speed drifts (a pure Python loop
+drawing and pre-screening the pools, the snapshots run beside the rest: 5.8 to 15.1 s
+wall and 10.7 to 28.2 s of CPU time as the machine's speed drifts (a pure Python loop
 took 1.8 to 3.7 s within the hour; numpy's huge pages off: 2.2 to 3.3 s of page faults
 in the kernel otherwise), both threads busy most of the time: in one run of 8.35 s, the
 round before, the generations' thread spent 3.4 s on the batches, 1.2 s growing, 0.4 s

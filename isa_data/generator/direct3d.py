@@ -57,7 +57,7 @@ beyond :data:`MAX_SPHERES` or the memory available are refused unless forced
 seed to seed (a 20 mm cube to 0.45: 50,714 spheres at the default densities, 41,917 at
 half of them). A sphere costs 1.7 to 3.1 us of CPU time as this machine's speed drifts
 (a 50 mm cube to 0.35, 5.91 million spheres: 10.3 to 18.5 s of CPU time on one thread;
-6.0 to 15.1 s wall and 11.1 to 28.2 s of CPU time on two cores, where the second draws
+5.8 to 15.1 s wall and 10.7 to 28.2 s of CPU time on two cores, where the second draws
 and pre-screens the next pool of candidates while the first runs the generations,
 numpy's arrays without huge pages (isa_data._pages; 12.7 to 14.8 s with them,
 alternating, two rounds ago); the code before the kernels' numpy error model, 6.9 to
