@@ -155,6 +155,14 @@ def _block_edge(px, py, pz, hx, hy, cs, ix, iy, iz, k):
                pz - (iz - k) * cs, (iz + k + 1) * cs - pz)
 
 
+@njit(**_JIT)
+def _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz):
+    """(ix, iy, iz, distance from p to the nearest face of that cell) in a one-level grid:
+    no centre outside the cell is nearer than that."""
+    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    return ix, iy, iz, _block_edge(px, py, pz, hx, hy, cs, ix, iy, iz, 0)
+
+
 # Inlined in _grid_min_gap, its one caller: a call to it kept that function's array
 # arguments reference-counted, three atomic pairs a call (the batches' test against the
 # mates and every static limit make one).
@@ -235,10 +243,10 @@ def _grid_min_gap(px, py, pz, P, use_r, grid, nxt, lo, hi, exclude, hx, hy, rmax
     seeds took 130 ns the whole way). Otherwise the whole search, which reads the cell
     again."""
     heads, cs, gnx, gny, gnz = grid
-    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
+    ix, iy, iz, edge = _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz)
     first = _scan_cell(heads[(iz * gny + iy) * gnx + ix], px, py, pz, P, use_r, nxt, lo, hi,
                        exclude, best)
-    if first < stop_below or _block_edge(px, py, pz, hx, hy, cs, ix, iy, iz, 0) - rmax >= first:
+    if first < stop_below or edge - rmax >= first:
         return first
     return _heads_min_gap(px, py, pz, P, use_r, heads, 0, cs, gnx, gny, gnz, nxt, lo,
                           hi, exclude, hx, hy, rmax, best, stop_below)
@@ -528,14 +536,6 @@ def mates_grid(X, Y, Z, lo, hi, hx, hy, h):
     for a in range(n_g):
         _grid_insert(grid, mnxt, a, X[lo + a], Y[lo + a], Z[lo + a], hx, hy)
     return grid, mnxt
-
-
-@njit(**_JIT)
-def _own_cell(px, py, pz, hx, hy, cs, gnx, gny, gnz):
-    """(ix, iy, iz, distance from p to the nearest face of that cell) in a one-level grid:
-    no centre outside the cell is nearer than that."""
-    ix, iy, iz = _cell_of(px, py, pz, hx, hy, cs, gnx, gny, gnz)
-    return ix, iy, iz, _block_edge(px, py, pz, hx, hy, cs, ix, iy, iz, 0)
 
 
 @njit(**_JIT)
